@@ -1,0 +1,16 @@
+# Sourced by scripts/*: make (once) and enter the project's virtualenv with every extra installed.
+# SPERO_VENV picks another location (CI uses its own); the install is skipped when pyproject.toml is unchanged.
+VENV="${SPERO_VENV:-$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/.venv}"
+if [ ! -x "$VENV/bin/python" ]; then
+    python3 -m venv "$VENV"
+fi
+# shellcheck disable=SC1091
+source "$VENV/bin/activate"
+_stamp="$VENV/.spero-installed"
+_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+if [ ! -f "$_stamp" ] || [ "$_root/pyproject.toml" -nt "$_stamp" ]; then
+    echo "installing spero-onboard and its extras into $VENV ..." >&2
+    python -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null
+    python -m pip install -q --disable-pip-version-check -e "$_root[analysis,dev]"
+    touch "$_stamp"
+fi

@@ -1,0 +1,5 @@
+import sys
+
+from spero_onboard.cli import main
+
+sys.exit(main())
