@@ -1,0 +1,1 @@
+"""Motion-capture sources (Vicon Tracker UDP, OptiTrack NatNet, zenoh): pure parsers and poll-style edges."""
