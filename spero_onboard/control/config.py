@@ -1,0 +1,90 @@
+"""``[control]``: loop rate, rotor speed profile and loops, yaw gains (SPEC section 5)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+YAW_GAIN_PRESETS = ("default", "paper")
+
+
+@dataclass(frozen=True, slots=True)
+class ControlConfig:
+    loop_hz: float = 100.0  # the daemon's tick; the controllers run once per tick
+    actuator_hz: float = 50.0  # DO_SET_ACTUATOR rate (the daemon decimates; the core computes every tick)
+    actuator_delay_ticks: int = 1  # delay from computing to the actuator acting (stability check)
+    # --- main rotor --------------------------------------------------------------------------------
+    hover_speed_rad_s: float = 80.0
+    rotor_alpha_rad_s2: float = 40.0  # constant acceleration of spin-up / rotor acceleration
+    rotor_decel_rad_s2: float = 40.0  # constant braked deceleration, must exceed the drag's own 6.9
+    rotor_kp_n_m_per_rad_s: float = 0.016  # speed PI (output: ESC torque) around the feedforward
+    rotor_ki_n_m_per_rad: float = 0.02
+    rotor_i_limit_n_m: float = 0.05  # anti-windup clamp of the speed integrator
+    homing_speed_rad_s: float = 5.0  # below this (after braking) the rotor is homed to its lock angle
+    homing_kp_n_m_per_rad: float = 0.04  # PD on the lock angle
+    homing_kd_n_m_per_rad_s: float = 0.016
+    homing_max_n_m: float = 0.05
+    # --- yaw ---------------------------------------------------------------------------------------
+    yaw_gains: str = "default"  # preset "default" | "paper" ...
+    yaw_gains_explicit: tuple[float, ...] = ()  # ... or (kp1, ki1, kp2, ki2, kd2): overrides the preset
+    yaw_rate_max_rad_s: float = 1.0  # clamp of the pilot's yaw-rate stick
+    yaw_leash_rad: float = 0.5  # the integrated yaw target stays within this of the measured yaw (PX4-like)
+    yaw_rate_integrator_limit: float = 1.0  # anti-windup clamp of each integrator (in output units)
+    yaw_modulation_max_n_m: float = 0.1  # yaw torque by rotor-speed modulation (DECELERATION_PREPARATION)
+    yaw_modulation_band_rad_s: float = 10.0  # rotor speed may leave hover by at most this while modulating
+    yaw_feedforward: bool = True  # d_yaw feedforward (off only for comparison runs)
+    stability_margin: float = 0.02  # sampled roots must have |z| <= 1 - margin
+    # --- altitude -----------------------------------------------------------------------------------
+    lift_feedforward: bool = False  # offboard lift-loss feedforward through FC2 (SPEC section 5, optional)
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.loop_hz
+
+    def validate(self) -> list[str]:
+        problems: list[str] = []
+        for name in (
+            "loop_hz",
+            "actuator_hz",
+            "hover_speed_rad_s",
+            "rotor_alpha_rad_s2",
+            "rotor_decel_rad_s2",
+            "homing_speed_rad_s",
+            "yaw_rate_max_rad_s",
+            "yaw_leash_rad",
+            "homing_max_n_m",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                problems.append(f"control.{name}: {v} must be > 0")
+        for name in (
+            "rotor_kp_n_m_per_rad_s",
+            "rotor_ki_n_m_per_rad",
+            "rotor_i_limit_n_m",
+            "homing_kp_n_m_per_rad",
+            "homing_kd_n_m_per_rad_s",
+            "yaw_rate_integrator_limit",
+            "yaw_modulation_max_n_m",
+            "yaw_modulation_band_rad_s",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                problems.append(f"control.{name}: {v} must be >= 0")
+        if self.loop_hz > 0 and self.actuator_hz > self.loop_hz:
+            problems.append(f"control.actuator_hz: {self.actuator_hz} must be <= loop_hz ({self.loop_hz})")
+        if self.actuator_delay_ticks < 0:
+            problems.append(f"control.actuator_delay_ticks: {self.actuator_delay_ticks} must be >= 0")
+        if self.yaw_gains not in YAW_GAIN_PRESETS:
+            problems.append(f"control.yaw_gains: {self.yaw_gains!r} must be one of {', '.join(YAW_GAIN_PRESETS)}")
+        if self.yaw_gains_explicit and (
+            len(self.yaw_gains_explicit) != 5 or not all(math.isfinite(g) and g >= 0 for g in self.yaw_gains_explicit)
+        ):
+            problems.append(
+                f"control.yaw_gains_explicit: {list(self.yaw_gains_explicit)} must be 5 gains >= 0 "
+                "[kp1, ki1, kp2, ki2, kd2] (or empty to use the preset)"
+            )
+        if not 0.0 <= self.stability_margin < 1.0:
+            problems.append(f"control.stability_margin: {self.stability_margin} must be in [0, 1)")
+        if self.hover_speed_rad_s > 0 and self.homing_speed_rad_s >= self.hover_speed_rad_s:
+            problems.append("control.homing_speed_rad_s: must be below hover_speed_rad_s")
+        return problems

@@ -1,0 +1,120 @@
+"""``[modes]``: timers, thresholds and tolerances of the 11-state machine (SPEC section 4).
+
+Every field has a default; the shared TOML loader maps keys 1:1 onto fields and sub-tables onto the
+nested dataclasses (``[modes.rotor_spin_up]`` etc.).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+
+@dataclass(frozen=True, slots=True)
+class StateTiming:
+    """Minimum time, timeout and progress check of one transitional state.
+
+    Progress check: over every window of ``progress_window_s`` the quantity the state drives must get
+    at least ``progress_min`` closer to its target (rad/s for rotor states); 0 disables the check
+    (states that wait for the pilot's wing flip rely on the timeout alone).
+    """
+
+    min_s: float = 0.2
+    timeout_s: float = 10.0
+    progress_window_s: float = 0.0
+    progress_min: float = 0.0
+
+
+def _timing(min_s: float, timeout_s: float, window_s: float = 0.0, progress: float = 0.0) -> StateTiming:
+    return StateTiming(min_s=min_s, timeout_s=timeout_s, progress_window_s=window_s, progress_min=progress)
+
+
+@dataclass(frozen=True, slots=True)
+class ModesConfig:
+    # --- per transitional state ------------------------------------------------------------------
+    rotor_spin_up: StateTiming = field(default_factory=lambda: _timing(0.5, 6.0, 1.0, 5.0))
+    deceleration_preparation: StateTiming = field(default_factory=lambda: _timing(0.3, 3.0))
+    rotor_deceleration: StateTiming = field(default_factory=lambda: _timing(0.5, 8.0, 1.0, 5.0))
+    forward_flight_initiation: StateTiming = field(default_factory=lambda: _timing(0.3, 10.0))
+    vtol_initiation: StateTiming = field(default_factory=lambda: _timing(0.3, 10.0))
+    rotor_acceleration: StateTiming = field(default_factory=lambda: _timing(0.5, 6.0, 1.0, 5.0))
+    # --- measured guards ---------------------------------------------------------------------------
+    settle_s: float = 0.2  # a measured guard must hold this long (never a single sample)
+    hover_speed_tol_rad_s: float = 2.0  # |rotor speed - hover| below this = "at hover speed"
+    rotor_stopped_rad_s: float = 0.5  # |rotor speed| below this = "rotor stopped"
+    cb_stopped_rad_s: float = 20.0  # counterbalance motor speed below this = "stopped"
+    home_angle_tol_rad: float = 0.05  # |rotor angle - lock angle| below this = "homed"
+    min_forward_height_m: float = 1.0  # above the floor, to start the forward transition (the sim's room)
+    back_transition_speed_m_s: float = 10.0  # FORWARD_FLIGHT -> VTOL_INITIATION only below this
+    fw_trim_speed_m_s: float = 20.0  # FC2 to FW above this (the wing carries the weight)
+    fw_trim_hysteresis_m_s: float = 2.0  # back to MC below trim - hysteresis
+    # --- geometry without sensors: servo model (actuator units per second) + margin ------------------
+    tilt_slew_per_s: float = 2.0 / 0.3  # 180 deg (-1..+1) in 0.3 s
+    rail_slew_per_s: float = 2.0 / 0.5  # 0.05 m (-1..+1) in 0.5 s
+    servo_margin_s: float = 0.15  # after the model reaches the target, wait this long more
+    servo_reached_tol: float = 0.02  # model position within this of the target = reached
+    # --- wing flip (observed by mocap) -------------------------------------------------------------
+    flip_same_deg: float = 190.0
+    flip_opposite_deg: float = 0.0
+    flip_tol_deg: float = 5.0  # latched = within this of the target for settle_s
+    # --- health --------------------------------------------------------------------------------------
+    refuse_outside_geofence: bool = True
+
+    def timing(self, state_name: str) -> StateTiming:
+        """The timing of a transitional state by its FlightState name (e.g. "ROTOR_SPIN_UP")."""
+        t: StateTiming = getattr(self, state_name.lower())
+        return t
+
+    def validate(self) -> list[str]:
+        problems: list[str] = []
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, StateTiming):
+                key = f"modes.{f.name}"
+                if not (math.isfinite(value.min_s) and value.min_s >= 0.0):
+                    problems.append(f"{key}.min_s: {value.min_s} must be >= 0")
+                if not (math.isfinite(value.timeout_s) and value.timeout_s > value.min_s):
+                    problems.append(f"{key}.timeout_s: {value.timeout_s} must be > min_s ({value.min_s})")
+                if not (math.isfinite(value.progress_window_s) and value.progress_window_s >= 0.0):
+                    problems.append(f"{key}.progress_window_s: {value.progress_window_s} must be >= 0 (0 = off)")
+                if not (math.isfinite(value.progress_min) and value.progress_min >= 0.0):
+                    problems.append(f"{key}.progress_min: {value.progress_min} must be >= 0")
+            elif isinstance(value, float) and not math.isfinite(value):
+                problems.append(f"modes.{f.name}: {value} must be a finite number")
+        positive = (
+            "settle_s",
+            "hover_speed_tol_rad_s",
+            "rotor_stopped_rad_s",
+            "cb_stopped_rad_s",
+            "home_angle_tol_rad",
+            "back_transition_speed_m_s",
+            "fw_trim_speed_m_s",
+            "tilt_slew_per_s",
+            "rail_slew_per_s",
+            "servo_reached_tol",
+            "flip_tol_deg",
+        )
+        for name in positive:
+            v = getattr(self, name)
+            if not v > 0.0:
+                problems.append(f"modes.{name}: {v} must be > 0")
+        for name in ("min_forward_height_m", "fw_trim_hysteresis_m_s", "servo_margin_s"):
+            v = getattr(self, name)
+            if not v >= 0.0:
+                problems.append(f"modes.{name}: {v} must be >= 0")
+        if self.fw_trim_hysteresis_m_s >= self.fw_trim_speed_m_s:
+            problems.append(
+                f"modes.fw_trim_hysteresis_m_s: {self.fw_trim_hysteresis_m_s} must be < fw_trim_speed_m_s "
+                f"({self.fw_trim_speed_m_s})"
+            )
+        if self.back_transition_speed_m_s >= self.fw_trim_speed_m_s - self.fw_trim_hysteresis_m_s:
+            problems.append(
+                f"modes.back_transition_speed_m_s: {self.back_transition_speed_m_s} must be below the MC switch "
+                "speed fw_trim_speed_m_s - fw_trim_hysteresis_m_s "
+                f"({self.fw_trim_speed_m_s - self.fw_trim_hysteresis_m_s})"
+            )
+        if abs(self.flip_same_deg - self.flip_opposite_deg) <= 2.0 * self.flip_tol_deg:
+            problems.append(
+                "modes.flip_tol_deg: must be less than half the distance between flip_same_deg and flip_opposite_deg"
+            )
+        return problems
