@@ -1,0 +1,1 @@
+"""The zenoh ground link: authenticated commands in, state/pose/health/events out (docs/ground.md)."""

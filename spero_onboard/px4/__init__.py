@@ -1,0 +1,1 @@
+"""PX4 integration: the boards' parameter files, the preflight parameter check, the global origin."""
