@@ -1,0 +1,228 @@
+"""TOML into frozen dataclasses, generically, with every problem reported at once.
+
+The rules (one place, so every section behaves the same):
+
+- a dataclass field's name is its TOML key; a nested dataclass is a sub-table;
+- a field without a default is REQUIRED; ``X | None = None`` fields may be left out (TOML has no null);
+- ``float`` accepts an integer; ``int`` refuses a float and a boolean; ``bool`` accepts only true/false;
+- ``tuple[X, ...]`` and ``tuple[X, Y, Z]`` come from arrays (the fixed form checks the length);
+- ``Enum`` fields come from the member's value or name (a string), ``Literal[...]`` from one of its values;
+- ``dict[str, X]`` comes from a table of X;
+- unknown keys are problems, with the closest valid key suggested;
+- after a section parses cleanly its own ``validate() -> list[str]`` runs and its problems are added.
+
+Nothing raises until the end: ``parse_into`` collects problems and ``parse_config`` raises one
+``ConfigError`` holding all of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import enum
+import types
+import typing
+from collections.abc import Mapping
+from typing import Any, TypeVar, Union, get_args, get_origin
+
+T = TypeVar("T")
+
+_MISSING = object()
+
+
+def _describe(tp: Any) -> str:
+    """The expected form of a value, in words for the operator."""
+    origin = get_origin(tp)
+    if tp is bool:
+        return "true or false"
+    if tp is int:
+        return "an integer"
+    if tp is float:
+        return "a number"
+    if tp is str:
+        return "a string"
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        return "one of " + ", ".join(repr(_enum_text(m)) for m in tp)
+    if origin is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in get_args(tp))
+    if origin is tuple:
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"an array of {_plural(args[0])}"
+        return f"an array of {len(args)} " + (_plural(args[0]) if len(set(args)) == 1 else "values")
+    if origin is dict:
+        return f"a table of {_plural(get_args(tp)[1])}"
+    if dataclasses.is_dataclass(tp):
+        return "a table"
+    if origin in (Union, types.UnionType):
+        return " or ".join(_describe(a) for a in get_args(tp) if a is not type(None))
+    return str(tp)
+
+
+def _plural(tp: Any) -> str:
+    return {int: "integers", float: "numbers", str: "strings", bool: "booleans"}.get(tp, _describe(tp))
+
+
+def _enum_text(member: enum.Enum) -> str:
+    return member.value if isinstance(member.value, str) else member.name
+
+
+def _got(value: Any) -> str:
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list):
+        return f"an array {value!r}"
+    return repr(value)
+
+
+def _convert(tp: Any, value: Any, key: str, problems: list[str]) -> Any:
+    """``value`` (from TOML) as type ``tp``, or ``_MISSING`` after appending a problem."""
+    origin = get_origin(tp)
+    expected = _describe(tp)
+    bad = f"{key}: expected {expected}, got {_got(value)}"
+    if origin in (Union, types.UnionType):
+        options = [a for a in get_args(tp) if a is not type(None)]
+        if len(options) == 1:
+            return _convert(options[0], value, key, problems)
+        for option in options:
+            trial: list[str] = []
+            converted = _convert(option, value, key, trial)
+            if not trial:
+                return converted
+        problems.append(bad)
+        return _MISSING
+    if tp is Any:
+        return value
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        problems.append(bad)
+        return _MISSING
+    if tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        problems.append(bad)
+        return _MISSING
+    if tp is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        problems.append(bad)
+        return _MISSING
+    if tp is str:
+        if isinstance(value, str):
+            return value
+        problems.append(bad)
+        return _MISSING
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        if isinstance(value, str):
+            for member in tp:
+                if value in (member.name, member.value) or value.upper() == member.name:
+                    return member
+        elif isinstance(value, int) and not isinstance(value, bool):
+            for member in tp:
+                if member.value == value:
+                    return member
+        problems.append(bad)
+        return _MISSING
+    if origin is typing.Literal:
+        if value in get_args(tp) and not isinstance(value, bool):
+            return value
+        problems.append(bad)
+        return _MISSING
+    if origin is tuple:
+        if not isinstance(value, list):
+            problems.append(bad)
+            return _MISSING
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            item_types = [args[0]] * len(value)
+        else:
+            if len(value) != len(args):
+                problems.append(f"{key}: expected {expected}, got {len(value)} values {value!r}")
+                return _MISSING
+            item_types = list(args)
+        out = []
+        ok = True
+        for i, (item_tp, item) in enumerate(zip(item_types, value, strict=True)):
+            converted = _convert(item_tp, item, f"{key}[{i}]", problems)
+            ok = ok and converted is not _MISSING
+            out.append(converted)
+        return tuple(out) if ok else _MISSING
+    if origin is dict:
+        if not isinstance(value, dict):
+            problems.append(bad)
+            return _MISSING
+        _, value_tp = get_args(tp)
+        result = {}
+        ok = True
+        for k, v in value.items():
+            converted = _convert(value_tp, v, f"{key}.{k}", problems)
+            ok = ok and converted is not _MISSING
+            result[k] = converted
+        return result if ok else _MISSING
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if not isinstance(value, dict):
+            problems.append(f"{key}: expected a table [{key}], got {_got(value)}")
+            return _MISSING
+        return _parse_dataclass(tp, value, key, problems)
+    problems.append(f"{key}: the loader cannot read a field of type {tp!r} (a bug in the schema)")
+    return _MISSING
+
+
+def _parse_dataclass(cls: type[T], data: Mapping[str, Any], prefix: str, problems: list[str]) -> Any:
+    hints = typing.get_type_hints(cls)
+    fields = [f for f in dataclasses.fields(cls) if f.init]  # type: ignore[arg-type]
+    names = [f.name for f in fields]
+    where = f"{prefix}." if prefix else ""
+    before = len(problems)
+    for key in data:
+        if key not in names:
+            close = difflib.get_close_matches(key, names, n=1, cutoff=0.6)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            problems.append(f"{where}{key}: unknown key; {hint}valid keys: {', '.join(names)}")
+    kwargs: dict[str, Any] = {}
+    for f in fields:
+        tp = hints[f.name]
+        key = f"{where}{f.name}"
+        if f.name not in data:
+            required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+            if required:
+                if dataclasses.is_dataclass(tp):
+                    problems.append(f"{key}: required table missing; add a [{key}] table")
+                else:
+                    problems.append(f"{key}: required key missing; add {f.name} = <{_describe(tp)}>")
+            continue
+        converted = _convert(tp, data[f.name], key, problems)
+        if converted is not _MISSING:
+            kwargs[f.name] = converted
+    if len(problems) != before:
+        return _MISSING
+    try:
+        instance = cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        problems.append(f"{prefix or 'config'}: {exc}")
+        return _MISSING
+    validate = getattr(instance, "validate", None)
+    if callable(validate):
+        for problem in validate():
+            problems.append(_qualify(str(problem), prefix, names))
+    return instance
+
+
+def _qualify(text: str, prefix: str, names: list[str]) -> str:
+    """A section's own problem with its full key: "url: ..." in [fc1] becomes "fc1.url: ..."."""
+    if not prefix or text.startswith((f"{prefix}.", f"{prefix}:", f"{prefix} ")):
+        return text
+    head = text.split(":", 1)[0].split(" ", 1)[0].split(".", 1)[0]
+    if head in names:
+        return f"{prefix}.{text}"
+    return f"{prefix}: {text}"
+
+
+def parse_into(cls: type[T], data: Mapping[str, Any], prefix: str, problems: list[str]) -> T | None:
+    """Build ``cls`` from ``data``; append every problem to ``problems``; None when any was found."""
+    before = len(problems)
+    result = _parse_dataclass(cls, data, prefix, problems)
+    if result is _MISSING or len(problems) != before:
+        return None
+    return typing.cast(T, result)

@@ -1,0 +1,242 @@
+"""The daemon's whole configuration: one frozen dataclass per TOML table (SPEC section 9 plus every tunable).
+
+Sections owned elsewhere are imported from their modules (``[mocap]`` from mocap/config.py, ``[ground]``
+from ground/config.py, ``[modes]``/``[control]``/``[actuators]`` from the flight-mode core, ``[px4]`` from
+px4/config.py, ``[physics]`` is core's ``VehicleParams``). The sections defined here belong to the daemon:
+``[fc1]``/``[fc2]`` links, ``[rc]`` pilot inputs, ``[geofence]``, ``[preflight]``, ``[daemon]``, ``[sim]``.
+The loader (loader.py) reads any of them generically; a field without a default is required.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Literal
+
+from spero_onboard.allocation.config import ActuatorConfig
+from spero_onboard.control.config import ControlConfig
+from spero_onboard.core.params import VehicleParams
+from spero_onboard.core.states import Command
+from spero_onboard.ground.config import GroundConfig
+from spero_onboard.mocap.config import MocapConfig
+from spero_onboard.modes.config import ModesConfig
+from spero_onboard.px4.config import Px4Config
+
+_URL_PREFIXES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/", "COM")
+
+
+@dataclass(frozen=True, slots=True)
+class LinkConfig:
+    """One flight controller link ([fc1] stop-rotor board, [fc2] PX4 VTOL board)."""
+
+    url: str  # pymavlink connection string: "/dev/ttyAMA0,921600", "udpout:127.0.0.1:14561", "tcp:..."
+    system_id: int  # the FC's MAVLink system id; the daemon speaks on this link as that id, component 191
+    target_component: int = 1  # the autopilot component commands are addressed to (never 0)
+    baud: int = 921600  # serial only, when the url does not carry ",BAUD"
+    heartbeat_timeout_s: float = 1.5  # the FC is "lost" after this long without its HEARTBEAT
+    heartbeat_hz: float = 1.0  # companion HEARTBEAT rate on this link (SPEC: 1 Hz or more)
+    signing_key_file: str = ""  # MAVLink 2 signing key (32 bytes raw or 64 hex characters); "" = unsigned
+    command_retries: int = 5  # COMMAND_LONG resends before a command is reported failed
+    command_timeout_s: float = 0.25  # wait for COMMAND_ACK before resending
+    reconnect_s: float = 1.0  # wait before reopening a link that failed
+
+    def validate(self) -> list[str]:
+        problems = []
+        if not self.url.startswith(_URL_PREFIXES):
+            problems.append(
+                f"url: {self.url!r} is not a pymavlink connection string; use e.g. '/dev/ttyAMA0,921600', "
+                "'udpout:127.0.0.1:14561', 'udpin:0.0.0.0:14550' or 'tcp:127.0.0.1:5760'"
+            )
+        if not 1 <= self.system_id <= 255:
+            problems.append(f"system_id: {self.system_id} must be 1..255 (0 would broadcast to both boards)")
+        if not 1 <= self.target_component <= 255:
+            problems.append(f"target_component: {self.target_component} must be 1..255 (0 is a broadcast)")
+        if self.baud <= 0:
+            problems.append(f"baud: {self.baud} must be > 0 (the boards use 921600)")
+        if self.heartbeat_timeout_s <= 0:
+            problems.append(f"heartbeat_timeout_s: {self.heartbeat_timeout_s} must be > 0 (SPEC: 1.5)")
+        if self.heartbeat_hz < 1.0:
+            problems.append(f"heartbeat_hz: {self.heartbeat_hz} must be >= 1 (PX4 expects 1 Hz or more)")
+        if self.command_retries < 0:
+            problems.append(f"command_retries: {self.command_retries} must be >= 0")
+        if self.command_timeout_s <= 0:
+            problems.append(f"command_timeout_s: {self.command_timeout_s} must be > 0")
+        if self.reconnect_s <= 0:
+            problems.append(f"reconnect_s: {self.reconnect_s} must be > 0")
+        return problems
+
+
+@dataclass(frozen=True, slots=True)
+class RcConfig:
+    """Pilot inputs from FC2's RC_CHANNELS: channel numbers are 1-based as in QGroundControl."""
+
+    kill_channel: int = 5  # the same channel as PX4's RC_MAP_KILL_SW on both boards
+    arm_channel: int = 6
+    mode_channel: int = 7  # 3-position State Command switch
+    yaw_channel: int = 4  # yaw-rate stick
+    kill_above_us: int = 1750  # kill engaged above this pulse width (PX4's convention)
+    arm_above_us: int = 1750  # arm switch on above this
+    mode_low_below_us: int = 1300  # below: the switch's low position
+    mode_high_above_us: int = 1700  # above: the high position; between: the middle position
+    mode_positions: tuple[Command, Command, Command] = (Command.NULL, Command.VTOL, Command.FORWARD_FLIGHT)
+    yaw_center_us: int = 1500
+    yaw_deadband_us: int = 20
+    yaw_span_us: int = 500  # centre to full deflection
+    yaw_rate_max_rad_s: float = 1.57  # full stick (+ = the rotor's spin direction, body +z)
+    yaw_reversed: bool = False
+    valid_min_us: int = 800  # pulses outside [valid_min_us, valid_max_us] (or 0 / 65535: unused) = invalid
+    valid_max_us: int = 2200
+    loss_timeout_s: float = 0.5  # no valid RC_CHANNELS for this long = RC lost
+
+    def validate(self) -> list[str]:
+        problems = []
+        for name in ("kill_channel", "arm_channel", "mode_channel", "yaw_channel"):
+            ch = getattr(self, name)
+            if not 1 <= ch <= 18:
+                problems.append(f"rc.{name}: {ch} must be 1..18 (RC_CHANNELS carries 18 channels)")
+        channels = [self.kill_channel, self.arm_channel, self.mode_channel, self.yaw_channel]
+        if len(set(channels)) != len(channels):
+            problems.append(f"rc: kill, arm, mode and yaw channels must differ, got {channels}")
+        if not self.mode_low_below_us < self.mode_high_above_us:
+            problems.append(
+                f"rc.mode_low_below_us ({self.mode_low_below_us}) must be below rc.mode_high_above_us "
+                f"({self.mode_high_above_us})"
+            )
+        if self.yaw_span_us <= self.yaw_deadband_us:
+            problems.append("rc.yaw_span_us must exceed rc.yaw_deadband_us")
+        if self.yaw_rate_max_rad_s <= 0:
+            problems.append(f"rc.yaw_rate_max_rad_s: {self.yaw_rate_max_rad_s} must be > 0")
+        if self.loss_timeout_s <= 0:
+            problems.append(f"rc.loss_timeout_s: {self.loss_timeout_s} must be > 0")
+        if not self.valid_min_us < self.valid_max_us:
+            problems.append("rc.valid_min_us must be below rc.valid_max_us")
+        return problems
+
+
+@dataclass(frozen=True, slots=True)
+class GeofenceConfig:
+    """The room's box in the mocap NED frame (x north = room x, y east = room -y, z down = room -z)."""
+
+    enabled: bool = True
+    min_ned_m: tuple[float, float, float] = (-4.0, -4.0, -3.0)
+    max_ned_m: tuple[float, float, float] = (4.0, 4.0, 0.5)
+    kill_margin_m: float = 1.0  # this far outside the box (any axis) is "far outside"
+    far_outside_action: Literal["kill", "warn"] = "kill"
+
+    def validate(self) -> list[str]:
+        problems = []
+        for axis, lo, hi in zip("xyz", self.min_ned_m, self.max_ned_m, strict=True):
+            if not lo < hi:
+                problems.append(f"geofence: min_ned_m {axis} ({lo}) must be below max_ned_m {axis} ({hi})")
+        if self.kill_margin_m < 0:
+            problems.append(f"geofence.kill_margin_m: {self.kill_margin_m} must be >= 0")
+        return problems
+
+
+@dataclass(frozen=True, slots=True)
+class PreflightConfig:
+    """SPEC section 10's go/no-go limits."""
+
+    fc1_min_battery_v: float = 14.0  # 4S at 3.5 V per cell
+    fc2_min_battery_v: float = 14.0
+    mocap_min_rate_hz: float = 40.0
+    mocap_max_latency_s: float = 0.05  # capture to now, of the newest sample
+    rpm_max_age_s: float = 0.5  # RAW_RPM older than this is stale (a no-go)
+    max_overrun_fraction: float = 0.05  # share of recent ticks that overran
+    require_params: bool = True  # essential PX4 parameters must match the shipped files
+    param_timeout_s: float = 5.0  # reading the parameters over the link
+
+    def validate(self) -> list[str]:
+        problems = []
+        if self.mocap_min_rate_hz <= 0:
+            problems.append(f"preflight.mocap_min_rate_hz: {self.mocap_min_rate_hz} must be > 0")
+        if self.mocap_max_latency_s <= 0:
+            problems.append(f"preflight.mocap_max_latency_s: {self.mocap_max_latency_s} must be > 0")
+        if self.rpm_max_age_s <= 0:
+            problems.append(f"preflight.rpm_max_age_s: {self.rpm_max_age_s} must be > 0")
+        if not 0 <= self.max_overrun_fraction <= 1:
+            problems.append(f"preflight.max_overrun_fraction: {self.max_overrun_fraction} must be in [0, 1]")
+        if self.param_timeout_s <= 0:
+            problems.append(f"preflight.param_timeout_s: {self.param_timeout_s} must be > 0")
+        return problems
+
+
+@dataclass(frozen=True, slots=True)
+class DaemonConfig:
+    """The process itself (the tick rate is control.loop_hz)."""
+
+    dry_run: bool = False  # compute and log every actuator value, send none, never arm
+    state_file: str = "/var/lib/spero-onboard/state.json"  # last flight state, for a restart
+    log_dir: str = "/var/log/spero-onboard"
+    props_off_confirmed: bool = False  # `actuators test` refuses unless the props are off on both boards
+    settle_s: float = 0.5  # on start: read the boards' real state this long before commanding anything
+    telemetry_hz: float = 10.0  # NAMED_VALUE_FLOAT and ground telemetry
+    rpm_hz: float = 50.0  # RAW_RPM rate requested from FC1 with SET_MESSAGE_INTERVAL
+
+    def validate(self) -> list[str]:
+        problems = []
+        if self.settle_s < 0:
+            problems.append(f"daemon.settle_s: {self.settle_s} must be >= 0")
+        if self.telemetry_hz <= 0:
+            problems.append(f"daemon.telemetry_hz: {self.telemetry_hz} must be > 0")
+        if not 0 < self.rpm_hz <= 500:
+            problems.append(f"daemon.rpm_hz: {self.rpm_hz} must be in (0, 500]")
+        return problems
+
+
+@dataclass(frozen=True, slots=True)
+class SimConfig:
+    """Only under the sim: ``lockstep = "127.0.0.1:PORT"`` takes the ticks from the sim (ARCHITECTURE.md)."""
+
+    lockstep: str = ""
+
+    def lockstep_address(self) -> tuple[str, int] | None:
+        if not self.lockstep:
+            return None
+        host, _, port = self.lockstep.rpartition(":")
+        return host, int(port)
+
+    def validate(self) -> list[str]:
+        if not self.lockstep:
+            return []
+        host, sep, port = self.lockstep.rpartition(":")
+        if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+            return [f"sim.lockstep: {self.lockstep!r} must be 'HOST:PORT', e.g. '127.0.0.1:45000'"]
+        return []
+
+
+@dataclass(frozen=True, slots=True)
+class Config:
+    """The whole file. ``[mocap]``, ``[fc1]`` and ``[fc2]`` are required; ``[ground]``/``[sim]`` absent = off."""
+
+    mocap: MocapConfig
+    fc1: LinkConfig
+    fc2: LinkConfig
+    vehicle: str = "spero1"  # names the zenoh key space spero/<vehicle>/...
+    ground: GroundConfig | None = None
+    modes: ModesConfig = field(default_factory=ModesConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
+    px4: Px4Config = field(default_factory=Px4Config)
+    rc: RcConfig = field(default_factory=RcConfig)
+    geofence: GeofenceConfig = field(default_factory=GeofenceConfig)
+    preflight: PreflightConfig = field(default_factory=PreflightConfig)
+    daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    physics: VehicleParams = field(default_factory=VehicleParams)
+    sim: SimConfig | None = None
+
+    def validate(self) -> list[str]:
+        problems = []
+        if not self.vehicle or not self.vehicle.replace("_", "").replace("-", "").isalnum():
+            problems.append(f"vehicle: {self.vehicle!r} must be letters, digits, '-' or '_' (a zenoh key chunk)")
+        if self.fc1.system_id == self.fc2.system_id:
+            problems.append(
+                f"fc1.system_id and fc2.system_id are both {self.fc1.system_id}: each board needs its own id "
+                "(SPEC: FC1 = 1, FC2 = 2)"
+            )
+        if self.fc1.url == self.fc2.url:
+            problems.append(f"fc1.url and fc2.url are both {self.fc1.url!r}: each board has its own link")
+        return problems
+
+    def replace(self, **changes: object) -> Config:
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
