@@ -238,10 +238,13 @@ def test_examples_load(name: str) -> None:
 def test_sim_example_is_loopback_only() -> None:
     cfg = load_config(ROOT / "examples" / "sim.toml")
     assert cfg.mocap.listen.startswith("127.0.0.1:")
-    assert cfg.fc1.url.startswith("udpout:127.0.0.1:") and cfg.fc2.url.startswith("udpout:127.0.0.1:")
-    assert cfg.ground is not None and cfg.ground.scouting is False
+    assert cfg.fc1.url.startswith("udpout:127.0.0.1:")
+    assert cfg.fc2.url.startswith("udpout:127.0.0.1:")
+    assert cfg.ground is not None
+    assert cfg.ground.scouting is False
     assert all(ep.startswith("tcp/127.0.0.1:") for ep in cfg.ground.connect + cfg.ground.listen)
-    assert cfg.sim is not None and cfg.sim.lockstep_address() == ("127.0.0.1", 45000)
+    assert cfg.sim is not None
+    assert cfg.sim.lockstep_address() == ("127.0.0.1", 45000)
 
 
 def test_bad_toml_and_missing_file(tmp_path: Path) -> None:
