@@ -1,0 +1,33 @@
+"""The pymavlink edge of the relay: an OdometryOut as a MAVLink ODOMETRY (#331) message."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from spero_onboard.relay.messages import OdometryOut
+
+
+def odometry_message(mav: Any, odo: OdometryOut) -> Any:
+    """``mav``: a pymavlink ``MAVLink`` instance (MAVLink 2); returns a ``MAVLink_odometry_message`` for
+    ``mav.send``. Angular rates are not estimated and go out as NaN."""
+    return mav.odometry_encode(
+        odo.time_usec,
+        odo.frame_id,
+        odo.child_frame_id,
+        odo.pos_ned_m[0],
+        odo.pos_ned_m[1],
+        odo.pos_ned_m[2],
+        list(odo.q_frd_to_ned_wxyz),
+        odo.vel_frd_m_s[0],
+        odo.vel_frd_m_s[1],
+        odo.vel_frd_m_s[2],
+        math.nan,
+        math.nan,
+        math.nan,
+        list(odo.pose_covariance),
+        list(odo.velocity_covariance),
+        odo.reset_counter,
+        odo.estimator_type,
+        odo.quality,
+    )

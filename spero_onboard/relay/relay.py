@@ -1,0 +1,341 @@
+"""The mocap relay core: validate -> transform -> gate -> decimate, per SPEC sections 2 and 3. Pure: time is
+passed in (``now_ns``, the daemon's monotonic clock), no sockets.
+
+Per sample, in this order (the first failing check names the reason it is counted under):
+``unknown_body`` (a body nobody tracks; also counted per source), ``stale_frame`` / ``out_of_order`` (a frame
+number not above the last one of that body), ``occluded`` (the source says so, or an all-zero position),
+``non_finite``, ``zero_quaternion``, ``unnormalisable`` (norm more than 1 % off: not a rotation),
+``frozen`` (bit-identical to the previous sample for ``frozen_frames`` frames), then, after the transform,
+``speed_gate`` / ``rate_gate`` against the last accepted pose. A gated jump is accepted once
+``reacquire_samples`` consecutive samples agree with each other at the new place; then ``reset_counter`` is
+raised and an event says so. A body without an accepted pose for ``timeout_s`` is lost; its next valid
+sample is accepted without gates and (for the vehicle) raises ``reset_counter``; so does a source switch.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from spero_onboard.core.messages import Event
+from spero_onboard.frames.rotations import Quat, Vec3, quat_angle_rad, quat_norm, quat_normalise
+from spero_onboard.frames.transforms import apply_lever_arm, room_to_ned, vector_ned_to_frd
+from spero_onboard.mocap.config import MocapConfig
+from spero_onboard.mocap.types import MocapSample
+from spero_onboard.relay.messages import NAN, NAN3, BodyPose, MocapHealth, OdometryOut
+from spero_onboard.relay.velocity import AlphaBetaVelocity
+
+MIN_GAP_NS = 10_000_000  # PX4 drops EV samples closer than 10 ms ("EV data too fast")
+REASONS = (
+    "unknown_body",
+    "stale_frame",
+    "out_of_order",
+    "occluded",
+    "non_finite",
+    "zero_quaternion",
+    "unnormalisable",
+    "frozen",
+    "speed_gate",
+    "rate_gate",
+    "decode_error",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class _Pose:
+    source: str
+    frame_number: int
+    capture_ns: int
+    pos_ned_m: Vec3
+    q: Quat
+    quality: float | None
+
+
+@dataclass(slots=True)
+class _Track:
+    name: str
+    is_vehicle: bool
+    max_rate_rad_s: float
+    last: _Pose | None = None
+    last_frame: int | None = None
+    lost: bool = False
+    raw_prev: tuple[tuple[float, float, float], tuple[float, float, float, float]] | None = None
+    same_count: int = 0
+    candidates: list[_Pose] = field(default_factory=list)
+    vel: AlphaBetaVelocity | None = None
+    vel_ned: Vec3 | None = None
+
+
+class MocapRelay:
+    def __init__(self, cfg: MocapConfig, *, source_rate_hz: float = 100.0) -> None:
+        """``source_rate_hz``: the source's frame rate, used with frame numbers so that datagrams bunched by
+        WiFi (tiny receipt gaps) do not trip the speed and rate gates."""
+        self._cfg = cfg
+        self._frame_period_s = 1.0 / source_rate_hz
+        self._timeout_ns = round(cfg.timeout_s * 1e9)
+        self._period_ns = round(1e9 / cfg.rate_hz)
+        self._tol_ns = self._period_ns // 4
+        self._tracks: dict[str, _Track] = {}
+        for name, vehicle, rate in (
+            (cfg.body, True, cfg.max_rate_rad_s),
+            (cfg.wing_body, False, cfg.max_rate_rad_s),
+            (cfg.rotor_body, False, cfg.rotor_max_rate_rad_s),
+        ):
+            if name and name not in self._tracks:
+                tr = _Track(name, vehicle, rate)
+                if cfg.velocity:
+                    tr.vel = AlphaBetaVelocity(cfg.velocity_alpha, cfg.velocity_beta)
+                self._tracks[name] = tr
+        self._counters: dict[str, int] = dict.fromkeys(REASONS, 0)
+        self._counters.update(accepted=0, sent=0, jumps_accepted=0, reacquired=0)
+        self._events: list[Event] = []
+        self._reset_counter = 0
+        self._ever_sent = False
+        self._last_sent_cap: int | None = None
+        self._last_send_now: int | None = None
+        self._next_due: int = 0
+        self._pending: _Pose | None = None
+        self._accepted_times: deque[int] = deque()
+        self._pose_cov = _pose_covariance(cfg.covariance_pos_m2, cfg.covariance_att_rad2)
+        self._vel_cov = _vel_covariance(cfg.covariance_vel_m2_s2)
+
+    # --- public ----------------------------------------------------------------------------------------
+    def ingest(self, samples: Sequence[MocapSample], now_ns: int) -> list[OdometryOut]:
+        """Validate, transform and gate ``samples`` (in arrival order); return the ODOMETRY to send NOW to
+        both FCs (at most one). Call it every tick, also with no samples (loss detection, held sends)."""
+        self._check_loss(now_ns)
+        for s in samples:
+            self._ingest_one(s)
+        return self._emit(now_ns)
+
+    def count_decode_errors(self, n: int) -> None:
+        """Sources count their undecodable bytes; the daemon may fold them into the relay's counters."""
+        self._counters["decode_error"] += n
+
+    def health(self, now_ns: int) -> MocapHealth:
+        self._check_loss(now_ns)
+        tr = self._tracks[self._cfg.body]
+        while self._accepted_times and self._accepted_times[0] <= now_ns - 1_000_000_000:
+            self._accepted_times.popleft()
+        if tr.last is None:
+            age = math.inf
+        else:
+            age = max(0.0, (now_ns - tr.last.capture_ns) * 1e-9)
+        healthy = tr.last is not None and not tr.lost and age <= self._cfg.timeout_s
+        return MocapHealth(healthy, age, float(len(self._accepted_times)), self._reset_counter, dict(self._counters))
+
+    def body(self, name: str) -> BodyPose | None:
+        tr = self._tracks.get(name)
+        if tr is None or tr.last is None:
+            return None
+        p = tr.last
+        return BodyPose(name, p.source, p.frame_number, p.capture_ns, p.pos_ned_m, p.q, tr.vel_ned)
+
+    def vehicle(self) -> BodyPose | None:
+        return self.body(self._cfg.body)
+
+    @property
+    def reset_counter(self) -> int:
+        return self._reset_counter
+
+    def drain_events(self) -> list[Event]:
+        ev, self._events = self._events, []
+        return ev
+
+    # --- internals ---------------------------------------------------------------------------------------
+    def _reject(self, reason: str) -> None:
+        self._counters[reason] += 1
+
+    def _check_loss(self, now_ns: int) -> None:
+        for tr in self._tracks.values():
+            if tr.last is not None and not tr.lost and now_ns - tr.last.capture_ns > self._timeout_ns:
+                tr.lost = True
+                tr.candidates.clear()
+                if tr.is_vehicle:
+                    self._pending = None
+                self._events.append(
+                    Event("warning", f"mocap: {tr.name} lost: no valid pose for {self._cfg.timeout_s:.2f} s")
+                )
+
+    def _ingest_one(self, s: MocapSample) -> None:
+        tr = self._tracks.get(s.body)
+        if tr is None:
+            self._reject("unknown_body")
+            key = f"unknown_body.{s.source}"
+            self._counters[key] = self._counters.get(key, 0) + 1
+            return
+        last = tr.last
+        gap_lost = last is not None and s.capture_ns - last.capture_ns > self._timeout_ns
+        switched = last is not None and last.source != s.source
+        reacquire = tr.lost or gap_lost or switched
+        if not reacquire and tr.last_frame is not None and s.frame_number <= tr.last_frame:
+            self._reject("stale_frame" if s.frame_number == tr.last_frame else "out_of_order")
+            return
+        tr.last_frame = s.frame_number
+        pos, q = s.pos_m, s.q_wxyz
+        if s.occluded or pos == (0.0, 0.0, 0.0):
+            self._reject("occluded")
+            return
+        if not all(math.isfinite(v) for v in (*pos, *q)):
+            self._reject("non_finite")
+            return
+        n = quat_norm(q)
+        if n < 1e-6:
+            self._reject("zero_quaternion")
+            return
+        if abs(n - 1.0) > 0.01:
+            self._reject("unnormalisable")
+            return
+        raw = (pos, q)
+        if raw == tr.raw_prev:
+            tr.same_count += 1
+        else:
+            tr.raw_prev, tr.same_count = raw, 1
+        if tr.same_count >= self._cfg.frozen_frames:
+            self._reject("frozen")
+            return
+        pos_ned, q_ned = room_to_ned(pos, quat_normalise(q), self._cfg.world)
+        q_ned = quat_normalise(q_ned)
+        if tr.is_vehicle:
+            pos_ned = apply_lever_arm(pos_ned, q_ned, self._cfg.lever_arm_frd_m)
+        pose = _Pose(s.source, s.frame_number, s.capture_ns, pos_ned, q_ned, s.quality)
+
+        if last is not None and not reacquire:
+            reason = self._gate(last, pose, tr.max_rate_rad_s)
+            if reason is not None:
+                self._reject(reason)
+                if tr.candidates and self._agree(tr.candidates[-1], pose):
+                    tr.candidates.append(pose)
+                else:
+                    tr.candidates = [pose]
+                if len(tr.candidates) < self._cfg.reacquire_samples:
+                    return
+                jump_m = _dist(last.pos_ned_m, pose.pos_ned_m)
+                jump_rad = quat_angle_rad(last.q, pose.q)
+                self._counters["jumps_accepted"] += 1
+                self._accept(tr, pose, reset=True)
+                self._events.append(
+                    Event(
+                        "warning",
+                        f"mocap: {tr.name} pose jump of {jump_m:.2f} m / {math.degrees(jump_rad):.0f} deg accepted "
+                        f"after {len(tr.candidates)} agreeing samples; reset_counter {self._reset_counter}",
+                    )
+                )
+                tr.candidates.clear()
+                return
+        tr.candidates.clear()
+        if reacquire and last is not None:
+            self._counters["reacquired"] += 1
+            gap_s = (s.capture_ns - last.capture_ns) * 1e-9
+            self._accept(tr, pose, reset=True)
+            why = f"switched from {last.source} to {s.source}" if switched else f"after {gap_s:.2f} s without a pose"
+            self._events.append(
+                Event("notice", f"mocap: {tr.name} re-acquired ({why}); reset_counter {self._reset_counter}")
+            )
+            return
+        self._accept(tr, pose, reset=False)
+
+    def _gate(self, last: _Pose, pose: _Pose, max_rate: float) -> str | None:
+        dt_cap = (pose.capture_ns - last.capture_ns) * 1e-9
+        dt_frames = (pose.frame_number - last.frame_number) * self._frame_period_s
+        dt = max(dt_cap, dt_frames, 1e-4)
+        if _dist(last.pos_ned_m, pose.pos_ned_m) > self._cfg.max_speed_m_s * dt:
+            return "speed_gate"
+        if quat_angle_rad(last.q, pose.q) > max_rate * dt:
+            return "rate_gate"
+        return None
+
+    def _agree(self, a: _Pose, b: _Pose) -> bool:
+        return (
+            _dist(a.pos_ned_m, b.pos_ned_m) <= self._cfg.agree_radius_m
+            and quat_angle_rad(a.q, b.q) <= self._cfg.agree_angle_rad
+        )
+
+    def _accept(self, tr: _Track, pose: _Pose, *, reset: bool) -> None:
+        tr.last = pose
+        tr.lost = False
+        if tr.vel is not None:
+            if reset:
+                tr.vel.reset()
+            tr.vel_ned = tr.vel.update(pose.pos_ned_m, pose.capture_ns)
+        self._counters["accepted"] += 1
+        if not tr.is_vehicle:
+            return
+        self._accepted_times.append(pose.capture_ns)
+        if reset and self._ever_sent:
+            self._reset_counter += 1
+        # decimation onto an even grid of rate_hz, newest kept
+        if self._pending is not None:
+            self._pending = pose
+        elif self._due(pose):
+            self._pending = pose
+            self._next_due = max(self._next_due + self._period_ns, pose.capture_ns + self._period_ns - self._tol_ns)
+
+    def _due(self, pose: _Pose) -> bool:
+        if self._last_sent_cap is None:
+            self._next_due = pose.capture_ns
+            return True
+        return pose.capture_ns >= self._next_due - self._tol_ns and pose.capture_ns - self._last_sent_cap >= MIN_GAP_NS
+
+    def _emit(self, now_ns: int) -> list[OdometryOut]:
+        p = self._pending
+        if p is None:
+            return []
+        if now_ns - p.capture_ns > self._timeout_ns:
+            self._pending = None
+            return []
+        if self._last_send_now is not None and now_ns - self._last_send_now < MIN_GAP_NS:
+            return []  # held: sent at the next call, unless a newer pose replaces it
+        self._pending = None
+        self._last_sent_cap = p.capture_ns
+        self._last_send_now = now_ns
+        self._ever_sent = True
+        self._counters["sent"] += 1
+        tr = self._tracks[self._cfg.body]
+        vel = NAN3
+        if tr.vel_ned is not None and tr.last is p:
+            vel = vector_ned_to_frd(tr.vel_ned, p.q)
+        quality = 0 if p.quality is None else max(1, min(100, round(p.quality * 100.0)))
+        return [
+            OdometryOut(
+                time_usec=p.capture_ns // 1000,
+                pos_ned_m=p.pos_ned_m,
+                q_frd_to_ned_wxyz=p.q,
+                vel_frd_m_s=vel,
+                pose_covariance=self._pose_cov,
+                velocity_covariance=self._vel_cov if vel is not NAN3 else (NAN,) + (0.0,) * 20,
+                reset_counter=self._reset_counter % 256,
+                quality=quality,
+                frame_number=p.frame_number,
+            )
+        ]
+
+
+def _dist(a: Vec3, b: Vec3) -> float:
+    return math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2)
+
+
+_DIAG = (0, 6, 11, 15, 18, 20)  # diagonal of the 6x6 upper triangle, row-major
+
+
+def _pose_covariance(pos_m2: float, att_rad2: float) -> tuple[float, ...]:
+    """21 floats: NaN at 0 = EKF2 position noise params; NaN at 15 = EKF2 attitude noise param."""
+    c = [0.0] * 21
+    for i in _DIAG[:3]:
+        c[i] = pos_m2
+    for i in _DIAG[3:]:
+        c[i] = att_rad2
+    if math.isnan(pos_m2):
+        c[0] = NAN
+    if math.isnan(att_rad2):
+        c[15] = NAN
+    return tuple(c)
+
+
+def _vel_covariance(vel_m2_s2: float) -> tuple[float, ...]:
+    c = [0.0] * 21
+    for i in _DIAG[:3]:
+        c[i] = vel_m2_s2
+    return tuple(c)
