@@ -1,0 +1,44 @@
+"""The room geofence (pure): a box in the mocap NED frame, and "far outside" it by a margin.
+
+Leaving the box refuses transitions and warns (``inside = False`` goes to ModeInputs.inside_geofence);
+being more than ``kill_margin_m`` outside on any axis is "far outside", which is a kill when
+``far_outside_action = "kill"`` (else a warning only). No pose (mocap lost) is not judged here: the
+mocap health rules cover it, so the fence reports inside with ``known = False``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from spero_onboard.config.schema import GeofenceConfig
+
+
+@dataclass(frozen=True, slots=True)
+class FenceStatus:
+    inside: bool
+    far_outside: bool
+    kill: bool
+    outside_by_m: float  # the largest distance outside the box over the three axes (0 inside)
+    known: bool
+    reason: str
+
+
+def check_geofence(pos_ned_m: tuple[float, float, float] | None, cfg: GeofenceConfig) -> FenceStatus:
+    if not cfg.enabled:
+        return FenceStatus(True, False, False, 0.0, pos_ned_m is not None, "geofence disabled")
+    if pos_ned_m is None:
+        return FenceStatus(True, False, False, 0.0, False, "no pose")
+    worst = 0.0
+    worst_axis = ""
+    for axis, v, lo, hi in zip("NED", pos_ned_m, cfg.min_ned_m, cfg.max_ned_m, strict=True):
+        out = max(lo - v, v - hi, 0.0)
+        if out > worst:
+            worst, worst_axis = out, axis
+    if worst <= 0.0:
+        return FenceStatus(True, False, False, 0.0, True, "")
+    far = worst > cfg.kill_margin_m
+    kill = far and cfg.far_outside_action == "kill"
+    pos = ", ".join(f"{v:.2f}" for v in pos_ned_m)
+    what = "far outside (kill)" if kill else ("far outside" if far else "outside")
+    reason = f"geofence: {what} by {worst:.2f} m on {worst_axis} at NED ({pos})"
+    return FenceStatus(False, far, kill, worst, True, reason)

@@ -1,0 +1,149 @@
+"""The pymavlink edge of one FC link: serial (pyserial, 921600), UDP (udpin/udpout) or TCP.
+
+``mavutil.mavlink_connection(url, source_system=<that FC's id>, source_component=191)``, dialect common,
+MAVLink 2 only. ``drain()`` loops ``recv_match(blocking=False)`` until None; BAD_DATA (bad CRC, bad or
+missing signature) is counted by reason and dropped. With a signing key, outgoing frames are signed and
+unsigned or badly signed incoming frames are rejected and counted. Every frame in and out goes to the
+``FrameLog`` hook with its raw bytes.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["MAVLINK20"] = "1"
+
+import contextlib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from pymavlink import mavutil
+
+from spero_onboard.errors import ConfigError, LinkError
+from spero_onboard.links.port import FrameLog, NullFrameLog
+
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
+
+
+def load_signing_key(path: str) -> bytes:
+    """A 32-byte MAVLink 2 signing key from a file: 32 raw bytes or 64 hex characters."""
+    raw = Path(path).read_bytes()
+    text = raw.strip()
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    if len(raw) == 32:
+        return raw
+    raise ConfigError([f"{path}: a MAVLink signing key is 32 raw bytes or 64 hex characters, got {len(raw)} bytes"])
+
+
+class MavlinkPort:
+    """One FC link over pymavlink. Implements ``FcPort``. A context manager: ``with MavlinkPort(...) as p``."""
+
+    def __init__(
+        self,
+        name: str,
+        url: str,
+        system_id: int,
+        *,
+        baud: int = 921600,
+        signing_key: bytes | None = None,
+        frame_log: FrameLog | None = None,
+    ) -> None:
+        self.name = name
+        self.url = url
+        self._log: FrameLog = frame_log if frame_log is not None else NullFrameLog()
+        self._counters: dict[str, int] = {
+            "rx": 0,
+            "tx": 0,
+            "bad_crc": 0,
+            "bad_signature": 0,
+            "unsigned": 0,
+            "bad_data": 0,
+            "send_errors": 0,
+        }
+        try:
+            self._conn: Any = mavutil.mavlink_connection(
+                url,
+                baud=baud,
+                source_system=system_id,
+                source_component=MAV_COMP_ID_ONBOARD_COMPUTER,
+                dialect="common",
+                autoreconnect=False,
+            )
+        except Exception as exc:  # serial.SerialException, OSError, ...: the link failed to open
+            raise LinkError(f"{name}: cannot open {url!r}: {exc}") from exc
+        self._conn.mav.robust_parsing = True
+        self._signed = signing_key is not None
+        if signing_key is not None:
+            self._conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None)
+
+    @property
+    def mav(self) -> Any:
+        return self._conn.mav
+
+    def drain(self, now_ns: int) -> list[Any]:
+        out: list[Any] = []
+        signing = self._conn.mav.signing
+        while True:
+            badsig_before = signing.badsig_count
+            try:
+                msg = self._conn.recv_match(blocking=False)
+            except OSError as exc:
+                raise LinkError(f"{self.name}: read from {self.url!r} failed: {exc}") from exc
+            except Exception:  # pymavlink MAVError on a malformed frame: count it, never crash the loop
+                self._counters["bad_data"] += 1
+                continue
+            if msg is None:
+                break
+            if msg.get_type() == "BAD_DATA":
+                reason = str(getattr(msg, "reason", ""))
+                if "signature" in reason:
+                    key = "bad_signature" if signing.badsig_count > badsig_before else "unsigned"
+                elif "CRC" in reason:
+                    key = "bad_crc"
+                else:
+                    key = "bad_data"
+                self._counters[key] += 1
+                continue
+            self._counters["rx"] += 1
+            self._log.record("in", self.name, now_ns, bytes(msg.get_msgbuf()))
+            out.append(msg)
+        return out
+
+    def send(self, msg: Any, now_ns: int) -> None:
+        try:
+            self._conn.mav.send(msg)
+        except OSError:
+            self._counters["send_errors"] += 1
+            return
+        self._counters["tx"] += 1
+        self._log.record("out", self.name, now_ns, bytes(msg.get_msgbuf()))
+
+    def counters(self) -> Mapping[str, int]:
+        return dict(self._counters)
+
+    def fileno(self) -> int | None:
+        try:
+            return int(self._conn.fd) if getattr(self._conn, "fd", None) is not None else None
+        except (TypeError, ValueError):
+            return None
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self._conn.close()
+
+    def __enter__(self) -> MavlinkPort:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    async def __aenter__(self) -> MavlinkPort:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,43 @@
+"""The small protocols the FC links implement (the real pymavlink edge, the tests' stand-ins, the sim)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Protocol
+
+
+class FrameLog(Protocol):
+    """Called for every MAVLink frame in and out (the tlog writer implements it; logs/ is built elsewhere).
+
+    ``direction`` is "in" or "out", ``link`` "fc1" / "fc2", ``t_ns`` the daemon clock, ``raw`` the frame's bytes.
+    """
+
+    def record(self, direction: str, link: str, t_ns: int, raw: bytes) -> None: ...
+
+
+class NullFrameLog:
+    """A FrameLog that keeps nothing (no logs configured)."""
+
+    def record(self, direction: str, link: str, t_ns: int, raw: bytes) -> None:
+        return None
+
+
+class FcPort(Protocol):
+    """One FC's MAVLink link: non-blocking reads and writes of decoded pymavlink messages.
+
+    ``mav`` is the pymavlink ``MAVLink`` encoder of this link (source system = the FC's id, component 191):
+    callers build messages with ``mav.<name>_encode(...)`` and hand them to ``send``.
+    """
+
+    @property
+    def mav(self) -> Any: ...
+
+    def drain(self, now_ns: int) -> list[Any]:
+        """Every message available now (never blocks; bad frames are counted, not returned)."""
+        ...
+
+    def send(self, msg: Any, now_ns: int) -> None: ...
+
+    def counters(self) -> Mapping[str, int]: ...
+
+    def close(self) -> None: ...

@@ -1,0 +1,97 @@
+"""RC mapping: channel numbers and thresholds from [rc], the 3-position switch, the yaw stick, RC loss."""
+
+from __future__ import annotations
+
+import pytest
+
+from spero_onboard.app.inputs import RcMapper, mode_position, yaw_rate_from_stick
+from spero_onboard.config.schema import RcConfig
+from spero_onboard.core.states import Command
+from spero_onboard.links.telemetry import RcChannels
+
+pytestmark = pytest.mark.unit
+
+CFG = RcConfig()
+S = 1_000_000_000
+
+
+def rc(t_ns: int = 0, chancount: int = 8, **by_channel: int) -> RcChannels:
+    chans = [1500] * 8 + [65535] * 10
+    chans[CFG.kill_channel - 1] = 1000
+    chans[CFG.arm_channel - 1] = 1000
+    chans[CFG.mode_channel - 1] = 1000
+    for name, us in by_channel.items():
+        chans[int(name[2:]) - 1] = us
+    return RcChannels(tuple(chans), chancount, 255, t_ns)
+
+
+@pytest.mark.parametrize(
+    ("pulse", "expected"),
+    [(1000, Command.NULL), (1299, Command.NULL), (1300, Command.VTOL), (1500, Command.VTOL), (1700, Command.VTOL),
+     (1701, Command.FORWARD_FLIGHT), (2000, Command.FORWARD_FLIGHT)],
+)  # fmt: skip
+def test_three_position_switch(pulse: int, expected: Command) -> None:
+    assert mode_position(pulse, CFG) is expected
+
+
+def test_switch_positions_follow_config() -> None:
+    cfg = RcConfig(mode_positions=(Command.FORWARD_FLIGHT, Command.VTOL, Command.NULL))
+    assert mode_position(1000, cfg) is Command.FORWARD_FLIGHT
+    assert mode_position(2000, cfg) is Command.NULL
+
+
+def test_kill_and_arm_thresholds_on_configured_channels() -> None:
+    m = RcMapper(CFG)
+    out = m.map(rc(ch5=1751, ch6=1750), 0)
+    assert out.valid
+    assert out.kill is True  # above 1750
+    assert out.arm is False  # not above 1750
+    cfg = RcConfig(kill_channel=8, arm_channel=5)
+    out = RcMapper(cfg).map(rc(ch5=1900, ch8=1000), 0)
+    assert out.kill is False
+    assert out.arm is True
+
+
+def test_yaw_stick_deadband_scaling_and_reverse() -> None:
+    assert yaw_rate_from_stick(1510, CFG) == 0.0
+    assert yaw_rate_from_stick(2000, CFG) == pytest.approx(CFG.yaw_rate_max_rad_s)
+    assert yaw_rate_from_stick(1000, CFG) == pytest.approx(-CFG.yaw_rate_max_rad_s)
+    half = 1500 + CFG.yaw_deadband_us + (CFG.yaw_span_us - CFG.yaw_deadband_us) // 2
+    assert yaw_rate_from_stick(half, CFG) == pytest.approx(CFG.yaw_rate_max_rad_s / 2, rel=1e-3)
+    assert yaw_rate_from_stick(2200, CFG) == pytest.approx(CFG.yaw_rate_max_rad_s)  # clamped
+    assert yaw_rate_from_stick(2000, RcConfig(yaw_reversed=True)) == pytest.approx(-CFG.yaw_rate_max_rad_s)
+
+
+def test_rc_loss_by_age_keeps_last_switches_and_zeroes_yaw() -> None:
+    m = RcMapper(CFG)
+    msg = rc(0, ch6=2000, ch7=1500, ch4=2000)
+    live = m.map(msg, int(0.4 * S))
+    assert live.valid
+    assert live.arm
+    assert live.command is Command.VTOL
+    assert live.yaw_rate_stick_rad_s > 0
+    lost = m.map(msg, int(0.6 * S))
+    assert not lost.valid
+    assert "old" in lost.reason
+    assert lost.arm  # never disarm because the receiver dropped out
+    assert lost.command is Command.VTOL
+    assert lost.yaw_rate_stick_rad_s == 0.0
+    assert m.losses == 1
+
+
+@pytest.mark.parametrize(
+    ("msg", "why"),
+    [
+        (None, "no RC_CHANNELS"),
+        (rc(chancount=4), "channels"),
+        (rc(ch7=0), "outside"),
+        (rc(ch5=65535), "outside"),
+    ],
+    ids=["none", "too-few-channels", "zero-pulse", "unused-marker"],
+)
+def test_invalid_rc_is_named(msg: RcChannels | None, why: str) -> None:
+    out = RcMapper(CFG).map(msg, 0)
+    assert not out.valid
+    assert why in out.reason
+    assert out.arm is False  # no valid RC ever seen: switches are off
+    assert out.kill is False
