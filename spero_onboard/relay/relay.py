@@ -64,6 +64,7 @@ class _Track:
     raw_prev: tuple[tuple[float, float, float], tuple[float, float, float, float]] | None = None
     same_count: int = 0
     candidates: list[_Pose] = field(default_factory=list)
+    jump_reason: str = "speed_gate"
     vel: AlphaBetaVelocity | None = None
     vel_ned: Vec3 | None = None
 
@@ -204,12 +205,18 @@ class MocapRelay:
 
         if last is not None and not reacquire:
             reason = self._gate(last, pose, tr.max_rate_rad_s)
-            if reason is not None:
-                self._reject(reason)
-                if tr.candidates and self._agree(tr.candidates[-1], pose):
+            follows_jump = bool(tr.candidates) and self._agree(tr.candidates[-1], pose)
+            # A sample at the jumped-to place stays a candidate even when the gate, relaxed by the time since
+            # the last accepted pose, would now let it through: the EKF must see the jump as a reset.
+            if reason is not None or follows_jump:
+                if follows_jump:
+                    reason = tr.jump_reason
                     tr.candidates.append(pose)
                 else:
+                    assert reason is not None
+                    tr.jump_reason = reason
                     tr.candidates = [pose]
+                self._reject(reason)
                 if len(tr.candidates) < self._cfg.reacquire_samples:
                     return
                 jump_m = _dist(last.pos_ned_m, pose.pos_ned_m)
