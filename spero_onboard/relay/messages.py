@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 NAN = math.nan
 NAN3 = (NAN, NAN, NAN)
-MAV_ESTIMATOR_TYPE_VISION = 3
+MAV_ESTIMATOR_TYPE_VISION = 2  # MAVLink MAV_ESTIMATOR_TYPE_VISION (3 is VIO)
 MAV_FRAME_LOCAL_NED = 1
 MAV_FRAME_BODY_FRD = 12
 

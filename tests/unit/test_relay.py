@@ -64,7 +64,7 @@ def test_flu_transform_and_message_fields() -> None:
     assert o.pose_covariance[15] == 0.02
     assert o.pose_covariance[20] == 0.02
     assert o.quality == 90
-    assert (o.estimator_type, o.frame_id, o.child_frame_id) == (3, 1, 12)
+    assert (o.estimator_type, o.frame_id, o.child_frame_id) == (2, 1, 12)
 
 
 def test_default_covariance_is_nan_in_element_0_and_quality_unknown() -> None:
