@@ -68,3 +68,45 @@ def load_key(path: str | Path) -> bytes:
     if len(key) < MIN_KEY_BYTES:
         raise ValueError(f"{p}: key is {len(key)} bytes, need at least {MIN_KEY_BYTES}")
     return key
+
+
+def ground_from_toml(path: str | Path) -> tuple[str, GroundConfig]:
+    """``(vehicle, [ground])`` from a daemon config file, for the operator tools. Raises ConfigError.
+
+    Only these keys are read, so the tools work with any daemon config; the full validation is
+    ``spero-onboard check-config``."""
+    import tomllib
+    from dataclasses import fields
+
+    from spero_onboard.errors import ConfigError
+
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError([f"{p}: cannot read the config: {exc}"]) from exc
+    vehicle = data.get("vehicle", "spero1")
+    table = data.get("ground", {})
+    problems: list[str] = []
+    if not isinstance(vehicle, str):
+        problems.append(f"{p}: vehicle: expected a string, got {vehicle!r}")
+        vehicle = "spero1"
+    if not isinstance(table, dict):
+        raise ConfigError([f"{p}: [ground] must be a table"])
+    known = {f.name for f in fields(GroundConfig)}
+    kwargs: dict[str, object] = {}
+    for k, v in table.items():
+        if k not in known:
+            problems.append(f"{p}: ground.{k}: unknown key (known: {', '.join(sorted(known))})")
+        elif k in ("connect", "listen"):
+            if not isinstance(v, list) or not all(isinstance(e, str) for e in v):
+                problems.append(f"{p}: ground.{k}: expected an array of strings, got {v!r}")
+            else:
+                kwargs[k] = tuple(v)
+        else:
+            kwargs[k] = v
+    cfg = GroundConfig(**kwargs)  # type: ignore[arg-type]
+    problems += [f"{p}: {m}" for m in cfg.validate()]
+    if problems:
+        raise ConfigError(problems)
+    return (cfg.vehicle or vehicle), cfg
