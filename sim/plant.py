@@ -25,6 +25,29 @@ _TWO_PI = 2.0 * math.pi
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 
 
+_DIAG_NAMES = (
+    "rotor_lift_n",
+    "rotor_drag_torque_n_m",
+    "rotor_motor_torque_n_m",
+    "rotor_abs_speed_rad_s",
+    "wing_lift_n",
+    "wing_drag_n",
+    "alpha_eff_rad",
+    "ff_active",
+    "cb_yaw_torque_n_m",
+    "cb_forward_force_n",
+    "quad_yaw_torque_n_m",
+    "contact_normal_n",
+    "support_z_m",
+    "wind_n_m_s",
+    "wind_e_m_s",
+    "wind_d_m_s",
+    "cop_cg_m",
+    "angular_momentum_z_kg_m2_s",
+)
+"""Keys of ``PlantTruth.extras``, in the order ``_deriv`` records them."""
+
+
 def _clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else hi if x > hi else x
 
@@ -127,9 +150,9 @@ class Plant:
         self._gust_t0 = 0.0
         self._turb = [0.0, 0.0, 0.0]
         self._last_normal_n = 0.0
-        self._diag: dict[str, float] = {}
+        self._diag: tuple[float, ...] = ()
         self._update_step_constants(PlantInputs())
-        self._deriv(self._s, record=True)
+        self._dirty = True
 
     def set_fault(self, name: str, active: bool) -> None:
         if name not in PLANT_FAULTS:
@@ -187,7 +210,7 @@ class Plant:
         self._rotor_accel = (s[14] - s0[14]) / h
         self._s = tuple(s)  # type: ignore[assignment]
         self._t += h
-        self._deriv(self._s, record=True)  # diagnostics and the landed flag at the new state
+        self._dirty = True  # truth() evaluates the diagnostics and contact at the new state on demand
 
     def _advance_actuators(self, u: PlantInputs, dt: float) -> None:
         p, cfg, faults = self.params, self.cfg, self._faults
@@ -374,26 +397,26 @@ class Plant:
         domega = (tau_m - rotor_drag) / self._ir  # the rotor: motor torque and air drag only
         if record:
             self._last_normal_n = normal
-            self._diag = {
-                "rotor_lift_n": rotor_lift,
-                "rotor_drag_torque_n_m": rotor_drag,
-                "rotor_motor_torque_n_m": tau_m,
-                "rotor_abs_speed_rad_s": omega,
-                "wing_lift_n": wing_lift,
-                "wing_drag_n": wing_drag,
-                "alpha_eff_rad": alpha,
-                "ff_active": 1.0 if self._ff_active else 0.0,
-                "cb_yaw_torque_n_m": self._cb_yaw,
-                "cb_forward_force_n": self._cb_fwd,
-                "quad_yaw_torque_n_m": self._quad_yaw,
-                "contact_normal_n": normal,
-                "support_z_m": zs,
-                "wind_n_m_s": wn,
-                "wind_e_m_s": we,
-                "wind_d_m_s": wd,
-                "cop_cg_m": self._cop_cg,
-                "angular_momentum_z_kg_m2_s": izz * wr + self._ir * omega,
-            }
+            self._diag = (
+                rotor_lift,
+                rotor_drag,
+                tau_m,
+                omega,
+                wing_lift,
+                wing_drag,
+                alpha,
+                1.0 if self._ff_active else 0.0,
+                self._cb_yaw,
+                self._cb_fwd,
+                self._quad_yaw,
+                normal,
+                zs,
+                wn,
+                we,
+                wd,
+                self._cop_cg,
+                izz * wr + self._ir * omega,
+            )
         im = self._inv_m
         return (
             vx, vy, vz,
@@ -410,6 +433,9 @@ class Plant:
     # observation
 
     def truth(self) -> PlantTruth:
+        if self._dirty:
+            self._deriv(self._s, record=True)
+            self._dirty = False
         s = self._s
         wn, we, wd = self._wind_now
         an, ae, ad = s[3] - wn, s[4] - we, s[5] - wd
@@ -436,5 +462,5 @@ class Plant:
             quad_thrust_n=(self._quad[0], self._quad[1], self._quad[2], self._quad[3]),
             landed=landed,
             airspeed_m_s=math.sqrt(an * an + ae * ae + ad * ad),
-            extras=dict(self._diag),
+            extras=dict(zip(_DIAG_NAMES, self._diag, strict=True)),
         )
