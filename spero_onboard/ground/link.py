@@ -109,6 +109,7 @@ class GroundLink:
     _inbox: queue.SimpleQueue[bytes] = field(default_factory=queue.SimpleQueue)
     _inbox_len: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock)
+    _arrived: threading.Event = field(default_factory=threading.Event)
 
     def __post_init__(self) -> None:
         self.verifier = CommandVerifier(self.key, self.config.replay_window_s)
@@ -160,9 +161,27 @@ class GroundLink:
                 return
             self._inbox_len += 1
         self._inbox.put(sample.payload.to_bytes())
+        self._arrived.set()
 
     # ---- tick side ----------------------------------------------------------------------------
+    def wait_commands(self, timeout_s: float) -> bool:
+        """Block until a command payload is queued (tools and tests; the daemon's tick just polls)."""
+        return self._arrived.wait(timeout_s)
+
+    def wait_matched(self, topic: str, timeout_s: float) -> bool:
+        """Block until some subscriber matches ``spero/<vehicle>/<topic>`` (tools and tests)."""
+        pub = self._pubs.get(topic)
+        if pub is None:
+            return False
+        matched = threading.Event()
+        listener = pub.declare_matching_listener(lambda st: matched.set() if _matching(st) else None)
+        try:
+            return _matching(pub.matching_status) or matched.wait(timeout_s)
+        finally:
+            listener.undeclare()  # type: ignore[no-untyped-call]
+
     def poll_commands(self) -> list[GroundCommand]:
+        self._arrived.clear()
         out: list[GroundCommand] = []
         while True:
             try:

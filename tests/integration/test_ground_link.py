@@ -1,0 +1,182 @@
+"""The ground link over a REAL zenoh session on loopback (scouting off, explicit tcp/127.0.0.1 endpoints).
+
+The vehicle side (GroundLink) listens; the operator side (GroundClient, the CLIs) connects."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import threading
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from spero_onboard.core.states import Command, FlightState
+from spero_onboard.ground import cli as watch_cli
+from spero_onboard.ground import cli_send
+from spero_onboard.ground.config import GroundConfig
+from spero_onboard.ground.link import GroundClient, GroundLink
+from spero_onboard.ground.protocol import CommandReply, GroundCommandKind, RcSwitches, arbitrate, sign_command
+from tests.conftest import free_tcp_port
+
+pytestmark = pytest.mark.integration
+
+K = b"integration-test-key-0123456789"
+VEHICLE = "spero1"
+WAIT_S = 10.0  # upper bound on any wait; the happy path returns in milliseconds
+
+
+@pytest.fixture
+def endpoint() -> str:
+    return f"tcp/127.0.0.1:{free_tcp_port()}"
+
+
+@pytest.fixture
+def vehicle(endpoint: str) -> Iterator[GroundLink]:
+    with GroundLink(GroundConfig(connect=(), listen=(endpoint,)), VEHICLE, K) as link:
+        yield link
+
+
+def run_in_thread(fn: Callable[[], Any]) -> tuple[threading.Thread, list[Any]]:
+    out: list[Any] = []
+    t = threading.Thread(target=lambda: out.append(fn()), daemon=True)
+    t.start()
+    return t, out
+
+
+def serve_one(link: GroundLink, rc: RcSwitches) -> list[Any]:
+    """Wait for one command payload, then answer what arrived the way the daemon does."""
+    assert link.wait_commands(WAIT_S), "no command reached the vehicle"
+    cmds = link.poll_commands()
+    for c in cmds:
+        d = arbitrate(rc, c)
+        assert d.ground_accepted is not None
+        link.reply(c, d.ground_accepted, d.reason)
+    return cmds
+
+
+def send(endpoint: str, kind: GroundCommandKind, key_bytes: bytes = K, **kw: Any) -> Callable[[], CommandReply | None]:
+    def go() -> CommandReply | None:
+        with GroundClient([endpoint], [], VEHICLE) as client:
+            return client.send(kind, key_bytes, WAIT_S, **kw)
+
+    return go
+
+
+RC_ARMED_VTOL = RcSwitches(kill=False, arm=True, command=Command.VTOL)
+
+
+def test_command_round_trip_accepted(vehicle: GroundLink, endpoint: str) -> None:
+    t, out = run_in_thread(send(endpoint, GroundCommandKind.VTOL))
+    cmds = serve_one(vehicle, RC_ARMED_VTOL)
+    t.join(WAIT_S)
+    assert [c.kind for c in cmds] == [GroundCommandKind.VTOL]
+    reply = out[0]
+    assert reply is not None
+    assert reply.accepted
+    assert reply.cmd_id == cmds[0].cmd_id
+
+
+def test_command_round_trip_refused_with_reason(vehicle: GroundLink, endpoint: str) -> None:
+    t, out = run_in_thread(send(endpoint, GroundCommandKind.FORWARD_FLIGHT))
+    serve_one(vehicle, RC_ARMED_VTOL)
+    t.join(WAIT_S)
+    reply = out[0]
+    assert reply is not None
+    assert not reply.accepted
+    assert "RC mode switch (VTOL)" in reply.reason
+
+
+def test_bad_hmac_is_refused_and_counted(vehicle: GroundLink, endpoint: str) -> None:
+    t, out = run_in_thread(send(endpoint, GroundCommandKind.ARM, key_bytes=b"not-the-key-not-the-key-not-the"))
+    cmds = serve_one(vehicle, RC_ARMED_VTOL)
+    t.join(WAIT_S)
+    assert cmds == []  # never reaches the daemon
+    assert out[0] is not None
+    assert not out[0].accepted
+    assert "HMAC" in out[0].reason
+    assert vehicle.verifier.counters["bad_mac"] == 1
+    assert vehicle.counters.refused_unauthenticated == 1
+
+
+def test_replayed_command_is_refused(vehicle: GroundLink, endpoint: str) -> None:
+    import time
+
+    payload = sign_command(K, GroundCommandKind.ARM, "gcs", time.time_ns(), "replay-me")
+    t, out = run_in_thread(send(endpoint, GroundCommandKind.ARM, payload=payload))
+    first = serve_one(vehicle, RC_ARMED_VTOL)
+    t.join(WAIT_S)
+    assert out[0] is not None
+    assert out[0].accepted
+    t, out = run_in_thread(send(endpoint, GroundCommandKind.ARM, payload=payload))  # the same bytes again
+    second = serve_one(vehicle, RC_ARMED_VTOL)
+    t.join(WAIT_S)
+    assert len(first) == 1
+    assert second == []
+    assert out[0] is not None
+    assert not out[0].accepted
+    assert "replayed" in out[0].reason
+    assert vehicle.verifier.counters["replayed"] == 1
+
+
+def _args(argv: list[str]) -> argparse.Namespace:
+    """Parse as the CLI table does for ``ground watch`` / ``ground send`` (only this module's parser)."""
+    parser = argparse.ArgumentParser()
+    (watch_cli if argv[1] == "watch" else cli_send).add_arguments(parser)
+    return parser.parse_args(argv[2:])
+
+
+def test_watch_prints_state_and_health(vehicle: GroundLink, endpoint: str, capsys: pytest.CaptureFixture[str]) -> None:
+    args = _args(["ground", "watch", "--connect", endpoint, "--count", "2", "--timeout", str(WAIT_S)])
+    t, out = run_in_thread(lambda: watch_cli.run(args))
+    assert vehicle.wait_matched("state", WAIT_S)
+    assert vehicle.wait_matched("health", WAIT_S)
+    vehicle.publish_state(FlightState.VTOL, "rotor at hover speed", 12.5)
+    vehicle.publish_health({"links": {"fc1": "up", "fc2": "up"}, "mocap": {"rate_hz": 50.0}}, 12.5)
+    t.join(WAIT_S)
+    assert out == [0]
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "t=12.50 state VTOL(3) rotor at hover speed"
+    assert lines[1].startswith("t=12.50 health ")
+    assert "links={fc1=up fc2=up}" in lines[1]
+    assert "version=" in lines[1]
+
+
+def test_send_cli_exit_codes(vehicle: GroundLink, endpoint: str, tmp_path: Path) -> None:
+    key_file = tmp_path / "ground.key"
+    key_file.write_bytes(K + b"\n")
+    base = ["ground", "send", "--connect", endpoint, "--key-file", str(key_file), "--timeout", str(WAIT_S)]
+
+    t, out = run_in_thread(lambda: cli_send.run(_args([*base, "arm"])))
+    serve_one(vehicle, RC_ARMED_VTOL)
+    t.join(WAIT_S)
+    assert out == [0]
+
+    t, out = run_in_thread(lambda: cli_send.run(_args([*base, "disarm"])))
+    serve_one(vehicle, RC_ARMED_VTOL)
+    t.join(WAIT_S)
+    assert out == [1]
+
+
+def test_send_cli_no_answer_is_exit_2(vehicle: GroundLink, endpoint: str, tmp_path: Path) -> None:
+    key_file = tmp_path / "ground.key"
+    key_file.write_bytes(K)
+    # the vehicle's link is up but nobody polls it: no reply comes
+    argv = ["ground", "send", "--connect", endpoint, "--key-file", str(key_file), "--timeout", "0.5", "kill"]
+    assert cli_send.run(_args(argv)) == 2
+
+
+def test_published_payloads_follow_the_schema(vehicle: GroundLink, endpoint: str) -> None:
+    with GroundClient([endpoint], [], VEHICLE) as client, client.telemetry(("pose", "events")) as q:
+        assert vehicle.wait_matched("pose", WAIT_S)
+        assert vehicle.wait_matched("events", WAIT_S)
+        vehicle.publish_pose((1.0, 2.0, -3.0), (1.0, 0.0, 0.0, 0.0), 4.0)
+        vehicle.publish_event("warning", "flip wing", 4.0)
+        got = {m.topic: m.body for m in (q.get(timeout=WAIT_S), q.get(timeout=WAIT_S))}
+    assert got["pose"] == {
+        "schema": 1, "t_s": 4.0, "pos_ned_m": [1.0, 2.0, -3.0], "q_wxyz": [1.0, 0.0, 0.0, 0.0], "vel_ned_m_s": None,
+    }  # fmt: skip
+    assert got["events"] == {"schema": 1, "t_s": 4.0, "severity": "warning", "text": "flip wing"}
+    assert json.dumps(got)  # plain JSON
