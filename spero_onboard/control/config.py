@@ -21,6 +21,7 @@ class ControlConfig:
     rotor_ki_n_m_per_rad: float = 0.02
     rotor_i_limit_n_m: float = 0.05  # anti-windup clamp of the speed integrator
     homing_speed_rad_s: float = 5.0  # below this (after braking) the rotor is homed to its lock angle
+    homing_decel_rad_s2: float = 10.0  # braking into the lock angle from the homing speed
     homing_kp_n_m_per_rad: float = 0.04  # PD on the lock angle
     homing_kd_n_m_per_rad_s: float = 0.016
     homing_max_n_m: float = 0.05
@@ -53,6 +54,7 @@ class ControlConfig:
             "yaw_rate_max_rad_s",
             "yaw_leash_rad",
             "homing_max_n_m",
+            "homing_decel_rad_s2",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):

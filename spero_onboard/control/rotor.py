@@ -1,0 +1,183 @@
+"""Main-rotor speed control through the bidirectional ESC (set 1 is a torque command, -1..+1 of the
+motor's torque limit).
+
+- Profiles: constant-acceleration ramps of the speed reference, starting from the CURRENT measured
+  speed (``reset``), with the feedforward torque ``I_rotor·alpha_ref + drag(omega_ref)``;
+- closed-loop PI hold on the measured speed (RAW_RPM);
+- braked deceleration (the ESC brakes: |alpha| above the drag's own ~6.9 rad/s^2);
+- homing to the lock angle (0) at low speed from the rotor body's angle, then holding it (PD);
+- "no spin-up" modes (ramp down, braked deceleration) clip the torque so |omega| can only fall.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+from spero_onboard.control.config import ControlConfig
+from spero_onboard.core.params import VehicleParams
+
+
+class RotorMode(Enum):
+    NEUTRAL = "neutral"  # no torque (the allocation applies the kill value when killed/disarmed)
+    RAMP_DOWN = "ramp_down"  # braked ramp to 0, never drives |omega| up (ARMED)
+    SPIN_UP = "spin_up"  # constant acceleration to hover, then hold
+    HOLD = "hold"  # PI hold at hover speed
+    MODULATE = "modulate"  # hold the reference (P only) minus a yaw torque: yaw by rotor-speed modulation
+    DECEL_HOME = "decel_home"  # braked constant deceleration to 0, then home to the lock angle
+    LOCK = "lock"  # stopped: hold the lock angle (PD) if the angle is measured, else neutral
+
+
+@dataclass(frozen=True, slots=True)
+class RotorCommand:
+    esc: float  # set 1 value before calibration, in [-1, 1]
+    torque_n_m: float  # the motor torque that represents
+    speed_ref_rad_s: float
+    alpha_ref_rad_s2: float
+    homing: bool = False
+
+
+def wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class RotorController:
+    def __init__(self, cfg: ControlConfig, params: VehicleParams) -> None:
+        self.cfg = cfg
+        self.params = params
+        self.ref_rad_s = 0.0
+        self.integ_n_m = 0.0
+
+    def reset(self, speed_rad_s: float | None) -> None:
+        """Start the next profile from the current speed (0 when unknown); clear the integrator."""
+        self.ref_rad_s = speed_rad_s if speed_rad_s is not None and math.isfinite(speed_rad_s) else 0.0
+        self.integ_n_m = 0.0
+
+    def _ramp(self, target: float, alpha: float, dt_s: float) -> float:
+        d = target - self.ref_rad_s
+        step = alpha * dt_s
+        if abs(d) <= step:
+            self.ref_rad_s = target
+            return 0.0
+        self.ref_rad_s += math.copysign(step, d)
+        return math.copysign(alpha, d)
+
+    def _drag(self, omega: float) -> float:
+        return self.params.rotor_drag_torque_n_m(omega)
+
+    def _pi(self, omega: float | None, ff: float, dt_s: float, integrate: bool = True) -> float:
+        if omega is None:
+            return ff
+        err = self.ref_rad_s - omega
+        limit = self.params.rotor_torque_limit_n_m
+        unclamped = ff + self.cfg.rotor_kp_n_m_per_rad_s * err + self.integ_n_m
+        saturated_same_way = (unclamped >= limit and err > 0) or (unclamped <= -limit and err < 0)
+        if integrate and not saturated_same_way:
+            lim = self.cfg.rotor_i_limit_n_m
+            self.integ_n_m = min(lim, max(-lim, self.integ_n_m + self.cfg.rotor_ki_n_m_per_rad * err * dt_s))
+        return ff + self.cfg.rotor_kp_n_m_per_rad_s * err + self.integ_n_m
+
+    def _no_spin_up(self, tau: float, omega: float | None) -> float:
+        """Clip so the torque cannot raise |omega| (it may only brake or let drag act)."""
+        if omega is None:
+            return min(tau, 0.0) if self.ref_rad_s >= 0 else max(tau, 0.0)
+        if omega > 0.0:
+            return min(tau, self._drag(omega))
+        if omega < 0.0:
+            return max(tau, self._drag(omega))
+        return 0.0
+
+    def _home(self, omega: float | None, angle: float | None) -> float:
+        if angle is None or not math.isfinite(angle):
+            return 0.0 if omega is None else -self.cfg.homing_kd_n_m_per_rad_s * omega
+        w = 0.0 if omega is None else omega
+        tau = -self.cfg.homing_kp_n_m_per_rad * wrap_pi(angle) - self.cfg.homing_kd_n_m_per_rad_s * w
+        m = self.cfg.homing_max_n_m
+        return min(m, max(-m, tau))
+
+    def _stop_at_lock(self, omega: float, angle: float, dt_s: float) -> tuple[float, float]:
+        """Decelerate along omega_des = sqrt(2·a·d), d = the forward angle left to the lock; hold there."""
+        cfg, p = self.cfg, self.params
+        err = wrap_pi(angle)
+        if abs(err) < 0.2 and abs(omega) < 1.0:  # captured: hold the lock angle
+            self.ref_rad_s = 0.0
+            self.integ_n_m = 0.0
+            return self._home(omega, angle), 0.0
+        a = cfg.homing_decel_rad_s2
+        d = (-angle) % (2.0 * math.pi)  # forward distance to the lock
+        w_stop = math.sqrt(2.0 * a * d)
+        # never ask for more than the current speed (no re-acceleration, whose reaction the +z opposite
+        # counterbalances cannot balance) unless the rotor has all but stopped short of the lock
+        w_des = min(cfg.homing_speed_rad_s, w_stop, max(omega, 1.0))
+        alpha = -a if w_stop < max(omega, 1.0) else 0.0
+        self.ref_rad_s = w_des
+        tau = p.i_rotor_z_kg_m2 * alpha + self._drag(omega) + cfg.rotor_kp_n_m_per_rad_s * (w_des - omega)
+        return tau, alpha
+
+    def step(
+        self,
+        mode: RotorMode,
+        omega_rad_s: float | None,
+        angle_rad: float | None,
+        dt_s: float,
+        yaw_torque_n_m: float = 0.0,
+    ) -> RotorCommand:
+        """One tick. ``yaw_torque_n_m`` (MODULATE only): the body torque wanted from the rotor's reaction."""
+        cfg, p = self.cfg, self.params
+        omega = omega_rad_s if omega_rad_s is not None and math.isfinite(omega_rad_s) else None
+        alpha = 0.0
+        homing = False
+        hover = cfg.hover_speed_rad_s
+        if mode == RotorMode.NEUTRAL:
+            self.reset(omega)
+            tau = 0.0
+        elif mode == RotorMode.RAMP_DOWN:
+            alpha = self._ramp(0.0, cfg.rotor_decel_rad_s2, dt_s)
+            if self.ref_rad_s == 0.0 and (omega is None or abs(omega) < 1.0):
+                tau = 0.0
+                self.integ_n_m = 0.0
+            else:
+                tau = self._pi(omega, p.i_rotor_z_kg_m2 * alpha + self._drag(self.ref_rad_s), dt_s)
+            tau = self._no_spin_up(tau, omega)
+        elif mode in (RotorMode.SPIN_UP, RotorMode.HOLD):
+            if mode == RotorMode.SPIN_UP:
+                alpha = self._ramp(hover, cfg.rotor_alpha_rad_s2, dt_s)
+            else:
+                alpha = self._ramp(hover, cfg.rotor_alpha_rad_s2, dt_s)  # a hold from off-speed ramps back first
+            tau = self._pi(omega, p.i_rotor_z_kg_m2 * alpha + self._drag(self.ref_rad_s), dt_s)
+        elif mode == RotorMode.MODULATE:
+            ref = self.ref_rad_s  # hold the speed the profile left (hover in DECELERATION_PREPARATION)
+            w = ref if omega is None else omega
+            hold = self._drag(w) + cfg.rotor_kp_n_m_per_rad_s * (ref - w)
+            m = cfg.yaw_modulation_max_n_m
+            tau = hold - min(m, max(-m, yaw_torque_n_m))
+            band = cfg.yaw_modulation_band_rad_s
+            if w < ref - band:
+                tau = max(tau, self._drag(w))
+            elif w > ref + band:
+                tau = min(tau, self._drag(w))
+        elif mode == RotorMode.DECEL_HOME:
+            # braked ramp down to the homing speed, then brake so the rotor stops AT the lock angle:
+            # braking only (negative motor torque), which the +z opposite counterbalances can balance
+            floor = cfg.homing_speed_rad_s if angle_rad is not None and math.isfinite(angle_rad) else 0.0
+            if self.ref_rad_s > floor or omega is None:
+                alpha = self._ramp(floor, cfg.rotor_decel_rad_s2, dt_s)
+                tau = self._no_spin_up(
+                    self._pi(omega, p.i_rotor_z_kg_m2 * alpha + self._drag(self.ref_rad_s), dt_s), omega
+                )
+            elif angle_rad is None or not math.isfinite(angle_rad):
+                tau = self._no_spin_up(self._pi(omega, p.i_rotor_z_kg_m2 * alpha, dt_s), omega)
+            else:
+                homing = True
+                tau, alpha = self._stop_at_lock(omega, angle_rad, dt_s)
+        else:  # LOCK
+            self.ref_rad_s = 0.0
+            self.integ_n_m = 0.0
+            homing = True
+            tau = self._home(omega, angle_rad)
+        limit = p.rotor_torque_limit_n_m
+        tau = min(limit, max(-limit, tau))
+        return RotorCommand(
+            esc=tau / limit, torque_n_m=tau, speed_ref_rad_s=self.ref_rad_s, alpha_ref_rad_s2=alpha, homing=homing
+        )

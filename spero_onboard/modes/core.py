@@ -1,0 +1,372 @@
+"""``FlightModeCore``: one tick = the state machine, then what the resulting state drives (SPEC
+section 4's second table), then the allocation to FC1's six actuator sets. Pure: time is passed in.
+
+The daemon builds one core from the configuration, feeds it a ``ModeInputs`` per tick and sends the
+``ModeOutput`` (actuators to FC1, arm/disarm and VTOL mode to FC2, events as STATUSTEXT, telemetry).
+After a daemon restart it calls ``resume`` with what the boards report before the first ``step``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from spero_onboard.allocation.allocate import (
+    ActuatorDemand,
+    allocate,
+    cop_value,
+    kill_setpoint,
+    tilt_pair,
+    yaw_to_thrusts,
+)
+from spero_onboard.allocation.config import ActuatorConfig
+from spero_onboard.control.config import ControlConfig
+from spero_onboard.control.rotor import RotorCommand, RotorController, RotorMode
+from spero_onboard.control.stability import check_cascaded
+from spero_onboard.control.yaw import YawCommand, YawController, cb_torque_limits, resolve_yaw_gains
+from spero_onboard.core.messages import ActuatorSetpoint, Event, ModeInputs, ModeOutput
+from spero_onboard.core.params import VehicleParams
+from spero_onboard.core.states import CbConfig, Command, FlightState, VtolMode
+from spero_onboard.errors import ConfigError
+from spero_onboard.modes.config import ModesConfig
+from spero_onboard.modes.geometry import GeometryEstimate
+from spero_onboard.modes.machine import GeometryStatus, ModeMemory, transition
+
+S = FlightState
+
+ROTOR_STATES = frozenset(
+    {S.ROTOR_SPIN_UP, S.VTOL, S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION}
+)
+
+
+@dataclass(frozen=True, slots=True)
+class ResumeObservation:
+    """What the boards report after a daemon restart (before anything is commanded)."""
+
+    fc1_armed: bool
+    fc2_armed: bool
+    vtol_state: VtolMode = VtolMode.UNDEFINED
+    landed: bool = True
+    rotor_speed_rad_s: float | None = None
+    cb_speed_left_rad_s: float | None = None
+    cb_speed_right_rad_s: float | None = None
+    last_state: FlightState | None = None  # persisted by the previous daemon
+    wing_flip_deg: float | None = None
+
+
+def resume_state(obs: ResumeObservation, modes: ModesConfig, hover_rad_s: float) -> tuple[FlightState, str]:
+    """Pick the state that matches the boards' real state. A spinning rotor is never stopped."""
+    w = obs.rotor_speed_rad_s
+    spinning = w is not None and math.isfinite(w) and abs(w) > modes.rotor_stopped_rad_s
+    at_hover = w is not None and math.isfinite(w) and abs(w - hover_rad_s) <= modes.hover_speed_tol_rad_s
+    last = obs.last_state
+    if last == S.KILL:
+        return S.KILL, "resumed: the previous daemon was in KILL"
+    if not (obs.fc1_armed or obs.fc2_armed):
+        return S.DISARMED, "resumed: both boards disarmed"
+    if obs.vtol_state in (VtolMode.FW, VtolMode.TRANSITION_TO_FW) and not spinning:
+        return S.FORWARD_FLIGHT, "resumed: FC2 in fixed-wing mode, rotor stopped"
+    if at_hover:
+        return S.VTOL, "resumed: armed, rotor at hover speed"
+    if spinning:
+        if obs.landed:
+            if last == S.ARMED:
+                return S.ARMED, "resumed: landed, rotor spinning down"
+            return S.ROTOR_SPIN_UP, "resumed: landed, rotor spinning: spin-up continues from the current speed"
+        return S.ROTOR_ACCELERATION, "resumed: airborne, rotor spinning below hover: back to hover speed"
+    if w is None or not math.isfinite(w):
+        if not obs.landed and last in ROTOR_STATES:
+            return S.VTOL, "resumed: rotor speed unknown, airborne, last state had the rotor spinning: hold"
+        if obs.landed:
+            return S.ARMED, "resumed: armed, landed, rotor speed unknown"
+    if obs.landed:
+        return S.ARMED, "resumed: armed, landed, rotor stopped"
+    if last in (S.FORWARD_FLIGHT_INITIATION, S.FORWARD_FLIGHT, S.VTOL_INITIATION):
+        return last, f"resumed: airborne, rotor stopped, last state {last.name}"
+    return S.VTOL_INITIATION, "resumed: airborne on the quads, rotor stopped: back transition"
+
+
+@dataclass(frozen=True, slots=True)
+class _Drive:
+    rotor: RotorMode
+    yaw: str | None  # "cb" | "modulate" | None (quads)
+    cb: CbConfig | None  # the configuration the yaw torque is allocated to / tilted to
+    cbs_stopped: bool
+    cop: str | None
+    fc2: VtolMode | None
+    armed: bool
+
+
+class FlightModeCore:
+    def __init__(  # noqa: PLR0917 - the agreed signature (modes, control, actuators, params, initial, now_s)
+        self,
+        modes: ModesConfig,
+        control: ControlConfig,
+        actuators: ActuatorConfig,
+        params: VehicleParams,
+        initial: FlightState = FlightState.DISARMED,
+        now_s: float = 0.0,
+    ) -> None:
+        problems = modes.validate() + control.validate() + actuators.validate()
+        if problems:
+            raise ConfigError(problems)
+        self.modes = modes
+        self.control = control
+        self.actuators = actuators
+        self.params = params
+        self.gains = resolve_yaw_gains(control)
+        # refuses (StabilityError naming the inequality or root) gains that fail either check
+        check_cascaded(
+            self.gains,
+            params.i_body_z_kg_m2,
+            control.loop_hz,
+            control.actuator_delay_ticks,
+            params.motor_time_constant_s,
+            margin=control.stability_margin,
+            loop_name="yaw",
+        )
+        self.rotor = RotorController(control, params)
+        self.yaw = YawController(self.gains, control)
+        self._mem = ModeMemory(state=initial, entered_s=now_s)
+        self._geo = GeometryEstimate()
+        self._tilt_since: dict[CbConfig, float] = {}
+        self._rail_since: dict[str, float] = {}
+        self._last_now: float | None = None
+        self._yaw_active = False
+        self._fw = False
+        self._accel_spinning = False
+        self._accel_modulating = False
+        self._pending: list[Event] = []
+
+    @property
+    def state(self) -> FlightState:
+        return self._mem.state
+
+    @property
+    def memory(self) -> ModeMemory:
+        return self._mem
+
+    def resume(self, observed: ResumeObservation, now_s: float) -> FlightState:
+        """After a daemon restart: adopt the state matching the boards; controllers start from the measurements."""
+        st, why = resume_state(observed, self.modes, self.control.hover_speed_rad_s)
+        self._mem = ModeMemory(state=st, entered_s=now_s)
+        self._geo = GeometryEstimate()
+        self._tilt_since.clear()
+        self._rail_since.clear()
+        self.rotor.reset(observed.rotor_speed_rad_s)
+        if st == S.VTOL:
+            self.rotor.ref_rad_s = self.control.hover_speed_rad_s
+        self._yaw_active = False
+        self._fw = observed.vtol_state == VtolMode.FW
+        self._accel_spinning = False
+        self._accel_modulating = False
+        self._pending.append(Event("warning", f"{st.name}: {why}"))
+        return st
+
+    # --- one tick ------------------------------------------------------------------------------------
+    def step(self, inputs: ModeInputs, now_s: float) -> ModeOutput:
+        nominal = self.control.dt_s
+        if self._last_now is None:
+            dt = nominal
+        else:
+            dt = min(max(now_s - self._last_now, 0.0), 5.0 * nominal)
+            dt = dt if dt > 0.0 else nominal
+        self._last_now = now_s
+        tr = transition(self._mem, inputs, now_s, self.modes, self.control.hover_speed_rad_s)
+        events = [*self._pending, *tr.events]
+        self._pending.clear()
+        if tr.changed:
+            self._on_enter(tr.state, inputs)
+        mem = tr.memory
+        drive = self._drive(mem, inputs)
+        tel: dict[str, float] = {}
+        if mem.state in (S.KILL, S.DISARMED):
+            act = kill_setpoint(self.actuators)
+            self.rotor.reset(inputs.rotor_speed_rad_s)
+            self._yaw_active = False
+            tel.update(rotor_speed_target_rad_s=0.0, rotor_torque_cmd_n_m=0.0, yaw_torque_cmd_n_m=0.0)
+        else:
+            act = self._control(drive, inputs, dt, tel)
+        # the servo model follows what is sent
+        self._geo = self._geo.step(
+            act.cb_tilt_left,
+            act.cb_tilt_right,
+            act.cop_rail,
+            dt_s=dt,
+            tilt_slew_per_s=self.modes.tilt_slew_per_s,
+            rail_slew_per_s=self.modes.rail_slew_per_s,
+        )
+        status = self._geometry_status(now_s)
+        self._mem = replace(mem, geometry=status)
+        tel.update(
+            state=float(mem.state),
+            state_time_s=now_s - mem.entered_s,
+            tilt_model_left=self._geo.tilt_left,
+            tilt_model_right=self._geo.tilt_right,
+            rail_model=self._geo.rail,
+        )
+        killing = mem.state == S.KILL
+        return ModeOutput(
+            state=mem.state,
+            reason=tr.reason,
+            actuators=act,
+            fc2_vtol_request=drive.fc2,
+            want_armed_fc1=drive.armed,
+            want_armed_fc2=drive.armed,
+            force_disarm=killing and (inputs.fc1_armed or inputs.fc2_armed),
+            events=tuple(events),
+            telemetry=tel,
+        )
+
+    # --- internals -----------------------------------------------------------------------------------
+    def _on_enter(self, st: FlightState, i: ModeInputs) -> None:
+        if st in (S.ROTOR_SPIN_UP, S.ROTOR_DECELERATION, S.ARMED):
+            self.rotor.reset(i.rotor_speed_rad_s)
+        elif st == S.DECELERATION_PREPARATION:
+            self.rotor.ref_rad_s = self.control.hover_speed_rad_s
+            self.rotor.integ_n_m = 0.0
+        elif st == S.ROTOR_ACCELERATION:
+            self.rotor.reset(i.rotor_speed_rad_s)
+            w = i.rotor_speed_rad_s
+            self._accel_spinning = False
+            self._accel_modulating = w is not None and abs(w) > self.control.homing_speed_rad_s
+        if st == S.FORWARD_FLIGHT:
+            self._fw = False
+
+    def _drive(self, mem: ModeMemory, i: ModeInputs) -> _Drive:
+        st = mem.state
+        mc = VtolMode.MC
+        if st in (S.DISARMED, S.KILL):
+            return _Drive(RotorMode.NEUTRAL, None, None, True, None, None, False)
+        if st == S.ARMED:
+            return _Drive(RotorMode.RAMP_DOWN, "cb", CbConfig.Z_NEG_OPPOSITE, False, "forward", mc, True)
+        if st == S.ROTOR_SPIN_UP:
+            return _Drive(RotorMode.SPIN_UP, "cb", CbConfig.Z_NEG_OPPOSITE, False, "forward", mc, True)
+        if st == S.VTOL:
+            return _Drive(RotorMode.HOLD, "cb", CbConfig.Z_NEG_OPPOSITE, False, "forward", mc, True)
+        if st == S.DECELERATION_PREPARATION:
+            return _Drive(RotorMode.MODULATE, "modulate", CbConfig.Z_POS_OPPOSITE, True, "forward", mc, True)
+        if st == S.ROTOR_DECELERATION:
+            return _Drive(RotorMode.DECEL_HOME, "cb", CbConfig.Z_POS_OPPOSITE, False, "forward", mc, True)
+        if st == S.FORWARD_FLIGHT_INITIATION:
+            return _Drive(RotorMode.LOCK, None, CbConfig.FORWARD, True, "aft", mc, True)
+        if st == S.FORWARD_FLIGHT:
+            return _Drive(RotorMode.LOCK, None, CbConfig.FORWARD, False, "aft", self._fc2_forward(i), True)
+        if st == S.VTOL_INITIATION:
+            return _Drive(RotorMode.LOCK, None, CbConfig.Z_NEG_OPPOSITE, True, "forward", mc, True)
+        # ROTOR_ACCELERATION: first the counterbalances back to -z opposite, then spin up
+        if not self._accel_spinning and mem.geometry.tilt == CbConfig.Z_NEG_OPPOSITE:
+            self._accel_spinning = True
+            self.rotor.reset(i.rotor_speed_rad_s)
+        if self._accel_spinning:
+            return _Drive(RotorMode.SPIN_UP, "cb", CbConfig.Z_NEG_OPPOSITE, False, "forward", mc, True)
+        if self._accel_modulating:
+            return _Drive(RotorMode.MODULATE, "modulate", CbConfig.Z_NEG_OPPOSITE, True, "forward", mc, True)
+        return _Drive(RotorMode.LOCK, None, CbConfig.Z_NEG_OPPOSITE, True, "forward", mc, True)
+
+    def _fc2_forward(self, i: ModeInputs) -> VtolMode:
+        """FW above the wing's trim speed, MC below trim - hysteresis; MC while slowing for the back transition."""
+        v = i.horizontal_speed_m_s
+        m = self.modes
+        if i.command != Command.FORWARD_FLIGHT or v is None or not math.isfinite(v):
+            self._fw = False
+        elif v >= m.fw_trim_speed_m_s:
+            self._fw = True
+        elif v < m.fw_trim_speed_m_s - m.fw_trim_hysteresis_m_s:
+            self._fw = False
+        return VtolMode.FW if self._fw else VtolMode.MC
+
+    def _control(self, d: _Drive, i: ModeInputs, dt: float, tel: dict[str, float]) -> ActuatorSetpoint:
+        p = self.params
+        yaw_active = d.yaw is not None and i.yaw_rad is not None
+        if yaw_active and not self._yaw_active:
+            self.yaw.reset(i.yaw_rad)
+        self._yaw_active = yaw_active
+        airborne = not i.landed
+        if not airborne:
+            self.yaw.reset(i.yaw_rad)  # on the ground: the target follows the measured yaw
+        ycmd: YawCommand | None = None
+        rcmd: RotorCommand
+        if d.yaw == "modulate":
+            w = i.rotor_speed_rad_s if i.rotor_speed_rad_s is not None else self.rotor.ref_rad_s
+            m = self.control.yaw_modulation_max_n_m
+            ycmd = self.yaw.step(
+                i.yaw_rad,
+                i.yaw_rate_rad_s,
+                i.yaw_rate_stick_rad_s,
+                dt_s=dt,
+                lo_n_m=-m,
+                hi_n_m=m,
+                feedforward_n_m=p.rotor_drag_torque_n_m(w),
+                integrate=airborne,
+            )
+            rcmd = self.rotor.step(d.rotor, i.rotor_speed_rad_s, i.rotor_angle_rad, dt, ycmd.torque_n_m)
+            thrusts = (0.0, 0.0)
+        else:
+            rcmd = self.rotor.step(d.rotor, i.rotor_speed_rad_s, i.rotor_angle_rad, dt)
+            thrusts = (0.0, 0.0)
+            if d.yaw == "cb" and d.cb is not None:
+                w = i.rotor_speed_rad_s if i.rotor_speed_rad_s is not None else rcmd.speed_ref_rad_s
+                lo, hi = cb_torque_limits(d.cb.value, p)
+                ycmd = self.yaw.step(
+                    i.yaw_rad,
+                    i.yaw_rate_rad_s,
+                    i.yaw_rate_stick_rad_s,
+                    dt_s=dt,
+                    lo_n_m=lo,
+                    hi_n_m=hi,
+                    feedforward_n_m=p.d_yaw_n_m(w, rcmd.alpha_ref_rad_s2),
+                    integrate=airborne,
+                )
+                thrusts = yaw_to_thrusts(ycmd.torque_n_m, d.cb, p)
+            elif d.cb == CbConfig.FORWARD and not d.cbs_stopped:
+                slowing = i.command != Command.FORWARD_FLIGHT
+                t = 0.0 if slowing else max(0.0, min(1.0, i.forward_thrust_stick)) * p.cb_max_thrust_n
+                thrusts = (t, t)
+        if d.cbs_stopped:
+            thrusts = (0.0, 0.0)
+        demand = ActuatorDemand(
+            rotor_torque_n_m=rcmd.torque_n_m,
+            cb_thrust_left_n=thrusts[0],
+            cb_thrust_right_n=thrusts[1],
+            tilt=d.cb,
+            cop=d.cop,
+        )
+        tel.update(
+            rotor_speed_target_rad_s=rcmd.speed_ref_rad_s,
+            rotor_alpha_target_rad_s2=rcmd.alpha_ref_rad_s2,
+            rotor_torque_cmd_n_m=rcmd.torque_n_m,
+            rotor_homing=1.0 if rcmd.homing else 0.0,
+            cb_thrust_left_n=thrusts[0],
+            cb_thrust_right_n=thrusts[1],
+        )
+        if ycmd is not None:
+            tel.update(
+                yaw_error_rad=ycmd.error_rad,
+                yaw_target_rad=ycmd.target_rad,
+                yaw_rate_sp_rad_s=ycmd.rate_sp_rad_s,
+                yaw_torque_cmd_n_m=ycmd.torque_n_m,
+                yaw_feedforward_n_m=ycmd.feedforward_n_m,
+            )
+        return allocate(demand, self.actuators, p)
+
+    def _geometry_status(self, now_s: float) -> GeometryStatus:
+        tol = self.modes.servo_reached_tol
+        margin = self.modes.servo_margin_s
+        tilt: CbConfig | None = None
+        for c in CbConfig:
+            if self._geo.tilt_at(tilt_pair(self.actuators, c), tol):
+                since = self._tilt_since.setdefault(c, now_s)
+                if now_s - since >= margin - 1e-9:
+                    tilt = c
+            else:
+                self._tilt_since.pop(c, None)
+        rail: str | None = None
+        for where in ("forward", "aft"):
+            if self._geo.rail_at(cop_value(self.actuators, where), tol):
+                since = self._rail_since.setdefault(where, now_s)
+                if now_s - since >= margin - 1e-9:
+                    rail = where
+            else:
+                self._rail_since.pop(where, None)
+        return GeometryStatus(tilt=tilt, rail=rail)
