@@ -20,6 +20,7 @@ class ModeInputs:
     arm: bool = False
     command: Command = Command.NULL
     yaw_rate_stick_rad_s: float = 0.0  # the pilot's yaw-rate command (RC), + = rotor spin direction
+    forward_thrust_stick: float = 0.0  # 0..1: counterbalance forward thrust in FORWARD_FLIGHT (RC throttle)
     # FC1 RAW_RPM (index 0 rotor, 1/2 counterbalances), converted to rad/s; None when stale
     rotor_speed_rad_s: float | None = None
     cb_speed_left_rad_s: float | None = None
