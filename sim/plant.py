@@ -352,7 +352,7 @@ class Plant:
         zc = pz + cfg.cg_height_m
         zt = -cfg.table_height_m
         tr = cfg.table_radius_m
-        zs = zt if (px * px + py * py <= tr * tr and zc < zt + 0.05) else 0.0
+        zs = zt if (px * px + py * py <= tr * tr and zc < zt + 0.2) else 0.0
         pen = zc - zs
         tx = ty = tz = 0.0
         normal = 0.0
