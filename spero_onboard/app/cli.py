@@ -1,0 +1,61 @@
+"""``spero-onboard run --config PATH [--dry-run]``: 0 on clean shutdown (SIGTERM), 2 on invalid config."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import sys
+
+from spero_onboard import __version__
+from spero_onboard.config import config_hash, load_config
+from spero_onboard.errors import ConfigError, LinkError, StabilityError
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_INVALID_CONFIG = 2
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", required=True, help="the TOML config (see examples/onboard.toml)")
+    parser.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="compute and log every actuator value but send none and never arm",
+    )
+    parser.add_argument("--log-level", default="INFO", help="Python logging level (default INFO)")
+
+
+def run(args: argparse.Namespace) -> int:
+    logging.basicConfig(
+        level=getattr(logging, str(args.log_level).upper(), logging.INFO),
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        cfg = load_config(args.config)
+    except ConfigError as exc:
+        print(f"{args.config}: invalid configuration, {len(exc.problems)} problem(s):", file=sys.stderr)
+        for problem in exc.problems:
+            print(f"  - {problem}", file=sys.stderr)
+        return EXIT_INVALID_CONFIG
+    digest = config_hash(args.config)
+    logging.getLogger("spero_onboard.daemon").info(
+        "spero-onboard %s, config %s sha256 %s%s",
+        __version__,
+        args.config,
+        digest,
+        " (DRY RUN)" if args.dry_run else "",
+    )
+    from spero_onboard.app.daemon import Daemon
+
+    try:
+        daemon = Daemon(cfg, config_hash=digest, dry_run=bool(args.dry_run))
+    except (StabilityError, ConfigError) as exc:
+        print(f"{args.config}: refused: {exc}", file=sys.stderr)
+        return EXIT_INVALID_CONFIG
+    try:
+        return asyncio.run(daemon.run())
+    except LinkError as exc:
+        print(f"spero-onboard: {exc}", file=sys.stderr)
+        return EXIT_FAILED

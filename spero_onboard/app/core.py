@@ -1,0 +1,600 @@
+"""``DaemonCore.tick(now_ns)``: one tick of the daemon, with every edge behind a small port (pure-ish).
+
+Fixed order each tick (SPEC section 2, ARCHITECTURE "Lockstep"):
+1. mocap source -> relay -> ODOMETRY to BOTH FCs immediately;
+2. FC1, then FC2 (TIMESYNC answered inside the link session; telemetry decoded);
+3. ground commands;
+4. ModeInputs: RC mapping + ``arbitrate`` with the ground command, RC loss, rotor angle and wing flip from
+   the mocap bodies, height / horizontal speed / yaw from the relay and LOCAL_POSITION_NED, yaw rate from
+   FC2 ATTITUDE, landed / vtol_state from EXTENDED_SYS_STATE, preflight, geofence;
+5. the flight-mode core's ``step``;
+6. outputs: DO_SET_ACTUATOR to FC1 at ``actuator_hz`` (not in dry run), arm / disarm (force 21196 only to
+   disarm; never arm in dry run), kill = force-disarm both boards repeated until they report disarmed,
+   DO_VTOL_TRANSITION to FC2 when EXTENDED_SYS_STATE differs from the request, STATUSTEXT for every event,
+   heartbeats with custom_mode = the state, SET_GPS_GLOBAL_ORIGIN when the origin manager says so,
+   NAMED_VALUE_FLOAT and ground telemetry.
+
+Restart without harm: for the first ``[daemon] settle_s`` (and until both links are heard, at most
+``SETTLE_MAX_WAIT_S`` more) the core only listens — heartbeats, ODOMETRY, TIMESYNC replies, the RAW_RPM
+rate request and parameter reads go out, but no actuator, arm, VTOL or origin command — then hands the
+boards' real state and the persisted last state to the flight-mode core's ``resume``.
+
+Geometry (the sim's Vicon convention, sim/vicon.py and H1: all in NED / body FRD):
+``q_rotor = q_vehicle ⊗ Rz(rotor_angle)`` (about body FRD z, the spin direction), and
+``q_wing = q_rotor ⊗ Rx(flip)`` (about the rotor body's x axis). So the rotor angle is the z-rotation
+of ``conj(q_vehicle) ⊗ q_rotor`` and the flip is the x-rotation of ``conj(q_rotor) ⊗ q_wing``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+from spero_onboard.app.geofence import FenceStatus, check_geofence
+from spero_onboard.app.inputs import RcInput, RcMapper
+from spero_onboard.app.ports import InputRecorder, ModeCorePort, NullRecorder, RelayPort
+from spero_onboard.app.preflight import LoopHealth, Preflight, PreflightResult
+from spero_onboard.app.state_file import PersistedState, StateFile
+from spero_onboard.config.schema import Config
+from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
+from spero_onboard.core.states import Command, FlightState, VtolMode
+from spero_onboard.frames.rotations import quat_conj, quat_mul, yaw_rad
+from spero_onboard.ground.link import GroundPort
+from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind, RcSwitches, arbitrate
+from spero_onboard.links.session import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_VTOL_TRANSITION,
+    MAV_STATE_ACTIVE,
+    MAV_STATE_CRITICAL,
+    MAV_STATE_EMERGENCY,
+    MAV_STATE_STANDBY,
+    FcSession,
+)
+from spero_onboard.mocap.source import MocapSource
+from spero_onboard.modes.core import ResumeObservation
+from spero_onboard.px4.origin import OriginManager
+from spero_onboard.relay.odometry import odometry_message
+
+SETTLE_MAX_WAIT_S = 5.0  # after settle_s, wait at most this long more for both links before resuming
+ARM_RETRY_S = 1.0  # an arm/disarm request that did not take is repeated this often
+KILL_REPEAT_S = 0.2  # force-disarm on kill repeats this often until both boards report disarmed
+VTOL_RETRY_S = 1.0
+GROUND_KILL_HOLD_S = 1.0  # a ground kill is held this long (the KILL state then needs arm off, command NULL)
+HORIZONTAL_SPEED_MAX_AGE_S = 0.3
+
+
+def _rotation_about(q: tuple[float, float, float, float], axis: int) -> float:
+    """Angle (rad, -pi..pi] of the twist of ``q`` about body axis ``axis`` (0 x, 1 y, 2 z)."""
+    angle = 2.0 * math.atan2(q[axis + 1], q[0])
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+def rotor_angle_rad(q_vehicle: tuple[float, ...], q_rotor: tuple[float, ...]) -> float:
+    """Rotor relative to the vehicle about body FRD z (0 = lock angle), wrapped to (-pi, pi]."""
+    rel = quat_mul(quat_conj(_q4(q_vehicle)), _q4(q_rotor))
+    return _rotation_about(rel, 2)
+
+
+def wing_flip_deg(q_rotor: tuple[float, ...], q_wing: tuple[float, ...]) -> float:
+    """The wing's flip relative to the rotor body about its x axis, deg in [-10, 350) (0 opposite, 190 same)."""
+    rel = quat_mul(quat_conj(_q4(q_rotor)), _q4(q_wing))
+    deg = math.degrees(2.0 * math.atan2(rel[1], rel[0])) % 360.0
+    return deg - 360.0 if deg >= 350.0 else deg
+
+
+def _q4(q: tuple[float, ...]) -> tuple[float, float, float, float]:
+    return (q[0], q[1], q[2], q[3])
+
+
+@dataclass(slots=True)
+class TickCounters:
+    ticks: int = 0
+    odometry_sent: int = 0
+    actuator_commands: int = 0
+    dry_run_actuator_values: int = 0
+    arm_requests: int = 0
+    force_disarms: int = 0
+    vtol_requests: int = 0
+    origins_sent: int = 0
+    events: int = 0
+    ground_commands: int = 0
+    ground_refused: int = 0
+    settle_ticks: int = 0
+
+
+@dataclass(slots=True)
+class DaemonCore:
+    cfg: Config
+    mocap: MocapSource
+    relay: RelayPort
+    fc1: FcSession
+    fc2: FcSession
+    modes: ModeCorePort
+    preflight: Preflight
+    start_ns: int
+    ground: GroundPort | None = None
+    dry_run: bool = False
+    recorder: InputRecorder = field(default_factory=NullRecorder)
+    state_file: StateFile | None = None
+    version: str = ""
+    config_hash: str = ""
+    wall_clock_s: Any = None  # callable returning Unix seconds (state file stamps); None = 0.0
+    loop: LoopHealth = field(default_factory=LoopHealth)
+    counters: TickCounters = field(default_factory=TickCounters)
+    event_log: deque[tuple[int, Event]] = field(default_factory=lambda: deque(maxlen=1000))
+    # --- state ---
+    resumed: bool = False
+    resumed_state: FlightState | None = None
+    last_output: ModeOutput | None = None
+    last_inputs: ModeInputs | None = None
+    last_preflight: PreflightResult = field(default_factory=lambda: PreflightResult(False, "preflight not run"))
+    fence: FenceStatus | None = None
+    rc_mapper: RcMapper = field(init=False)
+    origin: dict[str, OriginManager] = field(init=False)
+    _persisted: PersistedState | None = None
+    _both_up_ns: int | None = None
+    _next_actuator_ns: int = 0
+    _next_telemetry_ns: int = 0
+    _last_arm_ns: dict[str, int] = field(default_factory=dict)
+    _last_vtol_ns: int = -(10**18)
+    _ground_kill_until_ns: int = -(10**18)
+    _ground_override_arm: bool | None = None
+    _ground_override_cmd: Command | None = None
+    _last_state: FlightState | None = None
+    _last_fence_reason: str = ""
+    _pending_events: list[Event] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.rc_mapper = RcMapper(self.cfg.rc)
+        px4 = self.cfg.px4
+        self.origin = {
+            s.name: OriginManager(
+                s.system_id,
+                self.cfg.mocap.origin_lla,
+                track_tol_m=px4.origin_track_tol_m,
+                track_hold_s=px4.origin_track_hold_s,
+                resend_interval_s=px4.origin_resend_interval_s,
+                max_sends=px4.origin_max_sends,
+                heartbeat_loss_s=px4.heartbeat_loss_s,
+            )
+            for s in (self.fc1, self.fc2)
+        }
+        if self.state_file is not None:
+            self._persisted = self.state_file.read()
+            if self.state_file.read_error:
+                self._event(self.start_ns, Event("warning", self.state_file.read_error))
+        self._event(
+            self.start_ns,
+            Event("notice", f"spero-onboard {self.version} config {self.config_hash[:12]} starting"),
+        )
+        if self.dry_run:
+            self._event(self.start_ns, Event("warning", "DRY RUN: no actuator commands, never arms"))
+
+    # ------------------------------------------------------------------------------------------
+    @property
+    def state(self) -> FlightState:
+        return self.modes.state if self.resumed else (self.resumed_state or FlightState.DISARMED)
+
+    def tick(self, now_ns: int) -> ModeOutput | None:
+        """One tick at ``now_ns`` (the daemon clock). Returns the core's output (None while settling)."""
+        now_s = now_ns / 1e9
+        self.counters.ticks += 1
+        # 1. mocap -> relay -> ODOMETRY to both FCs, immediately
+        samples = self.mocap.poll(now_ns)
+        for sample in samples:
+            self.recorder.record("mocap", now_ns, sample)
+        for odo in self.relay.ingest(samples, now_ns):
+            for s in (self.fc1, self.fc2):
+                s.send_message(odometry_message(s.port.mav, odo), now_ns)
+            self.counters.odometry_sent += 1
+        vehicle = self.relay.vehicle()
+        # 2. FC1, FC2
+        for s in (self.fc1, self.fc2):
+            for msg in s.poll(now_ns):
+                self.recorder.record(s.name, now_ns, msg)
+                self.preflight.on_message(s.name, msg)
+                self._origin_on_message(s, msg, now_s)
+        # 3. ground
+        commands = self.ground.poll_commands() if self.ground is not None else []
+        for cmd in commands:
+            self.recorder.record("ground", now_ns, cmd)
+        # housekeeping that is safe while settling: heartbeats, param reads, RPM rate
+        for s in (self.fc1, self.fc2):
+            self.preflight.service(s, now_ns)
+        if vehicle is not None:
+            for mgr in self.origin.values():
+                mgr.on_relayed_pose(vehicle.pos_ned_m, now_s)
+        for ev in self.relay.drain_events() + self.preflight.drain_events():
+            self._event(now_ns, ev)
+        # 4. inputs
+        mocap_health = self.relay.health(now_ns)
+        self.last_preflight = self.preflight.evaluate(
+            now_ns, fc1=self.fc1, fc2=self.fc2, mocap=mocap_health, loop=self.loop
+        )
+        rc = self.rc_mapper.map(self.fc2.telemetry.rc, now_ns)
+        kill, arm, command, replies = self._arbitrate(rc, commands, now_ns)
+        inputs = self._build_inputs(now_ns, rc, (kill, arm, command), mocap_health.healthy)
+        self.last_inputs = inputs
+        if not self.resumed:
+            if not self._settled(now_ns):
+                self.counters.settle_ticks += 1
+                for cmd in commands:
+                    self._reply(cmd, False, "daemon starting: reading the boards' state")
+                self._send_heartbeats(now_ns, self.resumed_state or FlightState.DISARMED)
+                self._flush_events(now_ns)
+                return None
+            self._resume(now_ns, inputs)
+        for cmd, accepted, reason in replies:
+            self._reply(cmd, accepted, reason)
+        self.recorder.record("inputs", now_ns, inputs)
+        # 5. the flight-mode core
+        out = self.modes.step(inputs, now_s)
+        self.recorder.record("output", now_ns, out)
+        self.last_output = out
+        # 6. outputs
+        self._send_outputs(now_ns, inputs, out)
+        for ev in out.events:
+            self._event(now_ns, ev)
+        self._send_heartbeats(now_ns, out.state)
+        self._send_origins(now_ns)
+        self._telemetry(now_ns, out, mocap_health.healthy)
+        self._flush_events(now_ns)
+        if out.state != self._last_state:
+            self._last_state = out.state
+            if self.state_file is not None:
+                wall = float(self.wall_clock_s()) if self.wall_clock_s is not None else 0.0
+                self.state_file.write(out.state, wall, self.version)
+            if self.ground is not None:
+                self.ground.publish_state(out.state, out.reason, now_s)
+        return out
+
+    # --- settle / resume ----------------------------------------------------------------------
+    def _settled(self, now_ns: int) -> bool:
+        both = self.fc1.link_up(now_ns) and self.fc2.link_up(now_ns)
+        if both and self._both_up_ns is None:
+            self._both_up_ns = now_ns
+        elapsed_s = (now_ns - self.start_ns) / 1e9
+        settle = self.cfg.daemon.settle_s
+        if self._both_up_ns is not None:
+            return elapsed_s >= settle and (now_ns - self._both_up_ns) / 1e9 >= min(settle, 0.2)
+        return elapsed_s >= settle + SETTLE_MAX_WAIT_S
+
+    def _resume(self, now_ns: int, inputs: ModeInputs) -> None:
+        obs = ResumeObservation(
+            fc1_armed=inputs.fc1_armed,
+            fc2_armed=inputs.fc2_armed,
+            vtol_state=inputs.vtol_state,
+            landed=inputs.landed,
+            rotor_speed_rad_s=inputs.rotor_speed_rad_s,
+            cb_speed_left_rad_s=inputs.cb_speed_left_rad_s,
+            cb_speed_right_rad_s=inputs.cb_speed_right_rad_s,
+            last_state=self._persisted.state if self._persisted is not None else None,
+            wing_flip_deg=inputs.wing_flip_deg,
+        )
+        state = self.modes.resume(obs, now_ns / 1e9)
+        self.resumed = True
+        self.resumed_state = state
+        self._last_state = None
+        rotor = "unknown" if obs.rotor_speed_rad_s is None else f"{obs.rotor_speed_rad_s:.0f} rad/s"
+        last = obs.last_state.name if obs.last_state is not None else "none"
+        self._event(
+            now_ns,
+            Event(
+                "notice",
+                f"resumed {state.name}: fc1 armed {obs.fc1_armed}, fc2 armed {obs.fc2_armed}, "
+                f"vtol {obs.vtol_state.name}, rotor {rotor}, last {last}",
+            ),
+        )
+
+    # --- inputs -------------------------------------------------------------------------------
+    def _arbitrate(
+        self, rc: RcInput, commands: list[GroundCommand], now_ns: int
+    ) -> tuple[bool, bool, Command, list[tuple[GroundCommand, bool, str]]]:
+        switches = RcSwitches(kill=rc.kill, arm=rc.arm, command=rc.command, valid=rc.valid)
+        replies: list[tuple[GroundCommand, bool, str]] = []
+        if rc.valid:
+            self._ground_override_arm = None
+            self._ground_override_cmd = None
+        decision = arbitrate(switches, None)
+        for cmd in commands:
+            self.counters.ground_commands += 1
+            decision = arbitrate(switches, cmd)
+            accepted = bool(decision.ground_accepted)
+            if cmd.kind is GroundCommandKind.ARM and self.dry_run:
+                accepted, decision = False, arbitrate(switches, None)
+                replies.append((cmd, False, "dry run: the daemon never arms"))
+            else:
+                replies.append((cmd, accepted, decision.reason))
+            if not accepted:
+                self.counters.ground_refused += 1
+                continue
+            if cmd.kind is GroundCommandKind.KILL:
+                self._ground_kill_until_ns = now_ns + round(GROUND_KILL_HOLD_S * 1e9)
+            if not rc.valid:
+                if decision.arm is not None:
+                    self._ground_override_arm = decision.arm
+                if decision.command is not None:
+                    self._ground_override_cmd = decision.command
+        kill = decision.kill or rc.kill or now_ns < self._ground_kill_until_ns
+        arm = rc.arm if self._ground_override_arm is None else self._ground_override_arm
+        command = rc.command if self._ground_override_cmd is None else self._ground_override_cmd
+        if not rc.valid and not rc.arm and self._ground_override_arm is None:
+            arm = rc.arm
+        return kill, arm, command, replies
+
+    def _any_armed(self) -> bool:
+        return self.fc1.telemetry.armed or self.fc2.telemetry.armed
+
+    def _build_inputs(
+        self, now_ns: int, rc: RcInput, switches: tuple[bool, bool, Command], mocap_healthy: bool
+    ) -> ModeInputs:
+        kill, arm, command = switches
+        cfg = self.cfg
+        t1, t2 = self.fc1.telemetry, self.fc2.telemetry
+        rpm_age = cfg.preflight.rpm_max_age_s
+        vehicle = self.relay.vehicle()
+        rotor = self.relay.body(cfg.mocap.rotor_body) if cfg.mocap.rotor_body else None
+        wing = self.relay.body(cfg.mocap.wing_body) if cfg.mocap.wing_body else None
+        fresh_ns = round(cfg.mocap.timeout_s * 1e9)
+
+        def fresh(p: Any) -> bool:
+            return p is not None and now_ns - p.capture_ns <= fresh_ns
+
+        rotor_angle = None
+        if fresh(vehicle) and fresh(rotor):
+            assert vehicle is not None
+            assert rotor is not None
+            rotor_angle = rotor_angle_rad(vehicle.q_frd_to_ned_wxyz, rotor.q_frd_to_ned_wxyz)
+        flip = None
+        if fresh(rotor) and fresh(wing):
+            assert rotor is not None
+            assert wing is not None
+            flip = wing_flip_deg(rotor.q_frd_to_ned_wxyz, wing.q_frd_to_ned_wxyz)
+        lp = t2.local_position
+        lp_fresh = lp is not None and (now_ns - lp.t_ns) <= HORIZONTAL_SPEED_MAX_AGE_S * 1e9
+        yaw = height = hspeed = None
+        pos = None
+        if fresh(vehicle):
+            assert vehicle is not None
+            pos = vehicle.pos_ned_m
+            yaw = yaw_rad(vehicle.q_frd_to_ned_wxyz)
+            height = -vehicle.pos_ned_m[2]
+            if vehicle.vel_ned_m_s is not None:
+                hspeed = math.hypot(vehicle.vel_ned_m_s[0], vehicle.vel_ned_m_s[1])
+        if lp_fresh:
+            assert lp is not None
+            hspeed = math.hypot(lp.vel_ned_m_s[0], lp.vel_ned_m_s[1])
+            if height is None:
+                height = -lp.pos_ned_m[2]
+        att = t2.attitude
+        yaw_rate = None
+        if att is not None and (now_ns - att.t_ns) <= HORIZONTAL_SPEED_MAX_AGE_S * 1e9:
+            yaw_rate = att.rate_frd_rad_s[2]
+        self.fence = check_geofence(pos, cfg.geofence)
+        if self.fence.reason != self._last_fence_reason:
+            self._last_fence_reason = self.fence.reason
+            if not self.fence.inside:
+                self._event(now_ns, Event("critical" if self.fence.kill else "warning", self.fence.reason))
+        fence_kill = self.fence.kill and self._any_armed()
+        ext = t2.ext_state
+        return ModeInputs(
+            kill=kill or fence_kill,
+            arm=arm,
+            command=command,
+            yaw_rate_stick_rad_s=rc.yaw_rate_stick_rad_s,
+            rotor_speed_rad_s=t1.rpm_rad_s(0, now_ns, rpm_age),
+            cb_speed_left_rad_s=t1.rpm_rad_s(1, now_ns, rpm_age),
+            cb_speed_right_rad_s=t1.rpm_rad_s(2, now_ns, rpm_age),
+            rotor_angle_rad=rotor_angle,
+            wing_flip_deg=flip,
+            yaw_rad=yaw,
+            yaw_rate_rad_s=yaw_rate,
+            height_m=height,
+            horizontal_speed_m_s=hspeed,
+            landed=ext.landed if ext is not None else True,
+            vtol_state=ext.vtol_state if ext is not None else VtolMode.UNDEFINED,
+            mocap_healthy=mocap_healthy,
+            fc1_link_up=self.fc1.link_up(now_ns),
+            fc2_link_up=self.fc2.link_up(now_ns),
+            rc_ok=rc.valid,
+            preflight_ok=self.last_preflight.ok,
+            preflight_reason=self.last_preflight.reason,
+            fc1_armed=t1.armed,
+            fc2_armed=t2.armed,
+            inside_geofence=self.fence.inside,
+        )
+
+    # --- outputs ------------------------------------------------------------------------------
+    def _send_outputs(self, now_ns: int, inputs: ModeInputs, out: ModeOutput) -> None:
+        values = out.actuators.as_params()
+        killing = out.force_disarm or out.state is FlightState.KILL
+        if now_ns >= self._next_actuator_ns:
+            period = round(1e9 / self.cfg.control.actuator_hz)
+            self._next_actuator_ns = max(self._next_actuator_ns + period, now_ns + period // 2)
+            if not all(math.isnan(v) for v in values):
+                if self.dry_run:
+                    self.counters.dry_run_actuator_values += 1
+                elif self.fc1.link_up(now_ns):
+                    self.fc1.set_actuators(values, now_ns)
+                    self.counters.actuator_commands += 1
+        for s, want, armed in (
+            (self.fc1, out.want_armed_fc1, inputs.fc1_armed),
+            (self.fc2, out.want_armed_fc2, inputs.fc2_armed),
+        ):
+            if not s.link_up(now_ns):
+                continue
+            last = self._last_arm_ns.get(s.name, -(10**18))
+            if out.force_disarm:
+                if armed and now_ns - last >= KILL_REPEAT_S * 1e9:
+                    s.arm(False, now_ns, force=True)
+                    self._last_arm_ns[s.name] = now_ns
+                    self.counters.force_disarms += 1
+                continue
+            if want == armed or s.command_pending(MAV_CMD_COMPONENT_ARM_DISARM):
+                continue
+            if now_ns - last < ARM_RETRY_S * 1e9:
+                continue
+            if want and self.dry_run:
+                continue  # dry run never arms
+            s.arm(want, now_ns)
+            self._last_arm_ns[s.name] = now_ns
+            self.counters.arm_requests += 1
+        req = out.fc2_vtol_request
+        if req is not None and not killing and self.fc2.link_up(now_ns) and not self.dry_run:
+            current = inputs.vtol_state
+            done = current == req or (req is VtolMode.FW and current is VtolMode.TRANSITION_TO_FW)
+            done = done or (req is VtolMode.MC and current is VtolMode.TRANSITION_TO_MC)
+            if req is VtolMode.FW and not inputs.inside_geofence:
+                done = True  # outside the fence: no transitions
+            if (
+                not done
+                and req in (VtolMode.MC, VtolMode.FW)
+                and not self.fc2.command_pending(MAV_CMD_DO_VTOL_TRANSITION)
+                and now_ns - self._last_vtol_ns >= VTOL_RETRY_S * 1e9
+            ):
+                self.fc2.command(MAV_CMD_DO_VTOL_TRANSITION, (float(int(req)),), now_ns)
+                self._last_vtol_ns = now_ns
+                self.counters.vtol_requests += 1
+
+    def _send_heartbeats(self, now_ns: int, state: FlightState) -> None:
+        status = MAV_STATE_STANDBY
+        if state is FlightState.KILL:
+            status = MAV_STATE_EMERGENCY
+        elif state not in (FlightState.DISARMED, FlightState.ARMED):
+            status = MAV_STATE_ACTIVE
+        inputs = self.last_inputs
+        healthy = inputs is not None and inputs.mocap_healthy and inputs.fc1_link_up and inputs.fc2_link_up
+        if inputs is not None and state not in (FlightState.DISARMED, FlightState.KILL) and not healthy:
+            status = MAV_STATE_CRITICAL
+        for s in (self.fc1, self.fc2):
+            s.service(now_ns, int(state), status)
+
+    def _origin_on_message(self, s: FcSession, msg: Any, now_s: float) -> None:
+        mgr = self.origin[s.name]
+        kind = msg.get_type()
+        if kind == "HEARTBEAT" and msg.get_srcSystem() == s.system_id and int(msg.autopilot) != 8:
+            mgr.on_heartbeat(s.telemetry.time_boot_ms, now_s)
+        elif kind == "LOCAL_POSITION_NED" and s.telemetry.local_position is not None:
+            mgr.on_local_position(s.telemetry.local_position.pos_ned_m, now_s)
+        elif kind == "GPS_GLOBAL_ORIGIN":
+            mgr.on_origin_echo(now_s)
+
+    def _send_origins(self, now_ns: int) -> None:
+        now_s = now_ns / 1e9
+        for s in (self.fc1, self.fc2):
+            mgr = self.origin[s.name]
+            if s.link_up(now_ns) and mgr.due(now_s):
+                m = mgr.message()
+                msg = s.port.mav.set_gps_global_origin_encode(
+                    m.target_system, m.latitude_deg_e7, m.longitude_deg_e7, m.altitude_mm, now_ns // 1000
+                )
+                s.send_message(msg, now_ns)
+                mgr.mark_sent(now_s)
+                self.counters.origins_sent += 1
+
+    def _telemetry(self, now_ns: int, out: ModeOutput, mocap_healthy: bool) -> None:
+        if now_ns < self._next_telemetry_ns:
+            return
+        period = round(1e9 / self.cfg.daemon.telemetry_hz)
+        self._next_telemetry_ns = max(self._next_telemetry_ns + period, now_ns + period // 2)
+        boot_ms = (now_ns - self.start_ns) // 1_000_000
+        values = dict(out.telemetry)
+        values.setdefault("state", float(int(out.state)))
+        for name, value in list(values.items())[:12]:
+            short = _short_name(name)
+            for s in (self.fc1, self.fc2):
+                s.named_value_float(short, float(value), now_ns, boot_ms)
+        if self.ground is None:
+            return
+        now_s = now_ns / 1e9
+        vehicle = self.relay.vehicle()
+        if vehicle is not None:
+            self.ground.publish_pose(vehicle.pos_ned_m, vehicle.q_frd_to_ned_wxyz, now_s, vehicle.vel_ned_m_s)
+        self.ground.publish_state(out.state, out.reason, now_s)
+        self.ground.publish_health(self.health(now_ns, mocap_healthy), now_s)
+
+    def health(self, now_ns: int, mocap_healthy: bool) -> dict[str, object]:
+        """The health record (ground telemetry, logs)."""
+        pre = self.last_preflight
+        return {
+            "state": self.state.name,
+            "dry_run": self.dry_run,
+            "software_version": self.version,
+            "config_hash": self.config_hash,
+            "links": {
+                s.name: {
+                    "up": s.link_up(now_ns),
+                    "armed": s.telemetry.armed,
+                    "reboots": s.telemetry.reboots,
+                    "port": dict(s.port.counters()),
+                    "timesync_answered": s.counters.timesync_answered,
+                    "command_failures": s.counters.command_failures,
+                }
+                for s in (self.fc1, self.fc2)
+            },
+            "mocap_healthy": mocap_healthy,
+            "rc_ok": bool(self.last_inputs.rc_ok) if self.last_inputs is not None else False,
+            "preflight": {"ok": pre.ok, "failures": list(pre.failures)},
+            "geofence": {"inside": self.fence.inside if self.fence else True},
+            "loop": {
+                "ticks": self.loop.ticks,
+                "overruns": self.loop.overruns,
+                "late_ticks": self.loop.late_ticks,
+                "recent_overrun_fraction": self.loop.recent_overrun_fraction,
+            },
+            "counters": dataclasses.asdict(self.counters),
+        }
+
+    # --- events ---------------------------------------------------------------------------------
+    def _event(self, now_ns: int, ev: Event) -> None:
+        self.event_log.append((now_ns, ev))
+        self._pending_events.append(ev)
+
+    def announce(self, now_ns: int, ev: Event) -> None:
+        """Say ``ev`` now: STATUSTEXT on both links, the ground link's events, the event log."""
+        self._event(now_ns, ev)
+        self._flush_events(now_ns)
+
+    def _flush_events(self, now_ns: int) -> None:
+        events, self._pending_events = self._pending_events, []
+        for ev in events:
+            self.counters.events += 1
+            for s in (self.fc1, self.fc2):
+                s.statustext(ev.severity, ev.text, now_ns)
+            if self.ground is not None:
+                self.ground.publish_event(ev.severity, ev.text, now_ns / 1e9)
+
+    def _reply(self, cmd: GroundCommand, accepted: bool, reason: str) -> None:
+        if self.ground is not None:
+            self.ground.reply(cmd, accepted, reason)
+
+    # --- shutdown ---------------------------------------------------------------------------------
+    def safe_stop(self, now_ns: int) -> None:
+        """Drive the actuators to their kill/disarm values (not in dry run) and say so: the last thing sent."""
+        out = self.last_output
+        if out is not None and not self.dry_run and self.fc1.link_up(now_ns):
+            safe = self.cfg.actuators
+            values = (
+                safe.rotor_esc.kill,
+                safe.cb_throttle_left.kill,
+                safe.cb_throttle_right.kill,
+                safe.cb_tilt_left.kill,
+                safe.cb_tilt_right.kill,
+                safe.cop_rail.kill,
+            )
+            self.fc1.set_actuators(values, now_ns)
+            self.counters.actuator_commands += 1
+        self._event(now_ns, Event("notice", "spero-onboard stopping: actuators driven to safe values"))
+        self._flush_events(now_ns)
+
+
+def _short_name(name: str) -> str:
+    """NAMED_VALUE_FLOAT names are 10 characters: keep the informative start of each word."""
+    if len(name) <= 10:
+        return name
+    parts = [p for p in name.replace("-", "_").split("_") if p and p not in ("rad", "s", "m", "n", "deg", "s2")]
+    short = "_".join(p[:4] for p in parts)
+    return short[:10]

@@ -1,0 +1,331 @@
+"""``spero-onboard run``: the daemon. One asyncio TaskGroup; every connection an ``async with``.
+
+Startup: build every piece from the config (the flight-mode core refuses unstable gains), open the FC
+links (pymavlink), the mocap source and the ground link, then tick: on the SystemClock at
+``control.loop_hz`` (overruns and late ticks counted), or under ``[sim] lockstep`` on a ManualClock set
+by the sim's tick datagrams. A link that fails (LinkError) ends the TaskGroup; the reconnect loop OUTSIDE
+it reopens every connection after ``reconnect_s`` while the daemon core (state, telemetry memory) lives on.
+
+SIGTERM (or SIGINT): disarmed -> stop cleanly (actuators to safe values, flush); armed -> keep
+controlling, say so loudly (STATUSTEXT + log), stop when disarmed, or at once on a second SIGTERM, after
+driving the actuators to safe values.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import signal
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from spero_onboard import __version__
+from spero_onboard.app.core import DaemonCore
+from spero_onboard.app.lockstep import LockstepPort
+from spero_onboard.app.notify import Notifier
+from spero_onboard.app.ports import InputRecorder, NullRecorder
+from spero_onboard.app.preflight import LoopHealth, Preflight
+from spero_onboard.app.state_file import StateFile
+from spero_onboard.config.schema import Config, LinkConfig
+from spero_onboard.core.clock import Clock, ManualClock, SystemClock
+from spero_onboard.core.messages import Event
+from spero_onboard.core.states import FlightState
+from spero_onboard.errors import LinkError
+from spero_onboard.ground.config import load_key
+from spero_onboard.ground.link import GroundLink
+from spero_onboard.links.mavlink_port import MavlinkPort, load_signing_key
+from spero_onboard.links.port import FrameLog
+from spero_onboard.links.session import FcSession
+from spero_onboard.mocap.source import MocapSource, open_source
+from spero_onboard.mocap.types import MocapSample
+from spero_onboard.modes.core import FlightModeCore
+from spero_onboard.px4.params import load_params
+from spero_onboard.relay.relay import MocapRelay
+
+log = logging.getLogger("spero_onboard.daemon")
+
+LOCKSTEP_POLL_S = 0.2  # how often the lockstep loop looks at the stop flag while waiting for a tick
+OVERRUN_WINDOW = 200  # ticks in the recent-overrun fraction
+
+
+@dataclass(slots=True)
+class StopControl:
+    """SIGTERM bookkeeping: the first asks to stop (honoured once disarmed), the second forces it."""
+
+    requests: int = 0
+    announced: bool = False
+
+    def request(self) -> None:
+        self.requests += 1
+
+    @property
+    def forced(self) -> bool:
+        return self.requests >= 2
+
+
+class _ClosedPort:
+    """A link that is not open (before the first connect, between reconnects): nothing in, sends dropped."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.dropped = 0
+        import os
+
+        os.environ["MAVLINK20"] = "1"
+        from pymavlink.dialects.v20 import common
+
+        self._mav = common.MAVLink(None, srcSystem=0, srcComponent=191)
+
+    @property
+    def mav(self) -> object:
+        return self._mav
+
+    def drain(self, now_ns: int) -> list[object]:
+        return []
+
+    def send(self, msg: object, now_ns: int) -> None:
+        self.dropped += 1
+
+    def counters(self) -> dict[str, int]:
+        return {"dropped_closed": self.dropped}
+
+    def close(self) -> None:
+        return None
+
+
+def _session(name: str, lc: LinkConfig, rpm_hz: float) -> FcSession:
+    return FcSession(
+        name=name,
+        port=_ClosedPort(name),
+        system_id=lc.system_id,
+        target_component=lc.target_component,
+        heartbeat_hz=lc.heartbeat_hz,
+        heartbeat_timeout_s=lc.heartbeat_timeout_s,
+        command_retries=lc.command_retries,
+        command_timeout_s=lc.command_timeout_s,
+        rpm_hz=rpm_hz,
+    )
+
+
+@dataclass(slots=True)
+class Daemon:
+    cfg: Config
+    config_hash: str = ""
+    dry_run: bool = False
+    frame_log: FrameLog | None = None  # tlog hook (logs/ builds the writer)
+    recorder: InputRecorder = field(default_factory=NullRecorder)
+    notifier: Notifier = field(default_factory=Notifier)
+    wall_clock_s: Callable[[], float] = time.time
+    clock: Clock = field(init=False)
+    core: DaemonCore = field(init=False)
+    stop: StopControl = field(default_factory=StopControl)
+    reconnects: int = 0
+    _durations: deque[bool] = field(default_factory=lambda: deque(maxlen=OVERRUN_WINDOW))
+    _overruns: int = 0
+    _late: int = 0
+    _ready_sent: bool = False
+
+    def __post_init__(self) -> None:
+        cfg = self.cfg
+        lockstep = cfg.sim.lockstep_address() if cfg.sim is not None else None
+        self.clock = ManualClock(0) if lockstep is not None else SystemClock()
+        modes = FlightModeCore(cfg.modes, cfg.control, cfg.actuators, cfg.physics)  # raises StabilityError
+        fc1 = _session("fc1", cfg.fc1, cfg.daemon.rpm_hz)
+        fc2 = _session("fc2", cfg.fc2, 0.0)
+        preflight = Preflight(
+            cfg.preflight,
+            load_params(cfg.px4.param_file(1)),
+            load_params(cfg.px4.param_file(2)),
+            param_interval_s=cfg.px4.param_request_interval_s,
+            param_retries=cfg.px4.param_retries,
+        )
+        self.core = DaemonCore(
+            cfg=cfg,
+            mocap=_NoMocap(),
+            relay=MocapRelay(cfg.mocap),
+            fc1=fc1,
+            fc2=fc2,
+            modes=modes,
+            preflight=preflight,
+            start_ns=self.clock.monotonic_ns(),
+            dry_run=self.dry_run or cfg.daemon.dry_run,
+            recorder=self.recorder,
+            state_file=StateFile(cfg.daemon.state_file),
+            version=__version__,
+            config_hash=self.config_hash,
+            wall_clock_s=self.wall_clock_s,
+        )
+
+    # --- the whole run ----------------------------------------------------------------------------
+    async def run(self) -> int:
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.add_signal_handler(sig, self._on_signal)
+        try:
+            while True:
+                failed: list[BaseException] = []
+                try:
+                    await self._connected_run()
+                except* LinkError as group:
+                    failed = list(group.exceptions)
+                if not failed:
+                    return 0
+                for exc in failed:
+                    log.error("%s; reconnecting in %.1f s", exc, self.cfg.fc1.reconnect_s)
+                self.reconnects += 1
+                self._event(Event("critical", f"link failed: {failed[0]}; reconnecting"))
+                if self.stop.requests and not self._armed():
+                    return 0
+                await asyncio.sleep(min(self.cfg.fc1.reconnect_s, self.cfg.fc2.reconnect_s))
+        finally:
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                loop.remove_signal_handler(sig)
+            self.notifier.close()
+
+    async def _connected_run(self) -> None:
+        cfg = self.cfg
+        async with contextlib.AsyncExitStack() as stack:
+            for session, lc in ((self.core.fc1, cfg.fc1), (self.core.fc2, cfg.fc2)):
+                key = load_signing_key(lc.signing_key_file) if lc.signing_key_file else None
+                port = MavlinkPort(session.name, lc.url, lc.system_id, baud=lc.baud, signing_key=key,
+                                   frame_log=self.frame_log)  # fmt: skip
+                await stack.enter_async_context(port)
+                session.port = port
+                stack.callback(self._close_session, session)
+            source = open_source(cfg.mocap)
+            stack.callback(source.close)
+            self.core.mocap = source
+            stack.callback(self._unset_mocap)
+            if cfg.ground is not None and self.core.ground is None:
+                self.core.ground = await stack.enter_async_context(_open_ground(cfg, self.config_hash))
+                stack.callback(self._unset_ground)
+            lockstep_port = None
+            if cfg.sim is not None and cfg.sim.lockstep_address() is not None:
+                host, port_no = cfg.sim.lockstep_address() or ("127.0.0.1", 0)
+                lockstep_port = LockstepPort(host, port_no)
+                stack.callback(lockstep_port.close)
+            async with asyncio.TaskGroup() as tg:
+                if lockstep_port is not None:
+                    tg.create_task(self._lockstep_loop(lockstep_port), name="tick-lockstep")
+                else:
+                    tg.create_task(self._realtime_loop(), name="tick")
+            self._shutdown()
+
+    def _close_session(self, session: FcSession) -> None:
+        session.port = _ClosedPort(session.name)
+
+    def _unset_mocap(self) -> None:
+        self.core.mocap = _NoMocap()
+
+    def _unset_ground(self) -> None:
+        self.core.ground = None
+
+    # --- tick loops -----------------------------------------------------------------------------------
+    async def _realtime_loop(self) -> None:
+        period_ns = round(1e9 / self.cfg.control.loop_hz)
+        next_ns = self.clock.monotonic_ns()
+        while True:
+            start = self.clock.monotonic_ns()
+            if start - next_ns > period_ns:
+                self._late += 1
+                next_ns = start  # do not try to catch up with a burst of ticks
+            self._one_tick(start)
+            if self._should_stop():
+                return
+            end = self.clock.monotonic_ns()
+            overran = end - start > period_ns
+            self._overruns += overran
+            self._durations.append(overran)
+            next_ns += period_ns
+            await asyncio.sleep(max(0.0, (next_ns - self.clock.monotonic_ns()) / 1e9))
+
+    async def _lockstep_loop(self, port: LockstepPort) -> None:
+        clock = self.clock
+        assert isinstance(clock, ManualClock)
+        while True:
+            got = await port.next_tick(LOCKSTEP_POLL_S)
+            if got is None:
+                if self._should_stop():
+                    return
+                continue
+            req, addr = got
+            if req.t_ns < clock.monotonic_ns():
+                port.backwards += 1
+            else:
+                clock.set_ns(req.t_ns)
+                self._one_tick(req.t_ns)
+            port.done(req, addr)
+            if self._should_stop():
+                return
+
+    def _one_tick(self, now_ns: int) -> None:
+        core = self.core
+        recent = sum(self._durations) / len(self._durations) if self._durations else 0.0
+        core.loop = LoopHealth(core.counters.ticks, self._overruns, self._late, recent)
+        core.tick(now_ns)
+        if core.resumed and not self._ready_sent:
+            self._ready_sent = True
+            self.notifier.ready(f"in control: {core.state.name}")
+            log.info("in control: %s", core.state.name)
+        healthy = core.resumed and recent <= self.cfg.preflight.max_overrun_fraction
+        if healthy:
+            self.notifier.tick_healthy(time.monotonic())
+        if self.stop.requests and not self.stop.forced and self._armed() and not self.stop.announced:
+            self.stop.announced = True
+            text = "SIGTERM while ARMED: still in control; stop when disarmed or on a 2nd SIGTERM"
+            log.warning(text)
+            self._event(Event("critical", text))
+
+    def _should_stop(self) -> bool:
+        if not self.stop.requests:
+            return False
+        return self.stop.forced or not self._armed()
+
+    def _armed(self) -> bool:
+        core = self.core
+        state = core.state
+        boards = core.fc1.telemetry.armed or core.fc2.telemetry.armed
+        return boards or state not in (FlightState.DISARMED, FlightState.KILL)
+
+    def _on_signal(self) -> None:
+        self.stop.request()
+        log.warning("stop requested (%d)", self.stop.requests)
+
+    def _event(self, ev: Event) -> None:
+        self.core.announce(self.clock.monotonic_ns(), ev)
+
+    def _shutdown(self) -> None:
+        now = self.clock.monotonic_ns()
+        self.notifier.stopping("stopping")
+        self.core.safe_stop(now)
+        log.info("stopped cleanly in %s", self.core.state.name)
+
+
+class _NoMocap:
+    """The mocap source before it is opened: no samples."""
+
+    def fileno(self) -> int | None:
+        return None
+
+    def poll(self, now_ns: int) -> list[MocapSample]:
+        return []
+
+    def close(self) -> None:
+        return None
+
+    def counters(self) -> dict[str, int]:
+        return {}
+
+
+def _open_ground(cfg: Config, config_hash: str) -> GroundLink:
+    assert cfg.ground is not None
+    key = load_key(cfg.ground.key_file) if cfg.ground.key_file else None
+    vehicle = cfg.ground.vehicle or cfg.vehicle
+    return GroundLink(cfg.ground, vehicle, key, config_hash=config_hash)
+
+
+def build_mocap(cfg: Config) -> MocapSource:
+    return open_source(cfg.mocap)

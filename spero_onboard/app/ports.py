@@ -1,0 +1,52 @@
+"""What the daemon core needs of the pieces it wires (each has a real implementation elsewhere and a
+stand-in in tests): the relay, the flight-mode core, the input recorder and the state store."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Protocol
+
+from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
+from spero_onboard.core.states import FlightState
+from spero_onboard.mocap.types import MocapSample
+from spero_onboard.modes.core import ResumeObservation
+from spero_onboard.relay.messages import BodyPose, MocapHealth, OdometryOut
+
+
+class RelayPort(Protocol):
+    """``spero_onboard.relay.MocapRelay``."""
+
+    def ingest(self, samples: Sequence[MocapSample], now_ns: int) -> list[OdometryOut]: ...
+
+    def health(self, now_ns: int) -> MocapHealth: ...
+
+    def body(self, name: str) -> BodyPose | None: ...
+
+    def vehicle(self) -> BodyPose | None: ...
+
+    def drain_events(self) -> list[Event]: ...
+
+
+class ModeCorePort(Protocol):
+    """``spero_onboard.modes.core.FlightModeCore``: one ``step`` per tick; ``resume`` after a restart."""
+
+    @property
+    def state(self) -> FlightState: ...
+
+    def step(self, inputs: ModeInputs, now_s: float) -> ModeOutput: ...
+
+    def resume(self, observed: ResumeObservation, now_s: float) -> FlightState: ...
+
+
+class InputRecorder(Protocol):
+    """Raw input log hook (logs/ implements it for replay): every input the tick consumed, in order.
+
+    ``kind`` is "mocap" (a MocapSample), "fc1"/"fc2" (a decoded MAVLink message), "ground" (a command),
+    "inputs" (the ModeInputs given to the core) or "output" (its ModeOutput)."""
+
+    def record(self, kind: str, t_ns: int, item: object) -> None: ...
+
+
+class NullRecorder:
+    def record(self, kind: str, t_ns: int, item: object) -> None:
+        return None

@@ -1,0 +1,47 @@
+"""The persisted last flight state, for a restart without harm (JSON, written atomically on change)."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from spero_onboard.core.states import FlightState
+
+
+@dataclass(frozen=True, slots=True)
+class PersistedState:
+    state: FlightState
+    t_unix_s: float
+    version: str
+
+
+class StateFile:
+    """Read/write ``[daemon] state_file``. Problems (unwritable directory, corrupt file) are counted, never raised."""
+
+    def __init__(self, path: str) -> None:
+        self.path = Path(path) if path else None
+        self.write_errors = 0
+        self.read_error = ""
+
+    def read(self) -> PersistedState | None:
+        if self.path is None or not self.path.exists():
+            return None
+        try:
+            obj = json.loads(self.path.read_text())
+            return PersistedState(FlightState[str(obj["state"])], float(obj["t_unix_s"]), str(obj.get("version", "")))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            self.read_error = f"{self.path}: unreadable state file ({exc}); starting as if fresh"
+            return None
+
+    def write(self, state: FlightState, t_unix_s: float, version: str) -> None:
+        if self.path is None:
+            return
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = self.path.with_suffix(self.path.suffix + ".tmp")
+            tmp.write_text(json.dumps({"state": state.name, "t_unix_s": t_unix_s, "version": version}))
+            os.replace(tmp, self.path)
+        except OSError:
+            self.write_errors += 1
