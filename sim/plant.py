@@ -112,12 +112,13 @@ class Plant:
         wing_flip_deg: float = 0.0,
         wing_latched: bool = False,
         cop_rail_m: float = 0.0,
+        q_frd_to_ned_wxyz: Sequence[float] | None = None,
         t_s: float = 0.0,
     ) -> None:
         """Put the vehicle at rest (default: landed on the table at the room origin, yaw from config).
 
         Every actuator state is reset to match (motors stopped unless a rotor speed is given, servos at
-        the given angles, tilts at 0 = forward).
+        the given angles, tilts at 0 = forward). A full attitude quaternion overrides ``yaw_rad``.
         """
         cfg, p = self.cfg, self.params
         if pos_ned_m is None:
@@ -130,9 +131,16 @@ class Plant:
             pos = (float(pos_ned_m[0]), float(pos_ned_m[1]), float(pos_ned_m[2]))
         yaw = cfg.initial_yaw_rad if yaw_rad is None else yaw_rad
         v = (float(vel_ned_m_s[0]), float(vel_ned_m_s[1]), float(vel_ned_m_s[2]))
+        if q_frd_to_ned_wxyz is None:
+            q = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+        else:
+            n = math.sqrt(sum(float(c) * float(c) for c in q_frd_to_ned_wxyz))
+            if len(q_frd_to_ned_wxyz) != 4 or not n > 0.0 or not math.isfinite(n):
+                raise ValueError(f"reset_pose: q_frd_to_ned_wxyz must be 4 finite values, got {q_frd_to_ned_wxyz!r}")
+            q = tuple(float(c) / n for c in q_frd_to_ned_wxyz)  # type: ignore[assignment]
         self._s: _State = (
             pos[0], pos[1], pos[2], v[0], v[1], v[2],
-            math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw),
+            q[0], q[1], q[2], q[3],
             0.0, 0.0, 0.0,
             0.0, float(rotor_speed_rad_s),
         )  # fmt: skip

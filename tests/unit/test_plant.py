@@ -425,3 +425,26 @@ def test_same_seed_gives_identical_truth_and_another_seed_differs() -> None:
     a, b, c = record(7), record(7), record(8)
     assert a == b
     assert a != c
+
+
+def test_cop_aft_of_cg_restores_pitch_in_forward_flight_and_forward_cop_does_not() -> None:
+    def pitch_accel(rail_m: float, pitch_rad: float) -> float:
+        plant = Plant()
+        plant.reset_pose(
+            (0.0, 0.0, -30.0),
+            vel_ned_m_s=(20.0, 0.0, 0.0),  # flying level, nose up by pitch_rad
+            q_frd_to_ned_wxyz=(math.cos(pitch_rad / 2), 0.0, math.sin(pitch_rad / 2), 0.0),
+            wing_flip_deg=190.0,
+            wing_latched=True,
+            cop_rail_m=rail_m,
+        )
+        plant.step(PlantInputs(wing_flip_target_deg=190.0, cop_rail=2.0 * rail_m / 0.05 - 1.0), DT)
+        return plant.truth().rates_frd_rad_s[1] / DT
+
+    # nose up 0.02 rad (alpha 0.22, below stall) at full aft CoP: nose-down -d * lift_slope * q S * dalpha
+    d = PlantConfig().cop_cg_per_rail * 0.05
+    q_s = 0.5 * RHO * 400.0 * PAPER.wing_area_ff_m2
+    expected = -d * PAPER.lift_slope_per_rad * q_s * 0.02 / PAPER.i_yy_kg_m2
+    assert pitch_accel(0.05, 0.02) == pytest.approx(expected, rel=0.05)
+    assert pitch_accel(0.05, 0.0) == pytest.approx(0.0, abs=0.02)  # trimmed at the design angle
+    assert pitch_accel(0.0, 0.02) == pytest.approx(0.0, abs=0.02)  # CoP over the CG: neutral
