@@ -1,0 +1,19 @@
+"""Two emulated PX4 boards speaking MAVLink 2 over UDP: FC1 (stop-rotor) and FC2 (standard VTOL)."""
+
+from sim.px4.fc1 import Fc1Board, Fc1Outputs
+from sim.px4.fc2 import Fc2Board, Fc2Outputs, Fc2Setpoint
+from sim.px4.inputs import merge_inputs
+from sim.px4.params import ParamStore, default_params_path, load_params_file, parse_params_text
+
+__all__ = [
+    "Fc1Board",
+    "Fc1Outputs",
+    "Fc2Board",
+    "Fc2Outputs",
+    "Fc2Setpoint",
+    "ParamStore",
+    "default_params_path",
+    "load_params_file",
+    "merge_inputs",
+    "parse_params_text",
+]

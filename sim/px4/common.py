@@ -1,0 +1,654 @@
+"""What both emulated PX4 boards share: the UDP MAVLink 2 edge, HEARTBEAT, arm/disarm with PX4's
+preflight checks, the parameter protocol, TIMESYNC, the RC kill switch, reboot, link loss and the EKF
+stand-in's telemetry. ``Fc1Board`` and ``Fc2Board`` add their own commands, outputs and streams.
+
+Driving: per daemon tick the runner calls ``receive(now_s)`` (drain the socket, handle every message in
+arrival order) and ``step(now_s, truth)`` (update state, send the telemetry due at ``now_s`` in as few
+datagrams as possible, as PX4 bundles them). Time is always passed in; nothing here reads a clock.
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import os
+import socket
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink
+
+from sim.interfaces import PlantTruth
+from sim.px4.ekf import MAV_ESTIMATOR_TYPE_VISION, MAV_FRAME_LOCAL_NED, EkfStandIn
+from sim.px4.params import ParamEntry, ParamStore, decode_bytewise, encode_bytewise
+
+__all__ = ["BatteryModel", "Px4Board", "TimesyncFilter", "mavlink"]
+
+# --- MAVLink constants (common.xml; names kept short) --------------------------------------------------
+MAV_AUTOPILOT_PX4 = 12
+MAV_TYPE_GENERIC = 0
+MAV_TYPE_VTOL_FIXEDROTOR = 22  # PX4's standard VTOL ("VTOL_RESERVED2" in older common.xml)
+MAV_COMP_ID_AUTOPILOT1 = 1
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_STABILIZE_ENABLED = 16
+MAV_MODE_FLAG_MANUAL_INPUT_ENABLED = 64
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_STATE_BOOT = 1
+MAV_STATE_STANDBY = 3
+MAV_STATE_ACTIVE = 4
+MAV_STATE_CRITICAL = 5
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_TEMPORARILY_REJECTED = 1
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+MAV_RESULT_FAILED = 4
+MAV_SEVERITY_CRITICAL = 2
+MAV_SEVERITY_WARNING = 4
+MAV_SEVERITY_INFO = 6
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN = 246
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
+MAV_CMD_DO_SET_MODE = 176
+FORCE_MAGIC = 21196
+PX4_CUSTOM_MAIN_MODE_MANUAL = 1
+PX4_CUSTOM_MAIN_MODE_POSCTL = 3
+PX4_CUSTOM_MAIN_MODE_OFFBOARD = 6
+MSG_ID_AUTOPILOT_VERSION = 148
+# MAV_PROTOCOL_CAPABILITY bits PX4 reports: MISSION_INT, COMMAND_INT, PARAM_ENCODE_BYTEWISE, SET_ATTITUDE_TARGET,
+# SET_POSITION_TARGET_LOCAL_NED, SET_POSITION_TARGET_GLOBAL_INT, FLIGHT_TERMINATION, MAVLINK2
+CAPABILITIES = 4 | 8 | 16 | 64 | 128 | 256 | 2048 | 8192
+
+KILL_SWITCH_ENGAGED_US = 1750  # RC_MAP_KILL_SW channel above this = kill (PX4 switch "on" position)
+_DATAGRAM_MAX = 1200  # bytes per bundled UDP datagram
+_RTT_MAX_NS = 10_000_000  # TIMESYNC: only replies with RTT below this count
+_TIMESYNC_CONVERGE_SAMPLES = 500
+
+
+class TimesyncFilter:
+    """PX4's TIMESYNC request side: requests carry ``ts1`` = board time in ns; a reply (tc1 != 0, ts1 one of
+    ours) with RTT < 10 ms updates the offset (remote minus board clock). Converged after 500 such replies;
+    until then the board uses arrival time for external vision."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self._pending: list[int] = []
+        self.good_replies = 0
+        self.rejected_replies = 0
+        self.offset_ns = 0.0
+        self.last_rtt_ns: int | None = None
+
+    @property
+    def converged(self) -> bool:
+        return self.good_replies >= _TIMESYNC_CONVERGE_SAMPLES
+
+    def request(self, board_ns: int) -> int:
+        self._pending.append(board_ns)
+        if len(self._pending) > 16:
+            del self._pending[0]
+        return board_ns
+
+    def on_reply(self, tc1: int, ts1: int, board_ns: int) -> bool:
+        if tc1 == 0 or ts1 not in self._pending:
+            self.rejected_replies += 1
+            return False
+        self._pending.remove(ts1)
+        rtt = board_ns - ts1
+        self.last_rtt_ns = rtt
+        if rtt < 0 or rtt >= _RTT_MAX_NS:
+            self.rejected_replies += 1
+            return False
+        sample = tc1 - (ts1 + board_ns) / 2.0
+        if self.good_replies == 0:
+            self.offset_ns = sample
+        else:
+            alpha = 0.05 if self.good_replies > 20 else 0.3
+            self.offset_ns += alpha * (sample - self.offset_ns)
+        self.good_replies += 1
+        return True
+
+    def remote_us_to_board_ns(self, time_usec: int) -> float:
+        return time_usec * 1000.0 - self.offset_ns
+
+
+@dataclass(frozen=True, slots=True)
+class BatteryModel:
+    """A battery whose voltage sags slowly with time since boot and with load (0..1)."""
+
+    cells: int = 6
+    full_v_per_cell: float = 4.15
+    sag_v_per_cell_per_s: float = 0.0004
+    load_sag_v_per_cell: float = 0.15
+    empty_v_per_cell: float = 3.5
+
+    def voltage_v(self, since_boot_s: float, load: float) -> float:
+        v = self.full_v_per_cell - self.sag_v_per_cell_per_s * since_boot_s - self.load_sag_v_per_cell * load
+        return self.cells * max(self.empty_v_per_cell, v)
+
+    def remaining_pct(self, voltage_v: float) -> int:
+        per = voltage_v / self.cells
+        frac = (per - self.empty_v_per_cell) / (4.2 - self.empty_v_per_cell)
+        return max(0, min(100, round(100 * frac)))
+
+
+@dataclass(slots=True)
+class _Stream:
+    default_interval_s: float | None  # what SET_MESSAGE_INTERVAL with 0 ("default rate") restores
+    boot_interval_s: float | None  # the rate at boot (None: off until asked)
+    interval_s: float | None
+    next_due_s: float
+    build: Callable[[float], mavlink.MAVLink_message | None]
+
+
+class Px4Board:
+    """Base class of the emulated boards; see the module docstring."""
+
+    mav_type: int = MAV_TYPE_GENERIC
+
+    def __init__(
+        self,
+        *,
+        system_id: int,
+        port: int,
+        params: ParamStore,
+        now_s: float = 0.0,
+        host: str = "127.0.0.1",
+        remote: tuple[str, int] | None = None,
+        ekf_noise_std_m: float = 0.0,
+        seed: int = 0,
+        battery: BatteryModel | None = None,
+        reboot_duration_s: float = 3.0,
+    ) -> None:
+        self.system_id = system_id
+        self.params = params
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setblocking(False)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self._sock.bind((host, port))
+        self.port: int = int(self._sock.getsockname()[1])
+        self._remote = remote  # where to send before anyone spoke to us (PX4's "-o" port); then last sender
+        self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=MAV_COMP_ID_AUTOPILOT1)
+        self._mav.robust_parsing = True
+        self._out: list[bytes] = []
+        self.ekf = EkfStandIn(noise_std_m=ekf_noise_std_m, seed=seed)
+        self.timesync = TimesyncFilter()
+        self.battery = battery or BatteryModel()
+        self.reboot_duration_s = reboot_duration_s
+        self.statustexts: list[str] = []  # STATUSTEXT received from the daemon (or anyone)
+        self.sent_statustexts: list[str] = []  # what this board said
+        self.link_up = True
+        self.rx_count = 0
+        self.rx_dropped_link_down = 0
+        self.rx_bad = 0
+        self.send_errors = 0
+        self.rc_channels_us: tuple[int, ...] = ()
+        self._boot_s = now_s
+        self._reboot_until_s: float | None = None
+        self.reboot_count = 0
+        self.armed = False
+        self._kill_since_s: float | None = None
+        self._now_s = now_s
+        self._truth: PlantTruth | None = None
+        self._streams: dict[int, _Stream] = {}
+        self.custom_main_mode = PX4_CUSTOM_MAIN_MODE_POSCTL
+        self._add_stream(mavlink.MAVLINK_MSG_ID_HEARTBEAT, 1.0, self._msg_heartbeat)
+        self._add_stream(mavlink.MAVLINK_MSG_ID_TIMESYNC, 0.1, self._msg_timesync)
+        self._add_stream(mavlink.MAVLINK_MSG_ID_ATTITUDE, 0.02, self._msg_attitude)
+        self._add_stream(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 0.02, self._msg_local_position)
+        self._add_stream(mavlink.MAVLINK_MSG_ID_SYS_STATUS, 0.2, self._msg_sys_status)
+        self._add_stream(mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 1.0, self._msg_battery)
+
+    # ================================================================ public API
+    def close(self) -> None:
+        self._sock.close()
+
+    @property
+    def rebooting(self) -> bool:
+        return self._reboot_until_s is not None
+
+    @property
+    def boot_time_s(self) -> float:
+        return self._boot_s
+
+    def time_boot_ms(self, now_s: float) -> int:
+        return max(0, int((now_s - self._boot_s) * 1000.0))
+
+    @property
+    def timesync_converged(self) -> bool:
+        return self.timesync.converged
+
+    @property
+    def timesync_offset_ns(self) -> float:
+        return self.timesync.offset_ns
+
+    @property
+    def kill_engaged(self) -> bool:
+        ch = int(self.params.get("RC_MAP_KILL_SW", 0))
+        if ch <= 0 or ch > len(self.rc_channels_us):
+            return False
+        return self.rc_channels_us[ch - 1] > KILL_SWITCH_ENGAGED_US
+
+    def set_rc(self, channels_us: Sequence[int]) -> None:
+        """The receiver's SBUS: channel values in us (channel 1 first)."""
+        self.rc_channels_us = tuple(int(c) for c in channels_us)
+
+    def set_link_up(self, up: bool) -> None:
+        """Link-loss fault: while down, every datagram in both directions is dropped."""
+        self.link_up = up
+
+    def reboot(self, now_s: float, duration_s: float | None = None) -> None:
+        """Reboot (fault injection or MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN): silent for ``duration_s``, then a
+        fresh boot: parameters kept, origin lost, EKF and TIMESYNC reset, disarmed."""
+        d = self.reboot_duration_s if duration_s is None else duration_s
+        self._reboot_until_s = now_s + d
+        self.reboot_count += 1
+        self.armed = False
+        self._kill_since_s = None
+        self.ekf.reset()
+        self.timesync.reset()
+        self._out.clear()
+        for st in self._streams.values():  # message intervals are not persistent in PX4
+            st.interval_s = st.boot_interval_s
+        self._on_reboot()
+
+    def receive(self, now_s: float) -> int:
+        """Drain the socket and handle every message in arrival order; returns the number handled."""
+        self._now_s = now_s
+        handled = 0
+        sock = self._sock
+        while True:
+            try:
+                data, addr = sock.recvfrom(65535)
+            except BlockingIOError:
+                break
+            except OSError as exc:  # e.g. ICMP port unreachable surfaced on Linux
+                if exc.errno in (errno.ECONNREFUSED, errno.EAGAIN):
+                    continue
+                raise
+            if not self.link_up or self._reboot_until_s is not None:
+                self.rx_dropped_link_down += 1
+                continue
+            self._remote = addr
+            try:
+                msgs = self._mav.parse_buffer(data)
+            except mavlink.MAVError:
+                self.rx_bad += 1
+                continue
+            if not msgs:
+                continue
+            for msg in msgs:
+                if msg.get_type() == "BAD_DATA":
+                    self.rx_bad += 1
+                    continue
+                self.rx_count += 1
+                handled += 1
+                self._dispatch(msg, now_s)
+        return handled
+
+    def step(self, now_s: float, truth: PlantTruth) -> None:
+        """Advance the board to ``now_s`` with the plant's truth and send what is due."""
+        self._now_s = now_s
+        self._truth = truth
+        if self._reboot_until_s is not None:
+            if now_s < self._reboot_until_s:
+                return
+            self._boot_s = self._reboot_until_s
+            self._reboot_until_s = None
+            for s in self._streams.values():
+                s.next_due_s = now_s
+        self.ekf.step(now_s, truth.vel_ned_m_s, truth.q_frd_to_ned_wxyz, truth.rates_frd_rad_s)
+        if self.kill_engaged:
+            if self._kill_since_s is None:
+                self._kill_since_s = now_s
+                self._say(MAV_SEVERITY_CRITICAL, "Kill switch engaged")
+            elif self.armed and now_s - self._kill_since_s >= self.params.get("COM_KILL_DISARM", 5.0):
+                self._disarm_now("Disarmed by kill switch")
+        else:
+            self._kill_since_s = None
+        self._step_board(now_s, truth)
+        for s in self._streams.values():
+            if s.interval_s is not None and now_s >= s.next_due_s - 1e-9:
+                msg = s.build(now_s)
+                if msg is not None:
+                    self._queue(msg)
+                nxt = s.next_due_s + s.interval_s
+                s.next_due_s = nxt if nxt > now_s else now_s + s.interval_s
+        self.flush()
+
+    def flush(self) -> None:
+        """Send the queued messages, bundled into datagrams (dropped while the link is down)."""
+        out = self._out
+        if not out:
+            return
+        if not self.link_up or self._remote is None or self._reboot_until_s is not None:
+            out.clear()
+            return
+        chunk: list[bytes] = []
+        size = 0
+        for buf in out:
+            if size + len(buf) > _DATAGRAM_MAX and chunk:
+                self._sendto(b"".join(chunk))
+                chunk, size = [], 0
+            chunk.append(buf)
+            size += len(buf)
+        if chunk:
+            self._sendto(b"".join(chunk))
+        out.clear()
+
+    # ================================================================ hooks for the boards
+    def _step_board(self, now_s: float, truth: PlantTruth) -> None:
+        """Board-specific update, before telemetry."""
+
+    def _on_reboot(self) -> None:
+        """Board-specific state to clear on reboot."""
+
+    def _handle_board_message(self, msg: mavlink.MAVLink_message, now_s: float) -> bool:
+        """Handle a message the base does not know; True when handled."""
+        return False
+
+    def _handle_board_command(self, msg: mavlink.MAVLink_command_long_message, now_s: float) -> int | None:
+        """Handle a COMMAND_LONG the base does not know; returns the MAV_RESULT or None if unknown."""
+        return None
+
+    def landed(self) -> bool:
+        """The board's land detector (base: the plant's ground contact)."""
+        return True if self._truth is None else self._truth.landed
+
+    def _arming_checks(self) -> str | None:
+        """The first failing preflight check, as PX4's STATUSTEXT, or None when arming may proceed."""
+        if self.kill_engaged:
+            return "Preflight Fail: kill switch engaged"
+        if not self.ekf.navigating:
+            return "Preflight Fail: ekf2 not navigating, no position"
+        if not self.ekf.heading_ok:
+            return "Preflight Fail: heading estimate not stable"
+        if not self.ekf.origin_set:
+            return "Preflight Fail: No valid home position (geofence)"
+        return None
+
+    def _on_armed(self, now_s: float) -> None:
+        """Called when arming succeeded."""
+
+    def _load(self) -> float:
+        """0..1 electrical load for the battery sag."""
+        return 0.0
+
+    # ================================================================ internals
+    def _add_stream(
+        self,
+        msg_id: int,
+        default_interval_s: float | None,
+        build: Callable[[float], mavlink.MAVLink_message | None],
+        *,
+        on_at_boot: bool = True,
+    ) -> None:
+        boot = default_interval_s if on_at_boot else None
+        self._streams[msg_id] = _Stream(default_interval_s, boot, boot, self._now_s, build)
+
+    def _sendto(self, data: bytes) -> None:
+        assert self._remote is not None
+        try:
+            self._sock.sendto(data, self._remote)
+        except OSError:
+            self.send_errors += 1
+
+    def _queue(self, msg: mavlink.MAVLink_message) -> None:
+        mav = self._mav
+        self._out.append(msg.pack(mav))
+        mav.seq = (mav.seq + 1) & 0xFF
+
+    def _say(self, severity: int, text: str) -> None:
+        self.sent_statustexts.append(text)
+        self._queue(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
+
+    def _ack(self, msg: mavlink.MAVLink_command_long_message, result: int) -> None:
+        self._queue(
+            mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        )
+
+    def _for_us(self, target_system: int) -> bool:
+        return target_system in (0, self.system_id)
+
+    def _dispatch(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
+        mid = msg.get_msgId()
+        if mid == mavlink.MAVLINK_MSG_ID_ODOMETRY:
+            self._on_odometry(msg, now_s)
+        elif mid == mavlink.MAVLINK_MSG_ID_VISION_POSITION_ESTIMATE:
+            self._on_vpe(msg, now_s)
+        elif mid == mavlink.MAVLINK_MSG_ID_ATT_POS_MOCAP:
+            self.ekf.ignore_att_pos_mocap()
+        elif mid == mavlink.MAVLINK_MSG_ID_TIMESYNC:
+            self._on_timesync(msg, now_s)
+        elif mid == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
+            if self._for_us(msg.target_system):
+                self._on_command(msg, now_s)
+        elif mid == mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST:
+            if self._for_us(msg.target_system):
+                n = len(self.params)
+                for i, e in enumerate(self.params.entries()):
+                    self._queue_param(e, i, n)
+        elif mid == mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ:
+            if self._for_us(msg.target_system):
+                self._on_param_read(msg)
+        elif mid == mavlink.MAVLINK_MSG_ID_PARAM_SET:
+            if self._for_us(msg.target_system):
+                self._on_param_set(msg)
+        elif mid == mavlink.MAVLINK_MSG_ID_SET_GPS_GLOBAL_ORIGIN:
+            if self._for_us(msg.target_system):
+                self._on_origin(msg, now_s)
+        elif mid == mavlink.MAVLINK_MSG_ID_STATUSTEXT:
+            self.statustexts.append(msg.text)
+        elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            pass
+        else:
+            self._handle_board_message(msg, now_s)
+
+    # --- external vision ---
+    def _sample_time_s(self, time_usec: int, now_s: float) -> float:
+        if not self.timesync.converged or time_usec <= 0:
+            return now_s
+        board_ns = self.timesync.remote_us_to_board_ns(time_usec)
+        t = self._boot_s + board_ns / 1e9
+        return min(t, now_s)
+
+    def _on_odometry(self, msg: mavlink.MAVLink_odometry_message, now_s: float) -> None:
+        q = msg.q
+        self.ekf.on_vision(
+            now_s,
+            self._sample_time_s(msg.time_usec, now_s),
+            pos_ned_m=(msg.x, msg.y, msg.z),
+            q_wxyz=(q[0], q[1], q[2], q[3]),
+            frame_id=msg.frame_id,
+            reset_counter=msg.reset_counter,
+            estimator_type=msg.estimator_type,
+        )
+
+    def _on_vpe(self, msg: mavlink.MAVLink_vision_position_estimate_message, now_s: float) -> None:
+        self.ekf.on_vision(
+            now_s,
+            self._sample_time_s(msg.usec, now_s),
+            pos_ned_m=(msg.x, msg.y, msg.z),
+            q_wxyz=None,
+            frame_id=MAV_FRAME_LOCAL_NED,
+            reset_counter=msg.reset_counter,
+            estimator_type=MAV_ESTIMATOR_TYPE_VISION,
+        )
+
+    def _on_origin(self, msg: mavlink.MAVLink_set_gps_global_origin_message, now_s: float) -> None:
+        self.ekf.set_origin(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+        self._queue(
+            mavlink.MAVLink_gps_global_origin_message(
+                msg.latitude, msg.longitude, msg.altitude, int((now_s - self._boot_s) * 1e6)
+            )
+        )
+
+    # --- timesync ---
+    def _on_timesync(self, msg: mavlink.MAVLink_timesync_message, now_s: float) -> None:
+        board_ns = round((now_s - self._boot_s) * 1e9)
+        if msg.tc1 == 0:  # a request from the other side: answer it like PX4 does
+            self._queue(mavlink.MAVLink_timesync_message(board_ns, msg.ts1))
+        else:
+            self.timesync.on_reply(msg.tc1, msg.ts1, board_ns)
+
+    # --- parameters ---
+    def _queue_param(self, e: ParamEntry, index: int, count: int) -> None:
+        self._queue(mavlink.MAVLink_param_value_message(e.name.encode(), encode_bytewise(e), e.type_id, count, index))
+
+    def _on_param_read(self, msg: mavlink.MAVLink_param_request_read_message) -> None:
+        if msg.param_index >= 0:
+            e = self.params.by_index(msg.param_index)
+        else:
+            e = self.params.entry(_param_name(msg.param_id))
+        if e is not None:
+            self._queue_param(e, self.params.index_of(e.name), len(self.params))
+
+    def _on_param_set(self, msg: mavlink.MAVLink_param_set_message) -> None:
+        name = _param_name(msg.param_id)
+        old = self.params.entry(name)
+        if old is None:
+            self._say(MAV_SEVERITY_WARNING, f"unknown param: {name}")
+            return
+        new = self.params.set(name, decode_bytewise(msg.param_value, old.type_id))
+        if new is not None:
+            self._queue_param(new, self.params.index_of(name), len(self.params))
+
+    # --- commands ---
+    def _on_command(self, msg: mavlink.MAVLink_command_long_message, now_s: float) -> None:
+        cmd = msg.command
+        if cmd == MAV_CMD_COMPONENT_ARM_DISARM:
+            self._ack(msg, self._on_arm_disarm(msg.param1, msg.param2, now_s))
+        elif cmd == MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
+            if round(msg.param1) != 1:
+                self._ack(msg, MAV_RESULT_UNSUPPORTED)
+            elif self.armed:
+                self._say(MAV_SEVERITY_CRITICAL, "Reboot denied: vehicle armed")
+                self._ack(msg, MAV_RESULT_DENIED)
+            else:
+                self._ack(msg, MAV_RESULT_ACCEPTED)
+                self.flush()
+                self.reboot(now_s)
+        elif cmd == MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._ack(msg, self._on_set_interval(int(msg.param1), msg.param2, now_s))
+        elif cmd in (MAV_CMD_REQUEST_MESSAGE, MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            if cmd == MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES or int(msg.param1) == MSG_ID_AUTOPILOT_VERSION:
+                self._ack(msg, MAV_RESULT_ACCEPTED)
+                self._queue(self._msg_autopilot_version())
+            elif int(msg.param1) in self._streams:
+                self._ack(msg, MAV_RESULT_ACCEPTED)
+                one = self._streams[int(msg.param1)].build(now_s)
+                if one is not None:
+                    self._queue(one)
+            else:
+                self._ack(msg, MAV_RESULT_UNSUPPORTED)
+        else:
+            result = self._handle_board_command(msg, now_s)
+            self._ack(msg, MAV_RESULT_UNSUPPORTED if result is None else result)
+
+    def _on_set_interval(self, msg_id: int, interval_us: float, now_s: float) -> int:
+        s = self._streams.get(msg_id)
+        if s is None:
+            return MAV_RESULT_UNSUPPORTED
+        if interval_us == 0:
+            s.interval_s = s.default_interval_s
+        elif interval_us < 0:
+            s.interval_s = None
+        else:
+            s.interval_s = max(interval_us / 1e6, 0.001)
+        s.next_due_s = now_s
+        return MAV_RESULT_ACCEPTED
+
+    def _on_arm_disarm(self, param1: float, param2: float, now_s: float) -> int:
+        forced = round(param2) == FORCE_MAGIC
+        if param1 >= 0.5:
+            if self.armed:
+                return MAV_RESULT_ACCEPTED
+            reason = self._arming_checks()  # force-arm still runs them (SPEC section 3)
+            if reason is not None:
+                self._say(MAV_SEVERITY_CRITICAL, reason)
+                return MAV_RESULT_DENIED
+            self.armed = True
+            self._on_armed(now_s)
+            return MAV_RESULT_ACCEPTED
+        if not self.armed:
+            return MAV_RESULT_ACCEPTED
+        if not forced and not self.landed():
+            self._say(MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
+            return MAV_RESULT_DENIED
+        self._disarm_now("Disarmed by external command" if not forced else "Disarmed by force")
+        return MAV_RESULT_ACCEPTED
+
+    def _disarm_now(self, why: str) -> None:
+        if self.armed:
+            self.armed = False
+            self._say(MAV_SEVERITY_INFO, why)
+
+    # --- telemetry builders ---
+    def _base_mode(self) -> int:
+        m = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_STABILIZE_ENABLED | MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        return m | MAV_MODE_FLAG_SAFETY_ARMED if self.armed else m
+
+    def _system_status(self) -> int:
+        return MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY
+
+    def _msg_heartbeat(self, now_s: float) -> mavlink.MAVLink_message:
+        return mavlink.MAVLink_heartbeat_message(
+            int(self.params.get("MAV_TYPE", self.mav_type)),
+            MAV_AUTOPILOT_PX4,
+            self._base_mode(),
+            self.custom_main_mode << 16,
+            self._system_status(),
+            3,
+        )
+
+    def _msg_timesync(self, now_s: float) -> mavlink.MAVLink_message:
+        board_ns = round((now_s - self._boot_s) * 1e9)
+        return mavlink.MAVLink_timesync_message(0, self.timesync.request(board_ns))
+
+    def _msg_attitude(self, now_s: float) -> mavlink.MAVLink_message | None:
+        if self._truth is None:
+            return None
+        r, p, y = self.ekf.euler_rad()
+        w = self.ekf.rates_frd_rad_s
+        return mavlink.MAVLink_attitude_message(self.time_boot_ms(now_s), r, p, y, w[0], w[1], w[2])
+
+    def _msg_local_position(self, now_s: float) -> mavlink.MAVLink_message | None:
+        ekf = self.ekf
+        if not ekf.navigating:
+            return None  # no valid local position: PX4's estimate is invalid, the daemon sees it stop
+        p = ekf.pos_ned_m
+        v = ekf.vel_ned_m_s
+        return mavlink.MAVLink_local_position_ned_message(self.time_boot_ms(now_s), p[0], p[1], p[2], v[0], v[1], v[2])
+
+    def battery_voltage_v(self, now_s: float) -> float:
+        return self.battery.voltage_v(now_s - self._boot_s, self._load())
+
+    def _msg_sys_status(self, now_s: float) -> mavlink.MAVLink_message:
+        v = self.battery_voltage_v(now_s)
+        return mavlink.MAVLink_sys_status_message(
+            0, 0, 0, 100, round(v * 1000), -1, self.battery.remaining_pct(v), 0, 0, 0, 0, 0, 0
+        )
+
+    def _msg_battery(self, now_s: float) -> mavlink.MAVLink_message:
+        v = self.battery_voltage_v(now_s)
+        cells = [65535] * 10
+        cells[0] = min(65534, round(v * 1000))
+        return mavlink.MAVLink_battery_status_message(0, 0, 0, 32767, cells, -1, -1, -1, self.battery.remaining_pct(v))
+
+    def _msg_autopilot_version(self) -> mavlink.MAVLink_message:
+        return mavlink.MAVLink_autopilot_version_message(
+            CAPABILITIES, (1 << 24) | (15 << 16), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.system_id
+        )
+
+
+def _param_name(raw: str | bytes) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return raw.split("\x00", 1)[0]
+
+
+def finite_or(value: float, fallback: float) -> float:
+    return value if math.isfinite(value) else fallback

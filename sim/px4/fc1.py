@@ -1,0 +1,186 @@
+"""Emulated FC1, the stop-rotor board: PX4 with six "Peripheral via Actuator Set 1..6" outputs driven by
+MAV_CMD_DO_SET_ACTUATOR, the bidirectional main rotor ESC, and RAW_RPM for the rotor and counterbalances.
+
+Output rule (PX4's, SPEC section 3):
+- DO_SET_ACTUATOR (COMMAND_LONG, param7 = 0) sets params 1..6; the values latch (no timeout, kept across
+  disarm and re-arm, cleared only by a reboot); NaN leaves a set unchanged; values are clamped to [-1, 1]
+  (PX4's output stage constrains; it never refuses a value). param7 != 0 addresses another set group that
+  this airframe does not have: DENIED (real PX4 silently ignores it; an explicit refusal is kinder).
+- Outputs only while armed and the kill switch is off; otherwise every channel sits at its disarmed PWM
+  (PWM_MAIN_DISn from the params file; defaults 1500 us for the 3D rotor ESC = neutral, 1000 us for the
+  counterbalance ESCs, 0 = no pulse for the servos, which then hold their last physical position; a
+  non-zero disarmed PWM on a servo drives it there, as on the real board).
+- Armed: value v in [-1, 1] -> PWM_MAIN_MINn + (v + 1) / 2 * (PWM_MAIN_MAXn - PWM_MAIN_MINn) (defaults
+  1000 / 2000, centre 1500 = 0). A set that was never given a value outputs its disarmed PWM.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sim.interfaces import PlantTruth
+from sim.px4.common import (
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_TYPE_GENERIC,
+    BatteryModel,
+    Px4Board,
+    mavlink,
+)
+from sim.px4.params import ParamStore
+
+MAV_CMD_DO_SET_ACTUATOR = 187
+MSG_ID_RAW_RPM = 339
+RAW_RPM_DEFAULT_INTERVAL_S = 0.2  # PX4's onboard-mode default for RAW_RPM is 5 Hz
+_RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+# (default min, max, disarmed) PWM per output 1..6 (MAIN1..6 carry sets 1..6 on this airframe)
+_PWM_DEFAULTS = (
+    (1000, 2000, 1500),  # 1 main rotor ESC, bidirectional: disarmed = neutral
+    (1000, 2000, 1000),  # 2 counterbalance ESC left
+    (1000, 2000, 1000),  # 3 counterbalance ESC right
+    (1000, 2000, 0),  # 4 tilt servo left (no pulse when disarmed)
+    (1000, 2000, 0),  # 5 tilt servo right
+    (1000, 2000, 0),  # 6 CoP rail servo
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Fc1Outputs:
+    """What FC1's outputs do to the plant, in the actuator space of ``PlantInputs``."""
+
+    rotor_esc: float
+    cb_throttle_left: float
+    cb_throttle_right: float
+    cb_tilt_left: float
+    cb_tilt_right: float
+    cop_rail: float
+
+
+class Fc1Board(Px4Board):
+    """FC1 reports MAV_TYPE_GENERIC (it flies nothing on its own; PX4 reports MAV_TYPE from its parameter,
+    which the params file may set)."""
+
+    mav_type = MAV_TYPE_GENERIC
+
+    def __init__(
+        self,
+        *,
+        port: int,
+        params: ParamStore,
+        system_id: int = 1,
+        now_s: float = 0.0,
+        raw_rpm_on_at_boot: bool = False,
+        host: str = "127.0.0.1",
+        remote: tuple[str, int] | None = None,
+        ekf_noise_std_m: float = 0.0,
+        seed: int = 0,
+        battery: BatteryModel | None = None,
+        reboot_duration_s: float = 3.0,
+    ) -> None:
+        super().__init__(
+            system_id=system_id,
+            port=port,
+            params=params,
+            now_s=now_s,
+            host=host,
+            remote=remote,
+            ekf_noise_std_m=ekf_noise_std_m,
+            seed=seed,
+            battery=battery or BatteryModel(cells=6),
+            reboot_duration_s=reboot_duration_s,
+        )
+        self.actuator_values: list[float] = [math.nan] * 6  # latched, in [-1, 1]; NaN = never set
+        # last physical servo command, held while outputs are off (PlantInputs defaults at power-up)
+        self._held = [0.0, 0.0, -1.0]
+        self.actuator_commands = 0
+        self._add_stream(MSG_ID_RAW_RPM, RAW_RPM_DEFAULT_INTERVAL_S, self._msg_raw_rpm, on_at_boot=raw_rpm_on_at_boot)
+
+    # ------------------------------------------------------------------ outputs
+    @property
+    def outputs_active(self) -> bool:
+        return self.armed and not self.kill_engaged and not self.rebooting
+
+    def _pwm_limits(self, i: int) -> tuple[float, float, float]:
+        dmin, dmax, ddis = _PWM_DEFAULTS[i]
+        n = i + 1
+        p = self.params
+        return p.get(f"PWM_MAIN_MIN{n}", dmin), p.get(f"PWM_MAIN_MAX{n}", dmax), p.get(f"PWM_MAIN_DIS{n}", ddis)
+
+    def _pwm_float(self) -> list[float]:
+        """Per output, the PWM in us (0 = no pulse), unrounded."""
+        out: list[float] = []
+        active = self.outputs_active
+        for i in range(6):
+            lo, hi, dis = self._pwm_limits(i)
+            v = self.actuator_values[i]
+            if active and not math.isnan(v):
+                out.append(lo + (v + 1.0) * 0.5 * (hi - lo))
+            else:
+                out.append(dis)  # disarmed, killed, or never set (PX4 outputs the disarmed value for NaN)
+        return out
+
+    @property
+    def pwm_outputs(self) -> tuple[int, int, int, int, int, int]:
+        o = [round(x) for x in self._pwm_float()]
+        return (o[0], o[1], o[2], o[3], o[4], o[5])
+
+    def outputs(self) -> Fc1Outputs:
+        """The plant's view of the six outputs, derived from the PWM: a pulse maps back linearly to -1..+1
+        (so a disarmed PWM of 1500 on a servo centres it, 1500 on the 3D ESC is neutral); no pulse (0) means
+        an ESC stops (rotor 0 = no torque, counterbalance -1) and a servo holds its last position."""
+        pwm = self._pwm_float()
+        vals: list[float] = []
+        for i in range(6):
+            lo, hi, _ = self._pwm_limits(i)
+            if pwm[i] <= 0.0:
+                if i == 0:
+                    vals.append(0.0)
+                elif i < 3:
+                    vals.append(-1.0)
+                else:
+                    vals.append(self._held[i - 3])
+                continue
+            v = 2.0 * (pwm[i] - lo) / (hi - lo) - 1.0 if hi > lo else 0.0
+            v = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
+            if i >= 3:
+                self._held[i - 3] = v
+            vals.append(v)
+        return Fc1Outputs(vals[0], vals[1], vals[2], vals[3], vals[4], vals[5])
+
+    # ------------------------------------------------------------------ board hooks
+    def _on_reboot(self) -> None:
+        self.actuator_values = [math.nan] * 6
+
+    def _step_board(self, now_s: float, truth: PlantTruth) -> None:
+        self.outputs()  # keeps the servos' held positions current even if the runner reads them less often
+
+    def _handle_board_command(self, msg: mavlink.MAVLink_command_long_message, now_s: float) -> int | None:
+        if msg.command != MAV_CMD_DO_SET_ACTUATOR:
+            return None
+        if not math.isfinite(msg.param7) or int(msg.param7 + 0.5) != 0:
+            return MAV_RESULT_DENIED
+        values = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6)
+        for i, v in enumerate(values):
+            if math.isnan(v):
+                continue  # NaN: leave this set unchanged
+            self.actuator_values[i] = -1.0 if v < -1.0 else (1.0 if v > 1.0 else float(v))
+        self.actuator_commands += 1
+        return MAV_RESULT_ACCEPTED
+
+    def _load(self) -> float:
+        if not self.outputs_active:
+            return 0.0
+        a = self.actuator_values
+        cb = sum(0.0 if math.isnan(x) else (x + 1.0) * 0.5 for x in a[1:3]) / 2.0
+        rotor = 0.0 if math.isnan(a[0]) else abs(a[0])
+        return min(1.0, 0.5 * cb + 0.5 * rotor)
+
+    def _msg_raw_rpm(self, now_s: float) -> mavlink.MAVLink_message | None:
+        t = self._truth
+        if t is None:
+            return None
+        # index 1 and 2 go out with index 0, in order
+        self._queue(mavlink.MAVLink_raw_rpm_message(0, t.rotor_speed_rad_s * _RAD_S_TO_RPM))
+        self._queue(mavlink.MAVLink_raw_rpm_message(1, t.cb_speed_left_rad_s * _RAD_S_TO_RPM))
+        return mavlink.MAVLink_raw_rpm_message(2, t.cb_speed_right_rad_s * _RAD_S_TO_RPM)

@@ -1,0 +1,486 @@
+"""Emulated FC2: stock PX4 standard VTOL with the four quad motors. See README.md for what is modelled.
+
+Modes: position mode from the RC sticks (default), offboard (SET_POSITION_TARGET_LOCAL_NED after
+MAV_CMD_DO_SET_MODE custom main mode 6, needs a > 2 Hz stream, falls back to position mode after
+COM_OF_LOSS_T), and a failsafe descend when the local position is lost in the air. VTOL: MC,
+TRANSITION_TO_FW (quads hold altitude level, completes at VT_ARSP_TRANS after VT_TRANS_MIN_TM, aborts after
+VT_TRANS_TIMEOUT), FW (quads off, altitude held with a pitch setpoint), TRANSITION_TO_MC (VT_B_TRANS_DUR).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from sim.interfaces import PlantTruth
+from sim.px4.common import (
+    MAV_CMD_DO_SET_MODE,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+    MAV_RESULT_UNSUPPORTED,
+    MAV_SEVERITY_CRITICAL,
+    MAV_SEVERITY_INFO,
+    MAV_SEVERITY_WARNING,
+    MAV_TYPE_VTOL_FIXEDROTOR,
+    PX4_CUSTOM_MAIN_MODE_OFFBOARD,
+    PX4_CUSTOM_MAIN_MODE_POSCTL,
+    BatteryModel,
+    Px4Board,
+    mavlink,
+)
+from sim.px4.ekf import quat_to_euler
+from sim.px4.mc_control import McController, McGains, McSetpoint
+from sim.px4.params import ParamStore
+from spero_onboard.core.params import PAPER, VehicleParams
+from spero_onboard.core.states import VtolMode
+
+MAV_CMD_DO_VTOL_TRANSITION = 3000
+MAV_LANDED_STATE_ON_GROUND = 1
+MAV_LANDED_STATE_IN_AIR = 2
+MAV_LANDED_STATE_TAKEOFF = 3
+MAV_LANDED_STATE_LANDING = 4
+IDLE_THROTTLE = 0.05  # armed on the ground: motors spin at idle
+TAKEOFF_HEIGHT_M = 0.5  # TAKEOFF -> IN_AIR above this height over the take-off point
+LAND_CONFIRM_S = 0.5  # ground contact with low thrust demand for this long -> ON_GROUND
+_MASK_POS = 0b111
+_MASK_VEL = 0b111000
+_MASK_ACC = 0b111000000
+_MASK_YAW = 1 << 10
+_MASK_YAW_RATE = 1 << 11
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Fc2Setpoint:
+    """What FC2's controller is holding, in its local NED frame (the EKF's: includes any origin z offset)."""
+
+    pos_ned_m: Vec3
+    vel_ned_m_s: Vec3
+    yaw_rad: float
+    roll_rad: float
+    pitch_rad: float
+    mode: str  # "position" | "offboard" | "failsafe_descend" | "transition" | "fw" | "idle"
+
+
+@dataclass(frozen=True, slots=True)
+class Fc2Outputs:
+    quad_throttle: tuple[float, float, float, float]  # PX4 quad-x order FR, RL, FL, RR, 0..1
+    vtol_state: VtolMode
+    fw_pitch_setpoint_rad: float  # FW altitude hold's pitch demand (no elevator channel in PlantInputs)
+
+
+@dataclass(frozen=True, slots=True)
+class _Offboard:
+    t_s: float
+    type_mask: int
+    pos: Vec3
+    vel: Vec3
+    acc: Vec3
+    yaw: float
+    yaw_rate: float
+
+
+class Fc2Board(Px4Board):
+    mav_type = MAV_TYPE_VTOL_FIXEDROTOR
+
+    def __init__(
+        self,
+        *,
+        port: int,
+        params: ParamStore,
+        system_id: int = 2,
+        now_s: float = 0.0,
+        vehicle: VehicleParams = PAPER,
+        control_in_step: bool = True,
+        host: str = "127.0.0.1",
+        remote: tuple[str, int] | None = None,
+        ekf_noise_std_m: float = 0.0,
+        seed: int = 0,
+        battery: BatteryModel | None = None,
+        reboot_duration_s: float = 3.0,
+    ) -> None:
+        super().__init__(
+            system_id=system_id,
+            port=port,
+            params=params,
+            now_s=now_s,
+            host=host,
+            remote=remote,
+            ekf_noise_std_m=ekf_noise_std_m,
+            seed=seed,
+            battery=battery or BatteryModel(cells=4),
+            reboot_duration_s=reboot_duration_s,
+        )
+        self.vehicle = vehicle
+        self.gains = McGains.from_params(params, vehicle)
+        self.controller = McController(self.gains, vehicle)
+        self.control_in_step = control_in_step
+        self._last_control_s: float | None = None
+        self.vtol_state = VtolMode.MC
+        self._vtol_since_s = now_s
+        self.landed_state = MAV_LANDED_STATE_ON_GROUND
+        self._contact_since_s: float | None = None
+        self._landed_since_s: float | None = now_s
+        self._armed_s: float | None = None
+        self._took_off = False
+        self._takeoff_z = 0.0
+        self.failsafe = False
+        self._offboard: _Offboard | None = None
+        self._pos_sp = [math.nan, math.nan, math.nan]
+        self._vel_ff = [0.0, 0.0, 0.0]
+        self._yaw_sp = 0.0
+        self._fw_alt_sp: float = 0.0
+        self.fw_pitch_setpoint_rad = 0.0
+        self._quad: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._setpoint = Fc2Setpoint((math.nan,) * 3, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, "idle")
+        self._add_stream(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 0.2, self._msg_ext_sys_state)
+        self._add_stream(mavlink.MAVLINK_MSG_ID_RC_CHANNELS, 0.05, self._msg_rc_channels)
+
+    # ================================================================ public
+    @property
+    def setpoint(self) -> Fc2Setpoint:
+        return self._setpoint
+
+    def outputs(self) -> Fc2Outputs:
+        return Fc2Outputs(self._quad, self.vtol_state, self.fw_pitch_setpoint_rad)
+
+    def landed(self) -> bool:
+        return self.landed_state == MAV_LANDED_STATE_ON_GROUND
+
+    @property
+    def offboard(self) -> bool:
+        return self.custom_main_mode == PX4_CUSTOM_MAIN_MODE_OFFBOARD
+
+    def sticks(self) -> tuple[float, float, float, float]:
+        """(pitch fwd+, roll right+, throttle up+, yaw right+), each -1..1 with PX4's dead zone applied;
+        channels from RC_MAP_PITCH/ROLL/THROTTLE/YAW (fallback 2/1/3/4), 1000..2000 us, centre 1500."""
+        rc = self.rc_channels_us
+        out: list[float] = []
+        for name, fallback in (("RC_MAP_PITCH", 2), ("RC_MAP_ROLL", 1), ("RC_MAP_THROTTLE", 3), ("RC_MAP_YAW", 4)):
+            ch = int(self.params.get(name, fallback)) or fallback
+            raw = rc[ch - 1] if 0 < ch <= len(rc) else 1500
+            v = max(-1.0, min(1.0, (raw - 1500) / 500.0))
+            dz = self.gains.hold_dz
+            v = 0.0 if abs(v) < dz else math.copysign((abs(v) - dz) / (1.0 - dz), v)
+            out.append(v)
+        return (out[0], out[1], out[2], out[3])
+
+    def control_step(self, now_s: float, dt_s: float, truth: PlantTruth) -> None:
+        """One controller update (100-500 Hz; tuned and tested at 100 Hz). Uses the EKF position, the IMU's
+        (true) velocity, attitude and rates."""
+        self._truth = truth
+        self._last_control_s = now_s
+        dt_s = max(0.0, min(dt_s, 0.05))
+        if not self.armed or self.kill_engaged or self.rebooting:
+            self._quad = (0.0, 0.0, 0.0, 0.0)
+            self.controller.reset()
+            self._hold_here(truth)
+            self._setpoint = self._make_sp("idle", truth)
+            return
+        if self.landed_state == MAV_LANDED_STATE_ON_GROUND:
+            self._quad = (IDLE_THROTTLE,) * 4
+            self.controller.reset()
+            self._hold_here(truth)
+            if self.sticks()[2] > 0.0 and self.ekf.navigating:
+                self.landed_state = MAV_LANDED_STATE_TAKEOFF
+                self._took_off = True
+                self._takeoff_z = self.ekf.pos_ned_m[2]
+                self._landed_since_s = None
+            else:
+                self._setpoint = self._make_sp("idle", truth)
+                return
+        if self.vtol_state == VtolMode.FW:
+            self._quad = (0.0, 0.0, 0.0, 0.0)
+            self.controller.reset()
+            z = self.ekf.pos_ned_m[2]
+            vz = truth.vel_ned_m_s[2]
+            # TECS-like: pitch up when below the altitude setpoint (NED: z > z_sp) or sinking
+            self.fw_pitch_setpoint_rad = max(-0.35, min(0.35, 0.15 * (z - self._fw_alt_sp) + 0.1 * vz))
+            self._setpoint = Fc2Setpoint(
+                (math.nan, math.nan, self._fw_alt_sp),
+                truth.vel_ned_m_s,
+                self._yaw_sp,
+                0.0,
+                self.fw_pitch_setpoint_rad,
+                "fw",
+            )
+            return
+        sp, mode = self._mc_setpoint(now_s, dt_s, truth)
+        pos = self.ekf.pos_ned_m
+        out = self.controller.update(
+            dt_s, sp, pos=pos, vel=truth.vel_ned_m_s, q=truth.q_frd_to_ned_wxyz, rates=truth.rates_frd_rad_s
+        )
+        self._quad = out.quad_throttle
+        r, p, _ = quat_to_euler(out.q_sp)
+        self._setpoint = Fc2Setpoint(sp.pos_ned_m, sp.vel_ff_ned_m_s, sp.yaw_rad, r, p, mode)
+        self._land_detect(now_s, truth, out.thrust_norm)
+
+    # ================================================================ internals
+    def _make_sp(self, mode: str, truth: PlantTruth) -> Fc2Setpoint:
+        return Fc2Setpoint(
+            (self._pos_sp[0], self._pos_sp[1], self._pos_sp[2]), (0.0, 0.0, 0.0), self._yaw_sp, 0.0, 0.0, mode
+        )
+
+    def _hold_here(self, truth: PlantTruth) -> None:
+        p = self.ekf.pos_ned_m
+        self._pos_sp = [p[0], p[1], p[2]]
+        self._vel_ff = [0.0, 0.0, 0.0]
+        self._yaw_sp = quat_to_euler(truth.q_frd_to_ned_wxyz)[2]
+
+    def _mc_setpoint(self, now_s: float, dt_s: float, truth: PlantTruth) -> tuple[McSetpoint, str]:
+        g = self.gains
+        if not self.ekf.navigating:
+            if not self.failsafe:
+                self.failsafe = True
+                self._say(MAV_SEVERITY_CRITICAL, "Failsafe: no local position, descending")
+            self.landed_state = MAV_LANDED_STATE_LANDING
+            nan = math.nan
+            return McSetpoint((nan, nan, nan), (0.0, 0.0, g.land_speed_m_s), yaw_rad=self._yaw_sp), "failsafe_descend"
+        if self.failsafe:
+            nan = math.nan
+            return McSetpoint((nan, nan, nan), (0.0, 0.0, g.land_speed_m_s), yaw_rad=self._yaw_sp), "failsafe_descend"
+        transitioning = self.vtol_state in (VtolMode.TRANSITION_TO_FW, VtolMode.TRANSITION_TO_MC)
+        if self.offboard and self._offboard is not None and not transitioning:
+            return self._offboard_setpoint(truth), "offboard"
+        # position mode: sticks -> smoothed velocity -> integrated position setpoint (PX4's smooth-vel task)
+        sx, sy, sz, syaw = self.sticks()
+        yaw = quat_to_euler(truth.q_frd_to_ned_wxyz)[2]
+        c, s = math.cos(yaw), math.sin(yaw)
+        vmax = g.vel_manual_m_s
+        target = [
+            (c * sx - s * sy) * vmax,
+            (s * sx + c * sy) * vmax,
+            -sz * g.vel_max_up_m_s if sz > 0.0 else -sz * g.vel_max_dn_m_s,
+        ]
+        if transitioning:
+            target[0] = target[1] = 0.0
+        acc = [0.0, 0.0, 0.0]
+        for i in range(3):
+            lim = g.acc_hor_m_s2 if i < 2 else (g.acc_up_m_s2 if target[2] < self._vel_ff[2] else g.acc_down_m_s2)
+            dv = max(-lim * dt_s, min(lim * dt_s, target[i] - self._vel_ff[i]))
+            self._vel_ff[i] += dv
+            acc[i] = dv / dt_s if dt_s > 0.0 else 0.0
+            if not math.isfinite(self._pos_sp[i]):
+                self._pos_sp[i] = self.ekf.pos_ned_m[i]
+            self._pos_sp[i] += self._vel_ff[i] * dt_s
+        self._yaw_sp = _wrap(self._yaw_sp + syaw * g.man_yaw_max_rad_s * dt_s)
+        if transitioning:  # PX4 keeps the vehicle level and holds altitude while the pusher accelerates it
+            p = self.ekf.pos_ned_m
+            self._pos_sp[0], self._pos_sp[1] = p[0], p[1]
+            return (
+                McSetpoint(
+                    (math.nan, math.nan, self._pos_sp[2]),
+                    (0.0, 0.0, self._vel_ff[2]),
+                    yaw_rad=self._yaw_sp,
+                    level_xy=True,
+                ),
+                "transition",
+            )
+        return (
+            McSetpoint(
+                (self._pos_sp[0], self._pos_sp[1], self._pos_sp[2]),
+                (self._vel_ff[0], self._vel_ff[1], self._vel_ff[2]),
+                (acc[0], acc[1], acc[2]),
+                self._yaw_sp,
+                syaw * g.man_yaw_max_rad_s,
+            ),
+            "position",
+        )
+
+    def _offboard_setpoint(self, truth: PlantTruth) -> McSetpoint:
+        o = self._offboard
+        assert o is not None
+        m = o.type_mask
+        p = self.ekf.pos_ned_m
+        pos = (math.nan, math.nan, math.nan) if m & _MASK_POS else o.pos
+        vel = (0.0, 0.0, 0.0) if m & _MASK_VEL else o.vel
+        acc = (0.0, 0.0, 0.0) if m & _MASK_ACC else o.acc
+        if m & _MASK_YAW or not math.isfinite(o.yaw):
+            yaw = self._yaw_sp
+        else:
+            yaw = o.yaw
+        yaw_rate = 0.0 if (m & _MASK_YAW_RATE or not math.isfinite(o.yaw_rate)) else o.yaw_rate
+        self._yaw_sp = yaw
+        self._pos_sp = [pos[i] if math.isfinite(pos[i]) else p[i] for i in range(3)]
+        self._vel_ff = [0.0, 0.0, 0.0]
+        return McSetpoint(pos, vel, acc, yaw, yaw_rate)
+
+    def _land_detect(self, now_s: float, truth: PlantTruth, thrust_norm: float) -> None:
+        height = self._takeoff_z - self.ekf.pos_ned_m[2]
+        if self.landed_state == MAV_LANDED_STATE_TAKEOFF and height > TAKEOFF_HEIGHT_M:
+            self.landed_state = MAV_LANDED_STATE_IN_AIR
+        descending = self._vel_ff[2] > 0.1 or self.failsafe
+        if self.landed_state == MAV_LANDED_STATE_IN_AIR and descending and height < TAKEOFF_HEIGHT_M:
+            self.landed_state = MAV_LANDED_STATE_LANDING
+        if self.landed_state == MAV_LANDED_STATE_LANDING and not descending and height > TAKEOFF_HEIGHT_M:
+            self.landed_state = MAV_LANDED_STATE_IN_AIR
+        low_demand = thrust_norm < 0.9 * self.gains.hover_thrust or descending
+        if truth.landed and low_demand and self.landed_state != MAV_LANDED_STATE_TAKEOFF:
+            if self._contact_since_s is None:
+                self._contact_since_s = now_s
+            elif now_s - self._contact_since_s >= LAND_CONFIRM_S:
+                self.landed_state = MAV_LANDED_STATE_ON_GROUND
+                self._landed_since_s = now_s
+                self._quad = (IDLE_THROTTLE,) * 4
+                self._say(MAV_SEVERITY_INFO, "Landing detected")
+        else:
+            self._contact_since_s = None
+
+    # ================================================================ board hooks
+    def _step_board(self, now_s: float, truth: PlantTruth) -> None:
+        if self.control_in_step:
+            last = self._last_control_s
+            self.control_step(now_s, 0.01 if last is None else now_s - last, truth)
+        if not self.armed:
+            self.landed_state = MAV_LANDED_STATE_ON_GROUND if truth.landed else MAV_LANDED_STATE_IN_AIR
+            self.failsafe = False
+            self._took_off = False
+        elif self.landed_state == MAV_LANDED_STATE_ON_GROUND:
+            if self._landed_since_s is None:
+                self._landed_since_s = now_s
+            if self._took_off:
+                if now_s - self._landed_since_s >= self.params.get("COM_DISARM_LAND", 2.0) > 0.0:
+                    self._disarm_now("Disarmed: landed")
+            elif self._armed_s is not None:
+                pre = self.params.get("COM_DISARM_PRFLT", 10.0)
+                if pre > 0.0 and now_s - self._armed_s >= pre:
+                    self._disarm_now("Disarmed: no takeoff")
+        self._step_vtol(now_s, truth)
+        self._step_offboard(now_s)
+
+    def _step_vtol(self, now_s: float, truth: PlantTruth) -> None:
+        since = now_s - self._vtol_since_s
+        p = self.params
+        if self.vtol_state == VtolMode.TRANSITION_TO_FW:
+            if truth.airspeed_m_s >= p.get("VT_ARSP_TRANS", 10.0) and since >= p.get("VT_TRANS_MIN_TM", 2.0):
+                self._set_vtol(VtolMode.FW, now_s)
+                self._fw_alt_sp = self.ekf.pos_ned_m[2]
+                self._say(MAV_SEVERITY_INFO, "Transition to fixed-wing complete")
+            elif since >= p.get("VT_TRANS_TIMEOUT", 15.0):
+                self._set_vtol(VtolMode.MC, now_s)
+                self._say(MAV_SEVERITY_CRITICAL, "Transition timeout: aborted to MC")
+        elif self.vtol_state == VtolMode.TRANSITION_TO_MC and since >= p.get("VT_B_TRANS_DUR", 4.0):
+            self._set_vtol(VtolMode.MC, now_s)
+            self._hold_here(truth)
+            self._say(MAV_SEVERITY_INFO, "Transition to multicopter complete")
+        if not self.armed and self.vtol_state != VtolMode.MC:
+            self._set_vtol(VtolMode.MC, now_s)
+
+    def _set_vtol(self, state: VtolMode, now_s: float) -> None:
+        self.vtol_state = state
+        self._vtol_since_s = now_s
+
+    def _step_offboard(self, now_s: float) -> None:
+        if self.offboard:
+            o = self._offboard
+            if o is None or now_s - o.t_s > self.params.get("COM_OF_LOSS_T", 1.0):
+                self.custom_main_mode = PX4_CUSTOM_MAIN_MODE_POSCTL
+                self._say(MAV_SEVERITY_WARNING, "Offboard lost: position mode")
+                if self._truth is not None:
+                    self._hold_here(self._truth)
+
+    def _on_armed(self, now_s: float) -> None:
+        self._armed_s = now_s
+        self._took_off = False
+        self.failsafe = False
+        self.landed_state = MAV_LANDED_STATE_ON_GROUND
+        self._landed_since_s = now_s
+
+    def _arming_checks(self) -> str | None:
+        if not self.landed():
+            return "Arming denied: vehicle not landed"
+        return super()._arming_checks()
+
+    def _on_reboot(self) -> None:
+        self.vtol_state = VtolMode.MC
+        self.custom_main_mode = PX4_CUSTOM_MAIN_MODE_POSCTL
+        self._offboard = None
+        self._quad = (0.0, 0.0, 0.0, 0.0)
+        self.controller.reset()
+
+    def _load(self) -> float:
+        return sum(self._quad) / 4.0
+
+    def _handle_board_message(self, msg: mavlink.MAVLink_message, now_s: float) -> bool:
+        if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
+            return False
+        if not self._for_us(msg.target_system) or msg.coordinate_frame != 1:
+            return True
+        self._offboard = _Offboard(
+            now_s,
+            msg.type_mask,
+            (msg.x, msg.y, msg.z),
+            (msg.vx, msg.vy, msg.vz),
+            (msg.afx, msg.afy, msg.afz),
+            msg.yaw,
+            msg.yaw_rate,
+        )
+        return True
+
+    def _handle_board_command(self, msg: mavlink.MAVLink_command_long_message, now_s: float) -> int | None:
+        if msg.command == MAV_CMD_DO_VTOL_TRANSITION:
+            return self._on_vtol_request(round(msg.param1), now_s)
+        if msg.command == MAV_CMD_DO_SET_MODE:
+            if not int(msg.param1) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return MAV_RESULT_UNSUPPORTED
+            main = round(msg.param2)
+            if main == PX4_CUSTOM_MAIN_MODE_OFFBOARD:
+                o = self._offboard
+                if o is None or now_s - o.t_s > 0.5:  # PX4 wants a > 2 Hz setpoint stream first
+                    self._say(MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
+                    return MAV_RESULT_TEMPORARILY_REJECTED
+                self.custom_main_mode = main
+                return MAV_RESULT_ACCEPTED
+            if main == PX4_CUSTOM_MAIN_MODE_POSCTL:
+                self.custom_main_mode = main
+                if self._truth is not None:
+                    self._hold_here(self._truth)
+                return MAV_RESULT_ACCEPTED
+            return MAV_RESULT_UNSUPPORTED
+        return None
+
+    def _on_vtol_request(self, target: int, now_s: float) -> int:
+        if target == int(VtolMode.FW):
+            if self.vtol_state in (VtolMode.FW, VtolMode.TRANSITION_TO_FW):
+                return MAV_RESULT_ACCEPTED
+            if not self.armed or self.landed():
+                self._say(MAV_SEVERITY_CRITICAL, "Transition denied: vehicle landed or disarmed")
+                return MAV_RESULT_TEMPORARILY_REJECTED
+            self._set_vtol(VtolMode.TRANSITION_TO_FW, now_s)
+            return MAV_RESULT_ACCEPTED
+        if target == int(VtolMode.MC):
+            if self.vtol_state in (VtolMode.MC, VtolMode.TRANSITION_TO_MC):
+                return MAV_RESULT_ACCEPTED
+            if self.vtol_state == VtolMode.TRANSITION_TO_FW:  # abort: straight back to MC, as PX4 does
+                self._set_vtol(VtolMode.MC, now_s)
+                if self._truth is not None:
+                    self._hold_here(self._truth)
+                return MAV_RESULT_ACCEPTED
+            self._set_vtol(VtolMode.TRANSITION_TO_MC, now_s)
+            p = self.ekf.pos_ned_m
+            self._pos_sp[2] = p[2]
+            return MAV_RESULT_ACCEPTED
+        return MAV_RESULT_DENIED
+
+    # ================================================================ streams
+    def _msg_ext_sys_state(self, now_s: float) -> mavlink.MAVLink_message:
+        return mavlink.MAVLink_extended_sys_state_message(int(self.vtol_state), self.landed_state)
+
+    def _msg_rc_channels(self, now_s: float) -> mavlink.MAVLink_message | None:
+        rc = self.rc_channels_us
+        if not rc:
+            return None  # PX4 sends RC_CHANNELS only with a receiver signal
+        ch = list(rc[:18]) + [65535] * (18 - min(18, len(rc)))
+        return mavlink.MAVLink_rc_channels_message(self.time_boot_ms(now_s), min(18, len(rc)), *ch, 255)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def quad_throttles(values: Sequence[float]) -> tuple[float, float, float, float]:
+    return (float(values[0]), float(values[1]), float(values[2]), float(values[3]))
