@@ -67,6 +67,9 @@ PAPER_YAW_CASCADED = CascadedGains(PidGains(13.1, 0.002), PidGains(13.6, 0.036, 
 DEFAULT_YAW_CASCADED = CascadedGains(PidGains(5.0, 10.0), PidGains(0.6, 1.2, 0.003))  # max |z| 0.973
 DEFAULT_YAW_SINGLE = PidGains(2.0, 4.0, 0.3)  # max |z| 0.976
 
+DEFAULT_ALT_CASCADED = CascadedGains(PidGains(20.4, 55.2), PidGains(20.96, 94.97, 1.706))
+DEFAULT_ALT_SINGLE = PidGains(43.65, 49.27, 15.48)
+
 PRESETS: dict[str, CascadedGains] = {
     "paper": PAPER_YAW_CASCADED,
     "default": DEFAULT_YAW_CASCADED,

@@ -1,0 +1,119 @@
+"""The gain optimisation and the closed-loop simulation behind the paper's comparison (issue 9)."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+
+from spero_onboard.analysis.tune import (
+    Problem,
+    ProgressBar,
+    case_ii_disturbance,
+    continuous_loop,
+    default_lambda,
+    evaluate,
+    penalised_cost,
+    simulate,
+    tune,
+)
+from spero_onboard.control.gains import DEFAULT_YAW_CASCADED, DEFAULT_YAW_SINGLE, PAPER_YAW_SINGLE, PidGains
+from spero_onboard.control.stability import check_loop, single_polynomial
+from spero_onboard.core.params import VehicleParams
+
+pytestmark = pytest.mark.unit
+
+P = VehicleParams()
+
+
+def test_sampled_tune_lowers_the_cost_and_passes_the_sampled_check() -> None:
+    problem = Problem(architecture="cascaded", model="sampled", horizon_s=0.5)
+    result = tune(problem, maxiter=15, global_search=True, global_generations=4)
+    # all gains = 1 is unstable sampled: the optimiser must leave it and end inside the margin
+    assert not result.initial.stable
+    assert result.history[-1] < result.history[0]
+    assert result.final.stable
+    check_loop(result.gains, problem.eta, problem.rate_hz, problem.delay_ticks, problem.lag_s, margin=problem.margin)
+    assert all(0.0 < g <= 100.0 for g in result.gains.as_flat())
+
+
+def test_continuous_tune_from_unity_lowers_j() -> None:
+    problem = Problem(architecture="single", model="continuous", horizon_s=0.5, lam=1e-3)
+    result = tune(problem, maxiter=10)
+    assert result.initial.stable
+    assert result.final.j < result.initial.j
+    assert result.final.stable
+    stream = io.StringIO()
+    tune(problem, maxiter=2, progress=stream)
+    assert "%" in stream.getvalue()
+    assert stream.getvalue().endswith("\n")
+
+
+def test_penalty_pushes_unstable_gains_above_stable_ones() -> None:
+    problem = Problem(architecture="single", model="sampled", margin=0.0)
+    stable = np.log10(np.array(DEFAULT_YAW_SINGLE.as_tuple()))
+    unstable = np.log10(np.array([1.0, 1.0, 10.0]))  # kd/T far too large: |z| >> 1
+    # inside the target the objective is J itself; outside it is penalised far above
+    assert penalised_cost(problem, stable) == pytest.approx(evaluate(DEFAULT_YAW_SINGLE, problem).j)
+    assert penalised_cost(problem, unstable) > 100.0 * penalised_cost(problem, stable)
+
+
+def test_continuous_loop_poles_are_the_routh_polynomial_plus_the_filter() -> None:
+    g = PidGains(2.0, 4.0, 0.3)
+    big_n = 1e5
+    cl = continuous_loop(g, P.i_body_z_kg_m2, big_n)
+    poles = np.linalg.eigvals(cl.a)
+    expected = np.roots(single_polynomial(g, P.i_body_z_kg_m2))
+    slow = sorted((p for p in poles if abs(p) < 1e3), key=lambda z: z.real)
+    for s in expected:
+        assert min(abs(p - s) for p in slow) < 1e-2 * max(1.0, abs(s))
+    assert min(p.real for p in poles) < -1e4  # the derivative filter's pole near -N
+
+
+def test_step_response_settles_and_load_disturbance_is_rejected() -> None:
+    problem = Problem(architecture="cascaded", model="sampled")
+    step = simulate(DEFAULT_YAW_CASCADED, problem, horizon_s=5.0)
+    assert step.output[-1] == pytest.approx(1.0, abs=0.02)
+    load = simulate(DEFAULT_YAW_CASCADED, problem, reference=lambda _t: 0.0, disturbance=lambda _t: 0.05, horizon_s=8.0)
+    peak = float(np.max(np.abs(load.output)))
+    assert peak > 1e-3
+    assert abs(load.output[-1]) < 0.05 * peak  # the integrators remove the steady error
+
+
+def test_paper_single_loop_drifts_under_a_load_disturbance_continuous() -> None:
+    # The paper's figure (d): the single loop's error keeps growing over the plotted time.
+    problem = Problem(architecture="single", model="continuous")
+    load = simulate(PAPER_YAW_SINGLE, problem, reference=lambda _t: 0.0, disturbance=lambda _t: 0.01, horizon_s=3.0)
+    err = np.abs(load.output)
+    assert err[-1] > err[len(err) // 3] > err[len(err) // 10]
+
+
+def test_case_ii_disturbance_is_the_feedforward_residual() -> None:
+    yaw = case_ii_disturbance(Problem(loop="yaw", case="II", model_error=0.1, rotor_alpha_rad_s2=40.0))
+    assert yaw(0.0) == pytest.approx(-0.1 * P.i_rotor_z_kg_m2 * 40.0)
+    assert yaw(2.0) == pytest.approx(-0.1 * P.d_yaw_n_m(80.0, 40.0))
+    alt = case_ii_disturbance(Problem(loop="altitude", case="II", model_error=0.1, rotor_alpha_rad_s2=40.0))
+    assert alt(2.0) == pytest.approx(0.1 * P.rotor_lift_n(80.0))
+    case_i = evaluate(DEFAULT_YAW_CASCADED, Problem(case="I"))
+    case_ii = evaluate(DEFAULT_YAW_CASCADED, Problem(case="II"))
+    assert case_i.j != case_ii.j
+
+
+def test_lambda_defaults_and_effort_weighting() -> None:
+    assert Problem(loop="yaw").effort_weight == default_lambda("yaw", P)
+    assert default_lambda("altitude", P) == pytest.approx(
+        default_lambda("yaw", P) * (P.i_body_z_kg_m2 / P.mass_kg) ** 2
+    )
+    low = evaluate(DEFAULT_YAW_CASCADED, Problem(lam=0.0))
+    high = evaluate(DEFAULT_YAW_CASCADED, Problem(lam=1.0))
+    assert low.j == pytest.approx(low.iae)
+    assert high.j == pytest.approx(high.iae + high.effort)
+
+
+def test_progress_bar_is_plain_text() -> None:
+    stream = io.StringIO()
+    bar = ProgressBar(4, stream, width=8)
+    bar.update(2, "half")
+    bar.close()
+    assert "[####----]  50% half" in stream.getvalue()
