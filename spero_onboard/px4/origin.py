@@ -109,13 +109,14 @@ class OriginManager:
 
     def on_heartbeat(self, time_boot_ms: int | None, now_s: float) -> None:
         """A HEARTBEAT from this FC; ``time_boot_ms`` from its latest SYSTEM_TIME/ATTITUDE etc. if known."""
-        rebooted = self._last_hb_s is not None and now_s - self._last_hb_s > self.heartbeat_loss_s
-        if time_boot_ms is not None:
-            if self._last_boot_ms is not None and time_boot_ms < self._last_boot_ms:
-                rebooted = True
-            self._last_boot_ms = time_boot_ms
+        gap = self._last_hb_s is not None and now_s - self._last_hb_s > self.heartbeat_loss_s
+        backwards = time_boot_ms is not None and self._last_boot_ms is not None and time_boot_ms < self._last_boot_ms
+        # After a gap the boot time passed in may still be the old boot's (the first datagram of the new
+        # boot can carry the HEARTBEAT before anything with time_boot_ms): forget it, or the new boot's
+        # first real value would look like a second reboot.
+        self._last_boot_ms = None if gap else time_boot_ms if time_boot_ms is not None else self._last_boot_ms
         self._last_hb_s = now_s
-        if rebooted:
+        if gap or backwards:
             self.reboots += 1
             self._reset_sequence()
 

@@ -124,3 +124,13 @@ def test_reboot_restarts_the_sequence(how: str) -> None:
     assert not m.due(t)
     t = feed(m, t, t + 1.0)
     assert m.due(t)
+
+
+def test_stale_boot_time_after_a_gap_is_one_reboot_not_two() -> None:
+    m = OriginManager(1, LLA)
+    m.on_heartbeat(50_000, 0.0)
+    m.on_heartbeat(51_000, 1.0)
+    m.on_heartbeat(51_000, 5.0)  # back after a gap, still carrying the old boot's time
+    m.on_heartbeat(300, 6.0)  # then the new boot's own time
+    m.on_heartbeat(1_300, 7.0)
+    assert m.reboots == 1
