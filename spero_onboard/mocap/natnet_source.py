@@ -1,0 +1,216 @@
+"""The NatNet edge: command-port handshake, model definitions (ids to names), frames as MocapSamples.
+
+Unicast (``natnet_multicast = ""``): one UDP socket bound to ``natnet_local`` sends NAT_CONNECT,
+NAT_REQUEST_MODELDEF and a NAT_KEEPALIVE every second to the server's command port (``listen``, e.g.
+"10.0.0.5:1510"); the server answers and streams frames to that socket's address. Multicast: a second
+socket bound to ``natnet_data_port`` joins ``natnet_multicast`` on ``natnet_local`` and carries the frames.
+Connect is repeated every second until the server info arrives; model definitions are asked for again
+(at most once a second) when a frame carries an unknown id or says the tracked models changed.
+
+Axes: Motive streams Y-up by default (``natnet_up_axis = "y"``): the room frame (Z-up) is a +90 deg rotation
+about x of it, position (x, -z, y), quaternion (w, x, -z, y). With "z" the wire values are used as they are.
+Quality: 1 - mean marker error / ``natnet_max_error_m``, clamped to 0..1; tracking invalid = occluded.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import socket
+from collections.abc import Mapping
+from types import TracebackType
+
+from spero_onboard.mocap.config import MocapConfig, host_port
+from spero_onboard.mocap.natnet import (
+    NAT_FRAMEOFDATA,
+    NAT_MODELDEF,
+    NAT_SERVERINFO,
+    FrameOfData,
+    NatNetDecodeError,
+    RigidBody,
+    ServerInfo,
+    Version,
+    connect_request,
+    decode_frame,
+    decode_model_defs,
+    decode_server_info,
+    keep_alive,
+    model_def_request,
+    split_message,
+)
+from spero_onboard.mocap.types import MocapSample
+
+log = logging.getLogger(__name__)
+RETRY_NS = 1_000_000_000
+
+
+def wire_to_room(
+    pos: tuple[float, float, float], q_xyzw: tuple[float, float, float, float], up_axis: str
+) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    """NatNet wire values to the room frame (Z-up): (pos_m, q_wxyz)."""
+    x, y, z = pos
+    qx, qy, qz, qw = q_xyzw
+    if up_axis == "y":
+        return (x, -z, y), (qw, qx, -qz, qy)
+    return (x, y, z), (qw, qx, qy, qz)
+
+
+class NatNetSource:
+    name = "natnet"
+
+    def __init__(self, cfg: MocapConfig) -> None:
+        self._cfg = cfg
+        self._server = host_port(cfg.listen)
+        self._latency_ns = round(cfg.latency_s * 1e9)
+        self._cmd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._cmd.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self._cmd.bind((cfg.natnet_local, 0))
+        self._cmd.setblocking(False)
+        self._data: socket.socket | None = None
+        if cfg.natnet_multicast:
+            d = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            d.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            d.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            d.bind(("", cfg.natnet_data_port))
+            mreq = socket.inet_aton(cfg.natnet_multicast) + socket.inet_aton(cfg.natnet_local)
+            d.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, mreq)
+            d.setblocking(False)
+            self._data = d
+        self.server_info: ServerInfo | None = None
+        self._version: Version | None = _parse_version(cfg.natnet_version)
+        self._names: dict[int, str] = {}
+        self._last_connect_ns: int | None = None
+        self._last_keepalive_ns: int | None = None
+        self._last_modeldef_ns: int | None = None
+        self._want_modeldef = True
+        self._counters: dict[str, int] = dict.fromkeys(
+            ("datagrams", "samples", "frames", "decode_error", "unknown_id", "no_server_info", "other_messages"), 0
+        )
+        self._send(connect_request())
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self._cmd.sendto(data, self._server)
+        except OSError as exc:
+            log.warning("natnet: cannot send to %s:%d: %s", *self._server, exc)
+
+    def fileno(self) -> int | None:
+        return (self._data or self._cmd).fileno()
+
+    def filenos(self) -> list[int]:
+        """Every socket to watch (command, and the multicast data socket if any)."""
+        return [s.fileno() for s in (self._cmd, self._data) if s is not None]
+
+    @property
+    def names(self) -> Mapping[int, str]:
+        return dict(self._names)
+
+    def poll(self, now_ns: int) -> list[MocapSample]:
+        out: list[MocapSample] = []
+        for sock in (self._cmd, self._data):
+            if sock is None:
+                continue
+            while True:
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError as exc:
+                    log.warning("natnet: receive error: %s", exc)
+                    break
+                self._counters["datagrams"] += 1
+                try:
+                    out += self._handle(data, now_ns)
+                except NatNetDecodeError as exc:
+                    self._counters["decode_error"] += 1
+                    n = self._counters["decode_error"]
+                    if n <= 10 or n % 1000 == 0:
+                        log.warning("natnet: bad datagram from %s:%s (%d so far): %s", addr[0], addr[1], n, exc)
+        self._housekeeping(now_ns)
+        self._counters["samples"] += len(out)
+        return out
+
+    def _housekeeping(self, now_ns: int) -> None:
+        if self.server_info is None and (self._last_connect_ns is None or now_ns - self._last_connect_ns >= RETRY_NS):
+            if self._last_connect_ns is not None:
+                self._send(connect_request())
+            self._last_connect_ns = now_ns
+        if self._data is None and (self._last_keepalive_ns is None or now_ns - self._last_keepalive_ns >= RETRY_NS):
+            if self._last_keepalive_ns is not None:
+                self._send(keep_alive())
+            self._last_keepalive_ns = now_ns
+        if self._want_modeldef and (self._last_modeldef_ns is None or now_ns - self._last_modeldef_ns >= RETRY_NS):
+            self._send(model_def_request())
+            self._last_modeldef_ns = now_ns
+            self._want_modeldef = False
+
+    def _handle(self, data: bytes, now_ns: int) -> list[MocapSample]:
+        msg_id, payload = split_message(data)
+        if msg_id == NAT_SERVERINFO:
+            self.server_info = decode_server_info(payload)
+            if _parse_version(self._cfg.natnet_version) is None:
+                self._version = self.server_info.version
+            log.info("natnet: server %s, NatNet %d.%d", self.server_info.app_name, *self.server_info.version)
+            return []
+        if msg_id == NAT_MODELDEF:
+            if self._version is None:
+                self._counters["no_server_info"] += 1
+                return []
+            defs = decode_model_defs(payload, self._version)
+            self._names = defs.names_by_id()
+            return []
+        if msg_id != NAT_FRAMEOFDATA:
+            self._counters["other_messages"] += 1
+            return []
+        if self._version is None:
+            self._counters["no_server_info"] += 1
+            return []
+        frame = decode_frame(payload, self._version)
+        self._counters["frames"] += 1
+        return self._samples(frame, now_ns - self._latency_ns)
+
+    def _samples(self, frame: FrameOfData, capture_ns: int) -> list[MocapSample]:
+        if frame.tracked_models_changed:
+            self._want_modeldef = True
+        out = []
+        for rb in frame.rigid_bodies:
+            name = self._names.get(rb.id)
+            if name is None:
+                self._counters["unknown_id"] += 1
+                self._want_modeldef = True
+                continue
+            out.append(self.to_sample(rb, name, frame.frame_number, capture_ns))
+        return out
+
+    def to_sample(self, rb: RigidBody, name: str, frame_number: int, capture_ns: int) -> MocapSample:
+        pos, q = wire_to_room(rb.pos_m, rb.q_xyzw, self._cfg.natnet_up_axis)
+        err = rb.mean_error_m
+        quality = max(0.0, min(1.0, 1.0 - err / self._cfg.natnet_max_error_m)) if math.isfinite(err) else 0.0
+        return MocapSample("natnet", name, frame_number, capture_ns, pos, q, quality, not rb.tracking_valid)
+
+    def counters(self) -> Mapping[str, int]:
+        return dict(self._counters)
+
+    def close(self) -> None:
+        self._cmd.close()
+        if self._data is not None:
+            self._data.close()
+
+    def __enter__(self) -> NatNetSource:
+        return self
+
+    def __exit__(self, t: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None) -> None:
+        self.close()
+
+    async def __aenter__(self) -> NatNetSource:
+        return self
+
+    async def __aexit__(self, t: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None) -> None:
+        self.close()
+
+
+def _parse_version(text: str) -> Version | None:
+    if not text:
+        return None
+    parts = text.split(".")
+    return (int(parts[0]), int(parts[1]) if len(parts) > 1 else 0)
