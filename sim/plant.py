@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import random
 from collections.abc import Sequence
+from dataclasses import replace
 
 from sim.interfaces import PlantInputs, PlantTruth
 from sim.plant_config import PLANT_FAULTS, PlantConfig
@@ -96,6 +97,9 @@ class Plant:
         self._dt_cached = -1.0
         self._lag_a = 0.0
         self._faults: set[str] = set()
+        self._last_good = PlantInputs()
+        self.bad_inputs = 0  # steps whose inputs had non-finite fields (held at the last good value)
+        self.last_bad_input = ""
         self._wind_base: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.reset_pose()
 
@@ -196,8 +200,16 @@ class Plant:
     def step(self, inputs: PlantInputs, dt_s: float) -> None:
         if not dt_s > 0.0:
             raise ValueError(f"Plant.step: dt_s must be positive, got {dt_s!r}")
-        self._advance_actuators(inputs, dt_s)
-        self._update_step_constants(inputs)
+        u = inputs
+        qt = u.quad_throttle
+        total = (
+            u.rotor_esc + u.cb_throttle_left + u.cb_throttle_right + u.cb_tilt_left + u.cb_tilt_right + u.cop_rail
+        ) + (u.wing_flip_target_deg + qt[0] + qt[1] + qt[2] + qt[3])
+        if not math.isfinite(total):  # a physical actuator cannot take NaN: hold the last good value
+            u = self._sanitise(u)
+        self._last_good = u
+        self._advance_actuators(u, dt_s)
+        self._update_step_constants(u)
         s0 = self._s
         h = dt_s
         hh = 0.5 * h
@@ -219,6 +231,23 @@ class Plant:
         self._s = tuple(s)  # type: ignore[assignment]
         self._t += h
         self._dirty = True  # truth() evaluates the diagnostics and contact at the new state on demand
+
+    def _sanitise(self, u: PlantInputs) -> PlantInputs:
+        """Replace each non-finite field by the last good input's, count it and say which."""
+        good = self._last_good
+        fixed: dict[str, object] = {}
+        for name in PlantInputs.__slots__:
+            value = getattr(u, name)
+            if name == "quad_throttle":
+                prev = good.quad_throttle
+                new = tuple(v if math.isfinite(v) else prev[i] for i, v in enumerate(value))
+                if new != value:
+                    fixed[name] = new
+            elif not math.isfinite(value):
+                fixed[name] = getattr(good, name)
+        self.bad_inputs += 1
+        self.last_bad_input = f"t={self._t:.3f}s non-finite PlantInputs field(s) {', '.join(sorted(fixed))}: held"
+        return replace(u, **fixed)  # type: ignore[arg-type]
 
     def _advance_actuators(self, u: PlantInputs, dt: float) -> None:
         p, cfg, faults = self.params, self.cfg, self._faults

@@ -448,3 +448,24 @@ def test_cop_aft_of_cg_restores_pitch_in_forward_flight_and_forward_cop_does_not
     assert pitch_accel(0.05, 0.02) == pytest.approx(expected, rel=0.05)
     assert pitch_accel(0.05, 0.0) == pytest.approx(0.0, abs=0.02)  # trimmed at the design angle
     assert pitch_accel(0.0, 0.02) == pytest.approx(0.0, abs=0.02)  # CoP over the CG: neutral
+
+
+def test_non_finite_inputs_hold_the_last_good_value_and_are_counted() -> None:
+    plant = airborne()
+    good = PlantInputs(rotor_esc=0.5, quad_throttle=quads(HOVER))
+    run(plant, good, 0.1)
+    bad = PlantInputs(rotor_esc=math.nan, quad_throttle=(HOVER, math.inf, HOVER, HOVER))
+    t = run(plant, bad, 0.1)
+    assert plant.bad_inputs == 50
+    assert "rotor_esc" in plant.last_bad_input
+    assert "quad_throttle" in plant.last_bad_input
+    assert all(math.isfinite(v) for v in (*t.pos_ned_m, *t.q_frd_to_ned_wxyz, t.rotor_speed_rad_s))
+    twin = airborne()
+    assert run(twin, good, 0.2) == t  # exactly as if the good input had been held
+
+
+def test_bad_config_is_refused_by_name() -> None:
+    with pytest.raises(ValueError, match="table_radius_m"):
+        Plant(cfg=PlantConfig(table_radius_m=0.0))
+    with pytest.raises(ValueError, match="dt_s"):
+        Plant().step(PlantInputs(), 0.0)
