@@ -139,7 +139,8 @@ class ViconEmulatorConfig:
     latency_frames: int = 0  # delay queue length, in 10 ms frames
     dropout_probability: float = 0.0  # per frame, per vehicle object
     dropout_windows_s: tuple[tuple[float, float], ...] = ()  # [t0, t1) with the vehicle occluded
-    freeze_windows_s: tuple[tuple[float, float], ...] = ()  # [t0, t1) the same datagrams repeated
+    freeze_windows_s: tuple[tuple[float, float], ...] = ()  # [t0, t1) the previous frame repeated
+    freeze_repeats_bytes: bool = True  # True: identical datagrams; False: same values, frame number counts on
     jump_at_s: float | None = None  # from this time a position offset is added (a jump)
     jump_offset_ned_m: Vec3 = (0.0, 0.0, 0.0)
 
@@ -173,6 +174,7 @@ class ViconEmulator:
         self._frame_number = cfg.first_frame_number
         self._queue: deque[list[ViconObject]] = deque()
         self._last: list[bytes] = []
+        self._last_objects: list[ViconObject] = []
         self._forced_dropout = False
         self._jump: Vec3 | None = None
         self.frames_sent = 0
@@ -189,12 +191,17 @@ class ViconEmulator:
         cfg = self.cfg
         if _in_windows(t_s, cfg.freeze_windows_s) and self._last:
             self.frames_sent += 1
+            if cfg.freeze_repeats_bytes:
+                return list(self._last)
+            self._last = encode_frame(self._frame_number, self._last_objects, cfg.block_size)
+            self._frame_number = (self._frame_number + 1) & 0xFFFFFFFF
             return list(self._last)
         self._queue.append(self._measure(t_s, truth))
         if len(self._queue) <= cfg.latency_frames:
             return []
         objects = self._queue.popleft()
         datagrams = encode_frame(self._frame_number, objects, cfg.block_size)
+        self._last_objects = objects
         self._frame_number = (self._frame_number + 1) & 0xFFFFFFFF
         self._last = datagrams
         self.frames_sent += 1

@@ -286,6 +286,15 @@ def test_frozen_frames_repeat_the_same_bytes() -> None:
     assert decode(out[6])[0] == decode(out[2])[0] + 1  # the stream resumes with the next frame number
 
 
+def test_frozen_values_with_counting_frame_numbers() -> None:
+    emu = ViconEmulator(ViconEmulatorConfig(freeze_windows_s=((0.03, 0.06),), freeze_repeats_bytes=False), seed=1)
+    out = [decode(emu.frame(i * 0.01, truth(pos_ned_m=(0.01 * i, 0.0, 0.0)))[0]) for i in range(8)]
+    assert [f for f, _ in out] == list(range(1, 9))
+    assert out[3][1] == out[2][1]
+    assert out[5][1] == out[2][1]
+    assert out[6][1] != out[2][1]
+
+
 def test_latency_delays_by_whole_frames() -> None:
     emu = ViconEmulator(quiet(latency_frames=2))
     got = [emu.frame(i * 0.01, truth(pos_ned_m=(float(i), 0.0, 0.0))) for i in range(5)]
