@@ -1,6 +1,7 @@
-# Bench helpers for calibration, run from a host with mpremote after interrupting main.py (see README):
-#   mpremote exec "import calibrate; calibrate.receiver()"      # receiver end points
-#   mpremote exec "import calibrate; calibrate.servo(1500)"     # hold the servo at a pulse width
+# Bench helpers for calibration (README, "Calibration"). Use them at the board's REPL (mpremote repl,
+# Ctrl-C to stop main.py), so a servo pulse you set stays on while you measure:
+#   >>> import calibrate; calibrate.receiver(15)    # receiver end points, printed once a second
+#   >>> calibrate.servo(1500)                       # hold the servo at a pulse width (us)
 import time
 
 import machine

@@ -68,7 +68,7 @@ class App:
         if self.bootsel_age_us >= _BOOTSEL_POLL_US:
             # rp2.bootsel_button() briefly stops interrupts and flash access: poll it rarely, only here
             self.bootsel_age_us = 0
-            if rp2.bootsel_button():
+            if hasattr(rp2, "bootsel_button") and rp2.bootsel_button():
                 self.dev = True
                 self.dev_window = False
                 return

@@ -12,7 +12,7 @@ from machine import Pin
 _RISE = 0  # ticks_us of the last rising edge
 _ARMED = 1  # 1 after a rising edge, until the falling edge that ends the pulse
 _WIDTH = 2  # width of the last complete pulse, us
-_SEQ = 3  # count of complete pulses (wraps at 2**30)
+_SEQ = 3  # count of complete pulses (wraps at 2**24)
 
 
 class IrqPulseReader:
@@ -34,7 +34,7 @@ class IrqPulseReader:
         elif b[_ARMED]:
             b[_ARMED] = 0
             b[_WIDTH] = time.ticks_diff(t, b[_RISE])
-            b[_SEQ] = (b[_SEQ] + 1) & 0x3FFFFFFF
+            b[_SEQ] = (b[_SEQ] + 1) & 0xFFFFFF  # stays a small int on the RP2040
 
     def read(self):
         state = machine.disable_irq()  # width and sequence number are read as one consistent pair

@@ -12,7 +12,6 @@ LOST = 2  # signal lost: failsafe output, latched until RECOVER_PULSES good puls
 STATE_NAMES = ("ACQUIRING", "TRACKING", "LOST")
 
 TICKS_PERIOD = 1 << 30  # time.ticks_us() wraps here on the RP2040
-_TICKS_MASK = TICKS_PERIOD - 1
 _TICKS_HALF = TICKS_PERIOD >> 1
 
 _MAX_DT_US = 50000  # a longer gap between updates counts as this much for the slew limit
@@ -20,8 +19,14 @@ _AGE_CAP_US = 1 << 28  # "time since the last good pulse" saturates here instead
 
 
 def ticks_diff(a, b):
-    """a - b for two ticks_us() values, like time.ticks_diff on the RP2040 (period 2**30)."""
-    return ((a - b + _TICKS_HALF) & _TICKS_MASK) - _TICKS_HALF
+    """a - b for two ticks_us() values, like time.ticks_diff on the RP2040 (period 2**30). Every
+    intermediate stays inside the RP2040's small-int range (|x| < 2**30), so nothing is allocated."""
+    d = a - b
+    if d >= _TICKS_HALF:
+        d = d - _TICKS_HALF - _TICKS_HALF
+    elif d < -_TICKS_HALF:
+        d = d + _TICKS_HALF + _TICKS_HALF
+    return d
 
 
 def map_pulse_ns(pulse_us, rx_min_us, rx_max_us, servo_min_us, servo_max_us, reverse):
