@@ -49,6 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"differential-evolution generations before the local search (0 = local from 1 as the paper; "
         f"default {DEFAULT_GLOBAL_GENERATIONS_SAMPLED} sampled, 0 continuous)",
     )
+    parser.add_argument("--polish", type=int, default=600, help="Nelder–Mead polish iterations (0 = none)")
     parser.add_argument("--seed", type=int, default=1, help="seed of the global search")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
@@ -88,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
         global_search=generations > 0,
         global_generations=max(generations, 1),
         seed=args.seed,
+        polish_iterations=args.polish,
         progress=None if args.no_progress else sys.stderr,
     )
     p = problem
@@ -96,7 +98,10 @@ def run(args: argparse.Namespace) -> int:
         + (f" at {p.rate_hz:g} Hz, delay {p.delay_ticks} tick(s), lag {p.lag_s:g} s" if p.model == "sampled" else "")
         + f", eta {p.eta:g}, lambda {p.effort_weight:g}, horizon {p.horizon_s:g} s"
     )
-    print(f"search: {'differential evolution + ' if generations > 0 else ''}L-BFGS-B from all gains = 1 (log10 space)")
+    print(
+        f"search: {'differential evolution + ' if generations > 0 else ''}L-BFGS-B"
+        f"{' + Nelder–Mead polish' if args.polish > 0 else ''}, from all gains = 1 (log10 space)"
+    )
     print(f"initial (gains 1): J {result.initial.j:.6g}  ({'stable' if result.initial.stable else 'UNSTABLE'})")
     print(f"gains: {format_gains(result.gains)}")
     print(

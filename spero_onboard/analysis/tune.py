@@ -28,7 +28,9 @@ Optimiser: L-BFGS-B (box bounds) on log10 of the gains, bounds log10 [1e-6, 100]
 gains = 1 (log 0). Unstable gains (Routh–Hurwitz for continuous, |z| >= 1 - margin for sampled) get a
 penalty that grows with the distance to the stability boundary, so the search is pushed back into the
 stable region and the result always passes the check. ``global_search`` first runs scipy's
-differential evolution over the same box (a few generations) and polishes its best with L-BFGS-B.
+differential evolution over the same box (a few generations) and hands its best to L-BFGS-B. A
+Nelder–Mead polish (bounded, adaptive) ends the search: the optimum usually lies ON the stability
+target, where the penalty's kink stalls gradient steps. Every stage keeps the best point evaluated.
 """
 
 from __future__ import annotations
@@ -367,6 +369,7 @@ def tune(
     global_generations: int = 8,
     seed: int = 1,
     x0: list[float] | None = None,
+    polish_iterations: int = 600,
     progress: TextIO | None = None,
 ) -> TuneResult:
     """Minimise J for ``problem`` (see the module docstring); ``progress``: a stream for the bar."""
@@ -389,7 +392,7 @@ def tune(
         return f
 
     initial = evaluate(gains_from_vector(problem, 10.0**guess), problem)
-    total = maxiter + (global_generations if global_search else 0)
+    total = maxiter + (global_generations if global_search else 0) + polish_iterations
     bar = ProgressBar(total, progress)
     history: list[float] = [objective(guess)]
     step = 0
@@ -431,7 +434,6 @@ def tune(
             guess = np.clip(np.asarray(feas.x, dtype=float), lo, hi)
             if radius(guess) <= target:
                 break
-        guess = np.clip(np.asarray(feas.x, dtype=float), lo, hi)
         history.append(objective(guess))
 
     def callback(xk: FloatArray) -> None:
@@ -441,9 +443,27 @@ def tune(
         bar.update(step, f"iter {step} J={history[-1]:.5g}")
 
     res = minimize(objective, guess, method="L-BFGS-B", bounds=bounds, callback=callback, options={"maxiter": maxiter})
-    # the best point evaluated (L-BFGS-B's own answer unless a line search overshot onto a penalty)
-    best = best_seen[0][1] if best_seen[0][0] < objective(np.asarray(res.x, dtype=float)) else np.asarray(res.x)
-    best = np.asarray(best, dtype=float)
+    best = np.asarray(best_seen[0][1], dtype=float)  # the best point evaluated (a line search may overshoot)
+    if polish_iterations > 0:
+        # Derivative-free polish: the optimum usually sits on the stability target, where the penalty's
+        # kink stalls L-BFGS-B's finite-difference gradients.
+        polish_step = 0
+
+        def nm_callback(xk: FloatArray) -> None:
+            nonlocal polish_step
+            polish_step += 1
+            if polish_step % 10 == 0:
+                bar.update(step + polish_step, f"polish {polish_step} J={best_seen[0][0]:.5g}")
+
+        minimize(
+            objective,
+            best,
+            method="Nelder-Mead",
+            bounds=bounds,
+            callback=nm_callback,
+            options={"maxiter": polish_iterations, "xatol": 1e-4, "fatol": 1e-8, "adaptive": True},
+        )
+        best = np.asarray(best_seen[0][1], dtype=float)
     bar.update(total, f"done J={best_seen[0][0]:.5g}")
     bar.close()
     gains = gains_from_vector(problem, 10.0**best)

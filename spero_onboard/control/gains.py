@@ -62,13 +62,19 @@ PAPER_YAW_SINGLE = PidGains(0.004, 0.010, 0.561)
 PAPER_YAW_CASCADED = CascadedGains(PidGains(13.1, 0.002), PidGains(13.6, 0.036, 1.37e-5))
 
 # --- the defaults the daemon flies ------------------------------------------------------------------
-# PLACEHOLDER, hand-checked (stable by Routh–Hurwitz and sampled at 100 Hz, 1 tick delay, 0.04 s lag,
-# margin 0.02, eta = 0.0345; found by a coarse grid). To be replaced by the output of `spero-onboard gains tune`.
-DEFAULT_YAW_CASCADED = CascadedGains(PidGains(5.0, 10.0), PidGains(0.6, 1.2, 0.003))  # max |z| 0.973
-DEFAULT_YAW_SINGLE = PidGains(2.0, 4.0, 0.3)  # max |z| 0.976
-
-DEFAULT_ALT_CASCADED = CascadedGains(PidGains(20.4, 55.2), PidGains(20.96, 94.97, 1.706))
-DEFAULT_ALT_SINGLE = PidGains(43.65, 49.27, 15.48)
+# Tuned by this project's optimiser for the default loop: 100 Hz, one tick of delay, counterbalance
+# motor lag 0.04 s, margin 0.02 (Case I, unit step, J = IAE + lambda·∫u^2 over 1 s, lambda 0.1 for yaw,
+# 0.1·(I_body/m)^2 for altitude; docs/gains.md). Each result sits on the stability target |z| = 0.975.
+# Produced by (spero-onboard 0.1.0, seed 1):
+#   spero-onboard gains tune                     -> J 0.374167 (IAE 0.26707, ∫u^2 1.07097)
+DEFAULT_YAW_CASCADED = CascadedGains(PidGains(4.173, 7.304), PidGains(0.729, 1.447, 0.002397))
+#   spero-onboard gains tune --arch single       -> J 0.773751 (IAE 0.344272, ∫u^2 4.29479)
+DEFAULT_YAW_SINGLE = PidGains(0.5656, 0.6581, 0.1978)
+# Altitude (eta = m): analysis only; FC2's PX4 controller holds altitude in flight (SPEC section 5).
+#   spero-onboard gains tune --loop altitude     -> J 0.386692 (IAE 0.287605, ∫u^2 6190.79)
+DEFAULT_ALT_CASCADED = CascadedGains(PidGains(3.959, 6.725), PidGains(52.61, 95.21, 1.105))
+#   spero-onboard gains tune --loop altitude --arch single -> J 0.707118 (IAE 0.33302, ∫u^2 23373.1)
+DEFAULT_ALT_SINGLE = PidGains(33.17, 27.04, 14.72)
 
 PRESETS: dict[str, CascadedGains] = {
     "paper": PAPER_YAW_CASCADED,

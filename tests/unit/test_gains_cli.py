@@ -69,7 +69,7 @@ def test_check_bad_config_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[
 
 def test_tune_prints_gains_and_j(capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["gains", "tune", "--arch", "single", "--horizon-s", "0.3", "--maxiter", "5"]
-    assert main([*argv, "--global-generations", "2"]) == 0
+    assert main([*argv, "--global-generations", "2", "--polish", "20"]) == 0
     captured = capsys.readouterr()
     assert "gains: PidGains(" in captured.out
     assert "J " in captured.out

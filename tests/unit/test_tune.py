@@ -29,7 +29,7 @@ P = VehicleParams()
 
 def test_sampled_tune_lowers_the_cost_and_passes_the_sampled_check() -> None:
     problem = Problem(architecture="cascaded", model="sampled", horizon_s=0.5)
-    result = tune(problem, maxiter=15, global_search=True, global_generations=4)
+    result = tune(problem, maxiter=15, global_search=True, global_generations=4, polish_iterations=60)
     # all gains = 1 is unstable sampled: the optimiser must leave it and end inside the margin
     assert not result.initial.stable
     assert result.history[-1] < result.history[0]
@@ -40,12 +40,12 @@ def test_sampled_tune_lowers_the_cost_and_passes_the_sampled_check() -> None:
 
 def test_continuous_tune_from_unity_lowers_j() -> None:
     problem = Problem(architecture="single", model="continuous", horizon_s=0.5, lam=1e-3)
-    result = tune(problem, maxiter=10)
+    result = tune(problem, maxiter=10, polish_iterations=40)
     assert result.initial.stable
     assert result.final.j < result.initial.j
     assert result.final.stable
     stream = io.StringIO()
-    tune(problem, maxiter=2, progress=stream)
+    tune(problem, maxiter=2, polish_iterations=20, progress=stream)
     assert "%" in stream.getvalue()
     assert stream.getvalue().endswith("\n")
 
