@@ -58,7 +58,7 @@ class App:
         self.leds.show(
             self.rescaler.state, self.rescaler.rejecting(1000000), self.dev_window, self.dev, now_us // 1000
         )
-        self.passes += 1
+        self.passes = (self.passes + 1) & 0xFFFFFFF  # stays a small int
         if self.wdt is not None:
             self.wdt.feed()
 
@@ -93,13 +93,32 @@ def loop(app, passes=-1):
     return app
 
 
+def config_error(cfg, error, passes=-1):
+    """A config.py the rescaler cannot use: print why, and blink red + blue fast. The servo is not
+    driven and the watchdog is not started, so mpremote can fix the file."""
+    print("spero rescaler: cannot start:", error)
+    status = leds.StatusLeds(cfg.LED_RED_PIN, cfg.LED_GREEN_PIN, cfg.LED_BLUE_PIN, cfg.LED_ACTIVE_LOW)
+    while passes != 0:
+        blink = (time.ticks_ms() // 100) & 1
+        status.set(blink, False, blink)
+        time.sleep_ms(10)
+        if passes > 0:
+            passes -= 1
+
+
 def run(cfg=None, passes=-1):
-    """Build the App from config (or cfg) and run its loop. Returns the App (when passes >= 0)."""
+    """Build the App from config (or cfg) and run its loop. Returns the App (when passes >= 0), or None
+    when the configuration is unusable."""
     if cfg is None:
         cfg = config
     if hasattr(micropython, "alloc_emergency_exception_buf"):
         micropython.alloc_emergency_exception_buf(128)  # so a hard-IRQ error can still be reported
-    return loop(App(cfg, time.ticks_us()), passes)
+    try:
+        app = App(cfg, time.ticks_us())
+    except (ValueError, AttributeError) as e:
+        config_error(cfg, e, passes)
+        return None
+    return loop(app, passes)
 
 
 if __name__ == "__main__":

@@ -257,3 +257,20 @@ def case_calibrate_helpers():
         pass
     else:
         raise AssertionError("an out-of-range calibration pulse was accepted")
+
+
+def case_bad_config_is_reported_and_does_not_drive_the_servo():
+    cfg = make_cfg(SERVO_MIN_US=2600, SERVO_MAX_US=2500)
+    app = main.run(cfg, passes=100)
+    expect_equal(app, None, "no App from a bad config")
+    expect_equal(machine.pwm(SERVO), None, "servo PWM never started")
+    expect_equal(machine.wdt(), None, "watchdog never started")
+    blues = set()
+    for _ in range(20):
+        main.config_error(cfg, "again", passes=5)
+        blues.add(machine.level(BLUE))
+    expect_equal(blues, {0, 1}, "blue blinks with red")
+    cfg = make_cfg(FAILSAFE="drop")
+    expect_equal(main.run(cfg, passes=1), None, "bad FAILSAFE rejected")
+    cfg = make_cfg(PULSE_BACKEND="adc")
+    expect_equal(main.run(cfg, passes=1), None, "bad PULSE_BACKEND rejected")
