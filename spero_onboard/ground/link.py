@@ -62,6 +62,44 @@ class GroundPort(Protocol):
     def reply(self, cmd: GroundCommand, accepted: bool, reason: str) -> None: ...
 
 
+@dataclass(slots=True)
+class MemoryGround:
+    """A ``GroundPort`` without zenoh, for tests and the sim: records what is published, takes
+    commands pushed with ``push`` (already authenticated) and records the replies."""
+
+    published: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
+    replies: list[CommandReply] = field(default_factory=list)
+    _pending: list[GroundCommand] = field(default_factory=list)
+
+    def push(self, cmd: GroundCommand) -> None:
+        self._pending.append(cmd)
+
+    def publish_state(self, state: FlightState, reason: str, now_s: float) -> None:
+        self.published.append(("state", {"t_s": now_s, "state": state.name, "state_num": int(state), "reason": reason}))
+
+    def publish_pose(
+        self,
+        pos_ned_m: tuple[float, float, float],
+        q_wxyz: tuple[float, float, float, float],
+        now_s: float,
+        vel_ned_m_s: tuple[float, float, float] | None = None,
+    ) -> None:
+        self.published.append(("pose", {"t_s": now_s, "pos_ned_m": pos_ned_m, "q_wxyz": q_wxyz, "vel": vel_ned_m_s}))
+
+    def publish_health(self, health: Mapping[str, object], now_s: float) -> None:
+        self.published.append(("health", {"t_s": now_s, **health}))
+
+    def publish_event(self, severity: str, text: str, now_s: float) -> None:
+        self.published.append(("events", {"t_s": now_s, "severity": severity, "text": text}))
+
+    def poll_commands(self) -> list[GroundCommand]:
+        out, self._pending = self._pending, []
+        return out
+
+    def reply(self, cmd: GroundCommand, accepted: bool, reason: str) -> None:
+        self.replies.append(CommandReply(cmd.cmd_id, cmd.kind.value, accepted, reason))
+
+
 def zenoh_config(connect: Sequence[str], listen: Sequence[str], scouting: bool) -> zenoh.Config:
     """A peer-mode zenoh config with exactly these endpoints. ``scouting`` false turns multicast and
     gossip scouting off, so nothing is discovered or sent beyond the listed endpoints."""
@@ -354,3 +392,8 @@ class GroundClient:
             listener.undeclare()  # type: ignore[no-untyped-call]
             pub.undeclare()  # type: ignore[no-untyped-call]
             sub.undeclare()  # type: ignore[no-untyped-call]
+
+
+def _conforms(link: GroundLink, memory: MemoryGround) -> tuple[GroundPort, GroundPort]:
+    """Static check (mypy): both implement ``GroundPort``."""
+    return link, memory
