@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import types
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -138,3 +139,78 @@ def test_from_config_rejects_unknown_failsafe() -> None:
     cfg = types.SimpleNamespace(FAILSAFE="drop")
     with pytest.raises(ValueError, match="FAILSAFE"):
         rescale.from_config(cfg, 0)
+
+
+_SMALL = 1 << 30  # the RP2040 port's small ints are -2**30 .. 2**30-1; anything wider is a heap long int
+
+
+def _wide_ints(fn: Callable[[], None]) -> list[tuple[str, str, int]]:
+    """Run fn() tracing every line of rescale.py; return every int local, `self` attribute or return
+    value outside the RP2040's small-int range. (Unnamed temporaries inside one expression are not
+    seen; the unix port used by the other tests has 62-bit small ints, so this is the only check.)"""
+    import sys
+
+    wide: list[tuple[str, str, int]] = []
+
+    def check(where: str, name: str, value: object) -> None:
+        if type(value) is int and not -_SMALL <= value < _SMALL:
+            wide.append((where, name, value))
+
+    def local(frame: types.FrameType, event: str, arg: object) -> object:
+        where = frame.f_code.co_name
+        for name, value in frame.f_locals.items():
+            check(where, name, value)
+            if name == "self":
+                for attr, attr_value in vars(value).items():
+                    check(where, "self." + attr, attr_value)
+        if event == "return":
+            check(where, "<return>", arg)
+        return local
+
+    def tracer(frame: types.FrameType, event: str, arg: object) -> object:
+        return local if frame.f_code.co_filename == str(_PATH) else None
+
+    sys.settrace(tracer)
+    try:
+        fn()
+    finally:
+        sys.settrace(None)
+    return wide
+
+
+def test_arithmetic_stays_in_rp2040_small_ints() -> None:
+    def scenario() -> None:
+        for failsafe_hold in (True, False):
+            r = rescale.Rescaler(
+                PERIOD - 7,
+                rx_min_us=500,
+                rx_max_us=2600,
+                servo_min_us=300,
+                servo_max_us=2800,
+                valid_min_us=1,
+                valid_max_us=3000,
+                recover_pulses=2,
+                loss_timeout_us=10_000_000,
+                failsafe_hold=failsafe_hold,
+                safe_us=300,
+                slew_us_per_s=20_000,
+            )
+            now = PERIOD - 7
+            steps = [1, 999, 50_000, 1_000_000, PERIOD // 2 - 1, PERIOD // 2 + 1, 9_000_000, 20_000_000]
+            pulses = [2600, 1, 3000, 500, 2599, -1, 3001, 2**29, 1500]
+            for i in range(200):
+                now = (now + steps[i % len(steps)]) % PERIOD
+                r.update(now, pulses[i % len(pulses)])
+                r.rejecting(10_000_000)
+        for a, b in ((0, PERIOD - 1), (PERIOD - 1, 0), (PERIOD // 2, 0), (0, PERIOD // 2)):
+            rescale.ticks_diff(a, b)
+
+    assert _wide_ints(scenario) == []
+
+
+def test_the_small_int_audit_can_fail() -> None:
+    def wide() -> None:
+        rescale.map_pulse_ns(2_000, 1000, 2000, 500, 2500, False)
+        rescale.ticks_diff(PERIOD * 3, 0)  # an input no ticks_us() can produce
+
+    assert any(name in ("d", "a", "<return>") for _, name, _ in _wide_ints(wide))
