@@ -67,6 +67,9 @@ _RTT_MAX_NS = 10_000_000  # TIMESYNC: only replies with RTT below this count
 _TIMESYNC_CONVERGE_SAMPLES = 500
 
 
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
+
+
 class TimesyncFilter:
     """PX4's TIMESYNC request side: requests carry ``ts1`` = board time in ns; a reply (tc1 != 0, ts1 one of
     ours) with RTT < 10 ms updates the offset (remote minus board clock). Converged after 500 such replies;
@@ -153,7 +156,7 @@ class Px4Board:
         self,
         *,
         system_id: int,
-        port: int,
+        port: int | None,
         params: ParamStore,
         now_s: float = 0.0,
         host: str = "127.0.0.1",
@@ -165,11 +168,14 @@ class Px4Board:
     ) -> None:
         self.system_id = system_id
         self.params = params
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.setblocking(False)
-        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        self._sock.bind((host, port))
-        self.port: int = int(self._sock.getsockname()[1])
+        self._sock: socket.socket | None = None
+        self.port = 0  # port None: no socket at all (pure tests drive the board's methods directly)
+        if port is not None:
+            self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._sock.setblocking(False)
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            self._sock.bind((host, port))
+            self.port = int(self._sock.getsockname()[1])
         self._remote = remote  # where to send before anyone spoke to us (PX4's "-o" port); then last sender
         self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=MAV_COMP_ID_AUTOPILOT1)
         self._mav.robust_parsing = True
@@ -179,6 +185,8 @@ class Px4Board:
         self.battery = battery or BatteryModel()
         self.reboot_duration_s = reboot_duration_s
         self.statustexts: list[str] = []  # STATUSTEXT received from the daemon (or anyone)
+        self.companion_custom_mode: int | None = None  # last companion HEARTBEAT's custom_mode
+        self.companion_heartbeats = 0
         self.sent_statustexts: list[str] = []  # what this board said
         self.link_up = True
         self.rx_count = 0
@@ -204,7 +212,8 @@ class Px4Board:
 
     # ================================================================ public API
     def close(self) -> None:
-        self._sock.close()
+        if self._sock is not None:
+            self._sock.close()
 
     @property
     def rebooting(self) -> bool:
@@ -260,6 +269,8 @@ class Px4Board:
         self._now_s = now_s
         handled = 0
         sock = self._sock
+        if sock is None:
+            return 0
         while True:
             try:
                 data, addr = sock.recvfrom(65535)
@@ -324,7 +335,7 @@ class Px4Board:
         out = self._out
         if not out:
             return
-        if not self.link_up or self._remote is None or self._reboot_until_s is not None:
+        if not self.link_up or self._remote is None or self._reboot_until_s is not None or self._sock is None:
             out.clear()
             return
         chunk: list[bytes] = []
@@ -391,6 +402,7 @@ class Px4Board:
 
     def _sendto(self, data: bytes) -> None:
         assert self._remote is not None
+        assert self._sock is not None
         try:
             self._sock.sendto(data, self._remote)
         except OSError:
@@ -443,7 +455,10 @@ class Px4Board:
         elif mid == mavlink.MAVLINK_MSG_ID_STATUSTEXT:
             self.statustexts.append(msg.text)
         elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            pass
+            if msg.get_srcComponent() == MAV_COMP_ID_ONBOARD_COMPUTER:
+                # the companion's custom_mode is its flight state (SPEC section 3): the runner records it
+                self.companion_custom_mode = int(msg.custom_mode)
+                self.companion_heartbeats += 1
         else:
             self._handle_board_message(msg, now_s)
 
@@ -455,7 +470,16 @@ class Px4Board:
         t = self._boot_s + board_ns / 1e9
         return min(t, now_s)
 
+    def _ev_enabled(self) -> bool:
+        """EKF2_EV_CTRL bits 0/1 (horizontal/vertical position): without them EKF2 ignores vision."""
+        if int(self.params.get("EKF2_EV_CTRL", 11)) & 3:
+            return True
+        self.ekf.counters.drops["ev_ctrl_off"] = self.ekf.counters.drops.get("ev_ctrl_off", 0) + 1
+        return False
+
     def _on_odometry(self, msg: mavlink.MAVLink_odometry_message, now_s: float) -> None:
+        if not self._ev_enabled():
+            return
         q = msg.q
         self.ekf.on_vision(
             now_s,
@@ -468,6 +492,8 @@ class Px4Board:
         )
 
     def _on_vpe(self, msg: mavlink.MAVLink_vision_position_estimate_message, now_s: float) -> None:
+        if not self._ev_enabled():
+            return
         self.ekf.on_vision(
             now_s,
             self._sample_time_s(msg.usec, now_s),

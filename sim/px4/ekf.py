@@ -38,6 +38,7 @@ class EkfCounters:
             "att_pos_mocap": 0,
             "bad_frame": 0,
             "non_finite": 0,
+            "ev_ctrl_off": 0,
         }
     )
 

@@ -66,7 +66,7 @@ class Fc1Board(Px4Board):
     def __init__(
         self,
         *,
-        port: int,
+        port: int | None,
         params: ParamStore,
         system_id: int = 1,
         now_s: float = 0.0,

@@ -90,7 +90,7 @@ class Fc2Board(Px4Board):
     def __init__(
         self,
         *,
-        port: int,
+        port: int | None,
         params: ParamStore,
         system_id: int = 2,
         now_s: float = 0.0,

@@ -332,3 +332,16 @@ def test_kill_switch_disarms_after_com_kill_disarm(rig: Rig) -> None:
     assert any("Kill switch engaged" in t for t in rig.gcs.texts())
     rig.tick(450)
     assert not rig.board.armed
+
+
+def test_vision_ignored_when_ekf2_ev_ctrl_has_no_position_bits() -> None:
+    r = fc1_rig(EKF2_EV_CTRL=8)  # yaw only
+    try:
+        r.navigate()
+        assert not r.board.ekf.navigating
+        assert r.board.ekf.drops["ev_ctrl_off"] > 0
+        r.board.params.set("EKF2_EV_CTRL", 11)  # as a PARAM_SET would
+        r.tick(10)
+        assert r.board.ekf.navigating
+    finally:
+        r.close()
