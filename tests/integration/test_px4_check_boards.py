@@ -104,21 +104,23 @@ class Daemonish:
             self.tick()
 
 
-@pytest.fixture
-def fc1_link() -> Iterator[Daemonish]:
-    board = make_board(1)
+@pytest.fixture(params=[1, 2], ids=["fc1", "fc2"])
+def fc_link(request: pytest.FixtureRequest) -> Iterator[Daemonish]:
+    """The daemon's link to one emulated board (both boards run the same EKF stand-in rules)."""
+    fc = int(request.param)
+    board = make_board(fc)
     conn = mavutil.mavlink_connection(
-        f"udpout:127.0.0.1:{board.port}", source_system=1, source_component=191, dialect="common"
+        f"udpout:127.0.0.1:{board.port}", source_system=fc, source_component=191, dialect="common"
     )
     try:
-        yield Daemonish(board, conn, OriginManager(1, LLA))
+        yield Daemonish(board, conn, OriginManager(fc, LLA))
     finally:
         conn.close()
         board.close()
 
 
-def test_origin_is_sent_after_fusion_starts_and_never_before(fc1_link: Daemonish) -> None:
-    d = fc1_link
+def test_origin_is_sent_after_fusion_starts_and_never_before(fc_link: Daemonish) -> None:
+    d = fc_link
     d.relaying = False
     d.run_until(3.0)  # the board runs, no mocap yet: its EKF has nothing to navigate on
     assert d.sent_origin_at == []
@@ -136,8 +138,8 @@ def test_origin_is_sent_after_fusion_starts_and_never_before(fc1_link: Daemonish
     assert d.board._arming_checks() is None  # the emulated PX4 would now arm
 
 
-def test_reboot_gets_the_origin_again(fc1_link: Daemonish) -> None:
-    d = fc1_link
+def test_reboot_gets_the_origin_again(fc_link: Daemonish) -> None:
+    d = fc_link
     d.run_until(3.0)
     assert len(d.sent_origin_at) == 1
     d.board.reboot(d.t)  # 3 s of silence, then a fresh boot: origin lost, EKF reset
@@ -152,12 +154,14 @@ def test_reboot_gets_the_origin_again(fc1_link: Daemonish) -> None:
     assert d.board.ekf.local_z_offset_m == 0.0
 
 
-def test_origin_before_fusion_offsets_local_z_and_the_manager_never_accepts_it(fc1_link: Daemonish) -> None:
-    d = fc1_link
+def test_origin_before_fusion_offsets_local_z_and_the_manager_never_accepts_it(fc_link: Daemonish) -> None:
+    d = fc_link
     d.relaying = False
     d.run_until(0.5)
     # what a careless daemon would do: the origin first
-    d.conn.mav.set_gps_global_origin_send(1, round(LLA[0] * 1e7), round(LLA[1] * 1e7), round(LLA[2] * 1000))
+    d.conn.mav.set_gps_global_origin_send(
+        d.board.system_id, round(LLA[0] * 1e7), round(LLA[1] * 1e7), round(LLA[2] * 1000)
+    )
     d.origin.mark_sent(d.t)  # (bookkeeping only; the manager did not ask for it)
     d.run_until(1.0)
     d.relaying = True
