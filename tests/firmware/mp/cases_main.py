@@ -274,3 +274,32 @@ def case_bad_config_is_reported_and_does_not_drive_the_servo():
     expect_equal(main.run(cfg, passes=1), None, "bad FAILSAFE rejected")
     cfg = make_cfg(PULSE_BACKEND="adc")
     expect_equal(main.run(cfg, passes=1), None, "bad PULSE_BACKEND rejected")
+
+
+def _steady_passes_do_not_allocate(backend):
+    import micropython
+
+    app = _app(PULSE_BACKEND=backend, DEV=False, DEV_WINDOW_MS=100)
+    rxsim.PulseTrain(RX, 1600, first_at_us=2000)
+    main.loop(app, 400)  # acquired, output settled, watchdog armed
+    if machine.wdt() is None or app.rescaler.state != rescale.TRACKING:
+        raise AssertionError("not in steady state")
+    feeds = machine.wdt().feeds
+    accepted = app.rescaler.accepted
+    for _ in range(300):  # pulses keep arriving (handled between passes, outside the lock)
+        micropython.heap_lock()
+        try:
+            app.step(time.ticks_us())
+        finally:
+            micropython.heap_unlock()
+        time.sleep_us(1000)
+    expect_equal(machine.wdt().feeds - feeds, 300, "every locked pass completed and fed the watchdog")
+    expect_equal(app.rescaler.accepted - accepted >= 14, True, "pulses were read during the locked passes")
+
+
+def case_steady_main_loop_pass_does_not_allocate_pio():
+    _steady_passes_do_not_allocate("pio")
+
+
+def case_steady_main_loop_pass_does_not_allocate_irq():
+    _steady_passes_do_not_allocate("irq")
