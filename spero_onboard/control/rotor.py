@@ -89,10 +89,11 @@ class RotorController:
         return 0.0
 
     def _home(self, omega: float | None, angle: float | None) -> float:
-        if angle is None or not math.isfinite(angle):
-            return 0.0 if omega is None else -self.cfg.homing_kd_n_m_per_rad_s * omega
         w = 0.0 if omega is None else omega
-        tau = -self.cfg.homing_kp_n_m_per_rad * wrap_pi(angle) - self.cfg.homing_kd_n_m_per_rad_s * w
+        if angle is None or not math.isfinite(angle):
+            tau = -self.cfg.homing_kd_n_m_per_rad_s * w  # no angle: only damp the motion
+        else:
+            tau = -self.cfg.homing_kp_n_m_per_rad * wrap_pi(angle) - self.cfg.homing_kd_n_m_per_rad_s * w
         m = self.cfg.homing_max_n_m
         return min(m, max(-m, tau))
 
@@ -113,7 +114,7 @@ class RotorController:
         alpha = -a if w_stop < max(omega, 1.0) else 0.0
         self.ref_rad_s = w_des
         tau = p.i_rotor_z_kg_m2 * alpha + self._drag(omega) + cfg.rotor_kp_n_m_per_rad_s * (w_des - omega)
-        return tau, alpha
+        return min(tau, self._drag(omega) + cfg.homing_max_n_m), alpha
 
     def step(
         self,
