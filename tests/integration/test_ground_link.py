@@ -180,3 +180,22 @@ def test_published_payloads_follow_the_schema(vehicle: GroundLink, endpoint: str
     }  # fmt: skip
     assert got["events"] == {"schema": 1, "t_s": 4.0, "severity": "warning", "text": "flip wing"}
     assert json.dumps(got)  # plain JSON
+
+
+@pytest.mark.asyncio
+async def test_async_context_manager_round_trip(endpoint: str) -> None:
+    import asyncio
+
+    async with GroundLink(GroundConfig(connect=(), listen=(endpoint,)), VEHICLE, K) as link:
+        sender = asyncio.create_task(asyncio.to_thread(send(endpoint, GroundCommandKind.KILL)))
+        arrived = await asyncio.to_thread(link.wait_commands, WAIT_S)
+        assert arrived
+        cmds = link.poll_commands()
+        assert [c.kind for c in cmds] == [GroundCommandKind.KILL]
+        d = arbitrate(RC_ARMED_VTOL, cmds[0])
+        assert d.kill
+        link.reply(cmds[0], True, d.reason)
+        reply = await asyncio.wait_for(sender, WAIT_S)
+    assert reply is not None
+    assert reply.accepted
+    assert link._session is None  # closed on exit
