@@ -1,0 +1,179 @@
+"""Closed loop: the flight-mode core's rotor and yaw controllers fly the SIL plant directly (PlantInputs at
+100 Hz, no MAVLink). The vehicle hovers on its quads under a simple altitude hold of the test's own (FC2's
+job in flight; equal quad throttles put no yaw moment on the body, so the quads give no yaw assist here:
+the counterbalances and the rotor are the only yaw actuators). The airborne spin-up 0 -> 80 rad/s is
+ROTOR_ACCELERATION, the deceleration 80 -> 0 is DECELERATION_PREPARATION + ROTOR_DECELERATION; each is
+flown with the d_yaw feedforward on and off and the peak yaw error is compared (printed with -s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import pytest
+
+from sim.interfaces import PlantInputs, PlantTruth
+from sim.plant import Plant
+from spero_onboard.allocation.config import ActuatorConfig
+from spero_onboard.control.config import ControlConfig
+from spero_onboard.core.messages import ModeInputs
+from spero_onboard.core.params import GRAVITY_M_S2, PAPER
+from spero_onboard.core.states import Command, FlightState
+from spero_onboard.modes.config import ModesConfig
+from spero_onboard.modes.core import FlightModeCore
+
+pytestmark = pytest.mark.sim
+
+S = FlightState
+DT = 0.01
+HEIGHT_M = 1.5
+
+
+def _yaw(q: tuple[float, float, float, float]) -> float:
+    w, x, y, z = q
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _inputs(tr: PlantTruth, command: Command) -> ModeInputs:
+    vx, vy, _ = tr.vel_ned_m_s
+    return ModeInputs(
+        arm=True,
+        command=command,
+        rotor_speed_rad_s=tr.rotor_speed_rad_s,
+        cb_speed_left_rad_s=tr.cb_speed_left_rad_s,
+        cb_speed_right_rad_s=tr.cb_speed_right_rad_s,
+        rotor_angle_rad=tr.rotor_angle_rad,
+        wing_flip_deg=tr.wing_flip_deg,
+        yaw_rad=_yaw(tr.q_frd_to_ned_wxyz),
+        yaw_rate_rad_s=tr.rates_frd_rad_s[2],
+        height_m=-tr.pos_ned_m[2],
+        horizontal_speed_m_s=math.hypot(vx, vy),
+        landed=tr.landed,
+        mocap_healthy=True,
+        fc1_link_up=True,
+        fc2_link_up=True,
+        rc_ok=True,
+        preflight_ok=True,
+        preflight_reason="",
+        fc1_armed=True,
+        fc2_armed=True,
+    )
+
+
+@dataclass
+class Flight:
+    states: list[tuple[float, FlightState]] = field(default_factory=list)
+    # peak |yaw error| (from the yaw held at the start) per state
+    peak_rad: dict[FlightState, float] = field(default_factory=dict)
+    max_alt_err_m: float = 0.0
+    final_rotor_speed: float = math.nan
+
+
+def fly(feedforward: bool, duration_s: float = 9.0) -> Flight:
+    params = PAPER
+    plant = Plant(params, seed=1)
+    plant.reset_pose(pos_ned_m=(0.0, 0.0, -HEIGHT_M), yaw_rad=0.3)
+    core = FlightModeCore(
+        ModesConfig(),
+        ControlConfig(yaw_feedforward=feedforward),
+        ActuatorConfig(),
+        params,
+        initial=S.ROTOR_ACCELERATION,
+        now_s=0.0,
+    )
+    out = Flight()
+    yaw0 = 0.3
+    alt_i = 0.0
+    command = Command.VTOL
+    t_vtol: float | None = None
+    flip_target = 0.0
+    for k in range(round(duration_s / DT)):
+        t = k * DT
+        tr = plant.truth()
+        if t_vtol is not None and t >= t_vtol + 1.5:
+            command = Command.FORWARD_FLIGHT
+        mo = core.step(_inputs(tr, command), t)
+        if not out.states or out.states[-1][1] != mo.state:
+            out.states.append((t, mo.state))
+            if mo.state == S.VTOL and t_vtol is None:
+                t_vtol = t
+        if any(e.text == "flip wing to SAME" for e in mo.events):
+            flip_target = 190.0
+        err = abs(_wrap(_yaw(tr.q_frd_to_ned_wxyz) - yaw0))
+        out.peak_rad[mo.state] = max(out.peak_rad.get(mo.state, 0.0), err)
+        # the test's altitude hold on the quads (stands in for FC2's)
+        h, vh = -tr.pos_ned_m[2], -tr.vel_ned_m_s[2]
+        e = HEIGHT_M - h
+        alt_i += 2.0 * e * DT
+        force = params.mass_kg * (GRAVITY_M_S2 + 6.0 * e - 5.0 * vh) + params.mass_kg * alt_i
+        out.max_alt_err_m = max(out.max_alt_err_m, abs(e))
+        q = max(0.0, min(1.0, force / (4.0 * params.quad_max_thrust_n)))
+        a = mo.actuators
+        plant.step(
+            PlantInputs(
+                rotor_esc=a.rotor_esc,
+                cb_throttle_left=a.cb_throttle_left,
+                cb_throttle_right=a.cb_throttle_right,
+                cb_tilt_left=a.cb_tilt_left,
+                cb_tilt_right=a.cb_tilt_right,
+                cop_rail=a.cop_rail,
+                wing_flip_target_deg=flip_target,
+                quad_throttle=(q, q, q, q),
+            ),
+            DT,
+        )
+    out.final_rotor_speed = plant.truth().rotor_speed_rad_s
+    return out
+
+
+SPIN_UP = (S.ROTOR_ACCELERATION, S.VTOL)
+DECEL = (S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION)
+
+
+def _peak(f: Flight, states: tuple[FlightState, ...]) -> float:
+    return max(f.peak_rad.get(s, 0.0) for s in states)
+
+
+@pytest.fixture(scope="module")
+def flights() -> dict[bool, Flight]:
+    return {ff: fly(ff) for ff in (True, False)}
+
+
+def test_transition_sequence_is_flown(flights: dict[bool, Flight]) -> None:
+    for f in flights.values():
+        names = [s for _, s in f.states]
+        assert names[:5] == [
+            S.ROTOR_ACCELERATION,
+            S.VTOL,
+            S.DECELERATION_PREPARATION,
+            S.ROTOR_DECELERATION,
+            S.FORWARD_FLIGHT_INITIATION,
+        ]
+        assert abs(f.final_rotor_speed) < 0.5
+        assert f.max_alt_err_m < 0.2
+
+
+def test_yaw_error_small_and_bounded_and_smaller_with_the_feedforward(flights: dict[bool, Flight]) -> None:
+    on, off = flights[True], flights[False]
+    up_on, up_off = _peak(on, SPIN_UP), _peak(off, SPIN_UP)
+    down_on, down_off = _peak(on, DECEL), _peak(off, DECEL)
+    print(
+        f"\npeak |yaw error| rad: spin-up 0->80 with feedforward {up_on:.4f}, without {up_off:.4f}; "
+        f"deceleration 80->0 with {down_on:.4f}, without {down_off:.4f}"
+    )
+    assert up_on < 0.02
+    assert down_on < 0.03
+    assert up_on < up_off
+    assert down_on < down_off
+
+
+if __name__ == "__main__":
+    for ff in (True, False):
+        f = fly(ff)
+        print(ff, [(round(t, 2), s.name) for t, s in f.states])
+        print({s.name: round(v, 4) for s, v in f.peak_rad.items()}, f.max_alt_err_m, f.final_rotor_speed)
