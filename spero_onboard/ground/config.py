@@ -73,11 +73,11 @@ def load_key(path: str | Path) -> bytes:
 def ground_from_toml(path: str | Path) -> tuple[str, GroundConfig]:
     """``(vehicle, [ground])`` from a daemon config file, for the operator tools. Raises ConfigError.
 
-    Only these keys are read, so the tools work with any daemon config; the full validation is
-    ``spero-onboard check-config``."""
+    Only these keys are read (with the shared loader's rules), so the tools work with any daemon
+    config; the full validation is ``spero-onboard check-config``."""
     import tomllib
-    from dataclasses import fields
 
+    from spero_onboard.config.loader import parse_into
     from spero_onboard.errors import ConfigError
 
     p = Path(path)
@@ -89,24 +89,11 @@ def ground_from_toml(path: str | Path) -> tuple[str, GroundConfig]:
     table = data.get("ground", {})
     problems: list[str] = []
     if not isinstance(vehicle, str):
-        problems.append(f"{p}: vehicle: expected a string, got {vehicle!r}")
-        vehicle = "spero1"
+        problems.append(f"vehicle: expected a string, got {vehicle!r}")
     if not isinstance(table, dict):
-        raise ConfigError([f"{p}: [ground] must be a table"])
-    known = {f.name for f in fields(GroundConfig)}
-    kwargs: dict[str, object] = {}
-    for k, v in table.items():
-        if k not in known:
-            problems.append(f"{p}: ground.{k}: unknown key (known: {', '.join(sorted(known))})")
-        elif k in ("connect", "listen"):
-            if not isinstance(v, list) or not all(isinstance(e, str) for e in v):
-                problems.append(f"{p}: ground.{k}: expected an array of strings, got {v!r}")
-            else:
-                kwargs[k] = tuple(v)
-        else:
-            kwargs[k] = v
-    cfg = GroundConfig(**kwargs)  # type: ignore[arg-type]
-    problems += [f"{p}: {m}" for m in cfg.validate()]
-    if problems:
-        raise ConfigError(problems)
-    return (cfg.vehicle or vehicle), cfg
+        problems.append("ground: expected a table")
+        table = {}
+    cfg = parse_into(GroundConfig, table, "ground", problems)
+    if cfg is None or problems:
+        raise ConfigError([f"{p}: {m}" for m in problems])
+    return (cfg.vehicle or str(vehicle)), cfg

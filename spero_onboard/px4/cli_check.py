@@ -20,13 +20,14 @@ import os
 import sys
 import time
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil
 
+from spero_onboard.config.loader import parse_into
 from spero_onboard.errors import ConfigError
 from spero_onboard.px4.config import Px4Config
 from spero_onboard.px4.params import ParamSpec, load_params
@@ -135,18 +136,12 @@ def _read_config(path: str | None) -> tuple[dict[str, Any], Px4Config]:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError([f"{p}: cannot read the config: {exc}"]) from exc
     table = data.get("px4", {})
+    problems: list[str] = []
     if not isinstance(table, dict):
-        raise ConfigError([f"{p}: [px4] must be a table"])
-    known = {f.name for f in fields(Px4Config)}
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise ConfigError([f"{p}: px4.{k}: unknown key (known: {', '.join(sorted(known))})" for k in unknown])
-    try:
-        cfg = Px4Config(**table)
-    except TypeError as exc:
-        raise ConfigError([f"{p}: [px4]: {exc}"]) from exc
-    problems = cfg.validate()
-    if problems:
+        problems.append("px4: expected a table")
+        table = {}
+    cfg = parse_into(Px4Config, table, "px4", problems)
+    if cfg is None or problems:
         raise ConfigError([f"{p}: {m}" for m in problems])
     return data, cfg
 
