@@ -198,8 +198,10 @@ def format_table(probe: BoardProbe, now_s: float, show_all: bool) -> list[str]:
     lines += [
         f"FC{probe.fc}: {origin}",
         f"FC{probe.fc}: {nav}",
-        f"FC{probe.fc}: {report.summary()}" + (" -> ARMING REFUSED" if report.arming_refused else ""),
+        report.summary() + (" -> ARMING REFUSED" if report.arming_refused else ""),
     ]
+    if probe.heartbeats == 0:
+        lines.insert(-1, f"FC{probe.fc}: no HEARTBEAT from system {probe.target_system}: is the board on this link?")
     return lines
 
 
