@@ -22,14 +22,31 @@ class ActuatorCal:
     reversed: bool = False
 
 
+# Subclasses carry each kind's kill default, so a partial sub-table ([actuators.rotor_esc] with only
+# ``max``) keeps the right kill value.
+@dataclass(frozen=True, slots=True)
+class RotorEscCal(ActuatorCal):
+    kill: float = 0.0  # neutral: no torque
+
+
+@dataclass(frozen=True, slots=True)
+class CbThrottleCal(ActuatorCal):
+    kill: float = -1.0  # stopped
+
+
+@dataclass(frozen=True, slots=True)
+class ServoCal(ActuatorCal):
+    kill: float = NAN  # hold
+
+
 @dataclass(frozen=True, slots=True)
 class ActuatorConfig:
-    rotor_esc: ActuatorCal = field(default_factory=lambda: ActuatorCal(kill=0.0))  # set 1
-    cb_throttle_left: ActuatorCal = field(default_factory=lambda: ActuatorCal(kill=-1.0))  # set 2
-    cb_throttle_right: ActuatorCal = field(default_factory=lambda: ActuatorCal(kill=-1.0))  # set 3
-    cb_tilt_left: ActuatorCal = field(default_factory=ActuatorCal)  # set 4, hold
-    cb_tilt_right: ActuatorCal = field(default_factory=ActuatorCal)  # set 5, hold
-    cop_rail: ActuatorCal = field(default_factory=ActuatorCal)  # set 6, hold
+    rotor_esc: RotorEscCal = field(default_factory=RotorEscCal)  # set 1
+    cb_throttle_left: CbThrottleCal = field(default_factory=CbThrottleCal)  # set 2
+    cb_throttle_right: CbThrottleCal = field(default_factory=CbThrottleCal)  # set 3
+    cb_tilt_left: ServoCal = field(default_factory=ServoCal)  # set 4, hold
+    cb_tilt_right: ServoCal = field(default_factory=ServoCal)  # set 5, hold
+    cop_rail: ServoCal = field(default_factory=ServoCal)  # set 6, hold
     # counterbalance configurations, as calibrated (tilt_left, tilt_right) pairs
     z_neg_opposite: tuple[float, float] = (1.0, 1.0)
     z_pos_opposite: tuple[float, float] = (-1.0, -1.0)

@@ -25,19 +25,59 @@ class StateTiming:
     progress_min: float = 0.0
 
 
-def _timing(min_s: float, timeout_s: float, window_s: float = 0.0, progress: float = 0.0) -> StateTiming:
-    return StateTiming(min_s=min_s, timeout_s=timeout_s, progress_window_s=window_s, progress_min=progress)
+# One subclass per transitional state, so a partial TOML sub-table (``[modes.rotor_spin_up]`` with only
+# ``timeout_s``) keeps that state's other defaults.
+@dataclass(frozen=True, slots=True)
+class RotorSpinUpTiming(StateTiming):
+    min_s: float = 0.5
+    timeout_s: float = 6.0  # 2 s of profile from rest at 40 rad/s^2
+    progress_window_s: float = 1.0
+    progress_min: float = 5.0  # rad/s closer to hover speed per second
+
+
+@dataclass(frozen=True, slots=True)
+class DecelerationPreparationTiming(StateTiming):
+    min_s: float = 0.3
+    timeout_s: float = 3.0  # tilt 0.3 s + counterbalance spin-down
+
+
+@dataclass(frozen=True, slots=True)
+class RotorDecelerationTiming(StateTiming):
+    min_s: float = 0.5
+    timeout_s: float = 8.0  # 2 s braking + up to one homing revolution
+    progress_window_s: float = 1.0
+    progress_min: float = 5.0
+
+
+@dataclass(frozen=True, slots=True)
+class ForwardFlightInitiationTiming(StateTiming):
+    min_s: float = 0.3
+    timeout_s: float = 10.0  # the pilot flips the wing on the announcement
+
+
+@dataclass(frozen=True, slots=True)
+class VtolInitiationTiming(StateTiming):
+    min_s: float = 0.3
+    timeout_s: float = 10.0
+
+
+@dataclass(frozen=True, slots=True)
+class RotorAccelerationTiming(StateTiming):
+    min_s: float = 0.5
+    timeout_s: float = 6.0
+    progress_window_s: float = 1.0
+    progress_min: float = 5.0
 
 
 @dataclass(frozen=True, slots=True)
 class ModesConfig:
     # --- per transitional state ------------------------------------------------------------------
-    rotor_spin_up: StateTiming = field(default_factory=lambda: _timing(0.5, 6.0, 1.0, 5.0))
-    deceleration_preparation: StateTiming = field(default_factory=lambda: _timing(0.3, 3.0))
-    rotor_deceleration: StateTiming = field(default_factory=lambda: _timing(0.5, 8.0, 1.0, 5.0))
-    forward_flight_initiation: StateTiming = field(default_factory=lambda: _timing(0.3, 10.0))
-    vtol_initiation: StateTiming = field(default_factory=lambda: _timing(0.3, 10.0))
-    rotor_acceleration: StateTiming = field(default_factory=lambda: _timing(0.5, 6.0, 1.0, 5.0))
+    rotor_spin_up: RotorSpinUpTiming = field(default_factory=RotorSpinUpTiming)
+    deceleration_preparation: DecelerationPreparationTiming = field(default_factory=DecelerationPreparationTiming)
+    rotor_deceleration: RotorDecelerationTiming = field(default_factory=RotorDecelerationTiming)
+    forward_flight_initiation: ForwardFlightInitiationTiming = field(default_factory=ForwardFlightInitiationTiming)
+    vtol_initiation: VtolInitiationTiming = field(default_factory=VtolInitiationTiming)
+    rotor_acceleration: RotorAccelerationTiming = field(default_factory=RotorAccelerationTiming)
     # --- measured guards ---------------------------------------------------------------------------
     settle_s: float = 0.2  # a measured guard must hold this long (never a single sample)
     hover_speed_tol_rad_s: float = 2.0  # |rotor speed - hover| below this = "at hover speed"

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from spero_onboard.allocation.allocate import ActuatorDemand, allocate, kill_setpoint, yaw_to_thrusts
-from spero_onboard.allocation.config import ActuatorCal, ActuatorConfig
+from spero_onboard.allocation.config import ActuatorConfig, CbThrottleCal, RotorEscCal, ServoCal
 from spero_onboard.core.params import PAPER
 from spero_onboard.core.states import CbConfig
 from spero_onboard.modes.geometry import GeometryEstimate
@@ -40,9 +40,9 @@ def test_configurations_map_to_the_calibrated_pairs_and_hold_is_nan() -> None:
 
 def test_calibration_reverses_limits_and_clamps() -> None:
     cfg = ActuatorConfig(
-        rotor_esc=ActuatorCal(kill=0.0, min=-0.8, max=0.8, reversed=True),
-        cb_throttle_left=ActuatorCal(kill=-1.0, min=-1.0, max=0.5),
-        cb_tilt_left=ActuatorCal(min=-0.5, max=0.9),
+        rotor_esc=RotorEscCal(min=-0.8, max=0.8, reversed=True),
+        cb_throttle_left=CbThrottleCal(max=0.5),
+        cb_tilt_left=ServoCal(min=-0.5, max=0.9),
         z_neg_opposite=(1.0, 0.95),
     )
     sp = allocate(
@@ -66,7 +66,7 @@ def test_thrust_is_one_sided_per_configuration() -> None:
 
 
 def test_config_validation_names_the_key() -> None:
-    problems = ActuatorConfig(rotor_esc=ActuatorCal(kill=math.nan), z_pos_opposite=(2.0, -1.0), cop_aft=1.5).validate()
+    problems = ActuatorConfig(rotor_esc=RotorEscCal(kill=math.nan), z_pos_opposite=(2.0, -1.0), cop_aft=1.5).validate()
     text = "\n".join(problems)
     assert "actuators.rotor_esc.kill" in text
     assert "actuators.z_pos_opposite" in text
@@ -82,3 +82,25 @@ def test_servo_model_takes_the_slew_time_and_starts_at_the_worst_case() -> None:
         steps += 1
     assert steps == 30  # unknown start = the far end: the full 0.3 s
     assert math.isnan(g.rail)  # held (never commanded): still unknown
+
+
+def test_partial_toml_sub_tables_keep_each_kind_of_default() -> None:
+    import tomllib
+
+    from spero_onboard.config.loader import parse_into
+    from spero_onboard.modes.config import ModesConfig
+
+    doc = tomllib.loads(
+        "[actuators.rotor_esc]\nmax = 0.9\n[actuators.cop_rail]\nreversed = true\n"
+        "[modes.rotor_spin_up]\ntimeout_s = 7.0\n"
+    )
+    problems: list[str] = []
+    act = parse_into(ActuatorConfig, doc["actuators"], "actuators", problems)
+    modes = parse_into(ModesConfig, doc["modes"], "modes", problems)
+    assert problems == []
+    assert act is not None
+    assert modes is not None
+    assert act.rotor_esc.kill == 0.0
+    assert math.isnan(act.cop_rail.kill)
+    assert modes.rotor_spin_up.timeout_s == 7.0
+    assert modes.rotor_spin_up.progress_window_s == ModesConfig().rotor_spin_up.progress_window_s

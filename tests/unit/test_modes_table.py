@@ -10,7 +10,12 @@ import pytest
 
 from spero_onboard.core.messages import ModeInputs
 from spero_onboard.core.states import CbConfig, Command, FlightState
-from spero_onboard.modes.config import ModesConfig, StateTiming
+from spero_onboard.modes.config import (
+    ModesConfig,
+    RotorAccelerationTiming,
+    RotorDecelerationTiming,
+    RotorSpinUpTiming,
+)
 from spero_onboard.modes.machine import (
     ALLOWED_SUCCESSORS,
     FLIP_TO_OPPOSITE,
@@ -275,9 +280,9 @@ def test_guards_need_the_settle_time_not_one_sample() -> None:
 # --- state x command / timeout / loss ----------------------------------------------------------
 NO_PROGRESS = replace(
     CFG,
-    rotor_deceleration=StateTiming(min_s=0.5, timeout_s=8.0),
-    rotor_spin_up=StateTiming(min_s=0.5, timeout_s=6.0),
-    rotor_acceleration=StateTiming(min_s=0.5, timeout_s=6.0),
+    rotor_deceleration=RotorDecelerationTiming(progress_window_s=0.0),
+    rotor_spin_up=RotorSpinUpTiming(progress_window_s=0.0),
+    rotor_acceleration=RotorAccelerationTiming(progress_window_s=0.0),
 )
 
 MOCAP_LOST = {"mocap_healthy": False}
