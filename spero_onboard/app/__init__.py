@@ -1,0 +1,1 @@
+"""The daemon: DaemonCore (one tick), Daemon (the asyncio program), pilot inputs, preflight, geofence."""
