@@ -13,6 +13,7 @@ import errno
 import math
 import os
 import socket
+import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -191,7 +192,9 @@ class Px4Board:
         self.link_up = True
         self.rx_count = 0
         self.rx_dropped_link_down = 0
-        self.rx_bad = 0
+        self.rx_bad = 0  # frames pymavlink could not parse (bad CRC, truncated, garbage)
+        self.rx_errors = 0  # parsed messages whose handling failed (see last_rx_error)
+        self.last_rx_error = ""
         self.send_errors = 0
         self.rc_channels_us: tuple[int, ...] = ()
         self._boot_s = now_s
@@ -289,6 +292,12 @@ class Px4Board:
             except mavlink.MAVError:
                 self.rx_bad += 1
                 continue
+            mav = self._mav
+            if mav.buf_len() > 0:  # a frame cut off at the datagram's end never continues in the next one
+                self.rx_bad += 1
+                mav.buf = bytearray()
+                mav.buf_index = 0
+                mav.expected_length = 8  # HEADER_LEN_V1 + 2, the parser's initial state
             if not msgs:
                 continue
             for msg in msgs:
@@ -297,7 +306,12 @@ class Px4Board:
                     continue
                 self.rx_count += 1
                 handled += 1
-                self._dispatch(msg, now_s)
+                try:
+                    self._dispatch(msg, now_s)
+                except (ValueError, TypeError, ArithmeticError, KeyError, IndexError, struct.error) as exc:
+                    self.rx_errors += 1  # a malformed field must never stop the board's loop
+                    self.last_rx_error = f"{msg.get_type()} from {addr[0]}:{addr[1]}: {exc}"
+
         return handled
 
     def step(self, now_s: float, truth: PlantTruth) -> None:

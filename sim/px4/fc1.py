@@ -94,6 +94,8 @@ class Fc1Board(Px4Board):
         # last physical servo command, held while outputs are off (PlantInputs defaults at power-up)
         self._held = [0.0, 0.0, -1.0]
         self.actuator_commands = 0
+        self._limits: list[tuple[float, float, float]] = []
+        self._limits_version = -1
         self._add_stream(MSG_ID_RAW_RPM, RAW_RPM_DEFAULT_INTERVAL_S, self._msg_raw_rpm, on_at_boot=raw_rpm_on_at_boot)
 
     # ------------------------------------------------------------------ outputs
@@ -102,10 +104,15 @@ class Fc1Board(Px4Board):
         return self.armed and not self.kill_engaged and not self.rebooting
 
     def _pwm_limits(self, i: int) -> tuple[float, float, float]:
-        dmin, dmax, ddis = _PWM_DEFAULTS[i]
-        n = i + 1
-        p = self.params
-        return p.get(f"PWM_MAIN_MIN{n}", dmin), p.get(f"PWM_MAIN_MAX{n}", dmax), p.get(f"PWM_MAIN_DIS{n}", ddis)
+        """(min, max, disarmed) PWM of output i+1 from PWM_MAIN_MINn/MAXn/DISn, cached per params version."""
+        if self._limits_version != self.params.version:
+            p = self.params
+            self._limits = [
+                (p.get(f"PWM_MAIN_MIN{n}", d[0]), p.get(f"PWM_MAIN_MAX{n}", d[1]), p.get(f"PWM_MAIN_DIS{n}", d[2]))
+                for n, d in enumerate(_PWM_DEFAULTS, start=1)
+            ]
+            self._limits_version = self.params.version
+        return self._limits[i]
 
     def _pwm_float(self) -> list[float]:
         """Per output, the PWM in us (0 = no pulse), unrounded."""

@@ -97,6 +97,7 @@ class ParamStore:
 
     def __init__(self, entries: Iterable[ParamEntry], overrides: Mapping[str, float] | None = None) -> None:
         self._entries: list[ParamEntry] = list(entries)
+        self.version = 0  # bumped on every change, so readers may cache derived values
         self._index: dict[str, int] = {e.name: i for i, e in enumerate(self._entries)}
         for name, value in (overrides or {}).items():
             if name in self._index:
@@ -136,6 +137,7 @@ class ParamStore:
         old = self._entries[i]
         new = ParamEntry(name, float(round(value)) if old.is_int else float(value), old.type_id)
         self._entries[i] = new
+        self.version += 1
         return new
 
     def entries(self) -> list[ParamEntry]:

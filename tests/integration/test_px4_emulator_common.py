@@ -345,3 +345,13 @@ def test_vision_ignored_when_ekf2_ev_ctrl_has_no_position_bits() -> None:
         assert r.board.ekf.navigating
     finally:
         r.close()
+
+
+def test_garbage_datagrams_are_counted_and_never_stop_the_board(rig: Rig) -> None:
+    rig.gcs.sock.sendto(b"\xfd\x09garbage-not-mavlink" * 3, rig.gcs.dest)
+    rig.gcs.sock.sendto(b"", rig.gcs.dest)
+    rig.tick()
+    assert rig.board.rx_bad > 0
+    rig.gcs.send(mavlink.MAVLink_statustext_message(6, b"still alive"))
+    rig.tick()
+    assert rig.board.statustexts[-1] == "still alive"
