@@ -174,3 +174,26 @@ def test_garbage_datagram_is_counted_not_fatal(rig: Rig) -> None:
     select.select([rig.source.fileno()], [], [], 2.0)
     assert rig.source.poll(0) == []
     assert rig.source.counters()["decode_error"] == 1
+
+
+def test_timesync_requests_answered_on_the_relay_clock(rig: Rig) -> None:
+    from spero_onboard.relay import timesync_reply
+
+    fc, daemon = rig.fc_rx[0], rig.fc_tx[0]  # the FC listens (udpin); the daemon's link sends first
+    daemon.mav.heartbeat_send(18, 8, 0, 0, 0)
+    assert fc.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None
+    fc.mav.timesync_send(0, 424242)  # the FC's request
+    fc.mav.timesync_send(99, 7)  # an answer to someone: must not be answered again
+    answered = 0
+    for _ in range(2):
+        m = daemon.recv_match(type="TIMESYNC", blocking=True, timeout=2.0)
+        assert m is not None
+        reply = timesync_reply(m.tc1, m.ts1, rig.clock.monotonic_ns())
+        if reply is not None:
+            daemon.mav.timesync_send(*reply)
+            answered += 1
+    assert answered == 1
+    back = fc.recv_match(type="TIMESYNC", blocking=True, timeout=2.0)
+    assert back is not None
+    assert (back.tc1, back.ts1) == (rig.clock.monotonic_ns(), 424242)
+    assert back.get_srcComponent() == 191
