@@ -212,6 +212,7 @@ class Px4Board:
         self._add_stream(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 0.02, self._msg_local_position)
         self._add_stream(mavlink.MAVLINK_MSG_ID_SYS_STATUS, 0.2, self._msg_sys_status)
         self._add_stream(mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 1.0, self._msg_battery)
+        self._add_stream(mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, 1.0, self._msg_origin)
 
     # ================================================================ public API
     def close(self) -> None:
@@ -677,6 +678,14 @@ class Px4Board:
         cells = [65535] * 10
         cells[0] = min(65534, round(v * 1000))
         return mavlink.MAVLink_battery_status_message(0, 0, 0, 32767, cells, -1, -1, -1, self.battery.remaining_pct(v))
+
+    def _msg_origin(self, now_s: float) -> mavlink.MAVLink_message | None:
+        lla = self.ekf.origin_lla
+        if lla is None:
+            return None  # PX4 streams GPS_GLOBAL_ORIGIN (1 Hz in onboard mode) only once it has one
+        return mavlink.MAVLink_gps_global_origin_message(
+            round(lla[0] * 1e7), round(lla[1] * 1e7), round(lla[2] * 1000), int((now_s - self._boot_s) * 1e6)
+        )
 
     def _msg_autopilot_version(self) -> mavlink.MAVLink_message:
         return mavlink.MAVLink_autopilot_version_message(

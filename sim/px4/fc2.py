@@ -146,6 +146,8 @@ class Fc2Board(Px4Board):
         return self._setpoint
 
     def outputs(self) -> Fc2Outputs:
+        if not self.armed or self.kill_engaged or self.rebooting:  # kill acts at once, not at the next step
+            return Fc2Outputs((0.0, 0.0, 0.0, 0.0), self.vtol_state, 0.0)
         return Fc2Outputs(self._quad, self.vtol_state, self.fw_pitch_setpoint_rad)
 
     def landed(self) -> bool:

@@ -355,3 +355,17 @@ def test_garbage_datagrams_are_counted_and_never_stop_the_board(rig: Rig) -> Non
     rig.gcs.send(mavlink.MAVLink_statustext_message(6, b"still alive"))
     rig.tick()
     assert rig.board.statustexts[-1] == "still alive"
+
+
+def test_gps_global_origin_streams_at_1hz_once_set_and_stops_after_reboot(rig: Rig) -> None:
+    rig.navigate(with_origin=False)
+    rig.tick(200)
+    assert rig.gcs.of("GPS_GLOBAL_ORIGIN") == []
+    rig.gcs.origin()
+    rig.tick(200)
+    n = len(rig.gcs.of("GPS_GLOBAL_ORIGIN"))
+    assert 2 <= n <= 4  # the echo plus 1 Hz
+    assert rig.gcs.of("GPS_GLOBAL_ORIGIN")[-1].latitude == round(42.3601 * 1e7)
+    rig.board.reboot(rig.t, 0.1)
+    rig.tick(300)
+    assert len(rig.gcs.of("GPS_GLOBAL_ORIGIN")) == n

@@ -201,3 +201,12 @@ def test_lands_and_auto_disarms(rig: Rig) -> None:
     assert b.landed_state == ON_GROUND
     rig.tick(int(b.params.get("COM_DISARM_LAND", 2.0) * 100) + 10)
     assert not b.armed
+
+
+def test_kill_switch_acts_before_the_next_step(rig: Rig) -> None:
+    b = _fly(rig)
+    rc = list(RC_IDLE)
+    rc[2] = 1500
+    rc[4] = 2000
+    b.set_rc(rc)  # no tick
+    assert b.outputs().quad_throttle == (0.0, 0.0, 0.0, 0.0)

@@ -146,3 +146,33 @@ def test_hover_with_the_spero_plant_at_100hz() -> None:
     b.close()
     rms = [math.sqrt(statistics.fmean(e[k] ** 2 for e in errs)) for k in range(3)]
     assert max(rms) < 0.03
+
+
+@pytest.mark.parametrize("rate_hz", [100, 250])
+def test_runner_driven_control_step_holds_hover(rate_hz: int) -> None:
+    b = Fc2Board(port=None, params=ParamStore(load_params_file(default_params_path("fc2"))), control_in_step=False)
+    plant = QuadPlant()
+    b.set_rc([1500, 1500, 1500, 1500, 1000, 1000, 1000, 1000])
+    dt = 1.0 / rate_hz
+    sub = rate_hz // 100
+    errs: list[float] = []
+    for i in range(1200):  # 12 s of 10 ms daemon ticks
+        t = i * 0.01
+        if i == 50:
+            b.ekf.set_origin(42.0, -71.0, 10.0)
+            assert b._on_arm_disarm(1.0, 0.0, t) == 0
+            b.set_rc([1500, 1500, 1800, 1500, 1000, 1000, 1000, 1000])
+        if i == 150:
+            b.set_rc([1500, 1500, 1500, 1500, 1000, 1000, 1000, 1000])
+        if i % 2 == 0:
+            _vision(b, t, plant.truth())
+        b.step(t, plant.truth())  # telemetry, land detector, VTOL; no control here
+        for k in range(sub):
+            tk = t + k * dt
+            b.control_step(tk, dt, plant.truth())
+            plant.advance(tk + dt, b.outputs().quad_throttle)
+        if i > 700:
+            errs.append(math.dist(plant.truth().pos_ned_m, b.setpoint.pos_ned_m))
+    b.close()
+    assert b.setpoint.pos_ned_m[2] < -1.0
+    assert max(errs) < 0.05
