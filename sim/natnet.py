@@ -32,6 +32,20 @@ class NatNetBody:
     tracking_valid: bool = True
 
 
+def room_to_wire(
+    pos_m: tuple[float, float, float], q_wxyz: tuple[float, float, float, float], up_axis: str = "y"
+) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    """A room pose (Z-up, x forward, y left; body-to-room quaternion) as Motive streams it: (pos, q_xyzw).
+
+    With Motive's default Y-up axes the wire frame is the room rotated -90 deg about x: position
+    (x, z, -y), quaternion (qx, qy, qz, qw) = (x, z, -y, w). With "z" the room values go out unchanged."""
+    x, y, z = pos_m
+    w, qx, qy, qz = q_wxyz
+    if up_axis == "y":
+        return (x, z, -y), (qx, qz, -qy, w)
+    return (x, y, z), (qx, qy, qz, w)
+
+
 def _msg(msg_id: int, payload: bytes) -> bytes:
     return struct.pack("<HH", msg_id, len(payload)) + payload
 

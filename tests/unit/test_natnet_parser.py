@@ -223,3 +223,16 @@ def test_quality_and_occlusion_mapping() -> None:
     s = src.to_sample(RigidBody(2, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0), 0.02, False), "RaceQuad", 5, 9)
     assert s.quality == 0.0
     assert s.occluded
+
+
+@pytest.mark.parametrize("up", ["y", "z"])
+def test_sim_room_to_wire_inverts_wire_to_room(up: str) -> None:
+    from sim.natnet import room_to_wire
+
+    q = (0.8, 0.1, -0.3, 0.5)
+    n = math.sqrt(sum(v * v for v in q))
+    q = tuple(v / n for v in q)  # type: ignore[assignment]
+    pos, qw = room_to_wire((1.0, 2.0, 3.0), q, up)  # type: ignore[arg-type]
+    back_pos, back_q = wire_to_room(pos, qw, up)
+    assert back_pos == pytest.approx((1.0, 2.0, 3.0))
+    assert back_q == pytest.approx(q)
