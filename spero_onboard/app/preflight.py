@@ -90,8 +90,10 @@ class Preflight:
             board.report = check_params(board.specs, board.fetch.values, board.fc)
         if board.report is not None and not board.reported:
             board.reported = True
+            if board.report.ok:
+                self.events.append(Event("info", board.report.summary()))
             for line in board.report.statustext_lines():
-                self.events.append(Event("warning" if not board.report.ok else "info", line))
+                self.events.append(Event("warning", line))
 
     def on_message(self, link: str, msg: Any) -> None:
         if msg.get_type() != "PARAM_VALUE":
