@@ -1,1 +1,1 @@
-"""modes package."""
+"""The 11-state flight-mode machine (SPEC section 4): ``transition`` (pure) and ``FlightModeCore``."""
