@@ -50,6 +50,7 @@ MAV_SEVERITY_INFO = 6
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN = 246
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_DO_FLIGHTTERMINATION = 185
 MAV_CMD_REQUEST_MESSAGE = 512
 MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
 MAV_CMD_DO_SET_MODE = 176
@@ -201,6 +202,7 @@ class Px4Board:
         self._reboot_until_s: float | None = None
         self.reboot_count = 0
         self.armed = False
+        self.terminated = False  # MAV_CMD_DO_FLIGHTTERMINATION: outputs off until reboot
         self._kill_since_s: float | None = None
         self._now_s = now_s
         self._truth: PlantTruth | None = None
@@ -229,6 +231,11 @@ class Px4Board:
 
     def time_boot_ms(self, now_s: float) -> int:
         return max(0, int((now_s - self._boot_s) * 1000.0))
+
+    @property
+    def ekf_origin_z_offset_m(self) -> float:
+        """How much the board's local z sits below the truth (origin sent before vision fusion), m."""
+        return self.ekf.local_z_offset_m
 
     @property
     def timesync_converged(self) -> bool:
@@ -260,6 +267,7 @@ class Px4Board:
         self._reboot_until_s = now_s + d
         self.reboot_count += 1
         self.armed = False
+        self.terminated = False
         self._kill_since_s = None
         self.ekf.reset()
         self.timesync.reset()
@@ -386,6 +394,8 @@ class Px4Board:
 
     def _arming_checks(self) -> str | None:
         """The first failing preflight check, as PX4's STATUSTEXT, or None when arming may proceed."""
+        if self.terminated:
+            return "Preflight Fail: flight termination active"
         if self.kill_engaged:
             return "Preflight Fail: kill switch engaged"
         if not self.ekf.navigating:
@@ -495,6 +505,10 @@ class Px4Board:
     def _on_odometry(self, msg: mavlink.MAVLink_odometry_message, now_s: float) -> None:
         if not self._ev_enabled():
             return
+        if msg.quality < self.params.get("EKF2_EV_QMIN", 0.0):  # -1 ("failed") never passes the default 0
+            d = self.ekf.counters.drops
+            d["low_quality"] = d.get("low_quality", 0) + 1
+            return
         q = msg.q
         self.ekf.on_vision(
             now_s,
@@ -572,6 +586,11 @@ class Px4Board:
                 self._ack(msg, MAV_RESULT_ACCEPTED)
                 self.flush()
                 self.reboot(now_s)
+        elif cmd == MAV_CMD_DO_FLIGHTTERMINATION:
+            if msg.param1 > 0.5:
+                self.terminated = True  # latches until reboot, as on PX4
+                self._say(MAV_SEVERITY_CRITICAL, "Flight termination active")
+            self._ack(msg, MAV_RESULT_ACCEPTED)
         elif cmd == MAV_CMD_SET_MESSAGE_INTERVAL:
             self._ack(msg, self._on_set_interval(int(msg.param1), msg.param2, now_s))
         elif cmd in (MAV_CMD_REQUEST_MESSAGE, MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):

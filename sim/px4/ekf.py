@@ -39,6 +39,7 @@ class EkfCounters:
             "bad_frame": 0,
             "non_finite": 0,
             "ev_ctrl_off": 0,
+            "low_quality": 0,
         }
     )
 

@@ -101,7 +101,7 @@ class Fc1Board(Px4Board):
     # ------------------------------------------------------------------ outputs
     @property
     def outputs_active(self) -> bool:
-        return self.armed and not self.kill_engaged and not self.rebooting
+        return self.armed and not self.kill_engaged and not self.rebooting and not self.terminated
 
     def _pwm_limits(self, i: int) -> tuple[float, float, float]:
         """(min, max, disarmed) PWM of output i+1 from PWM_MAIN_MINn/MAXn/DISn, cached per params version."""

@@ -146,7 +146,7 @@ class Fc2Board(Px4Board):
         return self._setpoint
 
     def outputs(self) -> Fc2Outputs:
-        if not self.armed or self.kill_engaged or self.rebooting:  # kill acts at once, not at the next step
+        if not self.armed or self.kill_engaged or self.rebooting or self.terminated:  # at once, not next step
             return Fc2Outputs((0.0, 0.0, 0.0, 0.0), self.vtol_state, 0.0)
         return Fc2Outputs(self._quad, self.vtol_state, self.fw_pitch_setpoint_rad)
 
@@ -177,7 +177,7 @@ class Fc2Board(Px4Board):
         self._truth = truth
         self._last_control_s = now_s
         dt_s = max(0.0, min(dt_s, 0.05))
-        if not self.armed or self.kill_engaged or self.rebooting:
+        if not self.armed or self.kill_engaged or self.rebooting or self.terminated:
             self._quad = (0.0, 0.0, 0.0, 0.0)
             self.controller.reset()
             self._hold_here(truth)

@@ -369,3 +369,48 @@ def test_gps_global_origin_streams_at_1hz_once_set_and_stops_after_reboot(rig: R
     rig.board.reboot(rig.t, 0.1)
     rig.tick(300)
     assert len(rig.gcs.of("GPS_GLOBAL_ORIGIN")) == n
+
+
+def test_origin_z_offset_is_exposed_for_the_runner(rig: Rig) -> None:
+    rig.gcs.origin((42.0, -71.0, 7.5))
+    rig.tick()
+    rig.navigate(with_origin=False)
+    assert rig.board.ekf_origin_z_offset_m == 7.5
+    assert rig.gcs.of("LOCAL_POSITION_NED")[-1].z == pytest.approx(-1.0 + 7.5)
+
+
+def test_failed_quality_samples_are_not_fused(rig: Rig) -> None:
+    for _ in range(10):
+        rig.gcs.odometry((0.0, 0.0, -1.0), quality=-1)
+        rig.tick(2)
+    assert rig.board.ekf.fused_count == 0
+    assert rig.board.ekf.drops["low_quality"] == 10
+    rig.gcs.odometry((0.0, 0.0, -1.0), quality=0)
+    rig.tick(2)
+    assert rig.board.ekf.fused_count == 1
+
+
+def test_flight_termination_latches_until_reboot(rig: Rig) -> None:
+    rig.navigate()
+    rig.gcs.command(ARM, 1)
+    rig.tick()
+    rig.gcs.command(185, 1)  # MAV_CMD_DO_FLIGHTTERMINATION
+    rig.tick()
+    assert rig.gcs.acks(185) == [ACCEPTED]
+    assert rig.board.terminated
+    out = rig.board.outputs()  # type: ignore[attr-defined]
+    if rig.board.system_id == 1:
+        assert (out.rotor_esc, out.cb_throttle_left) == (0.0, -1.0)
+    else:
+        assert out.quad_throttle == (0.0, 0.0, 0.0, 0.0)
+    rig.gcs.command(ARM, 0, FORCE)
+    rig.gcs.command(ARM, 1)
+    rig.tick()
+    assert rig.gcs.acks(ARM)[-1] == DENIED  # still terminated
+    rig.board.reboot(rig.t, 0.1)
+    rig.tick(30)
+    rig.gcs.origin()
+    rig.tick()
+    rig.gcs.command(ARM, 1)
+    rig.tick()
+    assert rig.gcs.acks(ARM)[-1] == ACCEPTED

@@ -62,12 +62,13 @@ class Gcs:
         estimator: int = 2,
         reset_counter: int = 0,
         time_usec: int = 0,
+        quality: int = 100,
     ) -> None:
         nan = math.nan
         self.send(
             mavlink.MAVLink_odometry_message(
                 time_usec, frame, 12, pos[0], pos[1], pos[2], list(q), nan, nan, nan, nan, nan, nan,
-                [nan] * 21, [nan] * 21, reset_counter, estimator, 100,
+                [nan] * 21, [nan] * 21, reset_counter, estimator, quality,
             )
         )  # fmt: skip
 
