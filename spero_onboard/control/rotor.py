@@ -135,9 +135,9 @@ class RotorController:
             tau = 0.0
         elif mode == RotorMode.RAMP_DOWN:
             alpha = self._ramp(0.0, cfg.rotor_decel_rad_s2, dt_s)
-            if self.ref_rad_s == 0.0 and (omega is None or abs(omega) < 1.0):
-                tau = 0.0
+            if self.ref_rad_s == 0.0:  # at the end: P braking to rest (coasting on drag alone takes minutes)
                 self.integ_n_m = 0.0
+                tau = 0.0 if omega is None else -cfg.rotor_kp_n_m_per_rad_s * omega
             else:
                 tau = self._pi(omega, p.i_rotor_z_kg_m2 * alpha + self._drag(self.ref_rad_s), dt_s)
             tau = self._no_spin_up(tau, omega)

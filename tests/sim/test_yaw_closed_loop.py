@@ -9,7 +9,7 @@ flown with the d_yaw feedforward on and off and the peak yaw error is compared (
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import pytest
 
@@ -170,6 +170,113 @@ def test_yaw_error_small_and_bounded_and_smaller_with_the_feedforward(flights: d
     assert down_on < 0.03
     assert up_on < up_off
     assert down_on < down_off
+
+
+def fly_cycle() -> tuple[list[tuple[float, FlightState]], float]:
+    """Table -> arm -> spin-up on the table -> take off -> forward transition (the pilot flips the wing on
+    the announcement) -> back transition -> land -> disarm. Returns the states entered and the peak
+    |yaw error| (the loop's, against its target) while airborne in states 3, 4, 5 and 9."""
+    params = PAPER
+    plant = Plant(params, seed=2)
+    core = FlightModeCore(ModesConfig(), ControlConfig(), ActuatorConfig(), params, now_s=0.0)
+    states: list[tuple[float, FlightState]] = [(0.0, S.DISARMED)]
+    flip = 0.0
+    alt_i = 0.0
+    table_h = -plant.truth().pos_ned_m[2]
+    h_ref = table_h
+    peak = 0.0
+    t_event = 0.0
+    arm, command = True, Command.NULL
+    phase = "arm"
+    for k in range(round(40.0 / DT)):
+        t = k * DT
+        tr = plant.truth()
+        st = states[-1][1] if states else S.DISARMED
+        # the scripted pilot
+        if phase == "arm" and st == S.ARMED and t > 1.0:
+            command, phase = Command.VTOL, "spin"
+        elif phase == "spin" and st == S.VTOL:
+            phase, t_event = "climb", t
+        elif phase == "climb":
+            h_ref = min(HEIGHT_M, table_h + 0.5 * (t - t_event))
+            if h_ref >= HEIGHT_M and t - t_event > 4.0:
+                command, phase = Command.FORWARD_FLIGHT, "forward"
+        elif phase == "forward" and st == S.FORWARD_FLIGHT:
+            phase, t_event = "cruise", t
+        elif phase == "cruise" and t - t_event > 1.0:
+            command, phase = Command.VTOL, "back"
+        elif phase == "back" and st == S.VTOL:
+            phase, t_event = "hover", t
+        elif phase == "hover" and t - t_event > 1.0:
+            h_ref = max(table_h - 0.2, h_ref - 0.5 * DT)
+            if tr.landed:
+                command, phase = Command.NULL, "landed"
+        elif phase == "landed" and st == S.ARMED:
+            arm = False
+        inputs = replace(_inputs(tr, command), arm=arm, fc1_armed=arm or st != S.DISARMED)
+        mo = core.step(inputs, t)
+        if not states or states[-1][1] != mo.state:
+            states.append((t, mo.state))
+        for e in mo.events:
+            if e.text == "flip wing to SAME":
+                flip = 190.0
+            elif e.text == "flip wing to OPPOSITE":
+                flip = 0.0
+        if (
+            mo.state in (S.VTOL, S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION)
+            and not tr.landed
+        ):
+            peak = max(peak, abs(mo.telemetry.get("yaw_error_rad", 0.0)))
+        h, vh = -tr.pos_ned_m[2], -tr.vel_ned_m_s[2]
+        e = h_ref - h
+        if not tr.landed or h_ref > table_h + 0.05:
+            alt_i += 2.0 * e * DT
+        force = params.mass_kg * (GRAVITY_M_S2 + 6.0 * e - 5.0 * vh + alt_i) if phase not in ("arm", "spin") else 0.0
+        q = max(0.0, min(1.0, force / (4.0 * params.quad_max_thrust_n)))
+        a = mo.actuators
+        plant.step(
+            PlantInputs(
+                rotor_esc=0.0 if math.isnan(a.rotor_esc) else a.rotor_esc,
+                cb_throttle_left=a.cb_throttle_left,
+                cb_throttle_right=a.cb_throttle_right,
+                cb_tilt_left=0.0 if math.isnan(a.cb_tilt_left) else a.cb_tilt_left,
+                cb_tilt_right=0.0 if math.isnan(a.cb_tilt_right) else a.cb_tilt_right,
+                cop_rail=-1.0 if math.isnan(a.cop_rail) else a.cop_rail,
+                wing_flip_target_deg=flip,
+                quad_throttle=(q, q, q, q),
+            ),
+            DT,
+        )
+        if phase == "landed" and mo.state == S.DISARMED:
+            break
+    return states, peak
+
+
+def test_full_cycle_with_the_pilot_flipping_the_wing() -> None:
+    states, peak = fly_cycle()
+    names = [s.name for _, s in states]
+    assert names == [
+        "DISARMED",
+        "ARMED",
+        "ROTOR_SPIN_UP",
+        "VTOL",
+        "DECELERATION_PREPARATION",
+        "ROTOR_DECELERATION",
+        "FORWARD_FLIGHT_INITIATION",
+        "FORWARD_FLIGHT",
+        "VTOL_INITIATION",
+        "ROTOR_ACCELERATION",
+        "VTOL",
+        "ARMED",
+        "DISARMED",
+    ]
+    t = {s.name + str(i): ts for i, (ts, s) in enumerate(states)}
+    forward_s = t["FORWARD_FLIGHT7"] - t["DECELERATION_PREPARATION4"]
+    backward_s = t["VTOL10"] - t["VTOL_INITIATION8"]
+    print(f"\nforward transition {forward_s:.2f} s, backward {backward_s:.2f} s, peak |yaw error| {peak:.4f} rad")
+    assert 3.0 < forward_s < 8.0
+    assert 2.0 < backward_s < 6.0
+    assert peak < 0.05
 
 
 if __name__ == "__main__":
