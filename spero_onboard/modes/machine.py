@@ -320,8 +320,8 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
             return S.ARMED, "command NULL during spin-up: ramping down", "notice"
         if lost:
             return S.ARMED, "spin-up aborted: " + ", ".join(lost), "warning"
-        if timed_out:
-            return S.ARMED, f"spin-up aborted: timeout after {timing.timeout_s:g} s" if timing else "", "warning"
+        if timed_out and timing is not None:
+            return S.ARMED, f"spin-up aborted: timeout after {timing.timeout_s:g} s", "warning"
         if stalled:
             return S.ARMED, "spin-up aborted: no progress", "warning"
         if cmd == Command.FORWARD_FLIGHT:
@@ -358,14 +358,13 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
             return S.ROTOR_ACCELERATION, f"{label} aborted: timeout after {timing.timeout_s:g} s", "warning"
         if stalled:
             return S.ROTOR_ACCELERATION, f"{label} aborted: no progress", "warning"
-        settle = max(cfg.settle_s, 0.0)
         if st == S.DECELERATION_PREPARATION:
             ok = _cbs_stopped(i, cfg) and mem.geometry.tilt == CbConfig.Z_POS_OPPOSITE
-            if ctx.held("cb_ready", ok, settle) and min_done:
+            if ctx.held("cb_ready", ok) and min_done:
                 return S.ROTOR_DECELERATION, "counterbalances stopped and tilted to +z opposite", "info"
         else:
             ok = _rotor_stopped(i, cfg) and _homed(i, cfg)
-            if ctx.held("rotor_homed", ok, settle) and min_done:
+            if ctx.held("rotor_homed", ok) and min_done:
                 return S.FORWARD_FLIGHT_INITIATION, "rotor stopped and homed to its lock angle", "info"
         return None, "", ""
 
