@@ -167,6 +167,7 @@ class Px4Board:
         seed: int = 0,
         battery: BatteryModel | None = None,
         reboot_duration_s: float = 3.0,
+        signing_key: bytes | None = None,
     ) -> None:
         self.system_id = system_id
         self.params = params
@@ -181,6 +182,13 @@ class Px4Board:
         self._remote = remote  # where to send before anyone spoke to us (PX4's "-o" port); then last sender
         self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=MAV_COMP_ID_AUTOPILOT1)
         self._mav.robust_parsing = True
+        if signing_key is not None:  # MAVLink 2 signing: sign everything, drop unsigned and badly signed frames
+            if len(signing_key) != 32:
+                raise ValueError(f"board {system_id}: a MAVLink signing key is 32 bytes, got {len(signing_key)}")
+            self._mav.signing.secret_key = signing_key
+            self._mav.signing.sign_outgoing = True
+            self._mav.signing.allow_unsigned_callback = None
+        self.rx_bad_signature = 0  # frames dropped for a missing or wrong signature (signing on)
         self._out: list[bytes] = []
         self.ekf = EkfStandIn(noise_std_m=ekf_noise_std_m, seed=seed)
         self.timesync = TimesyncFilter()
@@ -295,7 +303,6 @@ class Px4Board:
             if not self.link_up or self._reboot_until_s is not None:
                 self.rx_dropped_link_down += 1
                 continue
-            self._remote = addr
             try:
                 msgs = self._mav.parse_buffer(data)
             except mavlink.MAVError:
@@ -309,9 +316,14 @@ class Px4Board:
                 mav.expected_length = 8  # HEADER_LEN_V1 + 2, the parser's initial state
             if not msgs:
                 continue
+            if any(m.get_type() != "BAD_DATA" for m in msgs):
+                self._remote = addr  # answer whoever last sent a valid (and, with signing, signed) frame
             for msg in msgs:
                 if msg.get_type() == "BAD_DATA":
-                    self.rx_bad += 1
+                    if "signature" in str(getattr(msg, "reason", "")).lower():
+                        self.rx_bad_signature += 1
+                    else:
+                        self.rx_bad += 1
                     continue
                 self.rx_count += 1
                 handled += 1

@@ -77,6 +77,7 @@ class Fc1Board(Px4Board):
         seed: int = 0,
         battery: BatteryModel | None = None,
         reboot_duration_s: float = 3.0,
+        signing_key: bytes | None = None,
     ) -> None:
         super().__init__(
             system_id=system_id,
@@ -89,6 +90,7 @@ class Fc1Board(Px4Board):
             seed=seed,
             battery=battery or BatteryModel(cells=6),
             reboot_duration_s=reboot_duration_s,
+            signing_key=signing_key,
         )
         self.actuator_values: list[float] = [math.nan] * 6  # latched, in [-1, 1]; NaN = never set
         # last physical servo command, held while outputs are off (PlantInputs defaults at power-up)

@@ -102,6 +102,7 @@ class Fc2Board(Px4Board):
         seed: int = 0,
         battery: BatteryModel | None = None,
         reboot_duration_s: float = 3.0,
+        signing_key: bytes | None = None,
     ) -> None:
         super().__init__(
             system_id=system_id,
@@ -114,6 +115,7 @@ class Fc2Board(Px4Board):
             seed=seed,
             battery=battery or BatteryModel(cells=4),
             reboot_duration_s=reboot_duration_s,
+            signing_key=signing_key,
         )
         self.vehicle = vehicle
         self.gains = McGains.from_params(params, vehicle)

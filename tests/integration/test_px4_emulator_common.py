@@ -8,6 +8,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
+from sim.interfaces import PlantTruth
 from tests.integration.test_px4_emulator_support import RC_IDLE, Rig, fc1_rig, fc2_rig, mavlink
 
 pytestmark = pytest.mark.integration
@@ -414,3 +415,38 @@ def test_flight_termination_latches_until_reboot(rig: Rig) -> None:
     rig.gcs.command(ARM, 1)
     rig.tick()
     assert rig.gcs.acks(ARM)[-1] == ACCEPTED
+
+
+def test_signing_drops_unsigned_frames_and_signs_replies() -> None:
+    from sim.px4.fc2 import Fc2Board
+    from tests.integration.test_px4_emulator_support import Gcs, store
+
+    key = bytes(range(32))
+    board = Fc2Board(port=0, params=store("fc2"), signing_key=key)
+    gcs = Gcs(board.port, 2)
+    try:
+        gcs.heartbeat()  # unsigned: dropped, the board does not even learn where to answer
+        board.receive(0.0)
+        board.step(0.0, static_truth_now())
+        assert gcs.poll() == []
+        assert board.rx_bad_signature == 1
+        gcs.mav.signing.secret_key = key
+        gcs.mav.signing.sign_outgoing = True
+        gcs.mav.signing.timestamp = 123_456_789
+        gcs.heartbeat()
+        board.receive(0.02)
+        board.step(0.02, static_truth_now())  # ATTITUDE is due again at 0.02 s
+        got = gcs.poll()  # the Gcs parser checks every signature with the same key
+        assert "ATTITUDE" in {m.get_type() for m in got}
+        assert board.rx_bad_signature == 1
+        assert gcs.mav.signing.goodsig_count >= len(got) > 0
+        assert gcs.mav.signing.badsig_count == 0
+    finally:
+        gcs.close()
+        board.close()
+
+
+def static_truth_now() -> PlantTruth:
+    from sim.px4.quad_plant import static_truth
+
+    return static_truth(0.0)
