@@ -1,0 +1,221 @@
+"""Size-rotated log segments with a total disk cap shared by every log of every run (bounded disk use).
+
+A run writes into its own directory under the log directory (``NNNN-YYYYmmddTHHMMSSZ``). Each log kind
+is a sequence of segments ``<stem>-000<suffix>``, ``<stem>-001<suffix>``, ... A segment is closed and
+the next one opened when it would grow past ``max_file_bytes``; after every rotation (and when a run
+opens) :func:`enforce_cap` deletes the oldest files under the log directory until the total is at most
+``max_total_bytes``, never a file that is open. Writes are buffered; ``flush`` hands them to the OS
+(so they survive the process being killed), ``close`` also fsyncs (so they survive a power cut).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import BinaryIO
+
+RUN_DIR_RE = re.compile(r"^(\d{4,})-\S+$")
+BUFFER_BYTES = 1 << 16
+
+
+@dataclass(frozen=True, slots=True)
+class LogLimits:
+    """Disk bounds and flush cadence of the flight logs (see docs/logs.md)."""
+
+    max_file_bytes: int = 64 * 1024 * 1024  # one segment
+    max_total_bytes: int = 2 * 1024 * 1024 * 1024  # everything under the log directory, all runs
+    flush_interval_ns: int = 200_000_000  # buffered data reaches the OS at least this often (daemon clock)
+
+    def __post_init__(self) -> None:
+        if self.max_file_bytes < 4096:
+            raise ValueError(f"logs: max_file_bytes must be at least 4096, got {self.max_file_bytes}")
+        if self.max_total_bytes < 2 * self.max_file_bytes:
+            raise ValueError(
+                f"logs: max_total_bytes ({self.max_total_bytes}) must be at least twice max_file_bytes "
+                f"({self.max_file_bytes})"
+            )
+        if self.flush_interval_ns <= 0:
+            raise ValueError(f"logs: flush_interval_ns must be positive, got {self.flush_interval_ns}")
+
+
+def run_dirs(log_dir: Path) -> list[Path]:
+    """The run directories under ``log_dir``, oldest first (by their sequence number)."""
+    if not log_dir.is_dir():
+        return []
+    found = [(int(m.group(1)), p) for p in log_dir.iterdir() if p.is_dir() and (m := RUN_DIR_RE.match(p.name))]
+    return [p for _, p in sorted(found)]
+
+
+def new_run_dir(log_dir: Path, stamp: str) -> Path:
+    """Create the next run directory ``NNNN-<stamp>`` (sequence = last + 1)."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    seq = 1
+    existing = run_dirs(log_dir)
+    if existing and (m := RUN_DIR_RE.match(existing[-1].name)):
+        seq = int(m.group(1)) + 1
+    while True:
+        path = log_dir / f"{seq:04d}-{stamp}"
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            seq += 1
+
+
+def _segment_key(path: Path) -> tuple[int, str]:
+    m = re.search(r"-(\d+)\.[^/]*$", path.name)
+    return (int(m.group(1)) if m else 0, path.name)
+
+
+def enforce_cap(log_dir: Path, max_total_bytes: int, keep: Iterable[Path]) -> list[Path]:
+    """Delete the oldest log files under ``log_dir`` until the total is within the cap; returns the deleted.
+
+    Oldest = earliest run first, then lowest segment number. Files in ``keep`` (open) are never deleted.
+    Empty run directories left behind are removed.
+    """
+    kept = {p.resolve() for p in keep}
+    files: list[tuple[Path, int]] = []
+    for run in run_dirs(log_dir):
+        for f in sorted((p for p in run.iterdir() if p.is_file()), key=_segment_key):
+            with contextlib.suppress(OSError):
+                files.append((f, f.stat().st_size))
+    total = sum(size for _, size in files)
+    deleted: list[Path] = []
+    for f, size in files:
+        if total <= max_total_bytes:
+            break
+        if f.resolve() in kept:
+            continue
+        with contextlib.suppress(OSError):
+            f.unlink()
+            deleted.append(f)
+            total -= size
+    for run in run_dirs(log_dir):
+        with contextlib.suppress(OSError):
+            if not any(run.iterdir()):
+                run.rmdir()
+    return deleted
+
+
+class SegmentedFile:
+    """One log kind of one run: ``<run_dir>/<stem>-NNN<suffix>``, rotated by size.
+
+    ``head()`` is written at the start of every segment (each segment describes itself); ``on_rotate``
+    is called after each new segment opens (the disk cap). Write errors are counted, never raised.
+    """
+
+    def __init__(
+        self,
+        run_dir: Path,
+        stem: str,
+        suffix: str,
+        max_file_bytes: int,
+        *,
+        head: Callable[[], bytes] = lambda: b"",
+        on_rotate: Callable[[], None] | None = None,
+    ) -> None:
+        self.run_dir = run_dir
+        self.stem = stem
+        self.suffix = suffix
+        self.max_file_bytes = max_file_bytes
+        self._head = head
+        self._on_rotate = on_rotate
+        self.segment = -1
+        self.size = 0
+        self.bytes_written = 0
+        self.write_errors = 0
+        self.closed = False
+        self._fh: BinaryIO | None = None
+        self._open_next()
+
+    @property
+    def path(self) -> Path:
+        return self.run_dir / f"{self.stem}-{self.segment:03d}{self.suffix}"
+
+    def _open_next(self) -> None:
+        self._close_fh(sync=False)
+        self.segment += 1
+        try:
+            self._fh = self.path.open("wb", buffering=BUFFER_BYTES)
+        except OSError:
+            self.write_errors += 1
+            self._fh = None
+        self.size = 0
+        head = self._head()
+        if head:
+            self._raw_write(head)
+        if self._on_rotate is not None and self.segment > 0:
+            self._on_rotate()
+
+    def _raw_write(self, data: bytes) -> None:
+        fh = self._fh
+        if fh is None:
+            self.write_errors += 1
+            return
+        try:
+            fh.write(data)
+        except (OSError, ValueError):
+            self.write_errors += 1
+            return
+        self.size += len(data)
+        self.bytes_written += len(data)
+
+    def write(self, data: bytes) -> None:
+        """Append one record (never split across segments)."""
+        if self.closed:
+            self.write_errors += 1
+            return
+        if self.size + len(data) > self.max_file_bytes and self.size > len(self._head()):
+            self._open_next()
+        self._raw_write(data)
+
+    def flush(self) -> None:
+        fh = self._fh
+        if fh is None:
+            return
+        try:
+            fh.flush()
+        except (OSError, ValueError):
+            self.write_errors += 1
+
+    def _close_fh(self, sync: bool) -> None:
+        fh = self._fh
+        if fh is None:
+            return
+        try:
+            fh.flush()
+            if sync:
+                os.fsync(fh.fileno())
+            fh.close()
+        except (OSError, ValueError):
+            self.write_errors += 1
+        self._fh = None
+
+    def close(self) -> None:
+        if not self.closed:
+            self._close_fh(sync=True)
+            self.closed = True
+
+
+class FlushTimer:
+    """Says when buffered logs are due to be flushed, on the daemon clock (time passed in).
+
+    Due every ``interval_ns``; a clock that jumps backwards (a restarted sim clock) also makes it due."""
+
+    def __init__(self, interval_ns: int) -> None:
+        self.interval_ns = interval_ns
+        self._next_ns: int | None = None
+
+    def due(self, t_ns: int) -> bool:
+        nxt = self._next_ns
+        if nxt is None:
+            self._next_ns = t_ns + self.interval_ns
+            return False
+        if t_ns >= nxt or t_ns < nxt - self.interval_ns:
+            self._next_ns = t_ns + self.interval_ns
+            return True
+        return False

@@ -1,0 +1,340 @@
+"""The raw input log: everything ``DaemonCore.tick`` consumed, per tick, so ``replay`` can run it again.
+
+Format (version 1), one file per segment ``inputs-NNN.sprl``::
+
+    magic  b"SPRL" + version (u8) + b"\\n"
+    record struct "<BQI" (kind, t_ns, payload length) + payload + "<I" crc32 of the 13 header bytes
+           and the payload (a flipped bit, a cut-off tail or a stray byte is detected, never misread)
+
+Every segment starts with a HEADER record (JSON): format version, software version, config sha256 and
+the config file's text, both PX4 parameter files' text, the persisted last state file's text, the
+core's ``start_ns``, dry run, whether the ground link is configured, and the segment number. Then, per
+tick, in the order the core consumed them:
+
+- TICK    the tick time (``t_ns``) and the ``LoopHealth`` the daemon gave the core ("<qqqd");
+- MOCAP   each ``MocapSample`` the source returned (binary, floats as IEEE doubles: exact);
+- FC1/FC2 each MAVLink frame the link returned (its raw bytes, signature included);
+- GROUND  each ground command (JSON);
+- EVENT   each event the core said (JSON; not an input, kept for reading);
+- RESULT  written when the next tick starts (or at close): the state after the tick (-1 = still
+          settling), its reason, and 8-byte blake2b digests of the ``ModeInputs`` and ``ModeOutput``
+          reprs, which replay compares.
+
+Unknown record kinds are skipped by the reader (counted), so a later version can add kinds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import struct
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from spero_onboard.app.preflight import LoopHealth
+from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
+from spero_onboard.core.states import FlightState
+from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind
+from spero_onboard.logs.files import FlushTimer, SegmentedFile
+from spero_onboard.mocap.types import MocapSample
+
+log = logging.getLogger("spero_onboard.logs")
+
+MAGIC = b"SPRL"
+VERSION = 1
+FILE_HEAD = MAGIC + bytes([VERSION]) + b"\n"
+STEM, SUFFIX = "inputs", ".sprl"
+
+KIND_HEADER = 0
+KIND_TICK = 1
+KIND_MOCAP = 2
+KIND_FC1 = 3
+KIND_FC2 = 4
+KIND_GROUND = 5
+KIND_EVENT = 6
+KIND_RESULT = 7
+
+_REC = struct.Struct("<BQI")
+_CRC = struct.Struct("<I")
+_LOOP = struct.Struct("<qqqd")
+_MOCAP = struct.Struct("<qq8dB")
+_RESULT = struct.Struct("<b8s8s")
+SETTLING = -1
+MAX_PAYLOAD = 1 << 24
+
+
+def digest(obj: object) -> bytes:
+    """8-byte digest of an object's repr (dataclass reprs are deterministic, floats exact)."""
+    return hashlib.blake2b(repr(obj).encode(), digest_size=8).digest()
+
+
+# --- codecs (pure) -------------------------------------------------------------------------------
+def encode_record(kind: int, t_ns: int, payload: bytes) -> bytes:
+    head = _REC.pack(kind, t_ns, len(payload))
+    return head + payload + _CRC.pack(zlib.crc32(head + payload))
+
+
+def encode_mocap(s: MocapSample) -> bytes:
+    quality = math.nan if s.quality is None else float(s.quality)
+    flags = (1 if s.occluded else 0) | (2 if s.quality is None else 0)
+    src, body = s.source.encode(), s.body.encode()
+    return (
+        _MOCAP.pack(s.frame_number, s.capture_ns, *s.pos_m, *s.q_wxyz, quality, flags)
+        + bytes([len(src)])
+        + src
+        + bytes([len(body)])
+        + body
+    )
+
+
+def decode_mocap(p: bytes) -> MocapSample:
+    vals = _MOCAP.unpack_from(p, 0)
+    frame, capture = int(vals[0]), int(vals[1])
+    x, y, z, qw, qx, qy, qz, quality = (float(v) for v in vals[2:10])
+    flags = int(vals[10])
+    off = _MOCAP.size
+    n = p[off]
+    src = p[off + 1 : off + 1 + n].decode()
+    off += 1 + n
+    n = p[off]
+    body = p[off + 1 : off + 1 + n].decode()
+    if off + 1 + n != len(p):
+        raise ValueError(f"mocap record: {len(p) - off - 1 - n} trailing bytes")
+    return MocapSample(
+        src, body, frame, capture, (x, y, z), (qw, qx, qy, qz), None if flags & 2 else quality, bool(flags & 1)
+    )
+
+
+def encode_ground(c: GroundCommand) -> bytes:
+    return json.dumps({"kind": c.kind.value, "sender": c.sender, "nonce_ns": c.nonce_ns, "id": c.cmd_id}).encode()
+
+
+def decode_ground(p: bytes) -> GroundCommand:
+    o = json.loads(p)
+    return GroundCommand(GroundCommandKind(o["kind"]), str(o["sender"]), int(o["nonce_ns"]), str(o["id"]))
+
+
+def encode_loop(h: LoopHealth) -> bytes:
+    return _LOOP.pack(h.ticks, h.overruns, h.late_ticks, h.recent_overrun_fraction)
+
+
+def decode_loop(p: bytes) -> LoopHealth:
+    ticks, overruns, late, frac = _LOOP.unpack(p)
+    return LoopHealth(int(ticks), int(overruns), int(late), float(frac))
+
+
+@dataclass(frozen=True, slots=True)
+class TickResult:
+    """What one tick produced: the state (None = still settling), reason, inputs/output digests."""
+
+    state: FlightState | None
+    reason: str
+    inputs_digest: bytes
+    output_digest: bytes
+
+    def state_name(self) -> str:
+        return "SETTLING" if self.state is None else self.state.name
+
+    def describe(self) -> str:
+        return self.state_name() + (f" ({self.reason})" if self.reason else "")
+
+
+def encode_result(r: TickResult) -> bytes:
+    state = SETTLING if r.state is None else int(r.state)
+    return _RESULT.pack(state, r.inputs_digest, r.output_digest) + r.reason.encode()
+
+
+def decode_result(p: bytes) -> TickResult:
+    state, din, dout = _RESULT.unpack_from(p, 0)
+    return TickResult(
+        None if state == SETTLING else FlightState(state), p[_RESULT.size :].decode(), bytes(din), bytes(dout)
+    )
+
+
+# --- the per-tick accumulator (shared by the writer and replay) ------------------------------------
+@dataclass(slots=True)
+class TickTracker:
+    """Follows the core's hook calls within one tick and says what the tick produced."""
+
+    inputs: ModeInputs | None = None
+    output: ModeOutput | None = None
+    open: bool = False
+
+    def start(self) -> None:
+        self.inputs, self.output, self.open = None, None, True
+
+    def result(self) -> TickResult:
+        out = self.output
+        return TickResult(
+            None if out is None else out.state,
+            "" if out is None else out.reason,
+            digest(self.inputs) if self.inputs is not None else bytes(8),
+            digest(out) if out is not None else bytes(8),
+        )
+
+
+# --- writer -----------------------------------------------------------------------------------------
+@dataclass(slots=True)
+class RawLogCounters:
+    records: int = 0
+    ticks: int = 0
+    bad_items: int = 0
+    unknown_kinds: int = 0
+
+
+class RawLogWriter:
+    """Implements ``spero_onboard.app.ports.InputRecorder``; never raises into the tick."""
+
+    def __init__(
+        self,
+        run_dir: Path,
+        header: dict[str, Any],
+        *,
+        max_file_bytes: int,
+        flush_interval_ns: int,
+        on_rotate: Callable[[], None] | None = None,
+    ) -> None:
+        self.header = dict(header)
+        self.header["format"] = VERSION
+        self.counters = RawLogCounters()
+        self.last_error = ""
+        self.tick = TickTracker()
+        self._tick_t_ns = 0
+        self._timer = FlushTimer(flush_interval_ns)
+        self.file = SegmentedFile(run_dir, STEM, SUFFIX, max_file_bytes, head=self._segment_head, on_rotate=on_rotate)
+
+    def _segment_head(self) -> bytes:
+        head = dict(self.header)
+        head["segment"] = self.file.segment if hasattr(self, "file") else 0
+        return FILE_HEAD + encode_record(KIND_HEADER, 0, json.dumps(head, sort_keys=True).encode())
+
+    def _write(self, kind: int, t_ns: int, payload: bytes) -> None:
+        self.file.write(encode_record(kind, t_ns, payload))
+        self.counters.records += 1
+
+    def record(self, kind: str, t_ns: int, item: object) -> None:
+        try:
+            self._record(kind, t_ns, item)
+        except Exception as exc:  # a bad item must never stop the tick: count it and say it once
+            self.counters.bad_items += 1
+            self.last_error = f"raw log: cannot record {kind!r} item {type(item).__name__}: {exc}"
+            if self.counters.bad_items == 1:
+                log.warning("%s", self.last_error)
+
+    def _record(self, kind: str, t_ns: int, item: object) -> None:
+        if kind == "tick":
+            assert isinstance(item, LoopHealth)
+            self.end_tick()
+            self.tick.start()
+            self._tick_t_ns = t_ns
+            self.counters.ticks += 1
+            self._write(KIND_TICK, t_ns, encode_loop(item))
+            if self._timer.due(t_ns):
+                self.flush()
+        elif kind == "mocap":
+            assert isinstance(item, MocapSample)
+            self._write(KIND_MOCAP, t_ns, encode_mocap(item))
+        elif kind in ("fc1", "fc2"):
+            raw = bytes(item.get_msgbuf())  # type: ignore[attr-defined]
+            self._write(KIND_FC1 if kind == "fc1" else KIND_FC2, t_ns, raw)
+        elif kind == "ground":
+            assert isinstance(item, GroundCommand)
+            self._write(KIND_GROUND, t_ns, encode_ground(item))
+        elif kind == "event":
+            assert isinstance(item, Event)
+            self._write(KIND_EVENT, t_ns, json.dumps({"severity": item.severity, "text": item.text}).encode())
+        elif kind == "inputs":
+            assert isinstance(item, ModeInputs)
+            self.tick.inputs = item
+        elif kind == "output":
+            assert isinstance(item, ModeOutput)
+            self.tick.output = item
+        else:
+            self.counters.unknown_kinds += 1
+
+    def end_tick(self) -> None:
+        """Write the open tick's RESULT (called at the next tick and at close)."""
+        if self.tick.open:
+            self._write(KIND_RESULT, self._tick_t_ns, encode_result(self.tick.result()))
+            self.tick.open = False
+
+    def flush(self) -> None:
+        self.file.flush()
+
+    def close(self) -> None:
+        self.end_tick()
+        self.file.close()
+
+    @property
+    def path(self) -> Path:
+        return self.file.path
+
+
+# --- reader -------------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class RawRecord:
+    kind: int
+    t_ns: int
+    payload: bytes
+    offset: int  # byte offset in its segment file
+
+
+class RawLogError(ValueError):
+    """A raw log that cannot be read: names the file, byte offset and problem."""
+
+
+@dataclass(slots=True)
+class SegmentScan:
+    header: dict[str, Any]
+    records: list[RawRecord] = field(default_factory=list)
+    truncated: str = ""  # non-empty: the file ends inside a record (the writer was killed mid-write)
+
+
+def read_segment(path: Path) -> SegmentScan:
+    """Every record of one segment. A corrupt record raises RawLogError; a cut-off last record is noted."""
+    data = path.read_bytes()
+    if not data.startswith(MAGIC):
+        raise RawLogError(f"{path}: not a spero raw input log (magic {data[:4]!r})")
+    if len(data) < len(FILE_HEAD) or data[len(MAGIC)] != VERSION:
+        got = data[len(MAGIC)] if len(data) > len(MAGIC) else None
+        raise RawLogError(f"{path}: raw log format version {got}, this reader reads {VERSION}")
+    off = len(FILE_HEAD)
+    records: list[RawRecord] = []
+    truncated = ""
+    while off < len(data):
+        if off + _REC.size > len(data):
+            truncated = f"{path}: ends inside a record header at byte {off}"
+            break
+        kind, t_ns, n = _REC.unpack_from(data, off)
+        if n > MAX_PAYLOAD:
+            raise RawLogError(f"{path}: record at byte {off} claims {n} payload bytes (corrupt)")
+        end = off + _REC.size + n + _CRC.size
+        if end > len(data):
+            truncated = f"{path}: ends inside the record at byte {off} ({len(data) - off} of {end - off} bytes)"
+            break
+        body = data[off : off + _REC.size + n]
+        (crc,) = _CRC.unpack_from(data, off + _REC.size + n)
+        if zlib.crc32(body) != crc:
+            raise RawLogError(f"{path}: record at byte {off} (kind {kind}, t_ns {t_ns}) fails its CRC: corrupt")
+        records.append(RawRecord(int(kind), int(t_ns), bytes(body[_REC.size :]), off))
+        off = end
+    if not records or records[0].kind != KIND_HEADER:
+        raise RawLogError(f"{path}: no header record")
+    header = json.loads(records[0].payload)
+    return SegmentScan(header, records[1:], truncated)
+
+
+def segments(run_dir: Path) -> list[Path]:
+    return sorted(run_dir.glob(f"{STEM}-*{SUFFIX}"), key=lambda p: p.name)
+
+
+def iter_records(run_dir: Path) -> Iterator[tuple[dict[str, Any], RawRecord]]:
+    for seg in segments(run_dir):
+        scan = read_segment(seg)
+        for rec in scan.records:
+            yield scan.header, rec

@@ -1,0 +1,72 @@
+"""The ``.tlog``: every MAVLink frame in and out of both FC links, in the standard telemetry-log form.
+
+Each record is an 8-byte big-endian uint64 timestamp (microseconds since the Unix epoch) followed by
+exactly one MAVLink frame's bytes, as pymavlink's ``mavutil.mavlink_connection("x.tlog")``,
+``mavlogdump.py`` and MAVExplorer read it. Timestamps: the ``FrameLog`` hook is called with the daemon
+clock (monotonic ns, or the sim's clock under lockstep); the writer maps it to the epoch with a fixed
+offset taken once when the run's logs open (``epoch_offset_ns`` = wall time - daemon clock at that
+moment). On the SystemClock this is wall time at write; under lockstep it is the sim clock laid onto
+the wall time the run started, so tlog times stay monotonic and spaced as the sim ticked.
+
+Implements ``spero_onboard.links.port.FrameLog``. Direction and link are not part of the tlog format
+(the frame's system/component ids tell who sent it); they are counted here.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from pathlib import Path
+
+from spero_onboard.logs.files import FlushTimer, SegmentedFile
+
+_STAMP = struct.Struct(">Q")
+MAVLINK1_MAGIC = 0xFE
+MAVLINK2_MAGIC = 0xFD
+
+
+class TlogWriter:
+    """``<run_dir>/flight-NNN.tlog``, rotated by size; flushed every ``flush_interval_ns`` of daemon time."""
+
+    def __init__(
+        self,
+        run_dir: Path,
+        *,
+        epoch_offset_ns: int,
+        max_file_bytes: int,
+        flush_interval_ns: int,
+        on_rotate: Callable[[], None] | None = None,
+    ) -> None:
+        self.epoch_offset_ns = epoch_offset_ns
+        self.flush_interval_ns = flush_interval_ns
+        self.file = SegmentedFile(run_dir, "flight", ".tlog", max_file_bytes, on_rotate=on_rotate)
+        self.frames: dict[str, int] = {}
+        self.rejected = 0
+        self.last_error = ""
+        self._timer = FlushTimer(flush_interval_ns)
+
+    def record(self, direction: str, link: str, t_ns: int, raw: bytes) -> None:
+        """One frame (``FrameLog``). A frame that is not one whole MAVLink frame is counted and skipped."""
+        if not raw or raw[0] not in (MAVLINK1_MAGIC, MAVLINK2_MAGIC):
+            self.rejected += 1
+            self.last_error = f"{link} {direction}: not a MAVLink frame ({raw[:4].hex()}...), not logged"
+            return
+        stamp_us = max(0, (t_ns + self.epoch_offset_ns) // 1000)
+        self.file.write(_STAMP.pack(stamp_us) + bytes(raw))
+        key = f"{link}_{direction}"
+        self.frames[key] = self.frames.get(key, 0) + 1
+        self.maybe_flush(t_ns)
+
+    def maybe_flush(self, t_ns: int) -> None:
+        if self._timer.due(t_ns):
+            self.flush()
+
+    def flush(self) -> None:
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
+
+    @property
+    def path(self) -> Path:
+        return self.file.path
