@@ -74,7 +74,8 @@ class Flight:
     final_rotor_speed: float = math.nan
 
 
-def fly(feedforward: bool, duration_s: float = 9.0) -> Flight:
+def fly(feedforward: bool, duration_s: float = 9.0, abort_after_decel_s: float | None = None) -> Flight:
+    """``abort_after_decel_s``: the pilot switches back to VTOL that long into ROTOR_DECELERATION."""
     params = PAPER
     plant = Plant(params, seed=1)
     plant.reset_pose(pos_ned_m=(0.0, 0.0, -HEIGHT_M), yaw_rad=0.3)
@@ -91,12 +92,16 @@ def fly(feedforward: bool, duration_s: float = 9.0) -> Flight:
     alt_i = 0.0
     command = Command.VTOL
     t_vtol: float | None = None
+    aborted = False
     flip_target = 0.0
     for k in range(round(duration_s / DT)):
         t = k * DT
         tr = plant.truth()
-        if t_vtol is not None and t >= t_vtol + 1.5:
+        if t_vtol is not None and t >= t_vtol + 1.5 and not aborted:
             command = Command.FORWARD_FLIGHT
+        t_decel = next((ts for ts, st in out.states if st == S.ROTOR_DECELERATION), None)
+        if abort_after_decel_s is not None and t_decel is not None and t >= t_decel + abort_after_decel_s:
+            command, aborted = Command.VTOL, True
         mo = core.step(_inputs(tr, command), t)
         if not out.states or out.states[-1][1] != mo.state:
             out.states.append((t, mo.state))
@@ -170,6 +175,25 @@ def test_yaw_error_small_and_bounded_and_smaller_with_the_feedforward(flights: d
     assert down_on < 0.03
     assert up_on < up_off
     assert down_on < down_off
+
+
+def test_abort_mid_deceleration_returns_to_vtol_with_yaw_held() -> None:
+    """Back to VTOL 1 s into the braking (rotor near 40 rad/s, counterbalances at +z opposite): the
+    rotor is held at its speed by modulation while they tilt back, then spins up again."""
+    f = fly(True, duration_s=12.0, abort_after_decel_s=1.0)
+    names = [s for _, s in f.states]
+    assert names[:6] == [
+        S.ROTOR_ACCELERATION,
+        S.VTOL,
+        S.DECELERATION_PREPARATION,
+        S.ROTOR_DECELERATION,
+        S.ROTOR_ACCELERATION,
+        S.VTOL,
+    ]
+    assert abs(f.final_rotor_speed - 80.0) < 2.0
+    peak = max(f.peak_rad.values())
+    print(f"\nabort mid-deceleration: peak |yaw error| {peak:.4f} rad")
+    assert peak < 0.05
 
 
 def fly_cycle() -> tuple[list[tuple[float, FlightState]], float]:
