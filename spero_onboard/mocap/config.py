@@ -39,6 +39,7 @@ class MocapConfig:
     # --- transform ----------------------------------------------------------------------------------
     lever_arm_frd_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # marker origin -> CG, in body FRD
     latency_s: float = 0.0  # known source latency, subtracted from the receipt time (capture_ns)
+    source_rate_hz: float = 100.0  # the source's frame rate: frame-number gaps give the gates' time base
     # --- validation and health ------------------------------------------------------------------------
     timeout_s: float = 0.2  # no valid vehicle pose for this long = mocap lost
     max_speed_m_s: float = 30.0  # speed gate between consecutive accepted samples
@@ -102,6 +103,8 @@ class MocapConfig:
             p.append('mocap.rotor_body / mocap.wing_body: each tracked body needs its own name (or "" for none)')
         if not all(math.isfinite(v) for v in self.lever_arm_frd_m):
             p.append("mocap.lever_arm_frd_m: must be three finite numbers (m, body FRD)")
+        if not (0.0 < self.source_rate_hz <= 10_000.0):
+            p.append(f"mocap.source_rate_hz: {self.source_rate_hz} must be in (0, 10000] Hz (Vicon: 100)")
         if not (0.0 <= self.latency_s < 1.0):
             p.append(f"mocap.latency_s: {self.latency_s} must be in [0, 1) s")
         if not (0.0 < self.timeout_s <= 0.4):

@@ -70,11 +70,11 @@ class _Track:
 
 
 class MocapRelay:
-    def __init__(self, cfg: MocapConfig, *, source_rate_hz: float = 100.0) -> None:
-        """``source_rate_hz``: the source's frame rate, used with frame numbers so that datagrams bunched by
-        WiFi (tiny receipt gaps) do not trip the speed and rate gates."""
+    def __init__(self, cfg: MocapConfig, *, source_rate_hz: float | None = None) -> None:
+        """``source_rate_hz`` (default ``cfg.source_rate_hz``): the source's frame rate, used with frame numbers
+        so that datagrams bunched by WiFi (tiny receipt gaps) do not trip the speed and rate gates."""
         self._cfg = cfg
-        self._frame_period_s = 1.0 / source_rate_hz
+        self._frame_period_s = 1.0 / (cfg.source_rate_hz if source_rate_hz is None else source_rate_hz)
         self._timeout_ns = round(cfg.timeout_s * 1e9)
         self._period_ns = round(1e9 / cfg.rate_hz)
         self._tol_ns = self._period_ns // 4
