@@ -412,7 +412,9 @@ class Px4Board:
             return "Preflight Fail: kill switch engaged"
         if not self.ekf.navigating:
             return "Preflight Fail: ekf2 not navigating, no position"
-        if not self.ekf.heading_ok:
+        p = self.params
+        yaw_source = int(p.get("EKF2_EV_CTRL", 11)) & 8 or int(p.get("EKF2_MAG_TYPE", 5)) != 5
+        if not self.ekf.heading_ok or not yaw_source:  # FRD world, or neither vision yaw nor a magnetometer
             return "Preflight Fail: heading estimate not stable"
         if not self.ekf.origin_set:
             return "Preflight Fail: No valid home position (geofence)"

@@ -450,3 +450,15 @@ def static_truth_now() -> PlantTruth:
     from sim.px4.quad_plant import static_truth
 
     return static_truth(0.0)
+
+
+def test_no_yaw_source_refuses_arming() -> None:
+    r = fc2_rig(EKF2_EV_CTRL=3)  # positions only, magnetometer off (EKF2_MAG_TYPE 5)
+    try:
+        r.navigate()
+        r.gcs.command(ARM, 1)
+        r.tick()
+        assert r.gcs.acks(ARM) == [DENIED]
+        assert any("heading estimate not stable" in t for t in r.gcs.texts())
+    finally:
+        r.close()

@@ -176,3 +176,29 @@ def test_runner_driven_control_step_holds_hover(rate_hz: int) -> None:
     b.close()
     assert b.setpoint.pos_ned_m[2] < -1.0
     assert max(errs) < 0.05
+
+
+def test_same_inputs_give_identical_boards() -> None:
+    def run() -> list[tuple[float, ...]]:
+        b = Fc2Board(
+            port=None, params=ParamStore(load_params_file(default_params_path("fc2"))), ekf_noise_std_m=0.001, seed=7
+        )
+        plant = QuadPlant()
+        b.set_rc([1500, 1500, 1500, 1500, 1000, 1000, 1000, 1000])
+        rows: list[tuple[float, ...]] = []
+        for i in range(400):
+            t = i * 0.01
+            if i == 20:
+                b.ekf.set_origin(42.0, -71.0, 10.0)
+                b._on_arm_disarm(1.0, 0.0, t)
+                b.set_rc([1500, 1700, 1800, 1600, 1000, 1000, 1000, 1000])
+            if i % 2 == 0:
+                _vision(b, t, plant.truth())
+            b.step(t, plant.truth())
+            plant.advance(t + 0.01, b.outputs().quad_throttle)
+            rows.append((*b.outputs().quad_throttle, *b.ekf.pos_ned_m))
+        return rows
+
+    a, b = run(), run()
+    assert a == b
+    assert len({r[0] for r in a}) > 10  # it actually flew
