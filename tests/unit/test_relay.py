@@ -288,7 +288,18 @@ def test_velocity_estimate_in_body_frd() -> None:
         out += relay.ingest([s], k * 10 * MS)
     v = out[-1].vel_frd_m_s
     assert v == pytest.approx((1.0, 0.0, 0.0), abs=0.02)  # straight ahead
-    assert not math.isnan(out[-1].velocity_covariance[0]) or math.isnan(CFG.covariance_vel_m2_s2)
+    assert math.isnan(out[-1].velocity_covariance[0])  # default: EKF2_EVV_NOISE
+    assert math.isnan(out[0].vel_frd_m_s[0])  # not settled yet: not estimated
+
+
+def test_velocity_covariance_from_config() -> None:
+    relay = MocapRelay(replace(CFG, velocity=True, covariance_vel_m2_s2=0.04))
+    out: list[OdometryOut] = []
+    for k in range(20):
+        out += relay.ingest([sample(k)], k * 10 * MS)
+    assert out[-1].velocity_covariance[0] == 0.04
+    assert out[-1].velocity_covariance[6] == 0.04
+    assert out[-1].velocity_covariance[11] == 0.04
 
 
 def test_timesync_reply() -> None:
