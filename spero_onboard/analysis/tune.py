@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Literal, TextIO
 
 import numpy as np
@@ -478,11 +478,6 @@ def tune(
         history=tuple(history),
         message=str(res.message),
     )
-
-
-def with_overrides(problem: Problem, **changes: object) -> Problem:
-    """``dataclasses.replace`` for a Problem (typed helper for the CLI and the figures)."""
-    return replace(problem, **changes)  # type: ignore[arg-type]
 
 
 def format_gains(gains: PidGains | CascadedGains) -> str:

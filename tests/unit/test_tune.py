@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -117,3 +118,31 @@ def test_progress_bar_is_plain_text() -> None:
     bar.update(2, "half")
     bar.close()
     assert "[####----]  50% half" in stream.getvalue()
+
+
+def test_step_metrics_of_a_known_first_order_response() -> None:
+    from spero_onboard.analysis.compare import step_metrics
+    from spero_onboard.analysis.tune import Response
+
+    tau = 0.1
+    t = np.arange(0, 3.0001, 1e-3)
+    y = 1.0 - np.exp(-t / tau)
+    resp = Response(t, np.ones_like(t), y, np.zeros_like(t), np.zeros_like(t))
+    m = step_metrics(resp)
+    assert m.rise_s == pytest.approx(tau * np.log(9.0), abs=2e-3)
+    assert m.settling_s == pytest.approx(tau * np.log(50.0), abs=2e-3)
+    assert m.overshoot_pct == 0.0
+    assert m.iae_1s == pytest.approx(tau, rel=1e-2)
+
+
+def test_comparison_figure_reproduces_the_papers_load_disturbance_finding(tmp_path: Path) -> None:
+    from spero_onboard.analysis.figures import GainPair, comparison_figure
+    from spero_onboard.control.gains import PAPER_YAW_CASCADED
+
+    pair = GainPair("paper", "paper", PAPER_YAW_SINGLE, PAPER_YAW_CASCADED, Problem(model="continuous", lam=1e-3))
+    metrics = comparison_figure(pair, tmp_path)
+    assert (tmp_path / "comparison_paper.png").stat().st_size > 10_000
+    single_load = dict(metrics["single"]["load"].error_at)
+    cascaded_load = dict(metrics["cascaded"]["load"].error_at)
+    assert single_load[10.0] > single_load[5.0] > single_load[1.0]  # the single loop accumulates error
+    assert cascaded_load[10.0] < 0.01 * single_load[10.0]  # the cascaded loop holds it
