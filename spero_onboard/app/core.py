@@ -182,6 +182,7 @@ class DaemonCore:
         """One tick at ``now_ns`` (the daemon clock). Returns the core's output (None while settling)."""
         now_s = now_ns / 1e9
         self.counters.ticks += 1
+        self.recorder.record("tick", now_ns, self.loop)  # raw log: tick start + the loop health it sees
         # 1. mocap -> relay -> ODOMETRY to both FCs, immediately
         samples = self.mocap.poll(now_ns)
         for sample in samples:
@@ -234,11 +235,11 @@ class DaemonCore:
         out = self.modes.step(inputs, now_s)
         self.recorder.record("output", now_ns, out)
         self.last_output = out
-        # 6. outputs
+        # 6. outputs (the heartbeat first: a new state is announced before its commands)
+        self._send_heartbeats(now_ns, out.state)
         self._send_outputs(now_ns, inputs, out)
         for ev in out.events:
             self._event(now_ns, ev)
-        self._send_heartbeats(now_ns, out.state)
         self._send_origins(now_ns)
         self._telemetry(now_ns, out, mocap_health.healthy)
         self._flush_events(now_ns)
@@ -551,6 +552,7 @@ class DaemonCore:
     # --- events ---------------------------------------------------------------------------------
     def _event(self, now_ns: int, ev: Event) -> None:
         self.event_log.append((now_ns, ev))
+        self.recorder.record("event", now_ns, ev)
         self._pending_events.append(ev)
 
     def announce(self, now_ns: int, ev: Event) -> None:

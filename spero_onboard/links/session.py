@@ -64,6 +64,7 @@ class FcSession:
     outcomes: list[CommandOutcome] = field(default_factory=list)  # finished commands, for the caller
     _tracker: CommandTracker = field(init=False)
     _next_heartbeat_ns: int = 0
+    _last_custom_mode: int = -1
     _rpm_requested_boots: int = -1
     _rpm_ok: bool = False
     _text_id: int = 0
@@ -103,7 +104,9 @@ class FcSession:
     # --- out ------------------------------------------------------------------------------------
     def service(self, now_ns: int, custom_mode: int, system_status: int) -> None:
         """Heartbeat when due, command resends, and (FC1) the RAW_RPM rate request."""
-        if now_ns >= self._next_heartbeat_ns:
+        # due, or at once on a state change (so the state's timing is visible to the tick on the wire)
+        if now_ns >= self._next_heartbeat_ns or custom_mode != self._last_custom_mode:
+            self._last_custom_mode = int(custom_mode)
             msg = self.port.mav.heartbeat_encode(
                 MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, int(custom_mode), int(system_status)
             )

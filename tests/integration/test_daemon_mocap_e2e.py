@@ -114,11 +114,16 @@ settle_s = 0.3
         return [m for m in p.received if m.get_type() == "ODOMETRY"]
 
     try:
+        deadline = time.monotonic() + 20.0  # the daemon starting: until ODOMETRY flows on both links
+        while not (odometry(p1) and odometry(p2)) and time.monotonic() < deadline:
+            send_frames(10)
+        start1, start2 = len(odometry(p1)), len(odometry(p2))
         send_frames(100)  # 1 s
         o1, o2 = odometry(p1), odometry(p2)
-        assert len(o1) >= 20, "ODOMETRY to FC1"
-        assert len(o2) >= 20, "ODOMETRY to FC2"
-        assert [m.time_usec for m in o1[-10:]] == [m.time_usec for m in o2[-10:]]  # the same poses to both
+        assert len(o1) - start1 >= 30, "ODOMETRY to FC1 at about 50 Hz"
+        assert len(o2) - start2 >= 30, "ODOMETRY to FC2 at about 50 Hz"
+        to_fc2 = {m.time_usec for m in o2}
+        assert all(m.time_usec in to_fc2 for m in o1[start1:-3])  # the same poses to both (last ones in flight)
         expected_r = FLIP @ (rx(ANGLES[0]) @ ry(ANGLES[1]) @ rz(ANGLES[2])) @ FLIP
         for m in o1[-20:]:
             assert m.frame_id == 1  # MAV_FRAME_LOCAL_NED
