@@ -102,7 +102,10 @@ def run(args: argparse.Namespace) -> int:
         f"search: {'differential evolution + ' if generations > 0 else ''}L-BFGS-B"
         f"{' + Nelder–Mead polish' if args.polish > 0 else ''}, from all gains = 1 (log10 space)"
     )
-    print(f"initial (gains 1): J {result.initial.j:.6g}  ({'stable' if result.initial.stable else 'UNSTABLE'})")
+    if result.initial.stable:
+        print(f"initial (all gains 1): J {result.initial.j:.6g}, stable")
+    else:
+        print(f"initial (all gains 1): UNSTABLE (stability measure {result.initial.stability_measure:.6g})")
     print(f"gains: {format_gains(result.gains)}")
     print(
         f"J {result.final.j:.6g} = IAE {result.final.iae:.6g}"
