@@ -75,7 +75,11 @@ def encode_model_defs(bodies: Sequence[NatNetBody], version: tuple[int, int]) ->
 
 
 def encode_frame(
-    frame_number: int, bodies: Sequence[NatNetBody], version: tuple[int, int], timestamp_s: float
+    frame_number: int,
+    bodies: Sequence[NatNetBody],
+    version: tuple[int, int],
+    timestamp_s: float,
+    latency_s: float = 0.0,
 ) -> bytes:
     sized = _sized(version)
 
@@ -95,8 +99,9 @@ def encode_frame(
     payload += section(0, b"")  # labeled markers
     payload += section(0, b"")  # force plates
     payload += section(0, b"")  # devices
-    stamp = round(timestamp_s * 1e7)
-    payload += struct.pack("<IIdQQQ", 0, 0, timestamp_s, stamp, stamp, stamp)
+    stamp = round(timestamp_s * 1e7)  # the server info's clock: 10 MHz
+    mid = stamp - round(latency_s * 1e7)  # camera mid-exposure, latency_s before transmission
+    payload += struct.pack("<IIdQQQ", 0, 0, timestamp_s, max(0, mid), stamp, stamp)
     if version >= (4, 0):
         payload += struct.pack("<II", int(timestamp_s), 0)
     payload += struct.pack("<hi", 0, 0)
@@ -142,9 +147,11 @@ class NatNetServer:
             elif msg_id == NAT_KEEPALIVE:
                 self.clients.add(addr)
 
-    def publish(self, frame_number: int, bodies: Sequence[NatNetBody], timestamp_s: float) -> int:
-        """Send one frame to every client; returns the number of datagrams sent."""
-        data = encode_frame(frame_number, bodies, self.version, timestamp_s)
+    def publish(
+        self, frame_number: int, bodies: Sequence[NatNetBody], timestamp_s: float, latency_s: float = 0.0
+    ) -> int:
+        """Send one frame to every client (``latency_s``: mid-exposure to transmit, in the frame's stamps)."""
+        data = encode_frame(frame_number, bodies, self.version, timestamp_s, latency_s)
         for addr in self.clients:
             self.sock.sendto(data, addr)
         return len(self.clients)

@@ -65,6 +65,7 @@ class MocapConfig:
     natnet_up_axis: str = "y"  # Motive's streaming up axis: "y" (Motive default) or "z"
     natnet_version: str = ""  # "" = from the server info; else "3.0", "4.1", ...
     natnet_max_error_m: float = 0.005  # mean marker error mapped to quality 0 (0 m = quality 1)
+    natnet_use_stamps: bool = True  # subtract Motive's mid-exposure-to-transmit latency from capture_ns
     # --- zenoh ----------------------------------------------------------------------------------------
     zenoh_key_expr: str = "spero/mocap/**"
     zenoh_connect: tuple[str, ...] = ()

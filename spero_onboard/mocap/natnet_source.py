@@ -9,7 +9,9 @@ Connect is repeated every second until the server info arrives; model definition
 
 Axes: Motive streams Y-up by default (``natnet_up_axis = "y"``): the room frame (Z-up) is a +90 deg rotation
 about x of it, position (x, -z, y), quaternion (w, x, -z, y). With "z" the wire values are used as they are.
-Quality: 1 - mean marker error / ``natnet_max_error_m``, clamped to 0..1; tracking invalid = occluded.
+Capture time: receipt minus ``latency_s`` minus Motive's own latency (camera mid-exposure to transmit, from
+the frame's stamps, ``natnet_use_stamps``). Quality: 1 - mean marker error / ``natnet_max_error_m``, clamped
+to 0..1; tracking invalid = occluded.
 """
 
 from __future__ import annotations
@@ -167,7 +169,17 @@ class NatNetSource:
             return []
         frame = decode_frame(payload, self._version)
         self._counters["frames"] += 1
-        return self._samples(frame, now_ns - self._latency_ns)
+        return self._samples(frame, now_ns - self._latency_ns - self.server_latency_ns(frame))
+
+    def server_latency_ns(self, frame: FrameOfData) -> int:
+        """Motive's own latency, camera mid-exposure to transmit, from the frame's stamps and the server
+        info's clock frequency (``natnet_use_stamps``); 0 when unknown or implausible (outside 0..0.5 s)."""
+        si = self.server_info
+        if not self._cfg.natnet_use_stamps or si is None or si.clock_frequency_hz <= 0:
+            return 0
+        ticks = frame.stamp_transmit - frame.stamp_camera_mid_exposure
+        latency_ns = round(ticks * 1e9 / si.clock_frequency_hz)
+        return latency_ns if 0 <= latency_ns <= 500_000_000 else 0
 
     def _samples(self, frame: FrameOfData, capture_ns: int) -> list[MocapSample]:
         if frame.tracked_models_changed:

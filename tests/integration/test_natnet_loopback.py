@@ -58,10 +58,11 @@ def test_natnet_unicast_handshake_names_and_relay(version: tuple[int, int]) -> N
             out = []
             for k in range(10):
                 now = (k + 2) * 10_000_000
-                assert server.publish(100 + k, server.bodies, k * 0.01) == 1
+                assert server.publish(100 + k, server.bodies, 1.0 + k * 0.01, latency_s=0.004) == 1
                 wait_readable(source.filenos())
                 samples = source.poll(now)
                 assert [s.body for s in samples] == ["wand", "SPERO"]
+                assert all(s.capture_ns == now - 4_000_000 for s in samples)  # Motive's 4 ms taken off
                 out += relay.ingest(samples, now)
             assert len(out) == 5
             o = out[-1]

@@ -236,3 +236,21 @@ def test_sim_room_to_wire_inverts_wire_to_room(up: str) -> None:
     back_pos, back_q = wire_to_room(pos, qw, up)
     assert back_pos == pytest.approx((1.0, 2.0, 3.0))
     assert back_q == pytest.approx(q)
+
+
+def test_capture_latency_from_the_real_frame_stamps() -> None:
+    from spero_onboard.mocap.natnet_source import NatNetSource
+
+    _, si_payload = load("serverinfo_packet_v3.bin")
+    _, frame_payload = load("mocapframe_packet_v3.bin")
+    src = NatNetSource.__new__(NatNetSource)  # the stamp arithmetic only, no sockets
+    src._cfg = MocapConfig(body="RaceQuad", source="natnet", listen="127.0.0.1:9")
+    src.server_info = decode_server_info(si_payload)
+    frame = decode_frame(frame_payload, (3, 0))
+    # (1416497748722 - 1416497730518) ticks at 3312787 Hz = 5.495 ms
+    assert src.server_latency_ns(frame) == round((1416497748722 - 1416497730518) * 1e9 / 3312787)
+    assert 5_400_000 < src.server_latency_ns(frame) < 5_600_000
+    from dataclasses import replace
+
+    src._cfg = replace(src._cfg, natnet_use_stamps=False)
+    assert src.server_latency_ns(frame) == 0
