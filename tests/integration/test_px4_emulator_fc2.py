@@ -210,3 +210,40 @@ def test_kill_switch_acts_before_the_next_step(rig: Rig) -> None:
     rc[4] = 2000
     b.set_rc(rc)  # no tick
     assert b.outputs().quad_throttle == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_closed_loop_over_udp_takeoff_and_hover_with_the_quad_plant() -> None:
+    from sim.px4.quad_plant import QuadPlant
+
+    plant = QuadPlant()
+    r = fc2_rig()
+    try:
+        b = _board(r)
+        r.truth_fn = lambda t: plant.truth()
+        centre = [1500, 1500, 1500, 1500, 1000, 1000, 1000, 1000]
+        b.set_rc(centre)
+
+        def tick(n: int) -> None:
+            for _ in range(n):
+                tr = plant.truth()
+                r.vision_pos = tr.pos_ned_m
+                r.tick()
+                plant.advance(r.t, b.outputs().quad_throttle)
+
+        r.vision = True
+        tick(20)
+        r.gcs.origin()
+        r.gcs.command(ARM, 1)
+        tick(5)
+        assert r.gcs.acks(ARM) == [ACCEPTED]
+        b.set_rc([1500, 1500, 1800, 1500, 1000, 1000, 1000, 1000])
+        tick(150)
+        b.set_rc(centre)
+        tick(600)
+        lpn = r.gcs.of("LOCAL_POSITION_NED")[-1]
+        assert lpn.z < -1.0  # took off
+        assert abs(lpn.z - plant.truth().pos_ned_m[2]) < 0.02  # the board's estimate tracks the relayed pose
+        assert abs(plant.truth().vel_ned_m_s[2]) < 0.05  # hovering
+        assert r.gcs.of("EXTENDED_SYS_STATE")[-1].landed_state == IN_AIR
+    finally:
+        r.close()
