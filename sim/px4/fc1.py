@@ -4,8 +4,9 @@ MAV_CMD_DO_SET_ACTUATOR, the bidirectional main rotor ESC, and RAW_RPM for the r
 Output rule (PX4's, SPEC section 3):
 - DO_SET_ACTUATOR (COMMAND_LONG, param7 = 0) sets params 1..6; the values latch (no timeout, kept across
   disarm and re-arm, cleared only by a reboot); NaN leaves a set unchanged; values are clamped to [-1, 1]
-  (PX4's output stage constrains; it never refuses a value). param7 != 0 addresses another set group that
-  this airframe does not have: DENIED (real PX4 silently ignores it; an explicit refusal is kinder).
+  (PX4's output stage constrains; Commander ACKs DO_SET_ACTUATOR ACCEPTED unconditionally). param7 != 0
+  addresses a set group PX4 does not have: real PX4 still ACKs ACCEPTED and FunctionActuatorSet ignores
+  it; the emulator answers DENIED (the brief's choice: a wrong index then fails loudly in the SIL).
 - Outputs only while armed and the kill switch is off; otherwise every channel sits at its disarmed PWM
   (PWM_MAIN_DISn from the params file; defaults 1500 us for the 3D rotor ESC = neutral, 1000 us for the
   counterbalance ESCs, 0 = no pulse for the servos, which then hold their last physical position; a
