@@ -38,6 +38,7 @@ from spero_onboard.app.inputs import RcInput, RcMapper
 from spero_onboard.app.ports import InputRecorder, ModeCorePort, NullRecorder, RelayPort
 from spero_onboard.app.preflight import LoopHealth, Preflight, PreflightResult
 from spero_onboard.app.state_file import PersistedState, StateFile
+from spero_onboard.app.telemetry import hash_number, named_values, version_number
 from spero_onboard.config.schema import Config
 from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, VtolMode
@@ -146,6 +147,7 @@ class DaemonCore:
     _last_state: FlightState | None = None
     _last_fence_reason: str = ""
     _pending_events: list[Event] = field(default_factory=list)
+    _telemetry_cycles: int = 0
 
     def __post_init__(self) -> None:
         self.rc_mapper = RcMapper(self.cfg.rc)
@@ -502,12 +504,17 @@ class DaemonCore:
         period = round(1e9 / self.cfg.daemon.telemetry_hz)
         self._next_telemetry_ns = max(self._next_telemetry_ns + period, now_ns + period // 2)
         boot_ms = (now_ns - self.start_ns) // 1_000_000
-        values = dict(out.telemetry)
-        values.setdefault("state", float(int(out.state)))
-        for name, value in list(values.items())[:12]:
-            short = _short_name(name)
+        self._telemetry_cycles += 1
+        extra = {
+            "state": float(int(out.state)),
+            "overruns": float(self.loop.overruns),
+            "late_ticks": float(self.loop.late_ticks),
+        }
+        if self._telemetry_cycles % max(1, round(self.cfg.daemon.telemetry_hz)) == 1:
+            extra.update(sw_ver=version_number(self.version), cfg_hash=hash_number(self.config_hash))
+        for name, value in named_values(dict(out.telemetry), extra=extra):
             for s in (self.fc1, self.fc2):
-                s.named_value_float(short, float(value), now_ns, boot_ms)
+                s.named_value_float(name, value, now_ns, boot_ms)
         if self.ground is None:
             return
         now_s = now_ns / 1e9
@@ -591,12 +598,3 @@ class DaemonCore:
             self.counters.actuator_commands += 1
         self._event(now_ns, Event("notice", "spero-onboard stopping: actuators driven to safe values"))
         self._flush_events(now_ns)
-
-
-def _short_name(name: str) -> str:
-    """NAMED_VALUE_FLOAT names are 10 characters: keep the informative start of each word."""
-    if len(name) <= 10:
-        return name
-    parts = [p for p in name.replace("-", "_").split("_") if p and p not in ("rad", "s", "m", "n", "deg", "s2")]
-    short = "_".join(p[:4] for p in parts)
-    return short[:10]
