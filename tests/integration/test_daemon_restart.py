@@ -110,3 +110,29 @@ def test_restart_mid_vtol_resumes_and_keeps_the_rotor_driven(tmp_path: Path) -> 
         assert state["state"] == "VTOL"
     finally:
         b.close()
+
+
+def test_dry_run_commands_no_actuator_and_never_arms(tmp_path: Path) -> None:
+    b = Boards()
+    cfg = write_config(tmp_path, _port(b.p1), _port(b.p2))
+    (tmp_path / "state.json").write_text(json.dumps({"state": "VTOL", "t_unix_s": 0.0, "version": "prev"}))
+    proc = start(cfg, "--dry-run")
+    try:
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline and not [
+            m for m in b.p1.received if m.get_type() == "HEARTBEAT" and m.custom_mode == 3
+        ]:
+            b.pump(0.05)
+        b.pump(1.0)  # in control (computing) for a second
+        msgs = b.take(b.p1) + b.take(b.p2)
+        assert [m for m in msgs if m.get_type() == "HEARTBEAT" and m.custom_mode == 3]
+        assert [m for m in msgs if m.get_type() == "STATUSTEXT" and b"DRY RUN" in bytes(m.text, "utf-8")]
+        assert _commands(msgs, 187) == []
+        assert [m for m in _commands(msgs, 400) if m.param1 == 1.0] == []
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        b.pump(0.2)
+        code, err = stop(proc, (b.p1, b.p2))
+        b.close()
+    assert code == 0, err
+    assert "(DRY RUN)" in err
