@@ -388,6 +388,7 @@ class DaemonCore:
             arm=arm,
             command=command,
             yaw_rate_stick_rad_s=rc.yaw_rate_stick_rad_s,
+            forward_thrust_stick=rc.forward_thrust,
             rotor_speed_rad_s=t1.rpm_rad_s(0, now_ns, rpm_age),
             cb_speed_left_rad_s=t1.rpm_rad_s(1, now_ns, rpm_age),
             cb_speed_right_rad_s=t1.rpm_rad_s(2, now_ns, rpm_age),

@@ -1,5 +1,8 @@
 """The pilot's switches and stick from FC2's RC_CHANNELS (pure; channel numbers and thresholds from [rc]).
 
+The forward-thrust slider (``thrust_channel``, 0..1) feeds ``ModeInputs.forward_thrust_stick``; on RC loss
+it goes to zero like the yaw stick.
+
 RC loss: no RC_CHANNELS for ``loss_timeout_s``, a message with fewer channels than the mapping needs,
 or any mapped channel outside the valid pulse range (0 and 65535 mean "unused" in RC_CHANNELS) makes
 the RC invalid. Invalid RC keeps the LAST VALID switch positions (the daemon never disarms or changes
@@ -24,6 +27,7 @@ class RcInput:
     yaw_rate_stick_rad_s: float
     valid: bool
     reason: str  # why invalid ("" when valid)
+    forward_thrust: float = 0.0  # 0..1 (counterbalance forward thrust in FORWARD_FLIGHT)
 
 
 NO_RC = RcInput(kill=False, arm=False, command=Command.NULL, yaw_rate_stick_rad_s=0.0, valid=False, reason="no RC yet")
@@ -53,13 +57,19 @@ def yaw_rate_from_stick(pulse_us: int, cfg: RcConfig) -> float:
     return -rate if cfg.yaw_reversed else rate
 
 
+def thrust_from_channel(pulse_us: int, cfg: RcConfig) -> float:
+    """The forward-thrust slider as 0..1 (clamped)."""
+    frac = (pulse_us - cfg.thrust_min_us) / (cfg.thrust_max_us - cfg.thrust_min_us)
+    return max(0.0, min(1.0, frac))
+
+
 def _invalid_reason(rc: RcChannels | None, cfg: RcConfig, now_ns: int) -> str:
     if rc is None:
         return "no RC_CHANNELS received"
     age_s = (now_ns - rc.t_ns) / 1e9
     if age_s > cfg.loss_timeout_s:
         return f"RC_CHANNELS {age_s:.2f} s old (loss after {cfg.loss_timeout_s} s)"
-    needed = max(cfg.kill_channel, cfg.arm_channel, cfg.mode_channel, cfg.yaw_channel)
+    needed = max(cfg.kill_channel, cfg.arm_channel, cfg.mode_channel, cfg.yaw_channel, cfg.thrust_channel)
     if rc.chancount < needed:
         return f"RC reports {rc.chancount} channels, the mapping needs {needed}"
     for name, ch in (
@@ -67,6 +77,7 @@ def _invalid_reason(rc: RcChannels | None, cfg: RcConfig, now_ns: int) -> str:
         ("arm", cfg.arm_channel),
         ("mode", cfg.mode_channel),
         ("yaw", cfg.yaw_channel),
+        ("thrust", cfg.thrust_channel),
     ):
         us = _pulse(rc, ch)
         if not cfg.valid_min_us <= us <= cfg.valid_max_us:
@@ -99,6 +110,7 @@ class RcMapper:
             yaw_rate_stick_rad_s=yaw_rate_from_stick(_pulse(rc, cfg.yaw_channel), cfg),
             valid=True,
             reason="",
+            forward_thrust=thrust_from_channel(_pulse(rc, cfg.thrust_channel), cfg),
         )
         self._last_valid = result
         self._was_valid = True

@@ -74,6 +74,11 @@ class RcConfig:
     arm_channel: int = 6
     mode_channel: int = 7  # 3-position State Command switch
     yaw_channel: int = 4  # yaw-rate stick
+    # counterbalance forward thrust in FORWARD_FLIGHT, 0..1 over [thrust_min_us, thrust_max_us]; a slider by
+    # default, not the throttle stick (FC2's position mode uses that for climb rate)
+    thrust_channel: int = 8
+    thrust_min_us: int = 1000
+    thrust_max_us: int = 2000
     kill_above_us: int = 1750  # kill engaged above this pulse width (PX4's convention)
     arm_above_us: int = 1750  # arm switch on above this
     mode_low_below_us: int = 1300  # below: the switch's low position
@@ -90,13 +95,15 @@ class RcConfig:
 
     def validate(self) -> list[str]:
         problems = []
-        for name in ("kill_channel", "arm_channel", "mode_channel", "yaw_channel"):
+        for name in ("kill_channel", "arm_channel", "mode_channel", "yaw_channel", "thrust_channel"):
             ch = getattr(self, name)
             if not 1 <= ch <= 18:
                 problems.append(f"rc.{name}: {ch} must be 1..18 (RC_CHANNELS carries 18 channels)")
-        channels = [self.kill_channel, self.arm_channel, self.mode_channel, self.yaw_channel]
+        channels = [self.kill_channel, self.arm_channel, self.mode_channel, self.yaw_channel, self.thrust_channel]
         if len(set(channels)) != len(channels):
-            problems.append(f"rc: kill, arm, mode and yaw channels must differ, got {channels}")
+            problems.append(f"rc: kill, arm, mode, yaw and thrust channels must differ, got {channels}")
+        if not self.thrust_min_us < self.thrust_max_us:
+            problems.append("rc.thrust_min_us must be below rc.thrust_max_us")
         if not self.mode_low_below_us < self.mode_high_above_us:
             problems.append(
                 f"rc.mode_low_below_us ({self.mode_low_below_us}) must be below rc.mode_high_above_us "

@@ -95,3 +95,13 @@ def test_invalid_rc_is_named(msg: RcChannels | None, why: str) -> None:
     assert why in out.reason
     assert out.arm is False  # no valid RC ever seen: switches are off
     assert out.kill is False
+
+
+def test_forward_thrust_slider_scaled_clamped_and_zero_on_loss() -> None:
+    m = RcMapper(CFG)
+    assert m.map(rc(ch8=1000), 0).forward_thrust == 0.0
+    assert m.map(rc(ch8=1750), 0).forward_thrust == pytest.approx(0.75)
+    assert m.map(rc(ch8=2100), 0).forward_thrust == 1.0
+    assert m.map(rc(0, ch8=2000), S).forward_thrust == 0.0  # RC lost
+    other = RcMapper(RcConfig(thrust_channel=3)).map(rc(ch3=1500, ch8=1000), 0)
+    assert other.forward_thrust == pytest.approx(0.5)

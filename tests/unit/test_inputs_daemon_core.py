@@ -328,8 +328,10 @@ def test_rc_mapping_reaches_mode_inputs() -> None:
     r = settled(rig(idle()))
     r.rc[5] = 2000  # arm switch (channel 6) on
     r.rc[6] = 2000  # mode switch (channel 7) high
+    r.rc[7] = 1750  # forward-thrust slider (channel 8)
     r.tick()
     i = r.modes.inputs[-1]
+    assert i.forward_thrust_stick == pytest.approx(0.75)
     assert i.arm
     assert i.command is Command.FORWARD_FLIGHT
     assert not i.kill
