@@ -28,6 +28,7 @@ of ``conj(q_vehicle) ⊗ q_rotor`` and the flip is the x-rotation of ``conj(q_ro
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -58,6 +59,11 @@ from spero_onboard.mocap.source import MocapSource
 from spero_onboard.modes.core import ResumeObservation
 from spero_onboard.px4.origin import OriginManager
 from spero_onboard.relay.odometry import odometry_message
+
+_events_log = logging.getLogger("spero_onboard.events")
+_LOG_LEVELS = {"debug": logging.DEBUG, "info": logging.INFO, "notice": logging.INFO, "warning": logging.WARNING,
+               "error": logging.ERROR, "critical": logging.CRITICAL, "alert": logging.CRITICAL,
+               "emergency": logging.CRITICAL}  # fmt: skip
 
 SETTLE_MAX_WAIT_S = 5.0  # after settle_s, wait at most this long more for both links before resuming
 ARM_RETRY_S = 1.0  # an arm/disarm request that did not take is repeated this often
@@ -560,6 +566,7 @@ class DaemonCore:
     # --- events ---------------------------------------------------------------------------------
     def _event(self, now_ns: int, ev: Event) -> None:
         self.event_log.append((now_ns, ev))
+        _events_log.log(_LOG_LEVELS.get(ev.severity, logging.WARNING), "[%.3f] %s", now_ns / 1e9, ev.text)
         self.recorder.record("event", now_ns, ev)
         self._pending_events.append(ev)
 
