@@ -3,8 +3,9 @@
 A run writes into its own directory under the log directory (``NNNN-YYYYmmddTHHMMSSZ``). Each log kind
 is a sequence of segments ``<stem>-000<suffix>``, ``<stem>-001<suffix>``, ... A segment is closed and
 the next one opened when it would grow past ``max_file_bytes``; after every rotation (and when a run
-opens) :func:`enforce_cap` deletes the oldest files under the log directory until the total is at most
-``max_total_bytes``, never a file that is open. Writes are buffered; ``flush`` hands them to the OS
+opens) :func:`enforce_cap` deletes the oldest closed files under the log directory until they, plus a
+full segment for each open file, fit ``max_total_bytes``: the total never exceeds the cap, and an open
+file is never deleted. Writes are buffered; ``flush`` hands them to the OS
 (so they survive the process being killed), ``close`` also fsyncs (so they survive a power cut).
 """
 
@@ -33,10 +34,10 @@ class LogLimits:
     def __post_init__(self) -> None:
         if self.max_file_bytes < 4096:
             raise ValueError(f"logs: max_file_bytes must be at least 4096, got {self.max_file_bytes}")
-        if self.max_total_bytes < 2 * self.max_file_bytes:
+        if self.max_total_bytes < 4 * self.max_file_bytes:
             raise ValueError(
-                f"logs: max_total_bytes ({self.max_total_bytes}) must be at least twice max_file_bytes "
-                f"({self.max_file_bytes})"
+                f"logs: max_total_bytes ({self.max_total_bytes}) must be at least 4 x max_file_bytes "
+                f"({self.max_file_bytes}): one open segment per log kind and room for closed ones"
             )
         if self.flush_interval_ns <= 0:
             raise ValueError(f"logs: flush_interval_ns must be positive, got {self.flush_interval_ns}")
@@ -71,25 +72,26 @@ def _segment_key(path: Path) -> tuple[int, str]:
     return (int(m.group(1)) if m else 0, path.name)
 
 
-def enforce_cap(log_dir: Path, max_total_bytes: int, keep: Iterable[Path]) -> list[Path]:
-    """Delete the oldest log files under ``log_dir`` until the total is within the cap; returns the deleted.
+def enforce_cap(log_dir: Path, max_total_bytes: int, keep: Iterable[Path], reserve_bytes: int = 0) -> list[Path]:
+    """Delete the oldest closed log files under ``log_dir`` until they and ``reserve_bytes`` fit the cap.
 
-    Oldest = earliest run first, then lowest segment number. Files in ``keep`` (open) are never deleted.
-    Empty run directories left behind are removed.
+    ``keep`` are the open files (never deleted, not counted: the caller reserves room for them, one full
+    segment each, so the total never exceeds the cap). Oldest = earliest run first, then lowest segment
+    number. Empty run directories left behind are removed. Returns the deleted files.
     """
     kept = {p.resolve() for p in keep}
     files: list[tuple[Path, int]] = []
     for run in run_dirs(log_dir):
         for f in sorted((p for p in run.iterdir() if p.is_file()), key=_segment_key):
+            if f.resolve() in kept:
+                continue
             with contextlib.suppress(OSError):
                 files.append((f, f.stat().st_size))
-    total = sum(size for _, size in files)
+    total = sum(size for _, size in files) + reserve_bytes
     deleted: list[Path] = []
     for f, size in files:
         if total <= max_total_bytes:
             break
-        if f.resolve() in kept:
-            continue
         with contextlib.suppress(OSError):
             f.unlink()
             deleted.append(f)

@@ -128,7 +128,8 @@ class FlightLogs:
 
     def enforce_cap(self) -> None:
         keep = [w.path for w in self._writers()]
-        self.deleted += enforce_cap(self.log_dir, self.limits.max_total_bytes, keep)
+        reserve = len(keep) * self.limits.max_file_bytes
+        self.deleted += enforce_cap(self.log_dir, self.limits.max_total_bytes, keep, reserve)
 
     def _writers(self) -> tuple[TlogWriter, RawLogWriter, EventLogWriter]:
         return (self.tlog, self.raw, self.events)

@@ -347,7 +347,8 @@ class ReplayReport:
     ticks: int  # ticks replayed
     compared: int  # ticks with a recorded result
     sequence: list[tuple[int, int, str]]  # (first tick, t_ns, state description) at each change
-    divergence: Divergence | None
+    divergence: Divergence | None  # the first difference of any kind
+    state_divergence: Divergence | None  # the first difference of state or reason
     notes: list[str]
 
     @property
@@ -357,12 +358,19 @@ class ReplayReport:
     def summary(self) -> str:
         if self.divergence is None:
             return f"{self.run_dir.name}: reproduced exactly ({self.compared} ticks)"
-        return f"{self.run_dir.name}: {self.divergence.describe(self.start_ns)}"
+        text = f"{self.run_dir.name}: {self.divergence.describe(self.start_ns)}"
+        state = self.state_divergence
+        if state is not None and state is not self.divergence:
+            text += f"; then the state {state.describe(self.start_ns)}"
+        elif state is None:
+            text += f"; the state sequence still matched to the end ({self.compared} ticks)"
+        return text
 
 
 def replay_run(run: RecordedRun) -> ReplayReport:
-    """Feed every recorded tick through a rebuilt DaemonCore and compare tick by tick (stops at the first
-    difference)."""
+    """Feed every recorded tick through a rebuilt DaemonCore and compare tick by tick. Runs on past a
+    difference of inputs or output (to say where the state then diverges) and stops at the first
+    difference of state."""
     notes = list(run.notes)
     recorded_version = str(run.header.get("software_version", ""))
     if recorded_version != __version__:
@@ -370,7 +378,8 @@ def replay_run(run: RecordedRun) -> ReplayReport:
     start_ns = int(run.header["start_ns"])
     sequence: list[tuple[int, int, str]] = []
     compared = 0
-    divergence: Divergence | None = None
+    first: Divergence | None = None
+    state_div: Divergence | None = None
     replayed = 0
     last_state = ""
     with tempfile.TemporaryDirectory(prefix="spero-replay-") as scratch:
@@ -388,10 +397,14 @@ def replay_run(run: RecordedRun) -> ReplayReport:
             if want is None:
                 continue
             compared += 1
-            divergence = _compare(tick, want, got)
-            if divergence is not None:
+            diff = _compare(tick, want, got)
+            if diff is None:
+                continue
+            first = first or diff
+            if diff.what == "state":
+                state_div = diff
                 break
-    return ReplayReport(run.run_dir, start_ns, replayed, compared, sequence, divergence, notes)
+    return ReplayReport(run.run_dir, start_ns, replayed, compared, sequence, first, state_div, notes)
 
 
 def _compare(tick: RecordedTick, want: TickResult, got: TickResult) -> Divergence | None:
