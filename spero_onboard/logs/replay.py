@@ -20,6 +20,7 @@ import os
 os.environ["MAVLINK20"] = "1"
 
 import json
+import logging
 import tempfile
 import tomllib
 from collections.abc import Mapping
@@ -382,28 +383,33 @@ def replay_run(run: RecordedRun) -> ReplayReport:
     state_div: Divergence | None = None
     replayed = 0
     last_state = ""
-    with tempfile.TemporaryDirectory(prefix="spero-replay-") as scratch:
-        core, feed, recorder = build_replay_core(run.header, Path(scratch))
-        for tick in run.ticks:
-            feed.tick = tick
-            core.loop = tick.loop
-            core.tick(tick.t_ns)
-            replayed += 1
-            got = recorder.tick.result()
-            if got.state_name() != last_state:
-                last_state = got.state_name()
-                sequence.append((tick.index, tick.t_ns, got.describe()))
-            want = tick.result
-            if want is None:
-                continue
-            compared += 1
-            diff = _compare(tick, want, got)
-            if diff is None:
-                continue
-            first = first or diff
-            if diff.what == "state":
-                state_div = diff
-                break
+    events_log = logging.getLogger("spero_onboard.events")  # the replayed core's events: recorded already
+    was_disabled, events_log.disabled = events_log.disabled, True
+    try:
+        with tempfile.TemporaryDirectory(prefix="spero-replay-") as scratch:
+            core, feed, recorder = build_replay_core(run.header, Path(scratch))
+            for tick in run.ticks:
+                feed.tick = tick
+                core.loop = tick.loop
+                core.tick(tick.t_ns)
+                replayed += 1
+                got = recorder.tick.result()
+                if got.state_name() != last_state:
+                    last_state = got.state_name()
+                    sequence.append((tick.index, tick.t_ns, got.describe()))
+                want = tick.result
+                if want is None:
+                    continue
+                compared += 1
+                diff = _compare(tick, want, got)
+                if diff is None:
+                    continue
+                first = first or diff
+                if diff.what == "state":
+                    state_div = diff
+                    break
+    finally:
+        events_log.disabled = was_disabled
     return ReplayReport(run.run_dir, start_ns, replayed, compared, sequence, first, state_div, notes)
 
 
