@@ -73,13 +73,20 @@ class MavlinkPort:
                 source_component=MAV_COMP_ID_ONBOARD_COMPUTER,
                 dialect="common",
                 autoreconnect=False,
+                retries=0,  # tcp: one connect attempt; the daemon's reconnect loop retries, never blocking long
             )
         except Exception as exc:  # serial.SerialException, OSError, ...: the link failed to open
             raise LinkError(f"{name}: cannot open {url!r}: {exc}") from exc
         self._conn.mav.robust_parsing = True
+        if hasattr(self._conn, "handle_eof"):  # tcp: a closed or reset connection is a lost link, not a print
+            self._conn.handle_eof = self._closed_by_peer
+            self._conn.handle_disconnect = self._closed_by_peer
         self._signed = signing_key is not None
         if signing_key is not None:
             self._conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None)
+
+    def _closed_by_peer(self) -> None:
+        raise LinkError(f"{self.name}: {self.url!r} closed by the peer")
 
     @property
     def mav(self) -> Any:
@@ -92,6 +99,8 @@ class MavlinkPort:
             badsig_before = signing.badsig_count
             try:
                 msg = self._conn.recv_match(blocking=False)
+            except LinkError:
+                raise
             except OSError as exc:
                 raise LinkError(f"{self.name}: read from {self.url!r} failed: {exc}") from exc
             except Exception:  # pymavlink MAVError on a malformed frame: count it, never crash the loop

@@ -1,0 +1,69 @@
+"""The reconnect loop outside the TaskGroup: a TCP FC link closed by the board raises LinkError, the
+daemon reopens every connection after ``reconnect_s`` and carries on (heartbeats again on the new
+connection), and still stops cleanly on SIGTERM."""
+
+from __future__ import annotations
+
+import socket
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import free_tcp_port
+from tests.integration.test_daemon import Peer, _port, start, stop, write_config
+
+pytestmark = pytest.mark.integration
+
+
+def _accept(server: socket.socket, timeout_s: float, peer: Peer) -> socket.socket:
+    server.settimeout(0.05)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        peer.heartbeat_if_due()
+        peer.pump()
+        try:
+            conn, _ = server.accept()
+            return conn
+        except TimeoutError:
+            continue
+    raise AssertionError("the daemon did not connect")
+
+
+def _read_some(conn: socket.socket, timeout_s: float, peer: Peer) -> bytes:
+    conn.settimeout(0.05)
+    deadline = time.monotonic() + timeout_s
+    data = b""
+    while time.monotonic() < deadline and len(data) < 20:
+        peer.heartbeat_if_due()
+        peer.pump()
+        try:
+            data += conn.recv(4096)
+        except TimeoutError:
+            continue
+    return data
+
+
+def test_tcp_link_closed_by_the_board_is_reopened(tmp_path: Path) -> None:
+    server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    server.bind(("127.0.0.1", free_tcp_port()))
+    server.listen(4)
+    p2 = Peer(0, 2)
+    cfg = write_config(tmp_path, 1, _port(p2))
+    text = cfg.read_text().replace('url = "udpout:127.0.0.1:1"', f'url = "tcp:127.0.0.1:{server.getsockname()[1]}"')
+    text = text.replace("system_id = 1\n", "system_id = 1\nreconnect_s = 0.2\n", 1)
+    cfg.write_text(text)
+    proc = start(cfg)
+    try:
+        first = _accept(server, 20.0, p2)
+        assert _read_some(first, 5.0, p2)[:1] == b"\xfd"  # MAVLink 2 from the daemon
+        first.close()  # the board goes away
+        second = _accept(server, 10.0, p2)  # ... and the daemon connects again
+        assert _read_some(second, 5.0, p2)[:1] == b"\xfd"
+        second.close()
+    finally:
+        code, err = stop(proc, (p2,))
+        server.close()
+        p2.close()
+    assert code == 0, err
+    assert "closed by the peer" in err
