@@ -143,6 +143,7 @@ class DaemonCore:
     origin: dict[str, OriginManager] = field(init=False)
     _persisted: PersistedState | None = None
     _both_up_ns: int | None = None
+    _first_tick_ns: int | None = None
     _next_actuator_ns: int = 0
     _next_telemetry_ns: int = 0
     _last_arm_ns: dict[str, int] = field(default_factory=dict)
@@ -265,7 +266,9 @@ class DaemonCore:
         both = self.fc1.link_up(now_ns) and self.fc2.link_up(now_ns)
         if both and self._both_up_ns is None:
             self._both_up_ns = now_ns
-        elapsed_s = (now_ns - self.start_ns) / 1e9
+        if self._first_tick_ns is None:
+            self._first_tick_ns = now_ns  # the settle window starts with the first tick (lockstep: sim time)
+        elapsed_s = (now_ns - self._first_tick_ns) / 1e9
         settle = self.cfg.daemon.settle_s
         if self._both_up_ns is not None:
             return elapsed_s >= settle and (now_ns - self._both_up_ns) / 1e9 >= min(settle, 0.2)

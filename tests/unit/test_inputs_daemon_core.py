@@ -410,3 +410,14 @@ def test_wing_flip_from_bodies(flip: float) -> None:
     q_rotor = quat_mul(axis_quat("z", 1.2), axis_quat("z", 0.3))
     q_wing = quat_mul(q_rotor, axis_quat("x", math.radians(flip)))
     assert wing_flip_deg(q_rotor, q_wing) == pytest.approx(flip, abs=1e-9)
+
+
+def test_settle_window_starts_at_the_first_tick_not_at_construction() -> None:
+    """Under lockstep the clock jumps to the sim's time at the first tick: the window must still hold."""
+    r = rig(idle(FlightState.VTOL, want_armed_fc1=True))
+    r.clock.advance_s(40.0)  # a restart 40 s into a simulated flight
+    r.tick(30)
+    assert not r.core.resumed
+    assert r.p1.commands(MAV_CMD_COMPONENT_ARM_DISARM) == []
+    r.tick(30)
+    assert r.core.resumed
