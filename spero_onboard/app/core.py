@@ -270,9 +270,16 @@ class DaemonCore:
             self._first_tick_ns = now_ns  # the settle window starts with the first tick (lockstep: sim time)
         elapsed_s = (now_ns - self._first_tick_ns) / 1e9
         settle = self.cfg.daemon.settle_s
-        if self._both_up_ns is not None:
-            return elapsed_s >= settle and (now_ns - self._both_up_ns) / 1e9 >= min(settle, 0.2)
-        return elapsed_s >= settle + SETTLE_MAX_WAIT_S
+        if elapsed_s >= settle + SETTLE_MAX_WAIT_S:
+            return True  # resume with what is known (links down: the boards are taken as disarmed)
+        if self._both_up_ns is None or elapsed_s < settle or (now_ns - self._both_up_ns) / 1e9 < min(settle, 0.2):
+            return False
+        # an armed vehicle: wait (bounded) for the rotor speed and FC2's VTOL/landed state before resuming
+        if self.fc1.telemetry.armed or self.fc2.telemetry.armed:
+            rpm = self.fc1.telemetry.rpm_rad_s(0, now_ns, self.cfg.preflight.rpm_max_age_s)
+            if rpm is None or self.fc2.telemetry.ext_state is None:
+                return False
+        return True
 
     def _resume(self, now_ns: int, inputs: ModeInputs) -> None:
         obs = ResumeObservation(

@@ -421,3 +421,20 @@ def test_settle_window_starts_at_the_first_tick_not_at_construction() -> None:
     assert r.p1.commands(MAV_CMD_COMPONENT_ARM_DISARM) == []
     r.tick(30)
     assert r.core.resumed
+
+
+def test_armed_boards_resume_waits_for_the_rotor_speed() -> None:
+    r = rig(idle(FlightState.VTOL))
+    r.fc1_armed = r.fc2_armed = True
+    fresh = r.b1.raw_rpm(0, 763.94)
+    for _ in range(80):  # 0.8 s of ticks whose RAW_RPM is withheld (the stream not started yet)
+        r.clock.advance_s(0.01)
+        t = r.clock.monotonic_ns()
+        r.p1.inject(r.b1.heartbeat(True))
+        r.p2.inject(r.b2.heartbeat(True), r.b2.ext_state(3, 2))
+        r.core.tick(t)
+    assert not r.core.resumed
+    r.p1.inject(fresh)
+    r.tick()
+    assert r.core.resumed
+    assert r.modes.resumed_with[0].rotor_speed_rad_s is not None
