@@ -100,6 +100,10 @@ def test_sigterm_while_armed_keeps_control_until_the_second(tmp_path: Path) -> N
             for p in (p1, p2):
                 if p.conn.clients and time.monotonic() >= getattr(p, "_next", 0.0):
                     p.conn.mav.heartbeat_send(22, 12, 129 if armed else 1, 0, 3)
+                    if p is p1:
+                        p.conn.mav.raw_rpm_send(0, 0.0)  # the rotor is still: the resume needs its speed
+                    else:
+                        p.conn.mav.extended_sys_state_send(3, 1)  # MC, on the ground
                     p._next = time.monotonic() + 0.1  # type: ignore[attr-defined]
                 p.pump()
             time.sleep(0.005)
