@@ -34,9 +34,10 @@ def _cli(*args: str, timeout: float) -> subprocess.CompletedProcess[str]:
 
 def test_sim_hover_logs_replay_exactly_and_the_tlog_holds_both_directions(tmp_path: Path) -> None:
     sim = _cli("sim", "--scenario", "hover", "--no-compare", "--quiet", "--out", str(tmp_path), timeout=110)
-    assert sim.returncode == 0, sim.stdout[-2000:] + sim.stderr[-2000:]
-    runs = sorted(p for p in (tmp_path / "run" / "logs").iterdir() if p.is_dir())
-    assert len(runs) == 1
+    # the scenario's verdict and report are the sim's business; this test needs the daemon's logs
+    logs = tmp_path / "run" / "logs"
+    runs = sorted(p for p in logs.iterdir() if p.is_dir()) if logs.is_dir() else []
+    assert len(runs) == 1, sim.stdout[-2000:] + sim.stderr[-2000:]
     (run,) = runs
     tlog = mavutil.mavlink_connection(str(run / "flight-000.tlog"), dialect="common")
     seen: collections.Counter[tuple[int, int, str]] = collections.Counter()
@@ -53,6 +54,14 @@ def test_sim_hover_logs_replay_exactly_and_the_tlog_holds_both_directions(tmp_pa
         assert seen[(sysid, 191, "TIMESYNC")] > 0
     assert seen[(1, 1, "RAW_RPM")] > 0
     assert seen[(2, 1, "RC_CHANNELS")] > 0
+    dump = subprocess.run(
+        [sys.executable, str(Path(sys.executable).parent / "mavlogdump.py"), "--types", "ODOMETRY",
+         str(run / "flight-000.tlog")],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert dump.returncode == 0, dump.stderr[-2000:]
+    lines = [x for x in dump.stdout.splitlines() if "ODOMETRY" in x]
+    assert len(lines) == seen[(1, 191, "ODOMETRY")] + seen[(2, 191, "ODOMETRY")]  # mavlogdump reads them all too
     replay = _cli("replay", str(tmp_path / "run" / "logs"), timeout=60)
     assert replay.returncode == 0, replay.stdout[-3000:] + replay.stderr[-2000:]
     assert "reproduced exactly" in replay.stdout

@@ -1,0 +1,44 @@
+"""``attach_logs`` hooks a run's logs into the daemon: the links' FrameLog, the core's recorder, a new run
+directory per start under ``[daemon] log_dir``, the header taken from the config file and state file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from spero_onboard.app.daemon import Daemon
+from spero_onboard.app.state_file import StateFile
+from spero_onboard.config import config_hash, load_config
+from spero_onboard.core.states import FlightState
+from spero_onboard.logs import attach_logs
+from spero_onboard.logs.rawlog import read_segment, segments
+from tests.unit.test_logs_support import write_config
+
+pytestmark = pytest.mark.unit
+
+
+def test_attach_logs_hooks_the_daemon_and_records_the_run_header(tmp_path: Path) -> None:
+    cfg_path = write_config(tmp_path)
+    cfg = load_config(cfg_path)
+    StateFile(cfg.daemon.state_file).write(FlightState.VTOL, 12.5, "old")
+    runs = []
+    starts = []
+    for _ in range(2):  # two starts: two run directories
+        daemon = Daemon(cfg, config_hash=config_hash(cfg_path))
+        with attach_logs(daemon, cfg_path) as logs:
+            assert daemon.frame_log is logs.tlog
+            assert daemon.core.recorder is logs
+            assert logs.run_dir.parent == Path(cfg.daemon.log_dir)
+            runs.append(logs.run_dir)
+            starts.append(daemon.core.start_ns)
+    assert [p.name[:4] for p in runs] == ["0001", "0002"]
+    header = read_segment(segments(runs[0])[0]).header
+    assert header["config_text"] == cfg_path.read_text()
+    assert header["config_hash"] == config_hash(cfg_path)
+    assert header["state_file_text"] == Path(cfg.daemon.state_file).read_text()
+    assert header["fc1_params_text"] == cfg.px4.param_file(1).read_text()
+    assert header["start_ns"] == starts[0]
+    assert header["ground"] is False
+    assert (runs[0] / "flight-000.tlog").exists()
+    assert (runs[0] / "events-000.jsonl").read_text().startswith('{"config_hash"')
