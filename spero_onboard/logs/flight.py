@@ -188,6 +188,8 @@ def attach_logs(daemon: Daemon, config_path: str | Path, limits: LogLimits | Non
         wall_now_ns=time.time_ns(),
         limits=limits,
     )
+    for t_ns, ev in list(core.event_log):  # said while the core was built, before the logs existed
+        logs.events.event(t_ns, ev.severity, ev.text, logs.state)
     daemon.frame_log = logs.tlog
     daemon.recorder = logs
     core.recorder = logs

@@ -3,6 +3,7 @@ directory per start under ``[daemon] log_dir``, the header taken from the config
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -12,8 +13,9 @@ from spero_onboard.app.state_file import StateFile
 from spero_onboard.config import config_hash, load_config
 from spero_onboard.core.states import FlightState
 from spero_onboard.logs import attach_logs
+from spero_onboard.logs.files import LogLimits, new_run_dir
 from spero_onboard.logs.rawlog import read_segment, segments
-from tests.unit.test_logs_support import write_config
+from tests.unit.test_logs_support import record_session, write_config
 
 pytestmark = pytest.mark.unit
 
@@ -41,4 +43,20 @@ def test_attach_logs_hooks_the_daemon_and_records_the_run_header(tmp_path: Path)
     assert header["start_ns"] == starts[0]
     assert header["ground"] is False
     assert (runs[0] / "flight-000.tlog").exists()
-    assert (runs[0] / "events-000.jsonl").read_text().startswith('{"config_hash"')
+    events = [json.loads(x) for x in (runs[0] / "events-000.jsonl").read_text().splitlines()]
+    assert events[0]["kind"] == "head"
+    assert "starting" in events[1]["text"]  # said while the core was built, before the logs opened
+
+
+def test_the_disk_cap_holds_across_all_three_logs_and_older_runs_go_first(tmp_path: Path) -> None:
+    limits = LogLimits(max_file_bytes=16_384, max_total_bytes=6 * 16_384)
+    older = new_run_dir(tmp_path / "logs", "older")
+    (older / "flight-000.tlog").write_bytes(bytes(20_000))
+    s = record_session(tmp_path, limits=limits)
+    total = sum(p.stat().st_size for p in (tmp_path / "logs").rglob("*") if p.is_file())
+    assert total <= limits.max_total_bytes
+    assert not older.exists()
+    assert s.logs.deleted  # this run's own oldest segments went too
+    assert all(p.stat().st_size <= limits.max_file_bytes for p in s.run_dir.iterdir())
+    assert segments(s.run_dir)[-1].name != "inputs-000.sprl"
+    assert (s.run_dir / "events-000.jsonl").exists()  # the open event log (never rotated here) is kept
