@@ -38,8 +38,8 @@ class EventLogWriter:
             run_dir, "events", ".jsonl", max_file_bytes, head=self._segment_head, on_rotate=on_rotate
         )
 
-    def _segment_head(self) -> bytes:
-        head = {"kind": "head", **self.head, "segment": self.file.segment if hasattr(self, "file") else 0}
+    def _segment_head(self, segment: int) -> bytes:
+        head = {"kind": "head", **self.head, "segment": segment}
         return (json.dumps(head, sort_keys=True) + "\n").encode()
 
     def _line(self, obj: dict[str, Any]) -> None:

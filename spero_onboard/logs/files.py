@@ -106,7 +106,7 @@ def enforce_cap(log_dir: Path, max_total_bytes: int, keep: Iterable[Path], reser
 class SegmentedFile:
     """One log kind of one run: ``<run_dir>/<stem>-NNN<suffix>``, rotated by size.
 
-    ``head()`` is written at the start of every segment (each segment describes itself); ``on_rotate``
+    ``head(segment)`` is written at the start of every segment (each segment describes itself); ``on_rotate``
     is called after each new segment opens (the disk cap). Write errors are counted, never raised.
     """
 
@@ -117,7 +117,7 @@ class SegmentedFile:
         suffix: str,
         max_file_bytes: int,
         *,
-        head: Callable[[], bytes] = lambda: b"",
+        head: Callable[[int], bytes] = lambda segment: b"",
         on_rotate: Callable[[], None] | None = None,
     ) -> None:
         self.run_dir = run_dir
@@ -131,6 +131,7 @@ class SegmentedFile:
         self.bytes_written = 0
         self.write_errors = 0
         self.closed = False
+        self._head_len = 0
         self._fh: BinaryIO | None = None
         self._open_next()
 
@@ -147,7 +148,8 @@ class SegmentedFile:
             self.write_errors += 1
             self._fh = None
         self.size = 0
-        head = self._head()
+        head = self._head(self.segment)
+        self._head_len = len(head)
         if head:
             self._raw_write(head)
         if self._on_rotate is not None and self.segment > 0:
@@ -171,7 +173,7 @@ class SegmentedFile:
         if self.closed:
             self.write_errors += 1
             return
-        if self.size + len(data) > self.max_file_bytes and self.size > len(self._head()):
+        if self.size + len(data) > self.max_file_bytes and self.size > self._head_len:
             self._open_next()
         self._raw_write(data)
 

@@ -208,9 +208,9 @@ class RawLogWriter:
         self._timer = FlushTimer(flush_interval_ns)
         self.file = SegmentedFile(run_dir, STEM, SUFFIX, max_file_bytes, head=self._segment_head, on_rotate=on_rotate)
 
-    def _segment_head(self) -> bytes:
+    def _segment_head(self, segment: int) -> bytes:
         head = dict(self.header)
-        head["segment"] = self.file.segment if hasattr(self, "file") else 0
+        head["segment"] = segment
         return FILE_HEAD + encode_record(KIND_HEADER, 0, json.dumps(head, sort_keys=True).encode())
 
     def _write(self, kind: int, t_ns: int, payload: bytes) -> None:
