@@ -86,10 +86,14 @@ def test_restart_mid_vtol_resumes_and_keeps_the_rotor_driven(tmp_path: Path) -> 
                 assert _commands(msgs1[:first], 187) == []
                 assert _commands(msgs1[:first] + msgs2, 400) == []
                 hb2 = [m.custom_mode for m in msgs2 if m.get_type() == "HEARTBEAT"]
-                b.pump(1.0)
-                msgs1, msgs2 = b.take(b.p1), b.take(b.p2)
+                msgs1, msgs2 = [], []
+                deadline = time.monotonic() + 10.0  # in control: about 1 s of actuator commands (bounded)
+                while len(_commands(msgs1, 187)) < 45 and time.monotonic() < deadline:
+                    b.pump(0.05)
+                    msgs1 += b.take(b.p1)
+                    msgs2 += b.take(b.p2)
                 act = _commands(msgs1, 187)
-                assert len(act) >= 20, "DO_SET_ACTUATOR at 50 Hz while in control"
+                assert len(act) >= 45, "DO_SET_ACTUATOR at 50 Hz while in control"
                 assert all(m.param1 > 0.0 for m in act), "the rotor ESC stays driven"
                 assert _commands(msgs1 + msgs2, 400) == [], "never disarms a hovering vehicle"
                 hb2 += [m.custom_mode for m in msgs2 if m.get_type() == "HEARTBEAT"]
