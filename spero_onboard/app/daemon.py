@@ -196,7 +196,10 @@ class Daemon:
                 session.port = port
                 stack.callback(self._close_session, session)
             source = open_source(cfg.mocap)
-            stack.callback(source.close)
+            if isinstance(source, contextlib.AbstractAsyncContextManager):
+                await stack.enter_async_context(source)  # the sources are async context managers
+            else:
+                stack.callback(source.close)
             self.core.mocap = source
             stack.callback(self._unset_mocap)
             if cfg.ground is not None and self.core.ground is None:
