@@ -1,0 +1,91 @@
+"""``spero-onboard sim``: the daemon, unchanged, flies a scenario against the SIL plant (SPEC section 9)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from sim.scenarios import SCENARIOS, FaultSpec, Scenario
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--scenario",
+        default="bidirectional",
+        choices=sorted(SCENARIOS),
+        help="what to fly (default: bidirectional, the paper's flight)",
+    )
+    parser.add_argument("--seed", type=int, default=1, help="noise and fault seed (same seed, same flight)")
+    parser.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace simulated time on the wall clock (outside tools can connect); default lockstep",
+    )
+    parser.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="NAME[@T]",
+        help="inject a fault by name, optionally at T seconds (repeatable)",
+    )
+    parser.add_argument("--out", type=Path, default=None, help="write report.json, flight.tlog and plots here")
+    parser.add_argument(
+        "--no-compare",
+        action="store_true",
+        help="skip the second run without the lift feedforward (faster; its report fields are null)",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+
+
+def parse_fault(text: str) -> FaultSpec:
+    from sim.faults import FAULTS
+
+    name, _, at = text.partition("@")
+    if name not in FAULTS:
+        raise SystemExit(f"spero-onboard sim: unknown fault {name!r}; known: {', '.join(sorted(FAULTS))}")
+    try:
+        t_s = float(at) if at else 30.0
+    except ValueError:
+        raise SystemExit(f"spero-onboard sim: --fault {text!r}: the time after @ must be seconds") from None
+    return FaultSpec(name, t_s)
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from sim.plots import write_plots
+    from sim.report import build_report, format_table
+    from sim.world import run_scenario
+
+    scenario: Scenario = SCENARIOS[args.scenario]()
+    extra = tuple(parse_fault(f) for f in args.fault)
+    if extra:
+        scenario = replace(scenario, faults=scenario.faults + extra)
+    out: Path | None = args.out
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    progress = None if args.quiet else sys.stderr
+    rec, info = run_scenario(
+        scenario, seed=args.seed, realtime=args.realtime, out_dir=out, lift_feedforward=True, progress=progress
+    )
+    no_ff = None
+    if not args.no_compare and scenario.name == "bidirectional" and not extra:
+        if progress is not None:
+            print("\nsecond run, same seed, lift feedforward off ...", file=progress)
+        no_ff, _ = run_scenario(
+            scenario, seed=args.seed, realtime=args.realtime, out_dir=None, lift_feedforward=False, progress=progress
+        )
+    report = build_report(rec, scenario, sim_time_s=info.sim_time_s, no_ff=no_ff, versions=info.versions)
+    print()
+    print(format_table(report))
+    if out is not None:
+        (out / "report.json").write_text(json.dumps(report, indent=2))
+        rec.save_trace(out / "trace.json")
+        written = [out / "report.json", out / "trace.json", *info.files]
+        written += write_plots(rec, out)
+        print("\noutputs:")
+        for p in written:
+            print(f"  {p}")
+    return 0 if report["passed"] else 1

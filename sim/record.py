@@ -1,0 +1,101 @@
+"""What a simulated flight records, one row per daemon tick, and the events around it."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from spero_onboard.core.states import FlightState
+
+#: Columns of the per-tick trace, in order. Units and frames are in the names.
+COLUMNS: tuple[str, ...] = (
+    "t_s",
+    "state",  # the daemon's state number (companion heartbeat custom_mode); -1 before the first
+    "x_m",
+    "y_m",
+    "z_m",  # true position, NED (room x = north), z down
+    "roll_rad",
+    "pitch_rad",
+    "yaw_rad",  # true attitude (ZYX Euler of FRD in NED)
+    "sp_x_m",
+    "sp_y_m",
+    "sp_z_m",  # FC2's position setpoint (what the pilot commanded)
+    "sp_roll_rad",
+    "sp_pitch_rad",
+    "sp_yaw_rad",  # FC2's attitude setpoint
+    "rotor_speed_rad_s",
+    "rotor_angle_rad",
+    "cb_tilt_left_deg",
+    "cb_tilt_right_deg",
+    "cb_thrust_left_n",
+    "cb_thrust_right_n",
+    "cop_rail_m",
+    "wing_flip_deg",
+    "wing_latched",
+    "quad_thrust_total_n",
+    "airspeed_m_s",
+    "landed",
+    "vtol_state",
+    "climb_stick",  # the pilot's throttle stick (0 = hold altitude): marks the takeoff and landing phases
+)
+
+
+@dataclass
+class SimRecord:
+    scenario: str
+    seed: int
+    rows: list[tuple[float, ...]] = field(default_factory=list)
+    events: list[tuple[float, str, str]] = field(default_factory=list)  # (t_s, source, text)
+    faults: list[dict[str, object]] = field(default_factory=list)
+    wall_time_s: float = 0.0
+    daemon_restarts: int = 0
+    realtime_paced_s: float = 0.0
+
+    def column(self, name: str) -> list[float]:
+        i = COLUMNS.index(name)
+        return [r[i] for r in self.rows]
+
+    def state_sequence(self) -> list[tuple[FlightState, float, float]]:
+        """(state, t_enter_s, t_exit_s) for every state entered, in order."""
+        out: list[tuple[FlightState, float, float]] = []
+        ts = self.column("t_s")
+        for t, s in zip(ts, self.column("state"), strict=True):
+            if s < 0:
+                continue
+            state = FlightState(int(s))
+            if not out or out[-1][0] != state:
+                if out:
+                    out[-1] = (out[-1][0], out[-1][1], t)
+                out.append((state, t, math.nan))
+        if out:
+            out[-1] = (out[-1][0], out[-1][1], ts[-1])
+        return out
+
+    def save_trace(self, path: Path) -> None:
+        """A compact JSON trace (columns + rows) that `spero-onboard plot DIR` reads back."""
+        data = {
+            "columns": list(COLUMNS),
+            "rows": self.rows,
+            "events": self.events,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "faults": self.faults,
+        }
+        path.write_text(json.dumps(data, separators=(",", ":")))
+
+    @staticmethod
+    def load_trace(path: Path) -> SimRecord:
+        data = json.loads(path.read_text())
+        if list(data["columns"]) != list(COLUMNS):
+            raise ValueError(f"{path}: trace columns differ from this version's; re-run the sim")
+        rec = SimRecord(scenario=str(data["scenario"]), seed=int(data["seed"]))
+        rec.rows = [tuple(float(v) for v in r) for r in data["rows"]]
+        rec.events = [(float(t), str(s), str(x)) for t, s, x in data["events"]]
+        rec.faults = list(data.get("faults", []))
+        return rec
+
+
+def asdict_safe(obj: object) -> dict[str, object]:
+    return asdict(obj)  # type: ignore[call-overload, no-any-return]

@@ -1,0 +1,308 @@
+"""From a flight's record to ``report.json`` and the table a person reads (SPEC section 9, issue 7)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from sim.record import COLUMNS, SimRecord
+from sim.scenarios import Scenario
+from spero_onboard.core.states import FlightState
+
+S = FlightState
+
+#: The paper's measured figures (section V): transition times and VTOL hover RMSE.
+PAPER_FORWARD_S = 4.2
+PAPER_BACKWARD_S = 3.8
+PAPER_RMSE = {"x_m": 0.074, "y_m": 0.064, "z_m": 0.008, "roll_rad": 0.017, "pitch_rad": 0.027, "yaw_rad": 0.040}
+TRANSITION_TOLERANCE = 0.25
+#: "No loss of yaw or altitude control": the bounds the report checks while airborne, in every phase.
+YAW_CONTROL_BOUND_RAD = 0.5
+ALTITUDE_CONTROL_BOUND_M = 0.5
+
+FORWARD_STATES = (S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION, S.FORWARD_FLIGHT_INITIATION)
+BACKWARD_STATES = (S.VTOL_INITIATION, S.ROTOR_ACCELERATION)
+
+
+@dataclass(frozen=True, slots=True)
+class Expectation:
+    name: str
+    passed: bool
+    detail: str
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _errors(rec: SimRecord) -> dict[str, list[float]]:
+    col = {n: rec.column(n) for n in COLUMNS}
+    return {
+        "x_m": [a - b for a, b in zip(col["x_m"], col["sp_x_m"], strict=True)],
+        "y_m": [a - b for a, b in zip(col["y_m"], col["sp_y_m"], strict=True)],
+        "z_m": [a - b for a, b in zip(col["z_m"], col["sp_z_m"], strict=True)],
+        "roll_rad": [_wrap(a - b) for a, b in zip(col["roll_rad"], col["sp_roll_rad"], strict=True)],
+        "pitch_rad": [_wrap(a - b) for a, b in zip(col["pitch_rad"], col["sp_pitch_rad"], strict=True)],
+        "yaw_rad": [_wrap(a - b) for a, b in zip(col["yaw_rad"], col["sp_yaw_rad"], strict=True)],
+    }
+
+
+def transitions(rec: SimRecord) -> dict[str, Any]:
+    seq = rec.state_sequence()
+    forward: list[float] = []
+    backward: list[float] = []
+    aborts: list[dict[str, Any]] = []
+    start_fwd: float | None = None
+    start_bwd: float | None = None
+    for i, (state, t_enter, _t_exit) in enumerate(seq):
+        prev = seq[i - 1][0] if i > 0 else None
+        if state == S.DECELERATION_PREPARATION:
+            start_fwd = t_enter
+        elif state == S.FORWARD_FLIGHT and start_fwd is not None and prev == S.FORWARD_FLIGHT_INITIATION:
+            forward.append(round(t_enter - start_fwd, 3))
+            start_fwd = None
+        elif state == S.VTOL_INITIATION and prev == S.FORWARD_FLIGHT:
+            start_bwd = t_enter
+        elif state == S.VTOL and start_bwd is not None and prev == S.ROTOR_ACCELERATION:
+            backward.append(round(t_enter - start_bwd, 3))
+            start_bwd = None
+        # an abort: a transitional state left for its abort target instead of its successor
+        if prev in FORWARD_STATES and state in (S.ROTOR_ACCELERATION, S.VTOL_INITIATION):
+            aborts.append({"t_s": round(t_enter, 3), "from": prev.name, "to": state.name})
+            start_fwd = None
+        if prev == S.VTOL_INITIATION and state == S.FORWARD_FLIGHT_INITIATION:
+            aborts.append({"t_s": round(t_enter, 3), "from": prev.name, "to": state.name})
+    return {
+        "forward_s": forward[0] if forward else None,
+        "backward_s": backward[0] if backward else None,
+        "forward_all_s": forward,
+        "backward_all_s": backward,
+        "aborts": aborts,
+    }
+
+
+def _rmse(values: Sequence[float]) -> float:
+    return math.sqrt(sum(v * v for v in values) / len(values)) if values else math.nan
+
+
+def rmse_by_state(rec: SimRecord) -> dict[str, dict[str, float]]:
+    errs = _errors(rec)
+    states = rec.column("state")
+    landed = rec.column("landed")
+    out: dict[str, dict[str, float]] = {}
+    for state in FlightState:
+        idx = [i for i, s in enumerate(states) if int(s) == int(state) and landed[i] < 0.5]
+        if not idx:
+            continue
+        out[state.name] = {k: round(_rmse([v[i] for i in idx]), 5) for k, v in errs.items()}
+    return out
+
+
+#: Hover, as the paper's phase (b) "VTOL" of its error figure: in VTOL before the first forward transition,
+#: airborne, with the climb stick centred for this long. Phase (a) (the takeoff climb) and the VTOL after the
+#: backward transition (the paper's phase (f), landing) are left out; ``rmse["VTOL"]`` covers the whole state.
+HOVER_SETTLE_S = 3.0
+
+
+def hover_indices(rec: SimRecord) -> list[int]:
+    t = rec.column("t_s")
+    states = rec.column("state")
+    landed = rec.column("landed")
+    climb = rec.column("climb_stick")
+    out: list[int] = []
+    last_climb_t = -math.inf
+    for i in range(len(t)):
+        if int(states[i]) in (int(S.DECELERATION_PREPARATION), int(S.VTOL_INITIATION)):
+            break  # phase (b) ends where the first transition starts
+        if abs(climb[i]) > 1e-6 or landed[i] >= 0.5:
+            last_climb_t = t[i]
+        if int(states[i]) == int(S.VTOL) and landed[i] < 0.5 and t[i] - last_climb_t >= HOVER_SETTLE_S:
+            out.append(i)
+    return out
+
+
+def hover_rmse(rec: SimRecord) -> dict[str, float]:
+    errs = _errors(rec)
+    idx = hover_indices(rec)
+    out = {k: round(_rmse([v[i] for i in idx]), 5) for k, v in errs.items()}
+    dt = rec.rows[1][0] - rec.rows[0][0] if len(rec.rows) > 1 else 0.0
+    out["duration_s"] = round(len(idx) * dt, 2)
+    return out
+
+
+def _phase_indices(rec: SimRecord, phase: tuple[FlightState, ...]) -> list[list[int]]:
+    """Index runs of contiguous ticks spent in any of ``phase``'s states."""
+    runs: list[list[int]] = []
+    current: list[int] = []
+    for i, s in enumerate(rec.column("state")):
+        if s >= 0 and FlightState(int(s)) in phase:
+            current.append(i)
+        elif current:
+            runs.append(current)
+            current = []
+    if current:
+        runs.append(current)
+    return runs
+
+
+def max_errors(rec: SimRecord) -> tuple[dict[str, float | None], dict[str, float | None]]:
+    errs = _errors(rec)
+    alt: dict[str, float | None] = {}
+    yaw: dict[str, float | None] = {}
+    for key, phase in (("forward_transition", FORWARD_STATES), ("backward_transition", BACKWARD_STATES)):
+        idx = [i for run in _phase_indices(rec, phase) for i in run]
+        alt[key] = round(max(abs(errs["z_m"][i]) for i in idx), 4) if idx else None
+        yaw[key] = round(max(abs(errs["yaw_rad"][i]) for i in idx), 4) if idx else None
+    return alt, yaw
+
+
+def control_bounds(rec: SimRecord) -> Expectation:
+    """No loss of yaw or altitude control in any phase, while airborne."""
+    errs = _errors(rec)
+    landed = rec.column("landed")
+    t = rec.column("t_s")
+    worst_yaw = (0.0, 0.0)
+    worst_alt = (0.0, 0.0)
+    for i in range(len(t)):
+        if landed[i] >= 0.5:
+            continue
+        if abs(errs["yaw_rad"][i]) > worst_yaw[0]:
+            worst_yaw = (abs(errs["yaw_rad"][i]), t[i])
+        if abs(errs["z_m"][i]) > worst_alt[0]:
+            worst_alt = (abs(errs["z_m"][i]), t[i])
+    ok = worst_yaw[0] < YAW_CONTROL_BOUND_RAD and worst_alt[0] < ALTITUDE_CONTROL_BOUND_M
+    return Expectation(
+        "no loss of yaw or altitude control",
+        ok,
+        f"airborne, every phase: max |yaw error| {worst_yaw[0]:.3f} rad at {worst_yaw[1]:.1f} s "
+        f"(bound {YAW_CONTROL_BOUND_RAD} rad), max |altitude error| {worst_alt[0]:.3f} m at {worst_alt[1]:.1f} s "
+        f"(bound {ALTITUDE_CONTROL_BOUND_M} m)",
+    )
+
+
+def _is_subsequence(needle: Sequence[FlightState], hay: Sequence[FlightState]) -> bool:
+    it = iter(hay)
+    return all(any(h == n for h in it) for n in needle)
+
+
+def expectations(
+    rec: SimRecord, scenario: Scenario, trans: dict[str, Any], rmse: dict[str, dict[str, float]]
+) -> list[Expectation]:
+    seq = [s for s, _a, _b in rec.state_sequence()]
+    names = " → ".join(s.name for s in seq) or "(none)"
+    out: list[Expectation] = []
+    if scenario.expected_states is not None:
+        ok = tuple(seq) == scenario.expected_states
+        out.append(Expectation("states in the expected order", ok, names))
+    if scenario.must_visit:
+        ok = _is_subsequence(scenario.must_visit, seq)
+        want = " … ".join(s.name for s in scenario.must_visit)
+        out.append(Expectation("states visited in order", ok, f"want {want}; got {names}"))
+    if scenario.final_state is not None:
+        last = seq[-1] if seq else None
+        out.append(
+            Expectation(
+                f"ends {scenario.final_state.name}",
+                last == scenario.final_state,
+                f"last state {last.name if last is not None else None}",
+            )
+        )
+    if scenario.name == "bidirectional":
+        for key, paper in (("forward_s", PAPER_FORWARD_S), ("backward_s", PAPER_BACKWARD_S)):
+            got = trans[key]
+            ok = got is not None and abs(got - paper) <= TRANSITION_TOLERANCE * paper
+            out.append(
+                Expectation(
+                    f"{key} within 25 % of the paper's {paper} s", ok, f"measured {got} s; {_breakdown(rec, key)}"
+                )
+            )
+        vtol = hover_rmse(rec)
+        for k, paper in PAPER_RMSE.items():
+            got = vtol.get(k, math.nan)
+            out.append(
+                Expectation(
+                    f"VTOL hover RMSE {k} no worse than the paper's", got <= paper, f"{got:.4f} vs paper {paper}"
+                )
+            )
+    out.append(control_bounds(rec))
+    for fault in rec.faults:
+        out.append(Expectation(f"fault {fault['name']} ends safe", bool(fault.get("safe")), str(fault.get("outcome"))))
+    return out
+
+
+def _breakdown(rec: SimRecord, key: str) -> str:
+    phase = FORWARD_STATES if key == "forward_s" else BACKWARD_STATES
+    seq = rec.state_sequence()
+    parts = [f"{s.name} {b - a:.2f} s" for s, a, b in seq if s in phase]
+    return "time per state: " + (", ".join(parts) if parts else "none")
+
+
+def build_report(
+    rec: SimRecord, scenario: Scenario, *, sim_time_s: float, no_ff: SimRecord | None, versions: dict[str, str]
+) -> dict[str, Any]:
+    trans = transitions(rec)
+    rmse = rmse_by_state(rec)
+    alt, yaw = max_errors(rec)
+    if no_ff is not None:
+        alt_noff, _ = max_errors(no_ff)
+        alt["forward_transition_no_feedforward"] = alt_noff["forward_transition"]
+        alt["backward_transition_no_feedforward"] = alt_noff["backward_transition"]
+    exps = expectations(rec, scenario, trans, rmse)
+    return {
+        "scenario": scenario.name,
+        "seed": rec.seed,
+        "passed": all(e.passed for e in exps),
+        "expectations": [{"name": e.name, "passed": e.passed, "detail": e.detail} for e in exps],
+        "states": [
+            {"state": s.name, "t_enter_s": round(a, 3), "t_exit_s": round(b, 3)} for s, a, b in rec.state_sequence()
+        ],
+        "transitions": trans,
+        "rmse": rmse,
+        "hover_rmse": hover_rmse(rec),
+        "max_altitude_error_m": alt,
+        "max_yaw_error_rad": yaw,
+        "faults": rec.faults,
+        "sim_time_s": round(sim_time_s, 3),
+        "wall_time_s": round(rec.wall_time_s, 3),
+        "daemon_restarts": rec.daemon_restarts,
+        "versions": versions,
+    }
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """The end-of-run table: measured against the paper."""
+    lines = [
+        f"scenario {report['scenario']}  seed {report['seed']}  "
+        f"sim {report['sim_time_s']:.1f} s in {report['wall_time_s']:.1f} s wall "
+        f"({report['sim_time_s'] / max(report['wall_time_s'], 1e-9):.1f}x real time)",
+        "",
+    ]
+    lines.append(f"{'figure':34s} {'measured':>10s} {'paper':>8s}")
+    tr = report["transitions"]
+
+    def fmt(v: object, unit: str = "") -> str:
+        return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.3f}{unit}"
+
+    lines.append(f"{'forward transition (s)':34s} {fmt(tr['forward_s']):>10s} {PAPER_FORWARD_S:>8.1f}")
+    lines.append(f"{'backward transition (s)':34s} {fmt(tr['backward_s']):>10s} {PAPER_BACKWARD_S:>8.1f}")
+    vtol = report["hover_rmse"]
+    for k, paper in PAPER_RMSE.items():
+        lines.append(f"{'VTOL hover RMSE ' + k:34s} {fmt(vtol.get(k)):>10s} {paper:>8.3f}")
+    whole = report["rmse"].get("VTOL", {})
+    lines.append(
+        f"  (hover = the paper's phase (b): {vtol.get('duration_s', 0.0):.1f} s in VTOL before the first transition, "
+        f"climb stick centred; the whole VTOL state, takeoff and landing included: z {fmt(whole.get('z_m'))} m)"
+    )
+    alt = report["max_altitude_error_m"]
+    lines.append("")
+    lines.append(f"{'max altitude error (m)':34s} {'with ff':>10s} {'no ff':>8s}")
+    for phase in ("forward_transition", "backward_transition"):
+        lines.append(f"{'  ' + phase:34s} {fmt(alt.get(phase)):>10s} {fmt(alt.get(phase + '_no_feedforward')):>8s}")
+    lines.append("")
+    for e in report["expectations"]:
+        lines.append(f"  [{'ok' if e['passed'] else 'FAIL'}] {e['name']}: {e['detail']}")
+    lines.append("")
+    lines.append("PASSED" if report["passed"] else "FAILED")
+    return "\n".join(lines)

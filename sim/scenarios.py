@@ -1,0 +1,183 @@
+"""Scenarios: what the scripted pilot does, which faults happen when, and what must hold at the end.
+
+A scenario is data: a list of pilot actions, a duration, optional faults, and the expectations the
+report checks (states reached in order, the state the flight must end in). To add one, write a
+function returning a ``Scenario`` and register it in ``SCENARIOS``; to add a fault, see sim/faults.py.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from sim.pilot import Action
+from spero_onboard.core.states import Command, FlightState
+
+S = FlightState
+
+# The paper's order of states for the bidirectional flight (issue 7).
+PAPER_ORDER: tuple[FlightState, ...] = (
+    S.DISARMED,
+    S.ARMED,
+    S.ROTOR_SPIN_UP,
+    S.VTOL,
+    S.DECELERATION_PREPARATION,
+    S.ROTOR_DECELERATION,
+    S.FORWARD_FLIGHT_INITIATION,
+    S.FORWARD_FLIGHT,
+    S.VTOL_INITIATION,
+    S.ROTOR_ACCELERATION,
+    S.VTOL,
+    S.ARMED,
+    S.DISARMED,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class FaultSpec:
+    name: str
+    t_s: float
+    duration_s: float | None = None  # None = stays
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    name: str
+    description: str
+    duration_s: float
+    actions: tuple[Action, ...]
+    expected_states: tuple[FlightState, ...] | None = None  # exact sequence of states entered
+    must_visit: tuple[FlightState, ...] = ()  # in this order, not necessarily contiguous
+    final_state: FlightState | None = S.DISARMED
+    faults: tuple[FaultSpec, ...] = ()
+    open_air: bool = False  # beyond the room (trimmed forward flight): no geofence
+    pilot_obeys_flip: bool = True
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+def _takeoff_and_hover(t0: float) -> list[Action]:
+    """Arm, spin up on the table, climb about 1.2 m, hover with yaw inputs (the paper's takeoff and VTOL)."""
+    return [
+        Action.at(t0 + 2.0, arm=True),
+        Action.at(t0 + 4.0, mode=Command.VTOL),
+        Action.at(t0 + 9.0, climb_stick=0.15),
+        Action.at(t0 + 12.0, climb_stick=0.0),
+        Action.at(t0 + 16.0, yaw_stick=0.3),
+        Action.at(t0 + 18.0, yaw_stick=0.0),
+        Action.at(t0 + 22.0, yaw_stick=-0.3),
+        Action.at(t0 + 24.0, yaw_stick=0.0),
+    ]
+
+
+def _land_and_disarm(t0: float) -> list[Action]:
+    return [
+        Action.at(t0, climb_stick=-0.3),
+        Action.at(t0 + 8.0, climb_stick=-1.0, mode=Command.NULL),
+        Action.at(t0 + 13.0, arm=False),
+    ]
+
+
+def bidirectional() -> Scenario:
+    actions = [
+        *_takeoff_and_hover(0.0),
+        Action.at(40.0, mode=Command.FORWARD_FLIGHT),
+        # forward flight across the room with quad assist: 1 m/s for 5 s, a little counterbalance thrust
+        Action.at(50.0, vx_stick=0.1, thrust=0.05),
+        Action.at(55.0, vx_stick=0.0, thrust=0.0),
+        Action.at(72.0, mode=Command.VTOL),
+        Action.at(80.0, yaw_stick=0.3),
+        Action.at(82.0, yaw_stick=0.0),
+        *_land_and_disarm(95.0),
+    ]
+    return Scenario(
+        name="bidirectional",
+        description="the paper's flight: takeoff, VTOL, forward transition, forward flight, backward "
+        "transition, VTOL, landing (about 120 s)",
+        duration_s=118.0,
+        actions=tuple(actions),
+        expected_states=PAPER_ORDER,
+    )
+
+
+def hover() -> Scenario:
+    actions = [*_takeoff_and_hover(0.0), *_land_and_disarm(40.0)]
+    return Scenario(
+        name="hover",
+        description="takeoff, VTOL hover with yaw inputs, landing",
+        duration_s=60.0,
+        actions=tuple(actions),
+        expected_states=(S.DISARMED, S.ARMED, S.ROTOR_SPIN_UP, S.VTOL, S.ARMED, S.DISARMED),
+    )
+
+
+def trimmed_forward() -> Scenario:
+    """Beyond the paper: open air, accelerate to the wing's trim speed, FC2 in FW, quads off."""
+    actions = [
+        *_takeoff_and_hover(0.0),
+        Action.at(30.0, mode=Command.FORWARD_FLIGHT),
+        Action.at(38.0, vx_stick=1.0, thrust=1.0),
+        Action.at(70.0, vx_stick=0.0, thrust=0.0),
+        Action.at(90.0, mode=Command.VTOL),
+        *_land_and_disarm(105.0),
+    ]
+    return Scenario(
+        name="trimmed-forward",
+        description="open air: forward flight up to the wing's trim speed (about 20 m/s) with FC2 in FW "
+        "and the quads off, then back to VTOL",
+        duration_s=128.0,
+        actions=tuple(actions),
+        must_visit=(S.VTOL, S.FORWARD_FLIGHT, S.VTOL_INITIATION, S.VTOL),
+        open_air=True,
+    )
+
+
+def _fault(
+    name: str,
+    t_s: float,
+    final: FlightState | None,
+    must_visit: tuple[FlightState, ...],
+    *,
+    duration_s: float | None = None,
+    obeys_flip: bool = True,
+) -> Callable[[], Scenario]:
+    def make() -> Scenario:
+        base = bidirectional()
+        return Scenario(
+            name=name,
+            description=f"the bidirectional flight with fault {name!r} at {t_s:.0f} s",
+            duration_s=base.duration_s,
+            actions=base.actions,
+            must_visit=must_visit,
+            final_state=final,
+            faults=(FaultSpec(name, t_s, duration_s),),
+            pilot_obeys_flip=obeys_flip,
+        )
+
+    return make
+
+
+SCENARIOS: dict[str, Callable[[], Scenario]] = {
+    "bidirectional": bidirectional,
+    "hover": hover,
+    "trimmed-forward": trimmed_forward,
+    # One scenario per fault, each ending in the safe state SPEC section 4 names.
+    "rotor-fails-to-stop": _fault(
+        "rotor-fails-to-stop", 39.0, S.DISARMED, (S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL)
+    ),
+    "latch-fails": _fault("latch-fails", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),
+    "flip-not-done": _fault("flip-not-done", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),
+    "cb-esc-dead": _fault("cb-esc-dead", 30.0, None, (S.VTOL,)),
+    "cb-tilt-stuck": _fault(
+        "cb-tilt-stuck", 39.0, S.DISARMED, (S.DECELERATION_PREPARATION, S.ROTOR_ACCELERATION, S.VTOL)
+    ),
+    "cop-rail-stall": _fault("cop-rail-stall", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),
+    "mocap-dropout": _fault("mocap-dropout", 41.5, S.DISARMED, (S.DECELERATION_PREPARATION,), duration_s=1.0),
+    "mocap-jump": _fault("mocap-jump", 41.5, S.DISARMED, (S.DECELERATION_PREPARATION,)),
+    "fc1-link-loss": _fault("fc1-link-loss", 41.5, None, (S.DECELERATION_PREPARATION,), duration_s=3.0),
+    "fc2-link-loss": _fault("fc2-link-loss", 41.5, None, (S.DECELERATION_PREPARATION,), duration_s=3.0),
+    "fc1-reboot": _fault("fc1-reboot", 30.0, None, (S.VTOL,)),
+    "fc2-reboot": _fault("fc2-reboot", 30.0, None, (S.VTOL,)),
+    "daemon-crash": _fault("daemon-crash", 30.0, S.DISARMED, (S.VTOL, S.FORWARD_FLIGHT)),
+    "daemon-hang": _fault("daemon-hang", 30.0, None, (S.VTOL,)),
+    "gust": _fault("gust", 20.0, S.DISARMED, tuple(PAPER_ORDER[1:])),
+}

@@ -1,0 +1,530 @@
+"""The lockstep runner: the plant, the Vicon emulator, both emulated PX4 boards, the top rotor and the
+scripted pilot around the daemon, which runs unchanged as its own process (``spero-onboard run``).
+
+One synchronisation per daemon tick (docs/ARCHITECTURE.md, "Lockstep"): the runner sends every sensor
+datagram for time t, then the tick ``SPTK(t)``; while the daemon computes, the runner records the row
+for t; on ``SPDN(t)`` it reads the daemon's commands in a fixed order (FC1, FC2) and advances the plant
+from t to t + dt with them (500 Hz RK4 sub-steps). The daemon's commands therefore act one tick after
+the sensors they answer, which is the one-tick delay the sampled-stability check assumes.
+
+When the daemon does not answer within ``answer_timeout_s`` of wall time (crashed, hung, restarting),
+simulated time goes on at real-time pace until the daemon's first actuator command after it answers
+again (SPEC section 6), so a restart costs what it would cost in the air. A hung daemon is killed and
+restarted after the unit's ``WatchdogSec``, as systemd would.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+from sim.interfaces import PlantTruth
+from sim.pilot import PilotCommand, RcMap, ScriptedPilot
+from sim.plant import Plant
+from sim.plant_config import PLANT_FAULTS, PlantConfig
+from sim.px4.fc1 import Fc1Board
+from sim.px4.fc2 import Fc2Board
+from sim.px4.inputs import merge_inputs
+from sim.px4.params import ParamStore, load_params_file
+from sim.record import SimRecord
+from sim.scenarios import FaultSpec, Scenario
+from sim.vicon import ViconEmulator, ViconEmulatorConfig
+from spero_onboard import __version__
+from spero_onboard.config import load_config
+from spero_onboard.core.states import FlightState
+from spero_onboard.px4.params import default_param_file
+
+TICK = b"SPTK"
+DONE = b"SPDN"
+PLANT_HZ = 500
+WATCHDOG_S = 2.0  # systemd/spero-onboard.service WatchdogSec
+FLIP_RANGE_DEG = 190.0
+
+
+@dataclass
+class RunInfo:
+    sim_time_s: float
+    files: list[Path] = field(default_factory=list)
+    versions: dict[str, str] = field(default_factory=dict)
+
+
+def _free_port(kind: int) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _euler_zyx(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    w, x, y, z = q
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+DAEMON_TOML = """\
+# Written by `spero-onboard sim` for this run: the daemon's config, everything on loopback.
+vehicle = "spero1"
+
+[mocap]
+source = "vicon"
+listen = "127.0.0.1:{vicon_port}"
+body = "SPERO"
+rate_hz = 50
+world = "flu"
+euler = "XYZ"
+origin_lla = [42.3601, -71.0942, 10.0]
+rotor_body = "SPERO_rotor"
+wing_body = "SPERO_wing"
+
+[fc1]
+url = "udpout:127.0.0.1:{fc1_port}"
+system_id = 1
+
+[fc2]
+url = "udpout:127.0.0.1:{fc2_port}"
+system_id = 2
+
+[control]
+loop_hz = 100
+actuator_hz = 50
+lift_feedforward = {lift_feedforward}
+
+[geofence]
+enabled = {geofence}
+min_ned_m = [-7.0, -7.0, -6.0]
+max_ned_m = [7.0, 7.0, 0.5]
+
+[daemon]
+state_file = "{state_dir}/state.json"
+log_dir = "{log_dir}"
+settle_s = 0.5
+
+[sim]
+lockstep = "127.0.0.1:{lockstep_port}"
+"""
+
+
+def _cpus() -> list[int]:
+    return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+
+
+class DaemonProcess:
+    """``spero-onboard run`` as a child process; kill/restart/stop for the daemon faults."""
+
+    def __init__(self, config_path: Path, log: IO[bytes] | None) -> None:
+        self.config_path = config_path
+        self.log = log
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.starts = 0
+        # In lockstep the daemon gets a core of its own and the sim keeps the others: the tick ping-pong
+        # then never waits for the other process to be scheduled (on one core every wake-up preempts).
+        self.cpu: int | None = None
+
+    def start(self) -> None:
+        env = dict(os.environ)
+        env.pop("NOTIFY_SOCKET", None)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "spero_onboard", "run", "--config", str(self.config_path)],
+            stdin=subprocess.DEVNULL,
+            stdout=self.log or subprocess.DEVNULL,
+            stderr=subprocess.STDOUT if self.log else subprocess.DEVNULL,
+            env=env,
+        )
+        self.starts += 1
+        if self.cpu is not None:
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(self.proc.pid, {self.cpu})
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def kill(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                self.proc.send_signal(signal.SIGCONT)
+            self.proc.kill()
+            self.proc.wait(timeout=10)
+
+    def hang(self) -> None:
+        if self.proc is not None:
+            self.proc.send_signal(signal.SIGSTOP)
+
+    def stop(self) -> int | None:
+        """SIGTERM (twice if it stays up: the daemon keeps control while armed) and wait."""
+        if self.proc is None:
+            return None
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGCONT)
+            self.proc.terminate()
+            try:
+                return self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.terminate()
+                try:
+                    return self.proc.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    self.proc.kill()
+                    return self.proc.wait(timeout=5)
+        return self.proc.returncode
+
+
+class World:
+    def __init__(
+        self, scenario: Scenario, *, seed: int, work_dir: Path, lift_feedforward: bool, realtime: bool = False
+    ) -> None:
+        self.scenario = scenario
+        self.seed = seed
+        self.realtime = realtime
+        self.work_dir = work_dir
+        ports = {
+            "vicon_port": _free_port(socket.SOCK_DGRAM),
+            "fc1_port": _free_port(socket.SOCK_DGRAM),
+            "fc2_port": _free_port(socket.SOCK_DGRAM),
+            "lockstep_port": _free_port(socket.SOCK_DGRAM),
+        }
+        (work_dir / "logs").mkdir(parents=True, exist_ok=True)
+        self.config_path = work_dir / "daemon.toml"
+        self.config_path.write_text(
+            DAEMON_TOML.format(
+                **ports,
+                lift_feedforward="true" if lift_feedforward else "false",
+                geofence="false" if scenario.open_air else "true",
+                state_dir=work_dir,
+                log_dir=work_dir / "logs",
+            )
+        )
+        self.config = load_config(self.config_path)
+        rc = self.config.rc
+        self.rcmap = RcMap(
+            kill=rc.kill_channel, arm=rc.arm_channel, mode=rc.mode_channel, yaw=rc.yaw_channel, thrust=rc.thrust_channel
+        )
+        self.loop_hz = self.config.control.loop_hz
+        self.dt_s = 1.0 / self.loop_hz
+        self.substeps = max(1, round(PLANT_HZ * self.dt_s))
+        self.plant = Plant(self.config.physics, PlantConfig(), seed=seed)
+        self.vicon = ViconEmulator(ViconEmulatorConfig(rotor_name="SPERO_rotor", wing_name="SPERO_wing"), seed=seed + 1)
+        self.fc1 = Fc1Board(
+            port=ports["fc1_port"], params=ParamStore(load_params_file(default_param_file(1))), seed=seed + 2
+        )
+        self.fc2 = Fc2Board(
+            port=ports["fc2_port"],
+            params=ParamStore(load_params_file(default_param_file(2))),
+            vehicle=self.config.physics,
+            seed=seed + 3,
+        )
+        self.pilot = ScriptedPilot(scenario.actions, obeys_flip=scenario.pilot_obeys_flip)
+        self.vicon_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.vicon_addr = ("127.0.0.1", ports["vicon_port"])
+        self.tick_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.tick_sock.bind(("127.0.0.1", 0))
+        self.tick_addr = ("127.0.0.1", ports["lockstep_port"])
+        self.daemon_log = (work_dir / "daemon.log").open("ab")
+        self.daemon = DaemonProcess(self.config_path, self.daemon_log)
+        self.record = SimRecord(scenario=scenario.name, seed=seed)
+        self._statustexts_seen = [0, 0]
+        self._fault_events: list[tuple[float, FaultSpec, bool]] = []
+        for f in scenario.faults:
+            self._fault_events.append((f.t_s, f, True))
+            if f.duration_s is not None:
+                self._fault_events.append((f.t_s + f.duration_s, f, False))
+        self._fault_events.sort(key=lambda e: e[0])
+        self._paced_until_actuator: int | None = None  # FC1 actuator-command count to wait past
+        self._hung_since_wall: float | None = None
+
+    # ------------------------------------------------------------------ the loop
+    def run(self, progress: IO[str] | None = None) -> SimRecord:
+        wall0 = time.perf_counter()
+        cpus = _cpus()
+        affinity = set(cpus) if cpus else None
+        if not self.realtime and len(cpus) >= 2:
+            self.daemon.cpu = cpus[-1]
+            os.sched_setaffinity(0, set(cpus[:-1]))
+        self.daemon.start()
+        try:
+            self._wait_first_answer()
+            self._loop(progress, wall0)
+        finally:
+            self.record.wall_time_s = time.perf_counter() - wall0
+            self.record.daemon_restarts = self.daemon.starts - 1
+            self.daemon.stop()
+            self.close()
+            if affinity is not None:
+                os.sched_setaffinity(0, affinity)
+        return self.record
+
+    def close(self) -> None:
+        for s in (self.vicon_sock, self.tick_sock):
+            s.close()
+        self.fc1.close()
+        self.fc2.close()
+        self.daemon_log.close()
+
+    def _wait_first_answer(self) -> None:
+        """The daemon needs a moment to start; tick 0 is retried on the wall clock until it answers."""
+        deadline = time.monotonic() + 30.0
+        # the sensors of t = 0 are sent once (they wait in the daemon's sockets); only the tick is retried,
+        # so how long the daemon takes to start changes nothing in the flight
+        self._send_sensors(0.0)
+        while time.monotonic() < deadline:
+            if not self.daemon.alive():
+                raise RuntimeError(f"the daemon exited at start-up; see {self.work_dir / 'daemon.log'}")
+            self._send_tick(0, 0)
+            if self._wait_done(0, 0.2):
+                self.fc1.receive(0.0)
+                self.fc2.receive(0.0)
+                return
+        raise RuntimeError(f"the daemon did not answer the lockstep tick in 30 s; see {self.work_dir / 'daemon.log'}")
+
+    def _loop(self, progress: IO[str] | None, wall0: float) -> None:
+        n_ticks = round(self.scenario.duration_s * self.loop_hz)
+        sub_dt = self.dt_s / self.substeps
+        paced_wall0: float | None = None
+        paced_sim0 = 0.0
+        last_progress = -1.0
+        # tick 0 was answered in _wait_first_answer; its commands are in the boards already
+        for k in range(1, n_ticks + 1):
+            t = k * self.dt_s
+            t_ns = k * round(self.dt_s * 1e9)
+            # advance the plant from t - dt to t with the boards' outputs (commands up to tick k - 1)
+            # the boards' outputs change only when they receive or step, i.e. once per tick
+            inputs = merge_inputs(self.fc1.outputs(), self.fc2.outputs(), self._flip_target_deg)
+            for _ in range(self.substeps):
+                self.plant.step(inputs, sub_dt)
+            self._apply_faults(t)
+            self._send_sensors(t)
+            self._send_tick(t_ns, k)
+            # while the daemon computes tick k (on the other core), record the row for t
+            self._record(t)
+            pacing = self.realtime or self._paced_until_actuator is not None
+            answered = self._wait_done(k, 0.0 if pacing else 1.0)
+            if not answered and not pacing:
+                # crashed or hung: real-time pacing from here until its first actuator command
+                self._paced_until_actuator = self.fc1.actuator_commands
+                self._hung_since_wall = time.monotonic()
+            self.fc1.receive(t)
+            self.fc2.receive(t)
+            self._read_statustexts(t)
+            if self._paced_until_actuator is not None or self.realtime:
+                if paced_wall0 is None:
+                    paced_wall0, paced_sim0 = time.monotonic(), t
+                delay = (t - paced_sim0) - (time.monotonic() - paced_wall0)
+                if delay > 0:
+                    time.sleep(delay)
+                self.record.realtime_paced_s += self.dt_s
+                self._supervise_daemon(t)
+                if (
+                    not self.realtime
+                    and self._paced_until_actuator is not None
+                    and self.fc1.actuator_commands > self._paced_until_actuator
+                ):
+                    self._paced_until_actuator = None
+                    self._hung_since_wall = None
+                    paced_wall0 = None
+                    self.record.events.append((t, "sim", "daemon back in control: lockstep resumed"))
+            if progress is not None and (t - last_progress >= 2.0 or k == n_ticks):
+                last_progress = t
+                self._progress(progress, t, wall0)
+        if progress is not None:
+            progress.write("\n")
+
+    # ------------------------------------------------------------------ pieces
+    @property
+    def _flip_target_deg(self) -> float:
+        # top rotor: receiver pulse 1000..2000 us -> RP2040 -> servo 500..2500 us -> 0..190 deg
+        return FLIP_RANGE_DEG if self._pilot_cmd.flip_same else 0.0
+
+    _pilot_cmd: PilotCommand = PilotCommand()
+
+    def _send_sensors(self, t: float) -> None:
+        self._pilot_cmd = self.pilot.command(t)
+        channels = self.rcmap.encode(self._pilot_cmd)
+        self.fc1.set_rc(channels)
+        self.fc2.set_rc(channels)
+        truth = self.plant.truth()
+        self.fc1.step(t, truth)
+        self.fc2.step(t, truth)
+        for dgram in self.vicon.frame(t, truth):
+            self.vicon_sock.sendto(dgram, self.vicon_addr)
+
+    def _send_tick(self, t_ns: int, seq: int) -> None:
+        self.tick_sock.sendto(TICK + struct.pack("<QI", t_ns, seq), self.tick_addr)
+
+    def _wait_done(self, seq: int, timeout_s: float) -> bool:
+        """Wait (wall clock) for SPDN(seq); older answers are discarded."""
+        deadline = time.monotonic() + timeout_s
+        sock = self.tick_sock
+        while True:
+            remaining = deadline - time.monotonic()
+            sock.settimeout(max(remaining, 0.0) if remaining > 0 else 0.0)
+            try:
+                data = sock.recv(64)
+            except (BlockingIOError, TimeoutError, InterruptedError):
+                return False
+            except ConnectionRefusedError:
+                if remaining <= 0:
+                    return False
+                continue
+            if len(data) >= 16 and data[:4] == DONE:
+                _t_ns, got = struct.unpack_from("<QI", data, 4)
+                if got >= seq:
+                    return True
+
+    def _supervise_daemon(self, t: float) -> None:
+        """What systemd does: restart a dead daemon; kill and restart a hung one after WatchdogSec."""
+        if not self.daemon.alive():
+            self.record.events.append((t, "sim", "daemon exited: restarting it (Restart=always)"))
+            self.daemon.start()
+            self._hung_since_wall = time.monotonic()
+        elif self._hung_since_wall is not None and time.monotonic() - self._hung_since_wall > WATCHDOG_S:
+            self.record.events.append((t, "sim", f"daemon silent for {WATCHDOG_S} s: watchdog kill and restart"))
+            self.daemon.kill()
+            self.daemon.start()
+            self._hung_since_wall = time.monotonic()
+
+    def _apply_faults(self, t: float) -> None:
+        while self._fault_events and self._fault_events[0][0] <= t + 1e-9:
+            _t, spec, active = self._fault_events.pop(0)
+            self._set_fault(spec, active, t)
+
+    def _set_fault(self, spec: FaultSpec, active: bool, t: float) -> None:
+        name = spec.name
+        self.record.events.append((t, "fault", f"{name} {'on' if active else 'off'}"))
+        if name in PLANT_FAULTS:
+            self.plant.set_fault(name, active)
+        elif name == "mocap-dropout":
+            self.vicon.set_dropout(active)
+        elif name == "mocap-jump":
+            self.vicon.set_jump((0.5, 0.0, 0.0) if active else None)
+        elif name in ("fc1-link-loss", "fc2-link-loss"):
+            (self.fc1 if name.startswith("fc1") else self.fc2).set_link_up(not active)
+        elif name in ("fc1-reboot", "fc2-reboot"):
+            if active:
+                (self.fc1 if name.startswith("fc1") else self.fc2).reboot(t)
+        elif name == "daemon-crash":
+            if active:
+                self.daemon.kill()
+        elif name == "daemon-hang":
+            if active:
+                self.daemon.hang()
+        else:
+            raise ValueError(f"fault {name!r} has no handler in sim/world.py")
+        if active:
+            self.record.faults.append({"name": name, "t_s": round(t, 3), "outcome": "", "safe": False})
+
+    def _read_statustexts(self, t: float) -> None:
+        for i, board in enumerate((self.fc1, self.fc2)):
+            texts = board.statustexts
+            for text in texts[self._statustexts_seen[i] :]:
+                if i == 1 or "flip" in text.lower():
+                    self.record.events.append((t, f"fc{i + 1}", text))
+                self.pilot.on_statustext(text, t)
+            self._statustexts_seen[i] = len(texts)
+
+    def _record(self, t: float) -> None:
+        truth: PlantTruth = self.plant.truth()
+        roll, pitch, yaw = _euler_zyx(truth.q_frd_to_ned_wxyz)
+        sp = self.fc2.setpoint
+        state = self.companion_state()
+        # FC2's setpoint is in its EKF's local frame: take out an origin-before-fusion z offset if there is one
+        z_offset = self.fc2.ekf_origin_z_offset_m
+        spx, spy, spz = sp.pos_ned_m
+        self.record.rows.append(
+            (
+                t,
+                float(state),
+                *truth.pos_ned_m,
+                roll,
+                pitch,
+                yaw,
+                spx if math.isfinite(spx) else truth.pos_ned_m[0],
+                spy if math.isfinite(spy) else truth.pos_ned_m[1],
+                (spz - z_offset) if math.isfinite(spz) else truth.pos_ned_m[2],
+                sp.roll_rad,
+                sp.pitch_rad,
+                sp.yaw_rad,
+                truth.rotor_speed_rad_s,
+                truth.rotor_angle_rad,
+                truth.cb_tilt_left_deg,
+                truth.cb_tilt_right_deg,
+                truth.cb_thrust_left_n,
+                truth.cb_thrust_right_n,
+                truth.cop_rail_m,
+                truth.wing_flip_deg,
+                1.0 if truth.wing_latched else 0.0,
+                sum(truth.quad_thrust_n),
+                truth.airspeed_m_s,
+                1.0 if truth.landed else 0.0,
+                float(int(self.fc2.vtol_state)),
+                self._pilot_cmd.climb_stick,
+            )
+        )
+
+    def companion_state(self) -> int:
+        """The daemon's state, from its companion HEARTBEAT's custom_mode as FC2 saw it (-1: none yet)."""
+        mode = getattr(self.fc2, "companion_custom_mode", None)
+        return -1 if mode is None else int(mode)
+
+    def _progress(self, out: IO[str], t: float, wall0: float) -> None:
+        state = self.companion_state()
+        name = FlightState(state).name if 0 <= state <= 10 else "—"
+        truth = self.plant.truth()
+        sp = self.fc2.setpoint
+        ez = truth.pos_ned_m[2] - sp.pos_ned_m[2] if math.isfinite(sp.pos_ned_m[2]) else math.nan
+        wall = time.perf_counter() - wall0
+        out.write(
+            f"\r t {t:6.1f} s  {name:26s} rotor {truth.rotor_speed_rad_s:5.1f} rad/s  "
+            f"height {-truth.pos_ned_m[2]:5.2f} m  z err {ez:+.3f} m  ({t / max(wall, 1e-9):4.1f}x)   "
+        )
+        out.flush()
+
+
+def run_scenario(
+    scenario: Scenario,
+    *,
+    seed: int,
+    realtime: bool,
+    out_dir: Path | None,
+    lift_feedforward: bool,
+    progress: IO[str] | None,
+) -> tuple[SimRecord, RunInfo]:
+    """Fly one scenario; returns the record and what was written."""
+    if out_dir is not None:
+        work = out_dir / ("run" if lift_feedforward else "run-no-feedforward")
+        work.mkdir(parents=True, exist_ok=True)
+        world = World(scenario, seed=seed, work_dir=work, lift_feedforward=lift_feedforward, realtime=realtime)
+        rec = world.run(progress)
+        files = [world.config_path, work / "daemon.log"]
+    else:
+        with tempfile.TemporaryDirectory(prefix="spero-sim-") as tmp:
+            world = World(scenario, seed=seed, work_dir=Path(tmp), lift_feedforward=lift_feedforward, realtime=realtime)
+            rec = world.run(progress)
+            files = []
+    _judge_faults(rec)
+    info = RunInfo(sim_time_s=scenario.duration_s, files=files, versions={"spero-onboard": __version__})
+    return rec, info
+
+
+def _judge_faults(rec: SimRecord) -> None:
+    """Each fault's outcome: the states entered after it, and whether the flight ended safe."""
+    seq = rec.state_sequence()
+    for fault in rec.faults:
+        t0 = float(fault["t_s"])  # type: ignore[arg-type]
+        after = [s.name for s, a, _b in seq if a >= t0]
+        last = seq[-1][0] if seq else None
+        safe = last in (FlightState.DISARMED, FlightState.VTOL, FlightState.ARMED, FlightState.KILL) and all(
+            abs(z) < 10 for z in rec.column("z_m")
+        )
+        fault["outcome"] = ("then " + " → ".join(after)) if after else "no state change after it"
+        fault["safe"] = bool(safe)
