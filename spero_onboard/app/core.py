@@ -50,6 +50,7 @@ from spero_onboard.links.session import (
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_DO_VTOL_TRANSITION,
     MAV_STATE_ACTIVE,
+    MAV_STATE_BOOT,
     MAV_STATE_CRITICAL,
     MAV_STATE_EMERGENCY,
     MAV_STATE_STANDBY,
@@ -233,7 +234,9 @@ class DaemonCore:
                 self.counters.settle_ticks += 1
                 for cmd in commands:
                     self._reply(cmd, False, "daemon starting: reading the boards' state")
-                self._send_heartbeats(now_ns, self.resumed_state or FlightState.DISARMED)
+                # still starting: MAV_STATE_BOOT, and the state the previous daemon left (it is not ours yet)
+                last = self._persisted.state if self._persisted is not None else FlightState.DISARMED
+                self._send_heartbeats(now_ns, last, booting=True)
                 self._flush_events(now_ns)
                 return None
             self._resume(now_ns, inputs)
@@ -479,15 +482,17 @@ class DaemonCore:
                 self._last_vtol_ns = now_ns
                 self.counters.vtol_requests += 1
 
-    def _send_heartbeats(self, now_ns: int, state: FlightState) -> None:
+    def _send_heartbeats(self, now_ns: int, state: FlightState, booting: bool = False) -> None:
         status = MAV_STATE_STANDBY
-        if state is FlightState.KILL:
+        if booting:
+            status = MAV_STATE_BOOT
+        elif state is FlightState.KILL:
             status = MAV_STATE_EMERGENCY
         elif state not in (FlightState.DISARMED, FlightState.ARMED):
             status = MAV_STATE_ACTIVE
         inputs = self.last_inputs
         healthy = inputs is not None and inputs.mocap_healthy and inputs.fc1_link_up and inputs.fc2_link_up
-        if inputs is not None and state not in (FlightState.DISARMED, FlightState.KILL) and not healthy:
+        if not booting and inputs is not None and state not in (FlightState.DISARMED, FlightState.KILL) and not healthy:
             status = MAV_STATE_CRITICAL
         for s in (self.fc1, self.fc2):
             s.service(now_ns, int(state), status)

@@ -23,6 +23,7 @@ from spero_onboard.relay.timesync import timesync_reply
 
 MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_AUTOPILOT_INVALID = 8
+MAV_STATE_BOOT = 1
 MAV_STATE_STANDBY = 3
 MAV_STATE_ACTIVE = 4
 MAV_STATE_CRITICAL = 5
@@ -64,7 +65,7 @@ class FcSession:
     outcomes: list[CommandOutcome] = field(default_factory=list)  # finished commands, for the caller
     _tracker: CommandTracker = field(init=False)
     _next_heartbeat_ns: int = 0
-    _last_custom_mode: int = -1
+    _last_announced: tuple[int, int] = (-1, -1)
     _rpm_requested_boots: int = -1
     _rpm_ok: bool = False
     _text_id: int = 0
@@ -104,9 +105,10 @@ class FcSession:
     # --- out ------------------------------------------------------------------------------------
     def service(self, now_ns: int, custom_mode: int, system_status: int) -> None:
         """Heartbeat when due, command resends, and (FC1) the RAW_RPM rate request."""
-        # due, or at once on a state change (so the state's timing is visible to the tick on the wire)
-        if now_ns >= self._next_heartbeat_ns or custom_mode != self._last_custom_mode:
-            self._last_custom_mode = int(custom_mode)
+        # due, or at once when the state or the status changes (the wire shows the state change on its tick)
+        changed = (int(custom_mode), int(system_status)) != self._last_announced
+        if now_ns >= self._next_heartbeat_ns or changed:
+            self._last_announced = (int(custom_mode), int(system_status))
             msg = self.port.mav.heartbeat_encode(
                 MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, int(custom_mode), int(system_status)
             )

@@ -74,12 +74,16 @@ def test_restart_mid_vtol_resumes_and_keeps_the_rotor_driven(tmp_path: Path) -> 
             try:
                 deadline = time.monotonic() + 20.0
                 while time.monotonic() < deadline and not [
-                    m for m in b.p1.received if m.get_type() == "HEARTBEAT" and m.custom_mode == 3
+                    m
+                    for m in b.p1.received
+                    if m.get_type() == "HEARTBEAT" and m.custom_mode == 3 and m.system_status != 1
                 ]:
                     b.pump(0.05)
                 msgs1 = b.take(b.p1)
                 msgs2 = b.take(b.p2)
-                resumed = [m for m in msgs1 if m.get_type() == "HEARTBEAT" and m.custom_mode == 3]
+                beats = [m for m in msgs1 if m.get_type() == "HEARTBEAT"]
+                resumed = [m for m in beats if m.custom_mode == 3 and m.system_status != 1]  # 1 = MAV_STATE_BOOT
+                assert all(m.custom_mode == 3 for m in beats)  # while settling: the persisted state, never DISARMED
                 assert resumed, f"attempt {attempt}: the daemon resumed VTOL (custom_mode 3)"
                 # before the first VTOL heartbeat: no actuator, arm/disarm or VTOL command on either link
                 first = msgs1.index(resumed[0])

@@ -438,3 +438,18 @@ def test_armed_boards_resume_waits_for_the_rotor_speed() -> None:
     r.tick()
     assert r.core.resumed
     assert r.modes.resumed_with[0].rotor_speed_rad_s is not None
+
+
+def test_heartbeat_while_settling_says_booting_with_the_persisted_state(tmp_path: pytest.TempPathFactory) -> None:
+    path = f"{tmp_path}/state.json"
+    StateFile(path).write(FlightState.VTOL, 1.0, "x")
+    r = rig(idle(FlightState.VTOL))
+    r.core._persisted = StateFile(path).read()
+    r.tick(10)
+    (hb, *_) = r.p1.take("HEARTBEAT")
+    assert hb.system_status == 1  # MAV_STATE_BOOT: not in control yet
+    assert hb.custom_mode == int(FlightState.VTOL)  # never a misleading DISARMED mid-flight
+    r2 = rig(idle())
+    r2.tick(10)
+    (hb2, *_) = r2.p1.take("HEARTBEAT")
+    assert (hb2.system_status, hb2.custom_mode) == (1, 0)
