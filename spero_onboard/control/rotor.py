@@ -26,7 +26,7 @@ class RotorMode(Enum):
     HOLD = "hold"  # PI hold at hover speed
     MODULATE = "modulate"  # hold the reference (P only) minus a yaw torque: yaw by rotor-speed modulation
     DECEL_HOME = "decel_home"  # braked constant deceleration to 0, then home to the lock angle
-    LOCK = "lock"  # stopped: hold the lock angle (PD) if the angle is measured, else neutral
+    LOCK = "lock"  # stopped: hold the lock angle (PD) if the angle is measured; at or above the homing speed brake only
 
 
 @dataclass(frozen=True, slots=True)
@@ -177,6 +177,10 @@ class RotorController:
             self.integ_n_m = 0.0
             homing = True
             tau = self._home(omega, angle_rad)
+            if omega is not None and abs(omega) >= cfg.homing_speed_rad_s:
+                # turning at the homing speed or faster: brake only. The PD's P term (up to kp·pi) can
+                # beat its damping there and would drive the rotor up in a state that keeps it stopped.
+                tau = self._no_spin_up(tau, omega)
         limit = p.rotor_torque_limit_n_m
         tau = min(limit, max(-limit, tau))
         return RotorCommand(

@@ -60,6 +60,24 @@ def test_ramp_down_never_drives_the_rotor_up() -> None:
     assert speeds[-1] < 1.5
 
 
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_lock_never_drives_a_rotor_turning_at_or_above_the_homing_speed(sign: float) -> None:
+    """LOCK's PD hold pushes towards the lock angle only below the homing speed; faster it may only brake.
+
+    Found by the property test: at 5 rad/s with the lock angle half a turn ahead, the P term (0.04 N m/rad
+    times up to pi) beat the damping (0.016 times 5) and the hold accelerated the rotor."""
+    rc = RotorController(CFG, PAPER)
+    for w_abs in (CFG.homing_speed_rad_s, 6.0, 7.5, 20.0):
+        w = sign * w_abs
+        for angle in [k * 0.25 - 4.0 for k in range(33)]:
+            tau = rc.step(RotorMode.LOCK, w, angle, DT).torque_n_m
+            drag = PAPER.rotor_drag_torque_n_m(w)
+            assert (tau <= drag + 1e-12) if w > 0 else (tau >= drag - 1e-12), (w, angle, tau)
+    # below the homing speed the hold still pushes towards the lock angle
+    assert rc.step(RotorMode.LOCK, 0.0, -1.0, DT).torque_n_m > 0.0
+    assert rc.step(RotorMode.LOCK, 0.0, 1.0, DT).torque_n_m < 0.0
+
+
 def test_modulation_lowers_the_rotor_torque_for_a_positive_yaw_demand() -> None:
     rc = RotorController(CFG, PAPER)
     rc.reset(80.0)
