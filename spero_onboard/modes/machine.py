@@ -71,6 +71,10 @@ class ModeMemory:
     notices: frozenset[str] = frozenset()
     timed_out: bool = False
     geometry: GeometryStatus = field(default_factory=GeometryStatus)
+    # after an automatic abort (loss, timeout, no progress) with the pilot's command still asking for the
+    # aborted direction: (that command, why). The direction is refused until the command is seen to
+    # differ (the pilot moved the mode switch out and back), so an abort is never retried silently.
+    retry_block: tuple[Command, str] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,12 +95,24 @@ class Transition:
 class _Ctx:
     """Per-tick working set: the timers seen this tick and the notices raised."""
 
-    def __init__(self, mem: ModeMemory, now_s: float, cfg: ModesConfig) -> None:
+    def __init__(self, mem: ModeMemory, now_s: float, cfg: ModesConfig, command: Command) -> None:
         self.old = dict(mem.timers)
         self.new: dict[str, float] = {}
         self.now_s = now_s
         self.cfg = cfg
         self.notices: list[tuple[str, str]] = []  # (severity, text)
+        blk = mem.retry_block
+        self.block = blk if blk is not None and blk[0] == command else None
+
+    def abort(self, command: Command, why: str) -> None:
+        """An automatic abort: refuse ``command``'s direction until the switch has left it."""
+        self.block = (command, why)
+
+    def blocked(self, command: Command) -> str:
+        """The refusal text while ``command`` is blocked by an earlier abort, else ""."""
+        if self.block is None or self.block[0] != command:
+            return ""
+        return f"aborted earlier ({self.block[1]}): move the mode switch out of {command.name} and back to retry"
 
     def held(self, name: str, cond: bool, settle_s: float | None = None) -> bool:
         """``cond`` has been true continuously for the settle time (never a single sample)."""
@@ -165,7 +181,7 @@ def transition(
     hover_rad_s: float = 80.0,
 ) -> Transition:
     """One tick of the state machine. ``hover_rad_s`` is the controller's hover speed."""
-    ctx = _Ctx(mem, now_s, cfg)
+    ctx = _Ctx(mem, now_s, cfg, inputs.command)
     nxt, reason, severity = _decide(mem, inputs, ctx, hover_rad_s)
     events: list[Event] = []
     if nxt is not None and nxt != mem.state:
@@ -180,6 +196,7 @@ def transition(
             progress_ref=None,
             notices=frozenset(),
             geometry=mem.geometry,
+            retry_block=ctx.block,
         )
         return Transition(state=nxt, reason=reason, memory=new_mem, events=tuple(events))
     # stayed: emit notices that are new, keep timers that were refreshed
@@ -194,6 +211,7 @@ def transition(
         notices=active,
         progress_ref=progress_ref,
         timed_out=mem.timed_out or _is_timed_out(mem, now_s, cfg),
+        retry_block=ctx.block,
     )
     return Transition(state=mem.state, reason="", memory=new_mem, events=tuple(events))
 
@@ -312,18 +330,21 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
             if not i.preflight_ok:
                 ctx.notice(f"spin-up refused: preflight: {i.preflight_reason}")
                 return None, "", ""
+            # ROTOR_SPIN_UP aborts on any loss: entering it lost would abort on the next tick, forever
+            why = ctx.blocked(Command.VTOL) or ", ".join(lost)
+            if why:
+                ctx.notice("spin-up refused: " + why)
+                return None, "", ""
             return S.ROTOR_SPIN_UP, "arm, command VTOL, landed, preflight passed", "info"
         return None, "", ""
 
     if st == S.ROTOR_SPIN_UP:
         if cmd == Command.NULL:
             return S.ARMED, "command NULL during spin-up: ramping down", "notice"
-        if lost:
-            return S.ARMED, "spin-up aborted: " + ", ".join(lost), "warning"
-        if timed_out and timing is not None:
-            return S.ARMED, f"spin-up aborted: timeout after {timing.timeout_s:g} s", "warning"
-        if stalled:
-            return S.ARMED, "spin-up aborted: no progress", "warning"
+        why = _abort_reason(lost, timed_out, stalled, timing)
+        if why:
+            ctx.abort(cmd, "spin-up " + why)
+            return S.ARMED, "spin-up aborted: " + why, "warning"
         if cmd == Command.FORWARD_FLIGHT:
             ctx.notice("refused: finish spin-up")
         err = hover_error(i, hover_rad_s)
@@ -341,7 +362,7 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
             ctx.notice("refused: land first")
             return None, "", ""
         if cmd == Command.FORWARD_FLIGHT:
-            why = _forward_preconditions(i, ctx, hover_rad_s)
+            why = ctx.blocked(Command.FORWARD_FLIGHT) or _forward_preconditions(i, ctx, hover_rad_s)
             if why:
                 ctx.notice("forward transition refused: " + why)
                 return None, "", ""
@@ -352,12 +373,10 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         label = "deceleration preparation" if st == S.DECELERATION_PREPARATION else "rotor deceleration"
         if cmd != Command.FORWARD_FLIGHT:
             return S.ROTOR_ACCELERATION, f"{label} aborted: command {cmd.name}", "warning"
-        if lost:
-            return S.ROTOR_ACCELERATION, f"{label} aborted: " + ", ".join(lost), "warning"
-        if timed_out and timing is not None:
-            return S.ROTOR_ACCELERATION, f"{label} aborted: timeout after {timing.timeout_s:g} s", "warning"
-        if stalled:
-            return S.ROTOR_ACCELERATION, f"{label} aborted: no progress", "warning"
+        why = _abort_reason(lost, timed_out, stalled, timing)
+        if why:
+            ctx.abort(cmd, f"{label} {why}")
+            return S.ROTOR_ACCELERATION, f"{label} aborted: {why}", "warning"
         if st == S.DECELERATION_PREPARATION:
             ok = _cbs_stopped(i, cfg) and mem.geometry.tilt == CbConfig.Z_POS_OPPOSITE
             if ctx.held("cb_ready", ok) and min_done:
@@ -371,14 +390,10 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
     if st == S.FORWARD_FLIGHT_INITIATION:
         if cmd != Command.FORWARD_FLIGHT:
             return S.VTOL_INITIATION, f"forward flight initiation aborted: command {cmd.name}", "warning"
-        if lost:
-            return S.VTOL_INITIATION, "forward flight initiation aborted: " + ", ".join(lost), "warning"
-        if timed_out and timing is not None:
-            return (
-                S.VTOL_INITIATION,
-                f"forward flight initiation aborted: timeout after {timing.timeout_s:g} s",
-                ("warning"),
-            )
+        why = _abort_reason(lost, timed_out, False, timing)
+        if why:
+            ctx.abort(cmd, "forward flight initiation " + why)
+            return S.VTOL_INITIATION, "forward flight initiation aborted: " + why, "warning"
         wing = ctx.held("wing_same", _near(i.wing_flip_deg, cfg.flip_same_deg, cfg.flip_tol_deg))
         geo = mem.geometry.tilt == CbConfig.FORWARD and mem.geometry.rail == "aft"
         if wing and geo and min_done:
@@ -397,6 +412,8 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         slow = v is not None and math.isfinite(v) and v < cfg.back_transition_speed_m_s
         if ctx.held("slow", slow):
             why = "command " + cmd.name if not problems else ", ".join(problems)
+            if problems:
+                ctx.abort(cmd, "forward flight " + why)
             return (
                 S.VTOL_INITIATION,
                 f"{why}, horizontal speed below {cfg.back_transition_speed_m_s:g} m/s",
@@ -413,12 +430,18 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
             return S.ARMED, "command NULL, landed", "info"
         if cmd == Command.FORWARD_FLIGHT:
             if st == S.VTOL_INITIATION:
-                return (
-                    S.FORWARD_FLIGHT_INITIATION,
-                    "command FORWARD_FLIGHT: back to forward flight initiation",
-                    ("notice"),
-                )
-            ctx.notice("refused: finish the back transition")
+                # towards forward flight again: the forward preconditions (FORWARD_FLIGHT_INITIATION aborts
+                # on any loss, so entering it without them would flip back and forth every tick)
+                why = ctx.blocked(Command.FORWARD_FLIGHT) or _forward_preconditions(i, ctx, None)
+                if not why:
+                    return (
+                        S.FORWARD_FLIGHT_INITIATION,
+                        "command FORWARD_FLIGHT, preconditions met: back to forward flight initiation",
+                        ("notice"),
+                    )
+                ctx.notice("back to forward flight refused: " + why)
+            else:
+                ctx.notice("refused: finish the back transition")
         if lost:
             ctx.notice("WARNING " + ", ".join(lost) + ": staying on the quads, land")
             return None, "", ""
@@ -450,7 +473,20 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
     return None, "", ""
 
 
-def _forward_preconditions(i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> str:
+def _abort_reason(lost: list[str], timed_out: bool, stalled: bool, timing: StateTiming | None) -> str:
+    """Why a transitional state aborts on its own (loss, timeout, no progress), "" when it does not."""
+    if lost:
+        return ", ".join(lost)
+    if timed_out and timing is not None:
+        return f"timeout after {timing.timeout_s:g} s"
+    if stalled:
+        return "no progress"
+    return ""
+
+
+def _forward_preconditions(i: ModeInputs, ctx: _Ctx, hover_rad_s: float | None) -> str:
+    """Every failed precondition of a transition towards forward flight ("" when all hold).
+    ``hover_rad_s`` None: the rotor check does not apply (VTOL_INITIATION, the rotor is locked)."""
     cfg = ctx.cfg
     problems: list[str] = []
     if i.landed:
@@ -461,7 +497,8 @@ def _forward_preconditions(i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> str:
     problems += health_problems(i)
     if cfg.refuse_outside_geofence and not i.inside_geofence:
         problems.append("outside the geofence")
-    err = hover_error(i, hover_rad_s)
-    if err is None or err > cfg.hover_speed_tol_rad_s:
-        problems.append("rotor not at hover speed")
+    if hover_rad_s is not None:
+        err = hover_error(i, hover_rad_s)
+        if err is None or err > cfg.hover_speed_tol_rad_s:
+            problems.append("rotor not at hover speed")
     return ", ".join(problems)

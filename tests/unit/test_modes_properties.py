@@ -1,14 +1,23 @@
 """Property tests (hypothesis) over random input sequences through the whole FlightModeCore:
 kill reaches KILL on the same tick from every state; the rotor is never driven to spin up outside
 ROTOR_SPIN_UP, VTOL, DECELERATION_PREPARATION and ROTOR_ACCELERATION; no actuator value leaves [-1, 1]
-(NaN only on the servos, where it means hold); every transition follows the paper's order."""
+(NaN only on the servos, where it means hold); every transition follows the paper's order; and no state
+is entered twice while the inputs stay the same (no abort/return pair oscillates, no abort is retried
+silently).
+
+Derandomized (a fixed sequence of examples derived from the test, no example database) so CI is
+reproducible; the strategies put extra weight on the boundary values where bugs were found (the homing
+speed, hover, zero) and hold some inputs long enough for every state's timeout. Before a change to the
+machine or the controllers, also run it randomized with many more examples:
+``SPERO_HYPOTHESIS_EXAMPLES=20000 SPERO_HYPOTHESIS_RANDOM=1 pytest tests/unit/test_modes_properties.py``."""
 
 from __future__ import annotations
 
 import math
+import os
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from spero_onboard.allocation.config import ActuatorConfig
@@ -27,7 +36,13 @@ SPIN_UP_ALLOWED = {S.ROTOR_SPIN_UP, S.VTOL, S.DECELERATION_PREPARATION, S.ROTOR_
 KEPT_STOPPED = {S.FORWARD_FLIGHT_INITIATION, S.FORWARD_FLIGHT, S.VTOL_INITIATION}
 CTRL = ControlConfig()
 
-maybe_speed = st.one_of(st.none(), st.floats(-20.0, 120.0))
+_H = CTRL.homing_speed_rad_s
+# the boundaries: at / just below / above the homing speed (LOCK's PD once drove the rotor up there), hover
+maybe_speed = st.one_of(
+    st.none(),
+    st.floats(-20.0, 120.0),
+    st.sampled_from([0.0, _H, -_H, _H - 1e-6, -_H + 1e-6, _H + 1.0, -_H - 1.0, 79.0, 80.0, 81.0]),
+)
 inputs_st = st.builds(
     ModeInputs,
     kill=st.integers(0, 5).map(lambda n: n == 0),  # kill in about one segment of six
@@ -38,7 +53,7 @@ inputs_st = st.builds(
     rotor_speed_rad_s=maybe_speed,
     cb_speed_left_rad_s=st.one_of(st.none(), st.sampled_from([0.0, 5.0, 800.0])),
     cb_speed_right_rad_s=st.one_of(st.none(), st.sampled_from([0.0, 5.0, 800.0])),
-    rotor_angle_rad=st.one_of(st.none(), st.floats(-4.0, 4.0)),
+    rotor_angle_rad=st.one_of(st.none(), st.floats(-4.0, 4.0), st.sampled_from([0.0, math.pi, -math.pi, 4.0])),
     wing_flip_deg=st.one_of(st.none(), st.sampled_from([0.0, 90.0, 190.0])),
     yaw_rad=st.one_of(st.none(), st.floats(-4.0, 4.0)),
     yaw_rate_rad_s=st.one_of(st.none(), st.floats(-5.0, 5.0)),
@@ -54,8 +69,24 @@ inputs_st = st.builds(
     fc2_armed=st.booleans(),
     inside_geofence=st.booleans(),
 )
+# ticks an input is held: mostly short; about one in ten beyond DECELERATION_PREPARATION's 3 s timeout
+ticks_st = st.integers(0, 9).flatmap(lambda n: st.just(350) if n == 0 else st.integers(1, 60))
 # a sequence of (inputs, ticks held): held inputs let guards settle and states progress
-sequence_st = st.lists(st.tuples(inputs_st, st.integers(1, 60)), min_size=1, max_size=12)
+sequence_st = st.lists(st.tuples(inputs_st, ticks_st), min_size=1, max_size=12)
+
+EXAMPLES = int(os.environ.get("SPERO_HYPOTHESIS_EXAMPLES", "300"))
+OSC_EXAMPLES = max(1, EXAMPLES // 4)
+RANDOM = os.environ.get("SPERO_HYPOTHESIS_RANDOM", "") == "1"
+PROFILE = settings(
+    max_examples=EXAMPLES,
+    deadline=None,
+    derandomize=not RANDOM,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+# the case hypothesis found (FORWARD_FLIGHT_INITIATION, rotor at exactly the homing speed, the lock half
+# a turn ahead: the LOCK hold drove the rotor up), kept as an explicit example
+_FOUND_LOCK = [(ModeInputs(rotor_speed_rad_s=_H, rotor_angle_rad=4.0), 1)]
 
 
 def _check_actuators(out_state: FlightState, values: tuple[float, ...]) -> None:
@@ -66,17 +97,29 @@ def _check_actuators(out_state: FlightState, values: tuple[float, ...]) -> None:
             assert -1.0 <= v <= 1.0, f"set {idx + 1} = {v} in {out_state.name}"
 
 
-@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@PROFILE
 @given(initial=st.sampled_from(list(FlightState)), seq=sequence_st)
+@example(initial=S.FORWARD_FLIGHT_INITIATION, seq=_FOUND_LOCK)
+@example(initial=S.VTOL_INITIATION, seq=[(ModeInputs(rotor_speed_rad_s=-_H, rotor_angle_rad=-4.0), 1)])
 def test_random_sequences_keep_every_invariant(initial: FlightState, seq: list[tuple[ModeInputs, int]]) -> None:
     core = FlightModeCore(ModesConfig(), CTRL, ActuatorConfig(), PAPER, initial=initial, now_s=0.0)
     prev = initial
     t = 0.0
     prev_target: float | None = None
+    last_inputs: ModeInputs | None = None
+    entered: list[FlightState] = []  # states entered since the inputs last changed
     for inputs, ticks in seq:
+        if inputs != last_inputs:
+            entered = []
+        last_inputs = inputs
         for _ in range(ticks):
             t += 0.01
             out = core.step(inputs, t)
+            # no oscillation: with the same inputs, no state is entered twice (A -> B -> A is an abort back
+            # to where it came from; A -> B -> A -> B is a retry or a flip)
+            if out.state != prev:
+                assert out.state not in entered, f"{[s.name for s in entered]} -> {out.state.name}, inputs {inputs}"
+                entered.append(out.state)
             # kill: same tick, from every state
             if inputs.kill:
                 assert out.state == S.KILL
@@ -109,3 +152,59 @@ def test_random_sequences_keep_every_invariant(initial: FlightState, seq: list[t
                 assert abs(target) <= abs(prev_target) + 1e-9  # ARMED only ramps down
             prev_target = target
             prev = out.state
+
+
+def _mostly(p_true_in_10: int) -> st.SearchStrategy[bool]:
+    return st.integers(0, 9).map(lambda n: n < p_true_in_10)
+
+
+# near-nominal inputs (each health flag fails now and then) held long enough for every timeout (10 s):
+# the sequences that reach the transitional states and their aborts
+nominal_st = st.builds(
+    ModeInputs,
+    kill=st.just(False),
+    arm=_mostly(9),
+    command=st.sampled_from([Command.VTOL, Command.FORWARD_FLIGHT, Command.FORWARD_FLIGHT, Command.NULL]),
+    rotor_speed_rad_s=st.sampled_from([None, 0.0, 40.0, 80.0]),
+    cb_speed_left_rad_s=st.sampled_from([0.0, 500.0]),
+    cb_speed_right_rad_s=st.sampled_from([0.0, 500.0]),
+    rotor_angle_rad=st.sampled_from([None, 0.0, 1.0]),
+    wing_flip_deg=st.sampled_from([None, 0.0, 90.0, 190.0]),
+    yaw_rad=st.just(0.0),
+    yaw_rate_rad_s=st.just(0.0),
+    height_m=st.sampled_from([1.5, 1.5, 0.5]),
+    horizontal_speed_m_s=st.sampled_from([None, 1.0, 15.0]),
+    landed=_mostly(3),
+    mocap_healthy=_mostly(8),
+    fc1_link_up=_mostly(9),
+    fc2_link_up=_mostly(9),
+    rc_ok=_mostly(9),
+    preflight_ok=_mostly(9),
+    inside_geofence=_mostly(9),
+)
+long_ticks_st = st.one_of(st.integers(1, 60), st.integers(1, 60), st.just(1100))
+
+
+@settings(PROFILE, max_examples=OSC_EXAMPLES)
+@given(
+    initial=st.sampled_from(list(FlightState)),
+    seq=st.lists(st.tuples(nominal_st, long_ticks_st), min_size=1, max_size=5),
+)
+def test_no_state_is_re_entered_while_the_inputs_stay_the_same(
+    initial: FlightState, seq: list[tuple[ModeInputs, int]]
+) -> None:
+    """With the inputs unchanged no state is entered twice: an abort is never followed by a return to the
+    aborted state, neither tick by tick (the VTOL_INITIATION / FORWARD_FLIGHT_INITIATION flip with mocap
+    lost) nor after a timeout (a silent retry)."""
+    core = FlightModeCore(ModesConfig(), CTRL, ActuatorConfig(), PAPER, initial=initial, now_s=0.0)
+    t = 0.0
+    state = initial
+    for inputs, ticks in seq:
+        entered: list[FlightState] = []  # A -> B -> A (an abort back) is fine, A -> B -> A -> B is not
+        for _ in range(ticks):
+            t += 0.01
+            out = core.step(inputs, t)
+            if out.state != state:
+                assert out.state not in entered, f"{[s.name for s in entered]} -> {out.state.name}, inputs {inputs}"
+                entered.append(out.state)
+                state = out.state
