@@ -4,6 +4,8 @@ The rules (one place, so every section behaves the same):
 
 - a dataclass field's name is its TOML key; a nested dataclass is a sub-table;
 - a field without a default is REQUIRED; ``X | None = None`` fields may be left out (TOML has no null);
+- a partial sub-table keeps the field's DEFAULT INSTANCE for the keys it leaves out (so
+  ``[modes.rotor_spin_up] timeout_s = 8`` keeps that state's own default ``min_s``, not the class's);
 - ``float`` accepts an integer; ``int`` refuses a float and a boolean; ``bool`` accepts only true/false;
 - ``tuple[X, ...]`` and ``tuple[X, Y, Z]`` come from arrays (the fixed form checks the length);
 - ``Enum`` fields come from the member's value or name (a string), ``Literal[...]`` from one of its values;
@@ -75,7 +77,7 @@ def _got(value: Any) -> str:
     return repr(value)
 
 
-def _convert(tp: Any, value: Any, key: str, problems: list[str]) -> Any:
+def _convert(tp: Any, value: Any, key: str, problems: list[str], base: Any = None) -> Any:
     """``value`` (from TOML) as type ``tp``, or ``_MISSING`` after appending a problem."""
     origin = get_origin(tp)
     expected = _describe(tp)
@@ -164,12 +166,21 @@ def _convert(tp: Any, value: Any, key: str, problems: list[str]) -> Any:
         if not isinstance(value, dict):
             problems.append(f"{key}: expected a table [{key}], got {_got(value)}")
             return _MISSING
-        return _parse_dataclass(tp, value, key, problems)
+        return _parse_dataclass(tp, value, key, problems, base)
     problems.append(f"{key}: the loader cannot read a field of type {tp!r} (a bug in the schema)")
     return _MISSING
 
 
-def _parse_dataclass(cls: type[T], data: Mapping[str, Any], prefix: str, problems: list[str]) -> Any:
+def _default_of(f: dataclasses.Field[Any]) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
+
+
+def _parse_dataclass(cls: type[T], data: Mapping[str, Any], prefix: str, problems: list[str], base: Any = None) -> Any:
+    """``base`` (the field's default instance) supplies the keys a partial sub-table leaves out."""
     hints = typing.get_type_hints(cls)
     fields = [f for f in dataclasses.fields(cls) if f.init]  # type: ignore[arg-type]
     names = [f.name for f in fields]
@@ -185,6 +196,9 @@ def _parse_dataclass(cls: type[T], data: Mapping[str, Any], prefix: str, problem
         tp = hints[f.name]
         key = f"{where}{f.name}"
         if f.name not in data:
+            if base is not None:
+                kwargs[f.name] = getattr(base, f.name)
+                continue
             required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
             if required:
                 if dataclasses.is_dataclass(tp):
@@ -192,7 +206,8 @@ def _parse_dataclass(cls: type[T], data: Mapping[str, Any], prefix: str, problem
                 else:
                     problems.append(f"{key}: required key missing; add {f.name} = <{_describe(tp)}>")
             continue
-        converted = _convert(tp, data[f.name], key, problems)
+        nested_base = _default_of(f) if dataclasses.is_dataclass(tp) else None
+        converted = _convert(tp, data[f.name], key, problems, nested_base)
         if converted is not _MISSING:
             kwargs[f.name] = converted
     if len(problems) != before:

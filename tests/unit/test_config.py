@@ -279,3 +279,22 @@ def test_check_config_exit_codes(tmp_path: Path) -> None:
     assert "fc1.system_id: expected an integer, got 'one'" in done.stderr
     assert "mocap.bdy: unknown key; did you mean 'body'?" in done.stderr
     assert "mocap.body: required key missing" in done.stderr
+
+
+@dataclass(frozen=True, slots=True)
+class _Timing:
+    min_s: float = 0.2
+    timeout_s: float = 10.0
+
+
+@dataclass(frozen=True, slots=True)
+class _Modes:
+    spin_up: _Timing = field(default_factory=lambda: _Timing(0.5, 6.0))
+    other: _Timing = field(default_factory=_Timing)
+
+
+def test_partial_sub_table_keeps_the_fields_default_instance() -> None:
+    problems: list[str] = []
+    out = parse_into(_Modes, {"spin_up": {"timeout_s": 8}}, "modes", problems)
+    assert problems == []
+    assert out == _Modes(_Timing(0.5, 8.0), _Timing(0.2, 10.0))  # min_s 0.5 from the field's default, not 0.2
