@@ -35,6 +35,12 @@ class ControlConfig:
     yaw_modulation_band_rad_s: float = 10.0  # rotor speed may leave hover by at most this while modulating
     yaw_feedforward: bool = True  # d_yaw feedforward (off only for comparison runs)
     stability_margin: float = 0.02  # sampled roots must have |z| <= 1 - margin
+    # --- forward flight: the counterbalances' forward thrust (the pilot's slider, 0..1 of 2 x cb max) ----
+    # a speed governor caps it: at most drag(v) + m * gain * (limit - v), so at the limit only the drag is
+    # carried and above it nothing. The room default (the paper flew ~1-2 m/s across a mocap room) keeps a
+    # full slider from pushing 16 N; an open-air config (trimmed forward flight, ~20 m/s) raises the limit.
+    forward_speed_limit_m_s: float = 3.0
+    forward_speed_gain_per_s: float = 1.0
     # --- altitude -----------------------------------------------------------------------------------
     lift_feedforward: bool = False  # offboard lift-loss feedforward through FC2 (SPEC section 5, optional)
 
@@ -55,6 +61,8 @@ class ControlConfig:
             "yaw_leash_rad",
             "homing_max_n_m",
             "homing_decel_rad_s2",
+            "forward_speed_limit_m_s",
+            "forward_speed_gain_per_s",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):

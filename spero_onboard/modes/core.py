@@ -86,6 +86,29 @@ def resume_state(obs: ResumeObservation, modes: ModesConfig, hover_rad_s: float)
     return S.VTOL_INITIATION, "resumed: airborne on the quads, rotor stopped: back transition"
 
 
+def forward_drag_n(params: VehicleParams, speed_m_s: float) -> float:
+    """Drag in forward flight (wing at zero lift plus body): 1/2 rho v^2 (CD0 S + CdA)."""
+    q = 0.5 * params.air_density_kg_m3 * speed_m_s * speed_m_s
+    return q * (params.cd0 * params.wing_area_ff_m2 + params.body_cda_m2)
+
+
+def forward_thrust_n(stick: float, speed_m_s: float | None, control: ControlConfig, params: VehicleParams) -> float:
+    """Total counterbalance forward thrust (both motors) in FORWARD_FLIGHT.
+
+    The slider asks for ``stick`` (clamped 0..1) of both motors' maximum; the speed governor caps it at
+    drag(v) + m * gain * (limit - v) (never below 0): full thrust can accelerate the vehicle up to the
+    limit, where only the drag is carried. The horizontal speed is a magnitude (any direction counts
+    towards the limit). Unknown speed: no thrust (the quads hold the vehicle, FC2 in MC)."""
+    demand = max(0.0, min(1.0, stick)) * 2.0 * params.cb_max_thrust_n if math.isfinite(stick) else 0.0
+    if speed_m_s is None or not math.isfinite(speed_m_s):
+        return 0.0
+    v = abs(speed_m_s)
+    cap = forward_drag_n(params, v) + params.mass_kg * control.forward_speed_gain_per_s * (
+        control.forward_speed_limit_m_s - v
+    )
+    return max(0.0, min(demand, cap))
+
+
 @dataclass(frozen=True, slots=True)
 class _Drive:
     rotor: RotorMode
@@ -321,8 +344,12 @@ class FlightModeCore:
                 thrusts = yaw_to_thrusts(ycmd.torque_n_m, d.cb, p)
             elif d.cb == CbConfig.FORWARD and not d.cbs_stopped:
                 slowing = i.command != Command.FORWARD_FLIGHT
-                t = 0.0 if slowing else max(0.0, min(1.0, i.forward_thrust_stick)) * p.cb_max_thrust_n
-                thrusts = (t, t)
+                total = (
+                    0.0
+                    if slowing
+                    else forward_thrust_n(i.forward_thrust_stick, i.horizontal_speed_m_s, self.control, p)
+                )
+                thrusts = (0.5 * total, 0.5 * total)
         if d.cbs_stopped:
             thrusts = (0.0, 0.0)
         demand = ActuatorDemand(

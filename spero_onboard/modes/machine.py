@@ -406,9 +406,11 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         if problems:
             ctx.notice("WARNING " + ", ".join(problems) + ": back transition as for a VTOL command")
             wants_vtol = True
-        if not wants_vtol:
-            return None, "", ""
         v = i.horizontal_speed_m_s
+        if not wants_vtol:
+            if i.forward_thrust_stick > 0.0 and (v is None or not math.isfinite(v)):
+                ctx.notice("counterbalance thrust off: horizontal speed unknown")
+            return None, "", ""
         slow = v is not None and math.isfinite(v) and v < cfg.back_transition_speed_m_s
         if ctx.held("slow", slow):
             why = "command " + cmd.name if not problems else ", ".join(problems)

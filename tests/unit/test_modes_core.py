@@ -3,6 +3,7 @@ model deciding "tilted" / "rail at end", events, telemetry and the restart resum
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 
@@ -15,7 +16,13 @@ from spero_onboard.core.params import PAPER
 from spero_onboard.core.states import Command, FlightState, VtolMode
 from spero_onboard.errors import ConfigError
 from spero_onboard.modes.config import ModesConfig
-from spero_onboard.modes.core import FlightModeCore, ResumeObservation, resume_state
+from spero_onboard.modes.core import (
+    FlightModeCore,
+    ResumeObservation,
+    forward_drag_n,
+    forward_thrust_n,
+    resume_state,
+)
 
 pytestmark = pytest.mark.unit
 
@@ -157,7 +164,7 @@ def test_flip_announcements_and_forward_flight_geometry() -> None:
 
 
 def test_fc2_goes_fw_above_trim_speed_with_hysteresis_and_mc_when_slowing() -> None:
-    c = core(S.FORWARD_FLIGHT)
+    c = core(S.FORWARD_FLIGHT, forward_speed_limit_m_s=30.0)  # open air: the governor allows trim speed
     ff = replace(BASE, command=C.FORWARD_FLIGHT, wing_flip_deg=190.0, forward_thrust_stick=0.5)
     assert c.step(replace(ff, horizontal_speed_m_s=15.0), 0.01).fc2_vtol_request == VtolMode.MC
     assert c.step(replace(ff, horizontal_speed_m_s=20.5), 0.02).fc2_vtol_request == VtolMode.FW
@@ -165,11 +172,46 @@ def test_fc2_goes_fw_above_trim_speed_with_hysteresis_and_mc_when_slowing() -> N
     assert c.step(replace(ff, horizontal_speed_m_s=17.5), 0.04).fc2_vtol_request == VtolMode.MC
     assert c.step(replace(ff, horizontal_speed_m_s=21.0), 0.05).fc2_vtol_request == VtolMode.FW
     out = c.step(replace(ff, horizontal_speed_m_s=21.0), 0.06)
-    assert out.actuators.cb_throttle_left == pytest.approx(0.0)  # half thrust: -1 + 2 * 0.5
+    assert out.telemetry["cb_thrust_left_n"] == pytest.approx(0.5 * PAPER.cb_max_thrust_n)  # half the slider
     slowing = c.step(replace(ff, command=C.VTOL, horizontal_speed_m_s=21.0), 0.07)
     assert slowing.state == S.FORWARD_FLIGHT
     assert slowing.fc2_vtol_request == VtolMode.MC
     assert slowing.actuators.cb_throttle_left == -1.0  # thrust down to slow
+
+
+def test_forward_thrust_is_the_slider_capped_by_the_room_speed_governor() -> None:
+    """FORWARD_FLIGHT: the slider asks for a share of both motors' 16 N; the governor (room default 3 m/s)
+    lets full thrust accelerate the vehicle only up to the limit, where the drag alone is carried."""
+    cfg = ControlConfig()
+    limit = cfg.forward_speed_limit_m_s
+    c = core(S.FORWARD_FLIGHT)
+    ff = replace(BASE, command=C.FORWARD_FLIGHT, wing_flip_deg=190.0)
+
+    def total(stick: float, v: float | None, t: float) -> float:
+        out = c.step(replace(ff, forward_thrust_stick=stick, horizontal_speed_m_s=v), t)
+        assert out.state == S.FORWARD_FLIGHT
+        assert out.telemetry["cb_thrust_left_n"] == out.telemetry["cb_thrust_right_n"]
+        return out.telemetry["cb_thrust_left_n"] + out.telemetry["cb_thrust_right_n"]
+
+    # a little slider at room speed: exactly what it asks for (the bidirectional scenario's 0.05)
+    assert total(0.05, 1.0, 0.01) == pytest.approx(0.05 * 2 * PAPER.cb_max_thrust_n)
+    # full slider from rest: capped at m * gain * limit (+ no drag at rest), well below 16 N
+    assert total(1.0, 0.0, 0.02) == pytest.approx(PAPER.mass_kg * cfg.forward_speed_gain_per_s * limit)
+    speeds = [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, limit]
+    thrusts = [total(1.0, v, 0.03 + 0.01 * k) for k, v in enumerate(speeds)]
+    assert all(b < a for a, b in itertools.pairwise(thrusts))
+    assert thrusts[-1] == pytest.approx(forward_drag_n(PAPER, limit))  # at the limit: the drag only
+    assert total(1.0, limit + 0.5, 0.2) == 0.0
+    # unknown speed: no thrust, said once
+    out = c.step(replace(ff, forward_thrust_stick=1.0, horizontal_speed_m_s=None), 0.3)
+    assert out.telemetry["cb_thrust_left_n"] == 0.0
+    assert any("horizontal speed unknown" in e.text for e in out.events)
+    # the pure function: slider clamped, NaN stick = nothing
+    assert forward_thrust_n(2.0, 1.0, cfg, PAPER) == forward_thrust_n(1.0, 1.0, cfg, PAPER)
+    assert forward_thrust_n(math.nan, 1.0, cfg, PAPER) == 0.0
+    # open air (trimmed-forward): a raised limit lets the slider through at 15 m/s
+    air = replace(cfg, forward_speed_limit_m_s=30.0)
+    assert forward_thrust_n(1.0, 15.0, air, PAPER) == pytest.approx(2 * PAPER.cb_max_thrust_n)
 
 
 def test_rotor_acceleration_after_an_abort_tilts_back_before_spinning_up() -> None:
