@@ -54,6 +54,7 @@ from spero_onboard.links.session import (
     MAV_STATE_CRITICAL,
     MAV_STATE_EMERGENCY,
     MAV_STATE_STANDBY,
+    MAVLINK_MSG_ID_HEARTBEAT,
     FcSession,
 )
 from spero_onboard.mocap.source import MocapSource
@@ -145,6 +146,7 @@ class DaemonCore:
     _persisted: PersistedState | None = None
     _both_up_ns: int | None = None
     _first_tick_ns: int | None = None
+    _asked_heartbeat: bool = False
     _next_actuator_ns: int = 0
     _next_telemetry_ns: int = 0
     _last_arm_ns: dict[str, int] = field(default_factory=dict)
@@ -230,6 +232,11 @@ class DaemonCore:
         inputs = self._build_inputs(now_ns, rc, (kill, arm, command), mocap_health.healthy)
         self.last_inputs = inputs
         if not self.resumed:
+            if not self._asked_heartbeat:
+                # a restart: ask both boards for their HEARTBEAT (armed state) now instead of waiting up to 1 s
+                self._asked_heartbeat = True
+                for s in (self.fc1, self.fc2):
+                    s.request_message(MAVLINK_MSG_ID_HEARTBEAT, now_ns)
             if not self._settled(now_ns):
                 self.counters.settle_ticks += 1
                 for cmd in commands:

@@ -29,6 +29,8 @@ MAV_STATE_ACTIVE = 4
 MAV_STATE_CRITICAL = 5
 MAV_STATE_EMERGENCY = 6
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+MAVLINK_MSG_ID_HEARTBEAT = 0
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_DO_SET_ACTUATOR = 187
 MAV_CMD_DO_VTOL_TRANSITION = 3000
@@ -175,6 +177,10 @@ class FcSession:
 
     def send_message(self, msg: Any, now_ns: int) -> None:
         self.port.send(msg, now_ns)
+
+    def request_message(self, msg_id: int, now_ns: int) -> None:
+        """MAV_CMD_REQUEST_MESSAGE: ask the FC for one ``msg_id`` now (a read; nothing is actuated)."""
+        self.command(MAV_CMD_REQUEST_MESSAGE, (float(msg_id),), now_ns)
 
     def request_param(self, name: str, now_ns: int) -> None:
         msg = self.port.mav.param_request_read_encode(

@@ -198,7 +198,11 @@ def test_nothing_commanded_while_settling_then_resume_with_the_boards_state() ->
     assert not r.core.resumed
     assert r.modes.inputs == []  # the core is not stepped while settling
     sent_cmds = [m for p in (r.p1, r.p2) for m in p.sent if m.get_type() == "COMMAND_LONG"]
-    assert {c.command for c in sent_cmds} <= {511}  # only the RAW_RPM rate request
+    assert {c.command for c in sent_cmds} <= {511, 512}  # only reads: the RAW_RPM rate, a HEARTBEAT request
+    assert [c.param1 for c in sent_cmds if c.command == 512 and c.confirmation == 0] == [
+        0.0,
+        0.0,
+    ]  # HEARTBEAT, once each
     assert r.p1.take("HEARTBEAT")  # heartbeats do go out
     r.p1.inject(r.b1.raw_rpm(0, 763.94))
     r.tick(20)
