@@ -41,8 +41,9 @@ class ModeCorePort(Protocol):
 class InputRecorder(Protocol):
     """Raw input log hook (logs/ implements it for replay): every input the tick consumed, in order.
 
-    ``kind`` is "mocap" (a MocapSample), "fc1"/"fc2" (a decoded MAVLink message), "ground" (a command),
-    "inputs" (the ModeInputs given to the core) or "output" (its ModeOutput)."""
+    ``kind`` is "tick" (first in every tick: the LoopHealth the tick sees), "mocap" (a MocapSample),
+    "fc1"/"fc2" (a decoded MAVLink message), "ground" (a command), "inputs" (the ModeInputs given to the
+    core), "output" (its ModeOutput) or "event" (an Event the core says, also outside ticks)."""
 
     def record(self, kind: str, t_ns: int, item: object) -> None: ...
 
