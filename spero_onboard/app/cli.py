@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import logging
 import sys
 
@@ -54,8 +55,16 @@ def run(args: argparse.Namespace) -> int:
     except (StabilityError, ConfigError) as exc:
         print(f"{args.config}: refused: {exc}", file=sys.stderr)
         return EXIT_INVALID_CONFIG
+    from spero_onboard.logs import attach_logs
+
     try:
-        return asyncio.run(daemon.run())
+        logs = attach_logs(daemon, args.config)  # tlog, raw input log, events (spero_onboard/logs)
+    except OSError as exc:
+        logging.getLogger("spero_onboard.daemon").error("FLIGHT LOGS OFF: cannot open [daemon] log_dir: %s", exc)
+        logs = None
+    try:
+        with contextlib.nullcontext() if logs is None else logs:
+            return asyncio.run(daemon.run())
     except LinkError as exc:
         print(f"spero-onboard: {exc}", file=sys.stderr)
         return EXIT_FAILED
