@@ -25,6 +25,9 @@ class ControlConfig:
     homing_kp_n_m_per_rad: float = 0.04  # PD on the lock angle
     homing_kd_n_m_per_rad_s: float = 0.016
     homing_max_n_m: float = 0.05
+    # the planned stop (DECEL_HOME, angle measured): braking distance margin beyond the profile's, so the
+    # planned deceleration sits just under rotor_decel_rad_s2 and the speed loop has headroom
+    stop_plan_margin_rad: float = 0.5
     # --- yaw ---------------------------------------------------------------------------------------
     yaw_gains: str = "default"  # preset "default" | "paper" ...
     yaw_gains_explicit: tuple[float, ...] = ()  # ... or (kp1, ki1, kp2, ki2, kd2): overrides the preset
@@ -76,6 +79,7 @@ class ControlConfig:
             "yaw_rate_integrator_limit",
             "yaw_modulation_max_n_m",
             "yaw_modulation_band_rad_s",
+            "stop_plan_margin_rad",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):

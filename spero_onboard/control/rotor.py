@@ -4,7 +4,11 @@ motor's torque limit).
 - Profiles: constant-acceleration ramps of the speed reference, starting from the CURRENT measured
   speed (``reset``), with the feedforward torque ``I_rotor·alpha_ref + drag(omega_ref)``;
 - closed-loop PI hold on the measured speed (RAW_RPM);
-- braked deceleration (the ESC brakes: |alpha| above the drag's own ~6.9 rad/s^2);
+- braked deceleration (the ESC brakes: |alpha| above the drag's own ~6.9 rad/s^2); with the rotor angle
+  measured it is planned to end AT the lock angle: at the start the stop is put on the first lock angle
+  beyond the braking distance (profile deceleration down to the homing speed, then the final homing's
+  curve), and the rotor follows omega^2 = w_h^2 + 2·a·(s - s_h) (s = angle left, s_h = the homing
+  curve's distance, a just under the profile's deceleration) until the final homing takes over;
 - homing to the lock angle (0) at low speed from the rotor body's angle, then holding it (PD);
 - "no spin-up" modes (ramp down, braked deceleration) clip the torque so |omega| can only fall.
 """
@@ -48,11 +52,60 @@ class RotorController:
         self.params = params
         self.ref_rad_s = 0.0
         self.integ_n_m = 0.0
+        # the planned stop of DECEL_HOME: angle left to the chosen lock crossing, its deceleration, the
+        # last angle seen (to count the turns), and whether the plan has handed over to the final homing
+        self._stop_left_rad: float | None = None
+        self._stop_decel_rad_s2 = 0.0
+        self._stop_last_angle = 0.0
+        self._stop_handed_over = False
 
     def reset(self, speed_rad_s: float | None) -> None:
         """Start the next profile from the current speed (0 when unknown); clear the integrator."""
         self.ref_rad_s = speed_rad_s if speed_rad_s is not None and math.isfinite(speed_rad_s) else 0.0
         self.integ_n_m = 0.0
+        self._clear_stop_plan()
+
+    def _clear_stop_plan(self) -> None:
+        self._stop_left_rad = None
+        self._stop_decel_rad_s2 = 0.0
+        self._stop_handed_over = False
+
+    def _planned_stop(self, omega: float, angle: float, dt_s: float) -> tuple[float, float] | None:
+        """DECEL_HOME with the angle measured: (torque, alpha) along the planned stop, or None once the
+        plan is done (below the homing speed: the final homing takes over) or cannot be made."""
+        cfg, p = self.cfg, self.params
+        two_pi = 2.0 * math.pi
+        if self._stop_handed_over:
+            return None
+        w_h = cfg.homing_speed_rad_s
+        s_h = w_h * w_h / (2.0 * cfg.homing_decel_rad_s2)  # the final homing's own distance
+        if self._stop_left_rad is None:
+            if omega <= w_h:
+                return None
+            # the first lock crossing at least the braking distance (profile deceleration to the homing
+            # speed, then the final homing, plus a margin) ahead
+            d0 = (-angle) % two_pi
+            need = (omega * omega - w_h * w_h) / (2.0 * cfg.rotor_decel_rad_s2) + s_h + cfg.stop_plan_margin_rad
+            turns = max(0, math.ceil((need - d0) / two_pi))
+            self._stop_left_rad = d0 + two_pi * turns
+            self._stop_decel_rad_s2 = (omega * omega - w_h * w_h) / (2.0 * (self._stop_left_rad - s_h))
+        else:
+            # count the turns from the angle's steps (|step| < pi per tick: 0.8 rad at 80 rad/s, 100 Hz),
+            # then lock the phase to the measured angle so the stop lands on the lock angle exactly
+            left = self._stop_left_rad - wrap_pi(angle - self._stop_last_angle)
+            phase = (-angle) % two_pi
+            self._stop_left_rad = phase + two_pi * round((left - phase) / two_pi)
+        self._stop_last_angle = angle
+        a = self._stop_decel_rad_s2
+        if self._stop_left_rad <= s_h or omega <= 0.0:
+            # the homing speed at the homing curve's start: the final homing (_stop_at_lock) takes over
+            self._stop_handed_over = True
+            self.ref_rad_s = w_h
+            return None
+        w_des = math.sqrt(w_h * w_h + 2.0 * a * (self._stop_left_rad - s_h))
+        self.ref_rad_s = w_des
+        tau = self._pi(omega, p.i_rotor_z_kg_m2 * -a + self._drag(w_des), dt_s)
+        return self._no_spin_up(tau, omega), -a
 
     def _ramp(self, target: float, alpha: float, dt_s: float) -> float:
         d = target - self.ref_rad_s
@@ -130,7 +183,14 @@ class RotorController:
         alpha = 0.0
         homing = False
         hover = cfg.hover_speed_rad_s
-        if mode == RotorMode.NEUTRAL:
+        if mode != RotorMode.DECEL_HOME:
+            self._clear_stop_plan()
+        planned: tuple[float, float] | None = None
+        if mode == RotorMode.DECEL_HOME and omega is not None and angle_rad is not None and math.isfinite(angle_rad):
+            planned = self._planned_stop(omega, angle_rad, dt_s)
+        if planned is not None:
+            tau, alpha = planned
+        elif mode == RotorMode.NEUTRAL:
             self.reset(omega)
             tau = 0.0
         elif mode == RotorMode.RAMP_DOWN:

@@ -53,6 +53,26 @@ def test_braked_deceleration_stops_at_the_lock_angle_with_braking_torque_only() 
     assert trace[49][0] == pytest.approx(60.0, abs=2.0)
 
 
+def test_planned_stop_lands_on_the_lock_angle_without_a_homing_revolution() -> None:
+    """With the angle measured the braked deceleration is planned to end at the lock angle: from any
+    start angle the rotor is stopped and homed within the profile's time (80 / 40 s) plus the final homing
+    curve's (5 rad/s at 10 rad/s^2) and 0.15 s, instead of cruising up to a turn at the homing speed."""
+    bound = CFG.hover_speed_rad_s / CFG.rotor_decel_rad_s2 + CFG.homing_speed_rad_s / CFG.homing_decel_rad_s2 + 0.15
+    for angle0 in [k * 0.5 - 3.0 for k in range(13)]:
+        trace = _rotor_sim(RotorMode.DECEL_HOME, 80.0, 4.0, angle0=angle0)
+        homed = [
+            k * DT for k, (w, a, _) in enumerate(trace) if abs(w) < 0.5 and abs(math.remainder(a, 2 * math.pi)) < 0.05
+        ]
+        assert homed, angle0
+        assert homed[0] <= bound, (angle0, homed[0])
+        w_end, a_end, _ = trace[-1]
+        assert abs(w_end) < 0.3
+        assert abs(math.remainder(a_end, 2 * math.pi)) < 0.05
+        for w, _, tau in trace:
+            if w > CFG.homing_speed_rad_s:
+                assert tau <= PAPER.rotor_drag_torque_n_m(w) + 1e-12, (angle0, w, tau)
+
+
 def test_ramp_down_never_drives_the_rotor_up() -> None:
     trace = _rotor_sim(RotorMode.RAMP_DOWN, 50.0, 2.0)
     speeds = [abs(w) for w, _, _ in trace]

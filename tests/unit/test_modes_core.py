@@ -139,7 +139,11 @@ def test_rotor_deceleration_brakes_and_counterbalances_push_negative_torque() ->
     assert outs[-1].state == S.ROTOR_DECELERATION
     out = outs[-1]
     assert out.actuators.rotor_esc < 0.0  # braking through the bidirectional ESC
-    assert out.telemetry["rotor_alpha_target_rad_s2"] == pytest.approx(-40.0)
+    # the planned stop at the lock angle brakes just under the profile's 40 rad/s^2 (at most one turn more)
+    alpha = out.telemetry["rotor_alpha_target_rad_s2"]
+    w = 80.0
+    slowest = -(w * w) / (2.0 * (w * w / (2.0 * 40.0) + 2.0 * math.pi + ControlConfig().stop_plan_margin_rad))
+    assert -40.0 <= alpha <= slowest + 1.0
     assert out.telemetry["yaw_feedforward_n_m"] < 0.0
     assert out.telemetry["yaw_torque_cmd_n_m"] <= 0.0  # +z opposite: one-sided
     assert out.actuators.cb_throttle_left > -1.0  # counterbalances push
