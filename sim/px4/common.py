@@ -190,7 +190,9 @@ class Px4Board:
             self._mav.signing.allow_unsigned_callback = None
         self.rx_bad_signature = 0  # frames dropped for a missing or wrong signature (signing on)
         self._out: list[bytes] = []
-        self.ekf = EkfStandIn(noise_std_m=ekf_noise_std_m, seed=seed)
+        self.ekf = EkfStandIn(
+            noise_std_m=ekf_noise_std_m, seed=seed, noaid_timeout_s=params.get("EKF2_NOAID_TOUT", 5e6) / 1e6
+        )
         self.timesync = TimesyncFilter()
         self.battery = battery or BatteryModel()
         self.reboot_duration_s = reboot_duration_s

@@ -23,6 +23,10 @@ MAV_ESTIMATOR_TYPE_MOCAP = 6
 
 EV_MIN_INTERVAL_S = 0.010  # EKF2: samples closer than this are dropped ("EV data too fast")
 EV_TIMEOUT_S = 0.400  # fusion stops after this long without samples
+# After fusion stops PX4's EKF2 dead-reckons on the IMU and keeps its local position valid for up to
+# EKF2_NOAID_TOUT (default 5 s); only then is the position invalid and the failsafe acts. The stand-in
+# dead-reckons on the plant's true velocity, so its estimate does not drift in that window (a limit).
+NOAID_TIMEOUT_S = 5.0
 QUAT_NORM_TOL = 1e-5  # |1 - |q|| above this: dropped silently
 
 
@@ -45,7 +49,11 @@ class EkfCounters:
 
 
 class EkfStandIn:
-    def __init__(self, noise_std_m: float = 0.0, fusion_gain: float = 0.5, seed: int = 0) -> None:
+    def __init__(
+        self, noise_std_m: float = 0.0, fusion_gain: float = 0.5, seed: int = 0, noaid_timeout_s: float = NOAID_TIMEOUT_S
+    ) -> None:
+        self.noaid_timeout_s = noaid_timeout_s
+        self.fusing = False  # a vision sample within EV_TIMEOUT_S (fusion active)
         self.noise_std_m = noise_std_m
         self.fusion_gain = fusion_gain
         self._rng = random.Random(seed)
@@ -67,6 +75,7 @@ class EkfStandIn:
         self.origin_lla: tuple[float, float, float] | None = None
         self.local_z_offset_m = 0.0  # added to the reported down position (origin-before-fusion effect)
         self.navigating = False
+        self.fusing = False
         self._q = (1.0, 0.0, 0.0, 0.0)
         self._rates = (0.0, 0.0, 0.0)
 
@@ -152,6 +161,7 @@ class EkfStandIn:
         self.heading_ok = frame_id == MAV_FRAME_LOCAL_NED
         self.counters.fused += 1
         self.navigating = True
+        self.fusing = True
         return True
 
     def step(
@@ -173,8 +183,11 @@ class EkfStandIn:
         self._vel = vel_ned_m_s
         self._q = q_wxyz
         self._rates = rates_frd_rad_s
-        if self._last_arrival_s is None or now_s - self._last_arrival_s > EV_TIMEOUT_S:
-            self.navigating = False
+        since = math.inf if self._last_arrival_s is None else now_s - self._last_arrival_s
+        if since > EV_TIMEOUT_S:
+            self.fusing = False  # "EV data stopped": fusion stops after 400 ms
+        if since > self.noaid_timeout_s:
+            self.navigating = False  # dead reckoning over: local position invalid
 
     # --- outputs ---------------------------------------------------------------------------------------
     @property

@@ -272,7 +272,7 @@ def test_att_pos_mocap_and_mocap_estimator_never_reach_the_ekf(rig: Rig) -> None
     assert rig.gcs.of("LOCAL_POSITION_NED") == []
 
 
-def test_local_position_at_50hz_only_while_fusing(rig: Rig) -> None:
+def test_local_position_at_50hz_only_while_valid(rig: Rig) -> None:
     rig.navigate()
     n0 = len(rig.gcs.of("LOCAL_POSITION_NED"))
     rig.tick(100)
@@ -280,11 +280,15 @@ def test_local_position_at_50hz_only_while_fusing(rig: Rig) -> None:
     assert n1 - n0 == 50
     assert abs(rig.gcs.of("LOCAL_POSITION_NED")[-1].z - (-1.0)) < 1e-6  # origin came after fusion: no offset
     rig.vision = False
-    rig.tick(100)
+    rig.tick(100)  # 1 s: fusion stopped after 400 ms, EKF2 dead-reckons and still publishes
+    assert not rig.board.ekf.fusing
     n2 = len(rig.gcs.of("LOCAL_POSITION_NED"))
-    assert n2 - n1 <= 21  # stops 400 ms after the last sample
+    assert n2 - n1 == 50
+    rig.tick(450)  # past EKF2_NOAID_TOUT (5 s after the last sample): the local position is invalid
+    n3 = len(rig.gcs.of("LOCAL_POSITION_NED"))
     rig.tick(100)
-    assert len(rig.gcs.of("LOCAL_POSITION_NED")) == n2
+    assert len(rig.gcs.of("LOCAL_POSITION_NED")) == n3
+    assert n3 - n1 <= 251
 
 
 def test_origin_before_fusion_offsets_local_z_by_altitude(rig: Rig) -> None:

@@ -182,7 +182,11 @@ def test_kill_switch_stops_the_motors_immediately(rig: Rig) -> None:
 def test_position_loss_in_air_triggers_failsafe_descend(rig: Rig) -> None:
     b = _fly(rig)
     rig.vision = False
-    rig.tick(60)
+    rig.tick(60)  # 0.6 s: fusion has stopped, but EKF2 dead-reckons: no failsafe yet
+    assert not b.ekf.fusing
+    assert b.ekf.navigating
+    assert not b.failsafe
+    rig.tick(500)  # past EKF2_NOAID_TOUT (5 s): local position invalid
     assert not b.ekf.navigating
     assert b.failsafe
     assert b.setpoint.mode == "failsafe_descend"

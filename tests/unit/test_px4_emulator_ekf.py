@@ -40,12 +40,18 @@ def test_mocap_estimator_type_ignored() -> None:
     assert not e.navigating
 
 
-def test_fusion_times_out_after_400ms() -> None:
-    e = EkfStandIn()
+def test_fusion_times_out_after_400ms_then_dead_reckons_until_noaid_timeout() -> None:
+    e = EkfStandIn(noaid_timeout_s=5.0)
     feed(e, 0.0, (0, 0, -1))
     e.step(0.40, *STILL)
+    assert e.fusing
     assert e.navigating
     e.step(0.41, *STILL)
+    assert not e.fusing  # PX4: "EV data stopped" after 400 ms
+    assert e.navigating  # ...but the local position stays valid while EKF2 dead-reckons (EKF2_NOAID_TOUT)
+    e.step(5.0, *STILL)
+    assert e.navigating
+    e.step(5.01, *STILL)
     assert not e.navigating
 
 
