@@ -50,7 +50,11 @@ class EkfCounters:
 
 class EkfStandIn:
     def __init__(
-        self, noise_std_m: float = 0.0, fusion_gain: float = 0.5, seed: int = 0, noaid_timeout_s: float = NOAID_TIMEOUT_S
+        self,
+        noise_std_m: float = 0.0,
+        fusion_gain: float = 0.5,
+        seed: int = 0,
+        noaid_timeout_s: float = NOAID_TIMEOUT_S,
     ) -> None:
         self.noaid_timeout_s = noaid_timeout_s
         self.fusing = False  # a vision sample within EV_TIMEOUT_S (fusion active)
