@@ -161,8 +161,10 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "hover": hover,
     "trimmed-forward": trimmed_forward,
     # One scenario per fault, each ending in the safe state SPEC section 4 names.
+    # the rotor cannot brake: the deceleration times out and aborts back to VTOL; after landing it only
+    # coasts down on drag, so the vehicle stays ARMED (disarm waits for a stopped rotor, SPEC section 4)
     "rotor-fails-to-stop": _fault(
-        "rotor-fails-to-stop", 39.0, S.DISARMED, (S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL)
+        "rotor-fails-to-stop", 39.0, S.ARMED, (S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL)
     ),
     "latch-fails": _fault("latch-fails", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),
     "flip-not-done": _fault("flip-not-done", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),

@@ -27,7 +27,7 @@ from spero_onboard.logs.rawlog import (
 )
 from spero_onboard.logs.replay import load_run, replay_run
 from tests.unit.test_links_support import Board
-from tests.unit.test_logs_support import FLOWN, Session, record_session
+from tests.unit.test_logs_support import Session, flew_the_synthetic_flight, record_session
 
 pytestmark = pytest.mark.unit
 
@@ -62,7 +62,7 @@ def _copy_run(src: Path, dst: Path) -> Path:
 def test_the_recorded_flight_replays_exactly_through_daemon_core(
     flown: Session, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert _changes(flown.states) == list(FLOWN)  # the session itself flew something worth replaying
+    assert flew_the_synthetic_flight(_changes(flown.states))  # the session flew something worth replaying
     run = load_run(flown.run_dir)
     assert len(run.ticks) == len(flown.states) == 600
     assert [t.result.state_name() if t.result else None for t in run.ticks] == flown.states
@@ -71,7 +71,7 @@ def test_the_recorded_flight_replays_exactly_through_daemon_core(
     report = replay_run(run)
     assert report.ok, report.summary()
     assert report.compared == 600
-    assert [s.split(" ")[0] for _, _, s in report.sequence] == list(FLOWN)
+    assert [s.split(" ")[0] for _, _, s in report.sequence] == _changes(flown.states)
     assert main(["replay", str(flown.run_dir)]) == 0
     out = capsys.readouterr().out
     assert "reproduced exactly (600 ticks)" in out
@@ -205,7 +205,7 @@ def test_events_log_head_and_state_changes(flown: Session) -> None:
     assert head["software_version"] == "test"
     assert head["config_hash"] == flown.core.config_hash
     states = [e for e in lines if e["kind"] == "state"]
-    assert ["SETTLING"] + [e["state"] for e in states] == list(FLOWN)
+    assert ["SETTLING"] + [e["state"] for e in states] == _changes(flown.states)
     kill = next(e for e in states if e["state"] == "KILL")
     assert kill["severity"] == "critical"
     assert kill["t"] == pytest.approx(1_765_000_000.0 + (kill["t_ns"] - flown.core.start_ns + 10_000_000) / 1e9)

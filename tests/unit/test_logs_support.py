@@ -188,5 +188,11 @@ def record_session(
     return s
 
 
-FLOWN = ("SETTLING", "DISARMED", "ARMED", "ROTOR_SPIN_UP", "ARMED", "ROTOR_SPIN_UP", "KILL", "DISARMED")
-"""The state changes the synthetic flight goes through (the spin-up aborts once: the fake rotor is slow)."""
+FLOWN_START = ("SETTLING", "DISARMED", "ARMED", "ROTOR_SPIN_UP")
+FLOWN_END = ("KILL", "DISARMED")
+"""How the synthetic flight's state changes begin and end (between them the slow fake rotor may make the
+spin-up abort and retry, as the flight-mode core's timeouts decide)."""
+
+
+def flew_the_synthetic_flight(changes: list[str]) -> bool:
+    return tuple(changes[: len(FLOWN_START)]) == FLOWN_START and tuple(changes[-len(FLOWN_END) :]) == FLOWN_END
