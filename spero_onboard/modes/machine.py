@@ -414,7 +414,7 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         slow = v is not None and math.isfinite(v) and v < cfg.back_transition_speed_m_s
         if ctx.held("slow", slow):
             why = "command " + cmd.name if not problems else ", ".join(problems)
-            if problems:
+            if problems and cmd == Command.FORWARD_FLIGHT:
                 ctx.abort(cmd, "forward flight " + why)
             return (
                 S.VTOL_INITIATION,
