@@ -1,7 +1,8 @@
 """The pymavlink edge of one FC link: serial (pyserial, 921600), UDP (udpin/udpout) or TCP.
 
 ``mavutil.mavlink_connection(url, source_system=<that FC's id>, source_component=191)``, dialect common,
-MAVLink 2 only. ``drain()`` loops ``recv_match(blocking=False)`` until None; BAD_DATA (bad CRC, bad or
+MAVLink 2 only. ``drain()`` reads every waiting UDP datagram and parses its bytes with the link's
+parser (serial and TCP: loops ``recv_match(blocking=False)`` until None); BAD_DATA (bad CRC, bad or
 missing signature) is counted by reason and dropped. With a signing key, outgoing frames are signed and
 unsigned or badly signed incoming frames are rejected and counted. Every frame in and out goes to the
 ``FrameLog`` hook with its raw bytes.
@@ -78,6 +79,7 @@ class MavlinkPort:
         except Exception as exc:  # serial.SerialException, OSError, ...: the link failed to open
             raise LinkError(f"{name}: cannot open {url!r}: {exc}") from exc
         self._conn.mav.robust_parsing = True
+        self._udp = isinstance(self._conn, mavutil.mavudp)
         if hasattr(self._conn, "handle_eof"):  # tcp: a closed or reset connection is a lost link, not a print
             self._conn.handle_eof = self._closed_by_peer
             self._conn.handle_disconnect = self._closed_by_peer
@@ -93,6 +95,8 @@ class MavlinkPort:
         return self._conn.mav
 
     def drain(self, now_ns: int) -> list[Any]:
+        if self._udp:
+            return self._drain_udp(now_ns)
         out: list[Any] = []
         signing = self._conn.mav.signing
         while True:
@@ -108,20 +112,53 @@ class MavlinkPort:
                 continue
             if msg is None:
                 break
-            if msg.get_type() == "BAD_DATA":
-                reason = str(getattr(msg, "reason", ""))
-                if "signature" in reason:
-                    key = "bad_signature" if signing.badsig_count > badsig_before else "unsigned"
-                elif "CRC" in reason:
-                    key = "bad_crc"
-                else:
-                    key = "bad_data"
-                self._counters[key] += 1
-                continue
-            self._counters["rx"] += 1
-            self._log.record("in", self.name, now_ns, bytes(msg.get_msgbuf()))
-            out.append(msg)
+            self._accept(msg, badsig_before, now_ns, out)
         return out
+
+    def _drain_udp(self, now_ns: int) -> list[Any]:
+        """UDP: one ``recvfrom`` per datagram (mavutil's ``recv`` keeps its udpin client list), then the
+        parser over the datagram's bytes and whatever it still buffers; the same frames, in the same
+        order, as the ``recv_match`` loop, without its per-message bookkeeping that nothing here reads."""
+        out: list[Any] = []
+        conn = self._conn
+        mav = conn.mav
+        signing = mav.signing
+        while True:
+            try:
+                data = conn.recv()
+            except OSError as exc:
+                raise LinkError(f"{self.name}: read from {self.url!r} failed: {exc}") from exc
+            if not data:
+                return out
+            if conn.first_byte:
+                conn.auto_mavlink_version(data)
+            chunk: bytes | str = data
+            while True:
+                badsig_before = signing.badsig_count
+                try:
+                    msg = mav.parse_char(chunk)
+                except Exception:  # pymavlink MAVError on a malformed frame: count it, never crash the loop
+                    self._counters["bad_data"] += 1
+                    break  # what the parser still holds is read with the next datagram
+                if msg is None:
+                    break
+                chunk = b""
+                self._accept(msg, badsig_before, now_ns, out)
+
+    def _accept(self, msg: Any, badsig_before: int, now_ns: int, out: list[Any]) -> None:
+        if msg.get_type() == "BAD_DATA":
+            reason = str(getattr(msg, "reason", ""))
+            if "signature" in reason:
+                key = "bad_signature" if self._conn.mav.signing.badsig_count > badsig_before else "unsigned"
+            elif "CRC" in reason:
+                key = "bad_crc"
+            else:
+                key = "bad_data"
+            self._counters[key] += 1
+            return
+        self._counters["rx"] += 1
+        self._log.record("in", self.name, now_ns, bytes(msg.get_msgbuf()))
+        out.append(msg)
 
     def send(self, msg: Any, now_ns: int) -> None:
         try:
