@@ -39,7 +39,7 @@ from spero_onboard.app.inputs import RcInput, RcMapper
 from spero_onboard.app.ports import InputRecorder, ModeCorePort, NullRecorder, RelayPort
 from spero_onboard.app.preflight import LoopHealth, Preflight, PreflightResult
 from spero_onboard.app.state_file import PersistedState, StateFile
-from spero_onboard.app.telemetry import hash_number, named_values, version_number
+from spero_onboard.app.telemetry import hash_number, link_values, named_values, version_number
 from spero_onboard.config.schema import Config
 from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, VtolMode
@@ -541,7 +541,7 @@ class DaemonCore:
         }
         if self._telemetry_cycles % max(1, round(self.cfg.daemon.telemetry_hz)) == 1:
             extra.update(sw_ver=version_number(self.version), cfg_hash=hash_number(self.config_hash))
-        for name, value in named_values(dict(out.telemetry), extra=extra):
+        for name, value in named_values(link_values(out.telemetry), extra=extra):
             for s in (self.fc1, self.fc2):
                 s.named_value_float(name, value, now_ns, boot_ms)
         if self.ground is None:
@@ -551,7 +551,9 @@ class DaemonCore:
         if vehicle is not None:
             self.ground.publish_pose(vehicle.pos_ned_m, vehicle.q_frd_to_ned_wxyz, now_s, vehicle.vel_ned_m_s)
         self.ground.publish_state(out.state, out.reason, now_s)
-        self.ground.publish_health(self.health(now_ns, mocap_healthy), now_s)
+        health = self.health(now_ns, mocap_healthy)
+        health["telemetry"] = {k: float(v) for k, v in out.telemetry.items()}  # every value, not just the link's few
+        self.ground.publish_health(health, now_s)
 
     def health(self, now_ns: int, mocap_healthy: bool) -> dict[str, object]:
         """The health record (ground telemetry, logs)."""

@@ -5,11 +5,15 @@ names below (others are abbreviated). PX4 logs these (debug_key_value), so they 
 ulog next to its own data. Once a second the software version and the config hash go out too:
 ``sw_ver`` = major·10000 + minor·100 + patch, ``cfg_hash`` = the first 6 hex digits of the config's
 sha256 as an integer (exact in a float32).
+
+Only the few values in ``LINK_KEYS`` go over the FC links (a 921600 serial link has no room for every
+value at 10 Hz on both boards); the whole telemetry dict goes to the ground link's health record.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 
 SHORT_NAMES: dict[str, str] = {
     "state": "state",
@@ -30,6 +34,17 @@ SHORT_NAMES: dict[str, str] = {
     "rail_model": "rail",
     "rotor_speed_rad_s": "rotor_w",
 }
+#: the telemetry keys sent as NAMED_VALUE_FLOAT on the FC links (when the core reports them)
+LINK_KEYS: frozenset[str] = frozenset(
+    {
+        "rotor_speed_rad_s",
+        "rotor_speed_target_rad_s",
+        "yaw_error_rad",
+        "yaw_torque_cmd_n_m",
+        "cb_thrust_left_n",
+        "cb_thrust_right_n",
+    }
+)
 _UNITS = {"rad", "s", "m", "n", "deg", "s2", "cmd", "model", "target"}
 
 
@@ -59,7 +74,12 @@ def hash_number(config_hash: str) -> float:
         return 0.0
 
 
-def named_values(telemetry: dict[str, float], *, extra: dict[str, float] | None = None) -> list[tuple[str, float]]:
+def link_values(telemetry: Mapping[str, float]) -> dict[str, float]:
+    """The part of the core's telemetry that goes over the FC links (``LINK_KEYS``)."""
+    return {k: v for k, v in telemetry.items() if k in LINK_KEYS}
+
+
+def named_values(telemetry: Mapping[str, float], *, extra: dict[str, float] | None = None) -> list[tuple[str, float]]:
     """(short name, value) pairs to send this telemetry cycle, known keys first, names unique."""
     out: list[tuple[str, float]] = []
     seen: set[str] = set()
