@@ -346,13 +346,14 @@ class World:
         return FLIP_RANGE_DEG if self._pilot_cmd.flip_same else 0.0
 
     _pilot_cmd: PilotCommand = PilotCommand()
+    _truth: PlantTruth | None = None  # the plant's truth at the last sensor time (read once per tick)
 
     def _send_sensors(self, t: float) -> None:
         self._pilot_cmd = self.pilot.command(t)
         channels = self.rcmap.encode(self._pilot_cmd)
         self.fc1.set_rc(channels)
         self.fc2.set_rc(channels)
-        truth = self.plant.truth()
+        truth = self._truth = self.plant.truth()  # the plant stands still until the next step: read it once
         self.fc1.step(t, truth)
         self.fc2.step(t, truth)
         for dgram in self.vicon.frame(t, truth):
@@ -433,7 +434,7 @@ class World:
             self._statustexts_seen[i] = len(texts)
 
     def _record(self, t: float) -> None:
-        truth: PlantTruth = self.plant.truth()
+        truth: PlantTruth = self._truth if self._truth is not None else self.plant.truth()
         roll, pitch, yaw = _euler_zyx(truth.q_frd_to_ned_wxyz)
         sp = self.fc2.setpoint
         state = self.companion_state()
@@ -479,7 +480,7 @@ class World:
     def _progress(self, out: IO[str], t: float, wall0: float) -> None:
         state = self.companion_state()
         name = FlightState(state).name if 0 <= state <= 10 else "—"
-        truth = self.plant.truth()
+        truth = self._truth if self._truth is not None else self.plant.truth()
         sp = self.fc2.setpoint
         ez = truth.pos_ned_m[2] - sp.pos_ned_m[2] if math.isfinite(sp.pos_ned_m[2]) else math.nan
         wall = time.perf_counter() - wall0
