@@ -36,6 +36,7 @@ from typing import Any
 
 from spero_onboard.app.geofence import FenceStatus, check_geofence
 from spero_onboard.app.inputs import RcInput, RcMapper
+from spero_onboard.app.lift_ff import PX4_CUSTOM_MAIN_MODE_OFFBOARD, TYPE_MASK_POS_VEL_ACC_YAW, LiftFeedforward
 from spero_onboard.app.ports import InputRecorder, ModeCorePort, NullRecorder, RelayPort
 from spero_onboard.app.preflight import LoopHealth, Preflight, PreflightResult
 from spero_onboard.app.state_file import PersistedState, StateFile
@@ -67,6 +68,7 @@ _LOG_LEVELS = {"debug": logging.DEBUG, "info": logging.INFO, "notice": logging.I
                "error": logging.ERROR, "critical": logging.CRITICAL, "alert": logging.CRITICAL,
                "emergency": logging.CRITICAL}  # fmt: skip
 
+MAV_CMD_DO_SET_MODE = 176
 SETTLE_MAX_WAIT_S = 5.0  # after settle_s, wait at most this long more for both links before resuming
 ARM_RETRY_S = 1.0  # an arm/disarm request that did not take is repeated this often
 KILL_REPEAT_S = 0.2  # force-disarm on kill repeats this often until both boards report disarmed
@@ -142,6 +144,7 @@ class DaemonCore:
     last_preflight: PreflightResult = field(default_factory=lambda: PreflightResult(False, "preflight not run"))
     fence: FenceStatus | None = None
     rc_mapper: RcMapper = field(init=False)
+    lift_ff: LiftFeedforward | None = field(init=False, default=None)
     origin: dict[str, OriginManager] = field(init=False)
     _persisted: PersistedState | None = None
     _both_up_ns: int | None = None
@@ -161,6 +164,11 @@ class DaemonCore:
 
     def __post_init__(self) -> None:
         self.rc_mapper = RcMapper(self.cfg.rc)
+        self.lift_ff = (
+            LiftFeedforward(self.cfg.physics, self.cfg.control.hover_speed_rad_s)
+            if self.cfg.control.lift_feedforward
+            else None
+        )
         px4 = self.cfg.px4
         self.origin = {
             s.name: OriginManager(
@@ -257,6 +265,8 @@ class DaemonCore:
         # 6. outputs (the heartbeat first: a new state is announced before its commands)
         self._send_heartbeats(now_ns, out.state)
         self._send_outputs(now_ns, inputs, out)
+        if self.lift_ff is not None:
+            self._lift_feedforward(now_ns, inputs, out)
         for ev in out.events:
             self._event(now_ns, ev)
         self._send_origins(now_ns)
@@ -488,6 +498,30 @@ class DaemonCore:
                 self.fc2.command(MAV_CMD_DO_VTOL_TRANSITION, (float(int(req)),), now_ns)
                 self._last_vtol_ns = now_ns
                 self.counters.vtol_requests += 1
+
+    def _lift_feedforward(self, now_ns: int, inputs: ModeInputs, out: ModeOutput) -> None:
+        """[control] lift_feedforward: FC2 in offboard through the transitions (spero_onboard/app/lift_ff.py)."""
+        assert self.lift_ff is not None
+        fc2 = self.fc2
+        if self.dry_run or out.state is FlightState.KILL or not fc2.link_up(now_ns):
+            return
+        lp = fc2.telemetry.local_position
+        hb = fc2.telemetry.heartbeat
+        offboard = hb is not None and (hb.custom_mode >> 16) & 0xFF == PX4_CUSTOM_MAIN_MODE_OFFBOARD
+        pos = None if lp is None else lp.pos_ned_m
+        act = self.lift_ff.update(
+            out.state, inputs.rotor_speed_rad_s, pos, inputs.yaw_rad, fc2_offboard=offboard, now_ns=now_ns
+        )
+        if act.setpoint is not None:
+            sp = act.setpoint
+            boot_ms = fc2.telemetry.time_boot_ms or 0
+            msg = fc2.port.mav.set_position_target_local_ned_encode(
+                int(boot_ms) & 0xFFFFFFFF, fc2.system_id, fc2.target_component, 1, TYPE_MASK_POS_VEL_ACC_YAW,
+                *sp.pos_ned_m, 0.0, 0.0, 0.0, *sp.acc_ned_m_s2, sp.yaw_rad, 0.0,
+            )  # fmt: skip
+            fc2.port.send(msg, now_ns)
+        if act.mode is not None and not fc2.command_pending(MAV_CMD_DO_SET_MODE):
+            fc2.command(MAV_CMD_DO_SET_MODE, (1.0, float(act.mode)), now_ns)
 
     def _send_heartbeats(self, now_ns: int, state: FlightState, booting: bool = False) -> None:
         status = MAV_STATE_STANDBY
