@@ -145,6 +145,7 @@ class DaemonCore:
     fence: FenceStatus | None = None
     rc_mapper: RcMapper = field(init=False)
     lift_ff: LiftFeedforward | None = field(init=False, default=None)
+    _actuator_state: FlightState | None = field(init=False, default=None)
     origin: dict[str, OriginManager] = field(init=False)
     _persisted: PersistedState | None = None
     _both_up_ns: int | None = None
@@ -451,7 +452,9 @@ class DaemonCore:
     def _send_outputs(self, now_ns: int, inputs: ModeInputs, out: ModeOutput) -> None:
         values = out.actuators.as_params()
         killing = out.force_disarm or out.state is FlightState.KILL
-        if now_ns >= self._next_actuator_ns:
+        # at actuator_hz, and at once on a state change (the kill values go out on the tick KILL is entered)
+        if now_ns >= self._next_actuator_ns or out.state != self._actuator_state:
+            self._actuator_state = out.state
             period = round(1e9 / self.cfg.control.actuator_hz)
             self._next_actuator_ns = max(self._next_actuator_ns + period, now_ns + period // 2)
             if not all(math.isnan(v) for v in values):
