@@ -178,7 +178,10 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "fc1-link-loss": _fault("fc1-link-loss", 41.5, None, (S.DECELERATION_PREPARATION,), duration_s=3.0),
     "fc2-link-loss": _fault("fc2-link-loss", 41.5, None, (S.DECELERATION_PREPARATION,), duration_s=3.0),
     "fc1-reboot": _fault("fc1-reboot", 30.0, None, (S.VTOL,)),
-    "fc2-reboot": _fault("fc2-reboot", 30.0, None, (S.VTOL,)),
+    # FC2 flies the quads: rebooting it in the air drops the vehicle (as a real PX4 would). The scenario
+    # reboots it on the ground before arming, where the daemon must wait for it, send the origin again once
+    # its EKF navigates, and then fly the whole flight.
+    "fc2-reboot": _fault("fc2-reboot", 1.0, S.DISARMED, tuple(PAPER_ORDER[1:])),
     "daemon-crash": _fault("daemon-crash", 30.0, S.DISARMED, (S.VTOL, S.FORWARD_FLIGHT)),
     "daemon-hang": _fault("daemon-hang", 30.0, None, (S.VTOL,)),
     "gust": _fault("gust", 20.0, S.DISARMED, tuple(PAPER_ORDER[1:])),
