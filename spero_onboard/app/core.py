@@ -414,8 +414,10 @@ class DaemonCore:
         if att is not None and (now_ns - att.t_ns) <= HORIZONTAL_SPEED_MAX_AGE_S * 1e9:
             yaw_rate = att.rate_frd_rad_s[2]
         self.fence = check_geofence(pos, cfg.geofence)
-        if self.fence.reason != self._last_fence_reason:
-            self._last_fence_reason = self.fence.reason
+        # said once per change of status (inside / outside / far outside), not every tick as the distance grows
+        fence_key = f"{self.fence.inside}/{self.fence.far_outside}/{self.fence.kill}/{self.fence.known}"
+        if fence_key != self._last_fence_reason:
+            self._last_fence_reason = fence_key
             if not self.fence.inside:
                 self._event(now_ns, Event("critical" if self.fence.kill else "warning", self.fence.reason))
         fence_kill = self.fence.kill and self._any_armed()

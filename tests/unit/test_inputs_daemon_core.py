@@ -395,6 +395,8 @@ def test_geofence_far_outside_kills_only_when_armed() -> None:
     fly(1.5)
     assert not r.modes.inputs[-1].inside_geofence
     assert not r.modes.inputs[-1].kill
+    fly(1.6)  # further out, same status: said once, not every tick as the distance grows
+    assert sum("geofence" in e for e in r.ground.events) == 1
     fly(3.0)
     assert not r.modes.inputs[-1].kill  # disarmed: far outside is not a kill
     r.fc1_armed = True
