@@ -48,6 +48,7 @@ from spero_onboard.px4.params import default_param_file
 TICK = b"SPTK"
 DONE = b"SPDN"
 PLANT_HZ = 500
+SPIN_S = 0.005  # lockstep: poll for SPDN this long before blocking (the runner has its own core)
 WATCHDOG_S = 2.0  # systemd/spero-onboard.service WatchdogSec
 FLIP_RANGE_DEG = 190.0
 
@@ -242,6 +243,7 @@ class World:
         self._fault_events.sort(key=lambda e: e[0])
         self._paced_until_actuator: int | None = None  # FC1 actuator-command count to wait past
         self._hung_since_wall: float | None = None
+        self._spin = False  # set when the runner and the daemon have a core each (lockstep, >= 2 cores)
 
     # ------------------------------------------------------------------ the loop
     def run(self, progress: IO[str] | None = None) -> SimRecord:
@@ -251,6 +253,7 @@ class World:
         if not self.realtime and len(cpus) >= 2:
             self.daemon.cpu = cpus[-1]
             os.sched_setaffinity(0, set(cpus[:-1]))
+            self._spin = True
         self.daemon.start()
         try:
             self._wait_first_answer()
@@ -363,9 +366,28 @@ class World:
         self.tick_sock.sendto(TICK + struct.pack("<QI", t_ns, seq), self.tick_addr)
 
     def _wait_done(self, seq: int, timeout_s: float) -> bool:
-        """Wait (wall clock) for SPDN(seq); older answers are discarded."""
+        """Wait (wall clock) for SPDN(seq); older answers are discarded.
+
+        In lockstep the runner has a core of its own: it polls the socket for up to ``SPIN_S`` before it
+        blocks, so the answer is seen without a scheduler wake-up (the common case: a daemon tick takes
+        well under a millisecond)."""
         deadline = time.monotonic() + timeout_s
         sock = self.tick_sock
+        if self._spin and timeout_s > 0.0:
+            sock.setblocking(False)
+            spin_until = time.monotonic() + min(SPIN_S, timeout_s)
+            while True:
+                try:
+                    data = sock.recv(64)
+                except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                    if time.monotonic() >= spin_until:
+                        break
+                    os.sched_yield()  # a busy machine: whoever else is runnable on this core goes first
+                    continue
+                if len(data) >= 16 and data[:4] == DONE:
+                    _t_ns, got = struct.unpack_from("<QI", data, 4)
+                    if got >= seq:
+                        return True
         while True:
             remaining = deadline - time.monotonic()
             sock.settimeout(max(remaining, 0.0) if remaining > 0 else 0.0)

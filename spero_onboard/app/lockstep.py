@@ -7,14 +7,18 @@ exactly one tick, and replies ``b"SPDN" + struct.pack("<QI", t_ns, seq)`` to the
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import os
 import socket
 import struct
+import time
 from dataclasses import dataclass
 
 TICK_MAGIC = b"SPTK"
 DONE_MAGIC = b"SPDN"
 _BODY = struct.Struct("<QI")
 DATAGRAM_LEN = len(TICK_MAGIC) + _BODY.size
+SPIN_S = 0.002  # on a core of its own, poll this long for the next tick before waiting on the event loop
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,7 +44,10 @@ def encode_done(t_ns: int, seq: int) -> bytes:
 
 
 class LockstepPort:
-    """The daemon's end: binds ``host:port``, waits for SPTK, replies SPDN to whoever sent it."""
+    """The daemon's end: binds ``host:port``, waits for SPTK, replies SPDN to whoever sent it.
+
+    Per tick the cost is one ``recvfrom`` when the tick is already waiting; otherwise the task waits on a
+    future that a reader callback (registered once, on the first wait) completes when a datagram comes."""
 
     def __init__(self, host: str, port: int) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -48,27 +55,107 @@ class LockstepPort:
         self.sock.bind((host, port))
         self.bad_datagrams = 0
         self.backwards = 0
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._waiter: asyncio.Future[None] | None = None
+        self._spin: bool | None = None  # decided at the first wait (see _may_spin)
+        self._last_gap_s = 0.0  # wall time from the last SPDN to the next SPTK
+        self._done_at = 0.0
+        self.spun_ticks = 0
 
     async def next_tick(self, timeout_s: float) -> tuple[TickRequest, tuple[str, int]] | None:
         """The next valid tick request and its sender, or None after ``timeout_s`` without one."""
-        loop = asyncio.get_running_loop()
+        deadline: float | None = None
+        spin = self._may_spin() and self._last_gap_s < SPIN_S
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(64) if not spin else self._spin_recv()
+            except (BlockingIOError, InterruptedError):
+                spin = False
+                loop = asyncio.get_running_loop()
+                now = loop.time()
+                if deadline is None:
+                    deadline = now + timeout_s
+                if now >= deadline or not await self._readable(loop, deadline - now):
+                    return None
+                continue
+            req = parse_tick(data)
+            if req is None:
+                self.bad_datagrams += 1
+                continue
+            if self._done_at:
+                self._last_gap_s = time.monotonic() - self._done_at
+            return req, (str(addr[0]), int(addr[1]))
+
+    def _may_spin(self) -> bool:
+        """Poll instead of sleeping only on a core of our own (the sim pins the daemon to one CPU of several):
+        the tick then arrives without a scheduler wake-up. Never on a shared core, where it would starve the
+        sim; and only while ticks come quickly (``_last_gap_s``), so a real-time-paced sim costs no CPU."""
+        if self._spin is None:
+            try:
+                own_core = len(os.sched_getaffinity(0)) == 1 and (os.cpu_count() or 1) >= 2
+            except (AttributeError, OSError):
+                own_core = False
+            self._spin = own_core
+        return self._spin
+
+    def _spin_recv(self) -> tuple[bytes, tuple[str, int]]:
+        """``recvfrom`` polled for up to ``SPIN_S``; BlockingIOError when nothing came."""
+        until = time.monotonic() + SPIN_S
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(64)
+            except (BlockingIOError, InterruptedError):
+                if time.monotonic() >= until:
+                    raise
+                os.sched_yield()  # a busy machine: whoever else is runnable on this core goes first
+                continue
+            self.spun_ticks += 1
+            return data, addr
+
+    def _on_readable(self) -> None:
+        w = self._waiter
+        if w is None or w.done():
+            # nobody waits (the tick task reads the socket itself): stop watching until the next wait
+            if self._loop is not None:
+                self._loop.remove_reader(self.sock.fileno())
+                self._loop = None
+            return
+        w.set_result(None)
+
+    async def _readable(self, loop: asyncio.AbstractEventLoop, timeout_s: float) -> bool:
+        """True when the socket becomes readable within ``timeout_s``, False on the timeout."""
+        if self._loop is not loop:
+            if self._loop is not None:
+                self._loop.remove_reader(self.sock.fileno())
+            loop.add_reader(self.sock.fileno(), self._on_readable)
+            self._loop = loop
+        waiter: asyncio.Future[None] = loop.create_future()
+        self._waiter = waiter
+        timer = loop.call_later(timeout_s, _expire, waiter)
         try:
-            async with asyncio.timeout(timeout_s):
-                while True:
-                    data, addr = await loop.sock_recvfrom(self.sock, 64)
-                    req = parse_tick(data)
-                    if req is None:
-                        self.bad_datagrams += 1
-                        continue
-                    return req, (str(addr[0]), int(addr[1]))
+            await waiter
         except TimeoutError:
-            return None
+            return False
+        finally:
+            timer.cancel()
+            self._waiter = None
+        return True
 
     def done(self, req: TickRequest, addr: tuple[str, int]) -> None:
         try:
             self.sock.sendto(encode_done(req.t_ns, req.seq), addr)
         except OSError:
             self.bad_datagrams += 1
+        self._done_at = time.monotonic()
 
     def close(self) -> None:
+        if self._loop is not None:
+            with contextlib.suppress(Exception):  # the loop may be closed already
+                self._loop.remove_reader(self.sock.fileno())
+            self._loop = None
         self.sock.close()
+
+
+def _expire(waiter: asyncio.Future[None]) -> None:
+    if not waiter.done():
+        waiter.set_exception(TimeoutError())
