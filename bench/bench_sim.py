@@ -1,0 +1,146 @@
+"""Lockstep speed of `spero-onboard sim`: the whole runner (plant, emulated boards, Vicon) against the daemon
+as its own process, one UDP tick ping-pong per 10 ms tick (docs/ARCHITECTURE.md, "Lockstep").
+
+Prints, per scenario: simulated seconds, wall seconds of the tick loop (the daemon's start-up excluded),
+the real-time factor, and the per-tick cost of each side:
+
+- sim side: the runner's own work per tick (wall time of the loop minus the time spent waiting for SPDN),
+  and its CPU time per tick (which includes polling for SPDN);
+- daemon side: the round trip per tick, from the runner sending SPTK to it seeing SPDN (the daemon's
+  tick plus the two datagram hops; the runner records its row meanwhile), and the daemon process's CPU
+  time per tick (user + system, from /proc; includes its polling for the next tick);
+- wait: the runner's wall time per tick spent waiting for SPDN after recording its row.
+
+Run: ``.venv/bin/python bench/bench_sim.py`` (hover and a 60 s slice of bidirectional), or
+``--scenario hover``; ``--repeats N`` keeps the best run. The targets (issues 3 and 7) are a real-time
+factor of at least 20x; compare figures only on an idle machine (``uptime``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from sim.scenarios import SCENARIOS
+from sim.world import World
+
+DEFAULT = ("hover", "bidirectional")
+SLICE_S = 60.0
+CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def proc_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process (Linux /proc), NaN elsewhere."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+class TimedWorld(World):
+    """The runner, unchanged, with clocks around the loop and around each wait for SPDN."""
+
+    wait_s = 0.0
+    rtt_s = 0.0
+    _sent_at = 0.0
+    loop_wall_s = 0.0
+    daemon_cpu_s = 0.0
+    sim_cpu_s = 0.0
+    ticks = 0
+
+    def _send_tick(self, t_ns: int, seq: int) -> None:
+        super()._send_tick(t_ns, seq)
+        self._sent_at = time.perf_counter()
+
+    def _wait_done(self, seq: int, timeout_s: float) -> bool:
+        t0 = time.perf_counter()
+        try:
+            return super()._wait_done(seq, timeout_s)
+        finally:
+            t1 = time.perf_counter()
+            self.wait_s += t1 - t0
+            self.rtt_s += t1 - self._sent_at
+
+    def _loop(self, progress: object, wall0: float) -> None:
+        assert self.daemon.proc is not None
+        pid = self.daemon.proc.pid
+        self.wait_s = self.rtt_s = 0.0
+        d0, s0, w0 = proc_cpu_s(pid), time.process_time(), time.perf_counter()
+        try:
+            super()._loop(None, wall0)
+        finally:
+            self.loop_wall_s = time.perf_counter() - w0
+            self.sim_cpu_s = time.process_time() - s0
+            self.daemon_cpu_s = proc_cpu_s(pid) - d0
+            self.ticks = round(self.scenario.duration_s * self.loop_hz)
+
+
+def run_once(name: str, seed: int) -> dict[str, float]:
+    scenario = SCENARIOS[name]()
+    if scenario.duration_s > SLICE_S:
+        scenario = dataclasses.replace(scenario, duration_s=SLICE_S)
+    with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
+        world = TimedWorld(scenario, seed=seed, work_dir=Path(tmp), lift_feedforward=True)
+        rec = world.run(None)
+    n = max(world.ticks, 1)
+    return {
+        "sim_s": scenario.duration_s,
+        "wall_s": world.loop_wall_s,
+        "total_wall_s": rec.wall_time_s,
+        "rtf": scenario.duration_s / world.loop_wall_s,
+        "sim_ms": (world.loop_wall_s - world.wait_s) / n * 1e3,
+        "sim_cpu_ms": world.sim_cpu_s / n * 1e3,
+        "wait_ms": world.wait_s / n * 1e3,
+        "rtt_ms": world.rtt_s / n * 1e3,
+        "daemon_ms": world.daemon_cpu_s / n * 1e3,
+        "restarts": float(rec.daemon_restarts),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None)
+    ap.add_argument("--scenario", action="append", choices=sorted(SCENARIOS), help="repeatable; default both")
+    ap.add_argument("--repeats", type=int, default=1, help="runs per scenario; the fastest is printed")
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args(argv)
+    names = args.scenario or list(DEFAULT)
+    print(
+        f"machine: nproc {os.cpu_count()}, {cpu_model()}, Python {platform.python_version()}, "
+        f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}"
+    )
+    header = (
+        f"{'scenario':14s} {'sim s':>6s} {'wall s':>7s} {'RTF':>6s} {'sim ms/tick':>12s} "
+        f"{'(cpu)':>6s} {'daemon ms/tick':>15s} {'(cpu)':>6s} {'wait ms/tick':>13s}"
+    )
+    print(header)
+    for name in names:
+        runs = [run_once(name, args.seed) for _ in range(max(1, args.repeats))]
+        r = min(runs, key=lambda x: x["wall_s"])
+        print(
+            f"{name:14s} {r['sim_s']:6.1f} {r['wall_s']:7.2f} {r['rtf']:5.1f}x {r['sim_ms']:12.3f} "
+            f"{r['sim_cpu_ms']:6.3f} {r['rtt_ms']:15.3f} {r['daemon_ms']:6.3f} {r['wait_ms']:13.3f}"
+            + (f"  ({int(r['restarts'])} daemon restarts!)" if r["restarts"] else "")
+        )
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
