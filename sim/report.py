@@ -182,6 +182,22 @@ def control_bounds(rec: SimRecord) -> Expectation:
     )
 
 
+def trimmed_flight(rec: SimRecord, need_s: float) -> Expectation:
+    """Trimmed forward flight: FC2 in FW (vtol_state 4) with the quads off, for at least ``need_s``."""
+    vtol = rec.column("vtol_state")
+    quads = rec.column("quad_thrust_total_n")
+    speed = rec.column("airspeed_m_s")
+    dt = rec.rows[1][0] - rec.rows[0][0] if len(rec.rows) > 1 else 0.0
+    fw = [i for i in range(len(vtol)) if int(vtol[i]) == 4 and quads[i] < 0.5]
+    got = len(fw) * dt
+    top = max(speed) if speed else 0.0
+    return Expectation(
+        f"trimmed forward flight: FC2 in FW with the quads off for {need_s:.0f} s",
+        got >= need_s,
+        f"{got:.1f} s in FW with the quads off; top airspeed {top:.1f} m/s",
+    )
+
+
 def _is_subsequence(needle: Sequence[FlightState], hay: Sequence[FlightState]) -> bool:
     it = iter(hay)
     return all(any(h == n for h in it) for n in needle)
@@ -226,6 +242,8 @@ def expectations(
                     f"VTOL hover RMSE {k} no worse than the paper's", got <= paper, f"{got:.4f} vs paper {paper}"
                 )
             )
+    if scenario.require_fw_s > 0.0:
+        out.append(trimmed_flight(rec, scenario.require_fw_s))
     out.append(control_bounds(rec))
     for fault in rec.faults:
         out.append(Expectation(f"fault {fault['name']} ends safe", bool(fault.get("safe")), str(fault.get("outcome"))))

@@ -52,6 +52,7 @@ class Scenario:
     faults: tuple[FaultSpec, ...] = ()
     open_air: bool = False  # beyond the room (trimmed forward flight): no geofence
     pilot_obeys_flip: bool = True
+    require_fw_s: float = 0.0  # > 0: FC2 must fly FW with the quads off at least this long (trimmed flight)
     extra: dict[str, float] = field(default_factory=dict)
 
 
@@ -128,6 +129,7 @@ def trimmed_forward() -> Scenario:
         actions=tuple(actions),
         must_visit=(S.VTOL, S.FORWARD_FLIGHT, S.VTOL_INITIATION, S.VTOL),
         open_air=True,
+        require_fw_s=10.0,
     )
 
 
@@ -139,14 +141,16 @@ def _fault(
     *,
     duration_s: float | None = None,
     obeys_flip: bool = True,
+    pilot_delay_s: float = 0.0,
 ) -> Callable[[], Scenario]:
     def make() -> Scenario:
         base = bidirectional()
+        actions = tuple(Action(a.t_s + pilot_delay_s, a.changes) for a in base.actions)
         return Scenario(
             name=name,
             description=f"the bidirectional flight with fault {name!r} at {t_s:.0f} s",
-            duration_s=base.duration_s,
-            actions=base.actions,
+            duration_s=base.duration_s + pilot_delay_s,
+            actions=actions,
             must_visit=must_visit,
             final_state=final,
             faults=(FaultSpec(name, t_s, duration_s),),
@@ -179,9 +183,9 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "fc2-link-loss": _fault("fc2-link-loss", 41.5, None, (S.DECELERATION_PREPARATION,), duration_s=3.0),
     "fc1-reboot": _fault("fc1-reboot", 30.0, None, (S.VTOL,)),
     # FC2 flies the quads: rebooting it in the air drops the vehicle (as a real PX4 would). The scenario
-    # reboots it on the ground before arming, where the daemon must wait for it, send the origin again once
-    # its EKF navigates, and then fly the whole flight.
-    "fc2-reboot": _fault("fc2-reboot", 1.0, S.DISARMED, tuple(PAPER_ORDER[1:])),
+    # reboots it on the ground before arming (the pilot waits for the boards, 5 s later than usual), where the
+    # daemon must wait for it, send the origin again once its EKF navigates, and then fly the whole flight.
+    "fc2-reboot": _fault("fc2-reboot", 1.0, S.DISARMED, tuple(PAPER_ORDER[1:]), pilot_delay_s=5.0),
     "daemon-crash": _fault("daemon-crash", 30.0, S.DISARMED, (S.VTOL, S.FORWARD_FLIGHT)),
     "daemon-hang": _fault("daemon-hang", 30.0, None, (S.VTOL,)),
     "gust": _fault("gust", 20.0, S.DISARMED, tuple(PAPER_ORDER[1:])),
