@@ -110,7 +110,7 @@ max_ned_m = [7.0, 7.0, 0.5]
 [daemon]
 state_file = "{state_dir}/state.json"
 log_dir = "{log_dir}"
-settle_s = 0.5
+settle_s = 0.2
 
 [sim]
 lockstep = "127.0.0.1:{lockstep_port}"
