@@ -18,23 +18,27 @@ tick, in the order the core consumed them:
 - EVENT   each event the core said (JSON; not an input, kept for reading);
 - RESULT  written when the next tick starts (or at close): the state after the tick (-1 = still
           settling), its reason, and 8-byte blake2b digests of the ``ModeInputs`` and ``ModeOutput``
-          reprs, which replay compares.
+          values, which replay compares. The header's ``"digest"`` names how they are computed
+          (``digest``: marshal of the plain values; logs from before the key: ``repr_digest``).
 
 Unknown record kinds are skipped by the reader (counted), so a later version can add kinds.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import hashlib
 import json
 import logging
+import marshal
 import math
 import struct
 import zlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from spero_onboard.app.preflight import LoopHealth
 from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
@@ -68,9 +72,64 @@ SETTLING = -1
 MAX_PAYLOAD = 1 << 24
 
 
-def digest(obj: object) -> bytes:
+#: how RESULT digests are computed, named in each segment's header (``"digest"``); a header without the
+#: key is from before it existed and used ``repr_digest``
+DIGEST_MARSHAL = "marshal2-blake2b8"
+DIGEST_REPR = "repr-blake2b8"
+_PLAIN_TYPES = frozenset({float, int, bool, str, bytes, type(None)})
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def repr_digest(obj: object) -> bytes:
     """8-byte digest of an object's repr (dataclass reprs are deterministic, floats exact)."""
     return hashlib.blake2b(repr(obj).encode(), digest_size=8).digest()
+
+
+def _plain(v: object) -> object:
+    """``v`` as plain values marshal takes: a dataclass as (class name, *fields), an enum as (class name,
+    value), tuples and lists as tuples, dicts kept in order. Anything else raises ValueError."""
+    t = type(v)
+    if t in _PLAIN_TYPES:
+        return v
+    if isinstance(v, enum.Enum):
+        return (t.__name__, v.value)
+    names = _FIELD_NAMES.get(t)
+    if names is None:
+        names = tuple(f.name for f in dataclasses.fields(t)) if dataclasses.is_dataclass(t) else ()
+        _FIELD_NAMES[t] = names
+    if names:
+        return (t.__name__, *[_plain(getattr(v, n)) for n in names])
+    if t is tuple or t is list:
+        return tuple([_plain(x) for x in v])  # type: ignore[attr-defined]
+    if t is dict:
+        d: dict[object, object] = v  # type: ignore[assignment]
+        if all(type(x) in _PLAIN_TYPES for x in d.values()):
+            return d
+        return {k: _plain(x) for k, x in d.items()}
+    raise ValueError(f"no plain form for {t.__name__}")
+
+
+def digest(obj: object) -> bytes:
+    """8-byte digest of an object's value (``DIGEST_MARSHAL``): its plain form (``_plain``) in marshal
+    format 2 (no back-references, so equal values give equal bytes; floats as their IEEE bits). About
+    half the cost of ``repr_digest``: no float-to-text conversions. Something without a plain form
+    falls back to its repr."""
+    try:
+        data = marshal.dumps(cast(Any, _plain(obj)), 2)
+    except ValueError:
+        data = b"repr:" + repr(obj).encode()
+    return hashlib.blake2b(data, digest_size=8).digest()
+
+
+DIGESTS: dict[str, Callable[[object], bytes]] = {DIGEST_MARSHAL: digest, DIGEST_REPR: repr_digest}
+
+
+def digest_for(header: Mapping[str, Any]) -> Callable[[object], bytes]:
+    """The digest function a segment's header names (``repr_digest`` for a header without one)."""
+    name = str(header.get("digest", DIGEST_REPR))
+    if name not in DIGESTS:
+        raise RawLogError(f"raw log header names digest {name!r}; this reader knows {', '.join(sorted(DIGESTS))}")
+    return DIGESTS[name]
 
 
 # --- codecs (pure) -------------------------------------------------------------------------------
@@ -164,6 +223,7 @@ class TickTracker:
     inputs: ModeInputs | None = None
     output: ModeOutput | None = None
     open: bool = False
+    digest: Callable[[object], bytes] = digest
 
     def start(self) -> None:
         self.inputs, self.output, self.open = None, None, True
@@ -173,8 +233,8 @@ class TickTracker:
         return TickResult(
             None if out is None else out.state,
             "" if out is None else out.reason,
-            digest(self.inputs) if self.inputs is not None else bytes(8),
-            digest(out) if out is not None else bytes(8),
+            self.digest(self.inputs) if self.inputs is not None else bytes(8),
+            self.digest(out) if out is not None else bytes(8),
         )
 
 
@@ -201,6 +261,7 @@ class RawLogWriter:
     ) -> None:
         self.header = dict(header)
         self.header["format"] = VERSION
+        self.header["digest"] = DIGEST_MARSHAL
         self.counters = RawLogCounters()
         self.last_error = ""
         self.tick = TickTracker()

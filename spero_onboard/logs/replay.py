@@ -23,7 +23,7 @@ import json
 import logging
 import tempfile
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,6 +57,7 @@ from spero_onboard.logs.rawlog import (
     decode_loop,
     decode_mocap,
     decode_result,
+    digest_for,
     read_segment,
     segments,
 )
@@ -244,8 +245,8 @@ class ReplayGround:
 class _ResultRecorder:
     """The replayed core's InputRecorder: keeps what it needs to compute each tick's result."""
 
-    def __init__(self) -> None:
-        self.tick = TickTracker()
+    def __init__(self, digest: Callable[[object], bytes] | None = None) -> None:
+        self.tick = TickTracker() if digest is None else TickTracker(digest=digest)
 
     def record(self, kind: str, t_ns: int, item: object) -> None:
         if kind == "tick":
@@ -292,7 +293,7 @@ def _session(name: str, lc: LinkConfig, rpm_hz: float, port: ReplayFcPort) -> Fc
 def build_replay_core(header: Mapping[str, Any], scratch: Path) -> tuple[DaemonCore, _Feed, _ResultRecorder]:
     cfg = replay_config(header, scratch)
     feed = _Feed()
-    recorder = _ResultRecorder()
+    recorder = _ResultRecorder(digest_for(header))  # the digest the recording used
     state_file = None
     if header.get("state_file_text") is not None:
         path = scratch / "state.json"
