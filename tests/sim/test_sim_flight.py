@@ -47,3 +47,9 @@ def test_same_seed_same_flight_and_another_seed_differs() -> None:
     assert a.rows != c.rows  # the seed really drives the noise
     assert transitions(a)["aborts"] == []
     assert hover_rmse(a)["duration_s"] > 5.0
+    # same seed, same report: everything but the wall-clock time it took
+    reports = [build_report(r, scenario, sim_time_s=25.0, no_ff=None, versions={}) for r in (a, b, c)]
+    for r in reports:
+        r.pop("wall_time_s")
+    assert reports[0] == reports[1]
+    assert reports[0]["rmse"] != reports[2]["rmse"]
