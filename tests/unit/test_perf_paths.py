@@ -1,0 +1,130 @@
+"""The fast paths added for lockstep speed keep their meaning: the raw log's value digest (and which
+digest a log names), the FC-link telemetry subset, and the lockstep port's datagram handling."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import socket
+
+import pytest
+
+from spero_onboard.app.lockstep import LockstepPort, encode_tick
+from spero_onboard.app.telemetry import LINK_KEYS, link_values, named_values
+from spero_onboard.core.messages import ActuatorSetpoint, Event, ModeInputs, ModeOutput
+from spero_onboard.core.states import Command, FlightState, VtolMode
+from spero_onboard.logs.rawlog import (
+    DIGEST_MARSHAL,
+    DIGEST_REPR,
+    RawLogError,
+    digest,
+    digest_for,
+    repr_digest,
+)
+from tests.conftest import free_udp_port
+
+pytestmark = pytest.mark.unit
+
+
+def _out(**tel: float) -> ModeOutput:
+    return ModeOutput(
+        FlightState.VTOL,
+        "",
+        ActuatorSetpoint(0.5, 0.1, 0.2, math.nan, 0.0, -0.25),
+        VtolMode.MC,
+        True,
+        True,
+        False,
+        (Event("info", "x"),),
+        dict(tel),
+    )
+
+
+def test_digest_equal_values_equal_digest_any_field_change_differs() -> None:
+    a = ModeInputs(arm=True, command=Command.VTOL, rotor_speed_rad_s=80.0, yaw_rad=0.1)
+    b = ModeInputs(arm=True, command=Command.VTOL, rotor_speed_rad_s=80.0, yaw_rad=0.1)
+    assert digest(a) == digest(b)
+    assert digest(a) != digest(ModeInputs(arm=True, command=Command.VTOL, rotor_speed_rad_s=80.0, yaw_rad=0.1000001))
+    assert digest(a) != digest(ModeInputs(arm=True, command=Command.NULL, rotor_speed_rad_s=80.0, yaw_rad=0.1))
+    assert digest(a) != digest(ModeInputs(arm=True, command=Command.VTOL, rotor_speed_rad_s=None, yaw_rad=0.1))
+    assert digest(ModeInputs(yaw_rad=0.0)) != digest(ModeInputs(yaw_rad=-0.0))  # as repr tells them apart
+
+
+def test_digest_of_outputs_covers_nested_values_and_telemetry_order() -> None:
+    assert digest(_out(yaw_error_rad=0.1)) == digest(_out(yaw_error_rad=0.1))
+    assert digest(_out(yaw_error_rad=0.1)) != digest(_out(yaw_error_rad=0.2))
+    assert digest(_out(a=1.0, b=2.0)) != digest(_out(b=2.0, a=1.0))  # order counts, as in repr
+    changed = ModeOutput(FlightState.VTOL, "", ActuatorSetpoint(0.5, 0.1, 0.2, math.nan, 0.0, -0.5))
+    assert digest(changed) != digest(ModeOutput(FlightState.VTOL, "", ActuatorSetpoint(0.5, 0.1, 0.2, math.nan, 0.0)))
+
+
+def test_digest_of_a_value_without_plain_form_falls_back_to_its_repr() -> None:
+    class Odd:
+        def __repr__(self) -> str:
+            return "Odd()"
+
+    assert digest(Odd()) == digest(Odd())
+    assert len(digest(Odd())) == 8
+
+
+def test_digest_for_names_the_recording_digest() -> None:
+    assert digest_for({"digest": DIGEST_MARSHAL}) is digest
+    assert digest_for({}) is repr_digest  # a log from before the header named it
+    assert digest_for({"digest": DIGEST_REPR}) is repr_digest
+    with pytest.raises(RawLogError, match="sha512"):
+        digest_for({"digest": "sha512"})
+
+
+def test_only_the_link_keys_go_over_the_fc_links() -> None:
+    tel = {"yaw_error_rad": 0.1, "tilt_model_left": 3.0, "rotor_speed_rad_s": 80.0, "rail_model": 0.2}
+    assert link_values(tel) == {"yaw_error_rad": 0.1, "rotor_speed_rad_s": 80.0}
+    names = [n for n, _ in named_values(link_values(tel), extra={"state": 3.0})]
+    assert names == ["rotor_w", "yaw_err", "state"]
+    assert {"rotor_speed_rad_s", "rotor_speed_target_rad_s", "yaw_torque_cmd_n_m"} <= LINK_KEYS
+
+
+def test_lockstep_port_reads_a_waiting_tick_skips_junk_and_answers_the_sender() -> None:
+    port_no = free_udp_port()
+    port = LockstepPort("127.0.0.1", port_no)
+    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sim.bind(("127.0.0.1", 0))
+    sim.settimeout(2.0)
+    try:
+        sim.sendto(b"junk", ("127.0.0.1", port_no))
+        sim.sendto(encode_tick(10_000_000, 1), ("127.0.0.1", port_no))
+
+        async def go() -> None:
+            got = await port.next_tick(2.0)
+            assert got is not None
+            req, addr = got
+            assert (req.t_ns, req.seq) == (10_000_000, 1)
+            assert port.bad_datagrams == 1
+            port.done(req, addr)
+
+        asyncio.run(go())
+        data = sim.recv(64)
+        assert data[:4] == b"SPDN"
+    finally:
+        sim.close()
+        port.close()
+
+
+def test_lockstep_port_waits_on_the_loop_for_a_tick_sent_later_and_times_out_without_one() -> None:
+    port_no = free_udp_port()
+    port = LockstepPort("127.0.0.1", port_no)
+    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+
+        async def go() -> None:
+            loop = asyncio.get_running_loop()
+            # the tick is sent by a callback once the port is waiting (no sleep: the loop runs it)
+            loop.call_soon(sim.sendto, encode_tick(20_000_000, 2), ("127.0.0.1", port_no))
+            got = await port.next_tick(5.0)
+            assert got is not None
+            assert got[0].seq == 2
+            assert await port.next_tick(0.01) is None  # nothing sent: the timeout says so
+
+        asyncio.run(go())
+    finally:
+        sim.close()
+        port.close()
