@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import shutil
 import signal
 import socket
 import struct
@@ -525,10 +526,14 @@ def run_scenario(
     """Fly one scenario; returns the record and what was written."""
     if out_dir is not None:
         work = out_dir / ("run" if lift_feedforward else "run-no-feedforward")
-        work.mkdir(parents=True, exist_ok=True)
+        if work.exists():
+            shutil.rmtree(work)  # a previous flight's logs must not mix with this one's
+        work.mkdir(parents=True)
         world = World(scenario, seed=seed, work_dir=work, lift_feedforward=lift_feedforward, realtime=realtime)
         rec = world.run(progress)
         files = [world.config_path, work / "daemon.log"]
+        if lift_feedforward:
+            files.insert(0, _collect_tlog(work / "logs", out_dir / "flight.tlog"))
     else:
         with tempfile.TemporaryDirectory(prefix="spero-sim-") as tmp:
             world = World(scenario, seed=seed, work_dir=Path(tmp), lift_feedforward=lift_feedforward, realtime=realtime)
@@ -537,6 +542,16 @@ def run_scenario(
     _judge_faults(rec)
     info = RunInfo(sim_time_s=scenario.duration_s, files=files, versions={"spero-onboard": __version__})
     return rec, info
+
+
+def _collect_tlog(log_dir: Path, dest: Path) -> Path:
+    """DIR/flight.tlog: the daemon's tlogs of this flight (one per daemon start, rotated parts in order)
+    joined into one. A tlog is a plain sequence of (timestamp, frame) records, so joining keeps it valid."""
+    parts = sorted(log_dir.glob("*/flight-*.tlog"))
+    with dest.open("wb") as out:
+        for part in parts:
+            out.write(part.read_bytes())
+    return dest
 
 
 def _judge_faults(rec: SimRecord) -> None:
