@@ -86,8 +86,10 @@ class ModesConfig:
     home_angle_tol_rad: float = 0.05  # |rotor angle - lock angle| below this = "homed"
     min_forward_height_m: float = 1.0  # above the floor, to start the forward transition (the sim's room)
     back_transition_speed_m_s: float = 10.0  # FORWARD_FLIGHT -> VTOL_INITIATION only below this
-    fw_trim_speed_m_s: float = 20.0  # FC2 to FW above this (the wing carries the weight)
-    fw_trim_hysteresis_m_s: float = 2.0  # back to MC below trim - hysteresis
+    fw_trim_speed_m_s: float = 20.0  # the wing carries the weight (FC2's VT_ARSP_TRANS: its quads stop above it)
+    # FC2's FW request (TRANSITION_TO_FW, PX4 completes it at VT_ARSP_TRANS) from this speed: the paper's hybrid limit
+    fw_request_speed_m_s: float = 10.0
+    fw_trim_hysteresis_m_s: float = 2.0  # FC2 back to MC below fw_request_speed - hysteresis
     # --- geometry without sensors: servo model (actuator units per second) + margin ------------------
     tilt_slew_per_s: float = 2.0 / 0.3  # 180 deg (-1..+1) in 0.3 s
     rail_slew_per_s: float = 2.0 / 0.5  # 0.05 m (-1..+1) in 0.5 s
@@ -129,6 +131,7 @@ class ModesConfig:
             "home_angle_tol_rad",
             "back_transition_speed_m_s",
             "fw_trim_speed_m_s",
+            "fw_request_speed_m_s",
             "tilt_slew_per_s",
             "rail_slew_per_s",
             "servo_reached_tol",
@@ -147,11 +150,15 @@ class ModesConfig:
                 f"modes.fw_trim_hysteresis_m_s: {self.fw_trim_hysteresis_m_s} must be < fw_trim_speed_m_s "
                 f"({self.fw_trim_speed_m_s})"
             )
-        if self.back_transition_speed_m_s >= self.fw_trim_speed_m_s - self.fw_trim_hysteresis_m_s:
+        if self.fw_trim_hysteresis_m_s >= self.fw_request_speed_m_s:
             problems.append(
-                f"modes.back_transition_speed_m_s: {self.back_transition_speed_m_s} must be below the MC switch "
-                "speed fw_trim_speed_m_s - fw_trim_hysteresis_m_s "
-                f"({self.fw_trim_speed_m_s - self.fw_trim_hysteresis_m_s})"
+                f"modes.fw_trim_hysteresis_m_s: {self.fw_trim_hysteresis_m_s} must be < fw_request_speed_m_s "
+                f"({self.fw_request_speed_m_s})"
+            )
+        if self.fw_request_speed_m_s > self.fw_trim_speed_m_s:
+            problems.append(
+                f"modes.fw_request_speed_m_s: {self.fw_request_speed_m_s} must be <= fw_trim_speed_m_s "
+                f"({self.fw_trim_speed_m_s})"
             )
         if abs(self.flip_same_deg - self.flip_opposite_deg) <= 2.0 * self.flip_tol_deg:
             problems.append(

@@ -288,14 +288,20 @@ class FlightModeCore:
         return _Drive(RotorMode.LOCK, None, CbConfig.Z_NEG_OPPOSITE, True, "forward", mc, True)
 
     def _fc2_forward(self, i: ModeInputs) -> VtolMode:
-        """FW above the wing's trim speed, MC below trim - hysteresis; MC while slowing for the back transition."""
+        """FW requested from ``fw_request_speed_m_s`` (the paper's hybrid limit), MC below it - hysteresis; MC on
+        the VTOL command (slowing for the back transition) or with the speed unknown.
+
+        Stock PX4: the FW request starts TRANSITION_TO_FW (quads hold altitude, the counterbalances push); PX4
+        itself completes to FW (quads off) at VT_ARSP_TRANS = the wing's trim speed, or aborts to MC after
+        VT_TRANS_TIMEOUT. Requesting only at trim speed would never get there: MC position mode caps the speed
+        at MPC_VEL_MANUAL."""
         v = i.horizontal_speed_m_s
         m = self.modes
         if i.command != Command.FORWARD_FLIGHT or v is None or not math.isfinite(v):
             self._fw = False
-        elif v >= m.fw_trim_speed_m_s:
+        elif v >= m.fw_request_speed_m_s:
             self._fw = True
-        elif v < m.fw_trim_speed_m_s - m.fw_trim_hysteresis_m_s:
+        elif v < m.fw_request_speed_m_s - m.fw_trim_hysteresis_m_s:
             self._fw = False
         return VtolMode.FW if self._fw else VtolMode.MC
 

@@ -167,14 +167,19 @@ def test_flip_announcements_and_forward_flight_geometry() -> None:
     assert outs[-1].state == S.FORWARD_FLIGHT
 
 
-def test_fc2_goes_fw_above_trim_speed_with_hysteresis_and_mc_when_slowing() -> None:
+def test_fc2_asked_for_fw_from_the_hybrid_limit_with_hysteresis_and_mc_when_slowing() -> None:
+    """FW is requested at fw_request_speed_m_s (10 m/s, the paper's hybrid limit), not at the trim speed:
+    PX4's TRANSITION_TO_FW then lets the counterbalances accelerate the vehicle to VT_ARSP_TRANS."""
     c = core(S.FORWARD_FLIGHT, forward_speed_limit_m_s=30.0)  # open air: the governor allows trim speed
     ff = replace(BASE, command=C.FORWARD_FLIGHT, wing_flip_deg=190.0, forward_thrust_stick=0.5)
-    assert c.step(replace(ff, horizontal_speed_m_s=15.0), 0.01).fc2_vtol_request == VtolMode.MC
-    assert c.step(replace(ff, horizontal_speed_m_s=20.5), 0.02).fc2_vtol_request == VtolMode.FW
-    assert c.step(replace(ff, horizontal_speed_m_s=18.5), 0.03).fc2_vtol_request == VtolMode.FW  # hysteresis
-    assert c.step(replace(ff, horizontal_speed_m_s=17.5), 0.04).fc2_vtol_request == VtolMode.MC
+    assert c.step(replace(ff, horizontal_speed_m_s=9.5), 0.01).fc2_vtol_request == VtolMode.MC
+    assert c.step(replace(ff, horizontal_speed_m_s=10.0), 0.02).fc2_vtol_request == VtolMode.FW
+    assert c.step(replace(ff, horizontal_speed_m_s=8.5), 0.03).fc2_vtol_request == VtolMode.FW  # hysteresis
+    assert c.step(replace(ff, horizontal_speed_m_s=7.5), 0.04).fc2_vtol_request == VtolMode.MC
+    assert c.step(replace(ff, horizontal_speed_m_s=9.5), 0.045).fc2_vtol_request == VtolMode.MC
     assert c.step(replace(ff, horizontal_speed_m_s=21.0), 0.05).fc2_vtol_request == VtolMode.FW
+    assert c.step(replace(ff, horizontal_speed_m_s=math.nan), 0.055).fc2_vtol_request == VtolMode.MC  # unknown
+    assert c.step(replace(ff, horizontal_speed_m_s=21.0), 0.058).fc2_vtol_request == VtolMode.FW
     out = c.step(replace(ff, horizontal_speed_m_s=21.0), 0.06)
     assert out.telemetry["cb_thrust_left_n"] == pytest.approx(0.5 * PAPER.cb_max_thrust_n)  # half the slider
     slowing = c.step(replace(ff, command=C.VTOL, horizontal_speed_m_s=21.0), 0.07)
