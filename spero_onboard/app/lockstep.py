@@ -18,6 +18,7 @@ TICK_MAGIC = b"SPTK"
 DONE_MAGIC = b"SPDN"
 _BODY = struct.Struct("<QI")
 DATAGRAM_LEN = len(TICK_MAGIC) + _BODY.size
+YIELD_EVERY = 8  # ticks between two explicit yields to the event loop
 SPIN_S = 0.002  # on a core of its own, poll this long for the next tick before waiting on the event loop
 
 
@@ -61,9 +62,14 @@ class LockstepPort:
         self._last_gap_s = 0.0  # wall time from the last SPDN to the next SPTK
         self._done_at = 0.0
         self.spun_ticks = 0
+        self._calls = 0
 
     async def next_tick(self, timeout_s: float) -> tuple[TickRequest, tuple[str, int]] | None:
         """The next valid tick request and its sender, or None after ``timeout_s`` without one."""
+        self._calls += 1
+        if self._calls % YIELD_EVERY == 0:
+            # a tick found at once never yields to the event loop: let it run now and then (signal handlers)
+            await asyncio.sleep(0)
         deadline: float | None = None
         spin = self._may_spin() and self._last_gap_s < SPIN_S
         while True:

@@ -128,3 +128,31 @@ def test_lockstep_port_waits_on_the_loop_for_a_tick_sent_later_and_times_out_wit
     finally:
         sim.close()
         port.close()
+
+
+def test_lockstep_port_lets_the_event_loop_run_while_ticks_keep_coming() -> None:
+    """Ticks that are always already waiting must not starve the loop (signal handlers run on it)."""
+    port_no = free_udp_port()
+    port = LockstepPort("127.0.0.1", port_no)
+    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for seq in range(20):
+            sim.sendto(encode_tick(seq * 10_000_000, seq), ("127.0.0.1", port_no))
+
+        async def go() -> int | None:
+            ran: list[int] = []
+            asyncio.get_running_loop().call_soon(ran.append, 1)
+            for seq in range(20):
+                got = await port.next_tick(2.0)
+                assert got is not None
+                assert got[0].seq == seq
+                if ran:
+                    return seq
+            return None
+
+        seen_at = asyncio.run(go())
+        assert seen_at is not None
+        assert seen_at < 10
+    finally:
+        sim.close()
+        port.close()
