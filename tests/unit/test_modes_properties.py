@@ -1,9 +1,10 @@
 """Property tests (hypothesis) over random input sequences through the whole FlightModeCore:
 kill reaches KILL on the same tick from every state; the rotor is never driven to spin up outside
 ROTOR_SPIN_UP, VTOL, DECELERATION_PREPARATION and ROTOR_ACCELERATION; no actuator value leaves [-1, 1]
-(NaN only on the servos, where it means hold); every transition follows the paper's order; and no state
-is entered twice while the inputs stay the same (no abort/return pair oscillates, no abort is retried
-silently).
+(NaN only on the servos, where it means hold); every transition follows the paper's order; and while
+the inputs stay the same no pair of states ping-pongs (A -> B -> A -> B) and no attempt is made twice
+(an attempt: leaving a state the machine can rest in, or VTOL_INITIATION -> FORWARD_FLIGHT_INITIATION),
+i.e. no abort/return pair oscillates and no abort is retried silently.
 
 Derandomized (a fixed sequence of examples derived from the test, no example database) so CI is
 reproducible; the strategies put extra weight on the boundary values where bugs were found (the homing
@@ -89,6 +90,26 @@ PROFILE = settings(
 _FOUND_LOCK = [(ModeInputs(rotor_speed_rad_s=_H, rotor_angle_rad=4.0), 1)]
 
 
+# states the machine can rest in: leaving one of them is an attempt (the transitional states only finish
+# or abort); VTOL_INITIATION -> FORWARD_FLIGHT_INITIATION reverses a back transition: an attempt too
+RESTING = {S.DISARMED, S.ARMED, S.VTOL, S.FORWARD_FLIGHT, S.KILL}
+
+
+def _is_attempt(step: tuple[FlightState, FlightState]) -> bool:
+    return step[0] in RESTING or step == (S.VTOL_INITIATION, S.FORWARD_FLIGHT_INITIATION)
+
+
+def _check_not_taken(
+    taken: list[tuple[FlightState, FlightState]], step: tuple[FlightState, FlightState], inputs: ModeInputs
+) -> None:
+    """``taken``: the transitions since the inputs last changed. No ping-pong, no attempt made twice."""
+    path = " -> ".join(f"{a.name}>{b.name}" for a, b in taken)
+    a, b = step
+    assert taken[-2:] != [(a, b), (b, a)], f"{a.name} <-> {b.name} ping-pong after [{path}], inputs {inputs}"
+    assert not (_is_attempt(step) and step in taken), f"{a.name} -> {b.name} tried again after [{path}], {inputs}"
+    taken.append(step)
+
+
 def _check_actuators(out_state: FlightState, values: tuple[float, ...]) -> None:
     for idx, v in enumerate(values):
         if math.isnan(v):
@@ -107,19 +128,18 @@ def test_random_sequences_keep_every_invariant(initial: FlightState, seq: list[t
     t = 0.0
     prev_target: float | None = None
     last_inputs: ModeInputs | None = None
-    entered: list[FlightState] = []  # states entered since the inputs last changed
+    taken: list[tuple[FlightState, FlightState]] = []  # transitions since the inputs last changed
     for inputs, ticks in seq:
         if inputs != last_inputs:
-            entered = []
+            taken = []
         last_inputs = inputs
         for _ in range(ticks):
             t += 0.01
             out = core.step(inputs, t)
-            # no oscillation: with the same inputs, no state is entered twice (A -> B -> A is an abort back
-            # to where it came from; A -> B -> A -> B is a retry or a flip)
+            # no oscillation: with the same inputs no ping-pong and no attempt twice (A -> B -> A is an abort
+            # back to where it came from; A -> B -> A -> B is a flip, VTOL -> 4 -> 9 -> VTOL -> 4 a retry)
             if out.state != prev:
-                assert out.state not in entered, f"{[s.name for s in entered]} -> {out.state.name}, inputs {inputs}"
-                entered.append(out.state)
+                _check_not_taken(taken, (prev, out.state), inputs)
             # kill: same tick, from every state
             if inputs.kill:
                 assert out.state == S.KILL
@@ -190,21 +210,21 @@ long_ticks_st = st.one_of(st.integers(1, 60), st.integers(1, 60), st.just(1100))
     initial=st.sampled_from(list(FlightState)),
     seq=st.lists(st.tuples(nominal_st, long_ticks_st), min_size=1, max_size=5),
 )
-def test_no_state_is_re_entered_while_the_inputs_stay_the_same(
+def test_no_attempt_repeats_while_the_inputs_stay_the_same(
     initial: FlightState, seq: list[tuple[ModeInputs, int]]
 ) -> None:
-    """With the inputs unchanged no state is entered twice: an abort is never followed by a return to the
-    aborted state, neither tick by tick (the VTOL_INITIATION / FORWARD_FLIGHT_INITIATION flip with mocap
-    lost) nor after a timeout (a silent retry)."""
+    """With the inputs unchanged an abort is never followed by the same attempt again, neither tick by
+    tick (the VTOL_INITIATION / FORWARD_FLIGHT_INITIATION flip with mocap lost) nor after a timeout
+    (VTOL -> DECELERATION_PREPARATION -> ... -> VTOL -> DECELERATION_PREPARATION, a silent retry); the way
+    back after an abort (ROTOR_ACCELERATION -> VTOL again) is fine."""
     core = FlightModeCore(ModesConfig(), CTRL, ActuatorConfig(), PAPER, initial=initial, now_s=0.0)
     t = 0.0
     state = initial
     for inputs, ticks in seq:
-        entered: list[FlightState] = []  # A -> B -> A (an abort back) is fine, A -> B -> A -> B is not
+        taken: list[tuple[FlightState, FlightState]] = []
         for _ in range(ticks):
             t += 0.01
             out = core.step(inputs, t)
             if out.state != state:
-                assert out.state not in entered, f"{[s.name for s in entered]} -> {out.state.name}, inputs {inputs}"
-                entered.append(out.state)
+                _check_not_taken(taken, (state, out.state), inputs)
                 state = out.state
