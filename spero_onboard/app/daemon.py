@@ -21,6 +21,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 from spero_onboard import __version__
 from spero_onboard.app.core import DaemonCore
@@ -49,6 +50,15 @@ log = logging.getLogger("spero_onboard.daemon")
 
 LOCKSTEP_POLL_S = 0.2  # how often the lockstep loop looks at the stop flag while waiting for a tick
 OVERRUN_WINDOW = 200  # ticks in the recent-overrun fraction
+
+
+@runtime_checkable
+class DeferredLogs(Protocol):
+    """Logs that can queue a tick's records and write them later (spero_onboard/logs FlightLogs)."""
+
+    deferred: bool
+
+    def write_deferred(self) -> None: ...
 
 
 @dataclass(slots=True)
@@ -248,21 +258,31 @@ class Daemon:
     async def _lockstep_loop(self, port: LockstepPort) -> None:
         clock = self.clock
         assert isinstance(clock, ManualClock)
-        while True:
-            got = await port.next_tick(LOCKSTEP_POLL_S)
-            if got is None:
+        # the flight logs queue what a tick gives them and write it after SPDN, while the sim steps
+        logs = self.recorder if isinstance(self.recorder, DeferredLogs) else None
+        if logs is not None:
+            logs.deferred = True
+        try:
+            while True:
+                got = await port.next_tick(LOCKSTEP_POLL_S)
+                if got is None:
+                    if self._should_stop():
+                        return
+                    continue
+                req, addr = got
+                if req.t_ns < clock.monotonic_ns():
+                    port.backwards += 1
+                else:
+                    clock.set_ns(req.t_ns)
+                    self._one_tick(req.t_ns)
+                port.done(req, addr)
+                if logs is not None:
+                    logs.write_deferred()
                 if self._should_stop():
                     return
-                continue
-            req, addr = got
-            if req.t_ns < clock.monotonic_ns():
-                port.backwards += 1
-            else:
-                clock.set_ns(req.t_ns)
-                self._one_tick(req.t_ns)
-            port.done(req, addr)
-            if self._should_stop():
-                return
+        finally:
+            if logs is not None:
+                logs.deferred = False  # writes anything still queued
 
     def _one_tick(self, now_ns: int) -> None:
         core = self.core

@@ -76,7 +76,11 @@ def run_info(
 
 
 class FlightLogs:
-    """The three logs of one run. ``frame_log`` is the links' FrameLog; ``record`` is the core's InputRecorder."""
+    """The three logs of one run. ``frame_log`` is the links' FrameLog; ``record`` is the core's InputRecorder.
+
+    ``deferred = True`` (the daemon sets it in lockstep): ``record`` and the frame log only queue what
+    they are given, and ``write_deferred()`` writes it all, in the same order, once the tick has answered;
+    so the sim does not wait for the logs. ``flush`` and ``close`` write what is queued first."""
 
     def __init__(
         self, log_dir: Path, info: RunInfo, *, clock_now_ns: int, wall_now_ns: int, limits: LogLimits | None = None
@@ -120,11 +124,24 @@ class FlightLogs:
         self.state = "SETTLING"
         self.deleted: list[Path] = []
         self.closed = False
+        self._deferred = False
+        self._pending: list[tuple[str, int, object]] = []
         self.enforce_cap()
 
     @property
     def frame_log(self) -> TlogWriter:
         return self.tlog
+
+    @property
+    def deferred(self) -> bool:
+        return self._deferred
+
+    @deferred.setter
+    def deferred(self, on: bool) -> None:
+        if not on:
+            self.write_deferred()
+        self._deferred = on
+        self.tlog.deferred = on
 
     def enforce_cap(self) -> None:
         keep = [w.path for w in self._writers()]
@@ -136,6 +153,19 @@ class FlightLogs:
 
     # --- InputRecorder ---------------------------------------------------------------------------
     def record(self, kind: str, t_ns: int, item: object) -> None:
+        if self._deferred:
+            self._pending.append((kind, t_ns, item))
+            return
+        self._record(kind, t_ns, item)
+
+    def write_deferred(self) -> None:
+        """Write what was queued while ``deferred`` (the tlog's frames, then the core's records)."""
+        self.tlog.write_deferred()
+        pending, self._pending = self._pending, []
+        for kind, t_ns, item in pending:
+            self._record(kind, t_ns, item)
+
+    def _record(self, kind: str, t_ns: int, item: object) -> None:
         self.raw.record(kind, t_ns, item)
         if kind == "tick":
             self.tlog.maybe_flush(t_ns)
@@ -152,11 +182,14 @@ class FlightLogs:
                     self.flush()
 
     def flush(self) -> None:
+        if self._pending:
+            self.write_deferred()
         for w in self._writers():
             w.flush()
 
     def close(self) -> None:
         if not self.closed:
+            self.write_deferred()
             for w in self._writers():
                 w.close()
             self.closed = True

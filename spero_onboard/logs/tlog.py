@@ -44,9 +44,23 @@ class TlogWriter:
         self.rejected = 0
         self.last_error = ""
         self._timer = FlushTimer(flush_interval_ns)
+        self.deferred = False  # True: frames are queued until write_deferred() (the daemon in lockstep)
+        self._pending: list[tuple[str, str, int, bytes]] = []
 
     def record(self, direction: str, link: str, t_ns: int, raw: bytes) -> None:
         """One frame (``FrameLog``). A frame that is not one whole MAVLink frame is counted and skipped."""
+        if self.deferred:
+            self._pending.append((direction, link, t_ns, raw))
+            return
+        self._record(direction, link, t_ns, raw)
+
+    def write_deferred(self) -> None:
+        """Write the frames queued while ``deferred``, in order."""
+        pending, self._pending = self._pending, []
+        for direction, link, t_ns, raw in pending:
+            self._record(direction, link, t_ns, raw)
+
+    def _record(self, direction: str, link: str, t_ns: int, raw: bytes) -> None:
         if not raw or raw[0] not in (MAVLINK1_MAGIC, MAVLINK2_MAGIC):
             self.rejected += 1
             self.last_error = f"{link} {direction}: not a MAVLink frame ({raw[:4].hex()}...), not logged"
@@ -62,9 +76,12 @@ class TlogWriter:
             self.flush()
 
     def flush(self) -> None:
+        if self._pending:
+            self.write_deferred()
         self.file.flush()
 
     def close(self) -> None:
+        self.write_deferred()
         self.file.close()
 
     @property
