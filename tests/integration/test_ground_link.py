@@ -138,10 +138,13 @@ def test_watch_prints_state_and_health(vehicle: GroundLink, endpoint: str, capsy
     t.join(WAIT_S)
     assert out == [0]
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0] == "t=12.50 state VTOL(3) rotor at hover speed"
-    assert lines[1].startswith("t=12.50 health ")
-    assert "links={fc1=up fc2=up}" in lines[1]
-    assert "version=" in lines[1]
+    # two keys, two subscribers: zenoh keeps order per key, not across keys
+    assert len(lines) == 2
+    assert "t=12.50 state VTOL(3) rotor at hover speed" in lines
+    health = [x for x in lines if x.startswith("t=12.50 health ")]
+    assert len(health) == 1
+    assert "links={fc1=up fc2=up}" in health[0]
+    assert "version=" in health[0]
 
 
 def test_send_cli_exit_codes(vehicle: GroundLink, endpoint: str, tmp_path: Path) -> None:
