@@ -69,7 +69,8 @@ def _invalid_reason(rc: RcChannels | None, cfg: RcConfig, now_ns: int) -> str:
     age_s = (now_ns - rc.t_ns) / 1e9
     if age_s > cfg.loss_timeout_s:
         return f"RC_CHANNELS {age_s:.2f} s old (loss after {cfg.loss_timeout_s} s)"
-    needed = max(cfg.kill_channel, cfg.arm_channel, cfg.mode_channel, cfg.yaw_channel, cfg.thrust_channel)
+    # the forward-thrust slider is not needed to fly safely: a missing or bad slider only means no thrust
+    needed = max(cfg.kill_channel, cfg.arm_channel, cfg.mode_channel, cfg.yaw_channel)
     if rc.chancount < needed:
         return f"RC reports {rc.chancount} channels, the mapping needs {needed}"
     for name, ch in (
@@ -77,12 +78,21 @@ def _invalid_reason(rc: RcChannels | None, cfg: RcConfig, now_ns: int) -> str:
         ("arm", cfg.arm_channel),
         ("mode", cfg.mode_channel),
         ("yaw", cfg.yaw_channel),
-        ("thrust", cfg.thrust_channel),
     ):
         us = _pulse(rc, ch)
         if not cfg.valid_min_us <= us <= cfg.valid_max_us:
             return f"RC {name} channel {ch} pulse {us} us outside {cfg.valid_min_us}..{cfg.valid_max_us}"
     return ""
+
+
+def _thrust(rc: RcChannels, cfg: RcConfig) -> float:
+    """The slider, or 0 when the transmitter does not send it or its pulse is invalid."""
+    if rc.chancount < cfg.thrust_channel:
+        return 0.0
+    us = _pulse(rc, cfg.thrust_channel)
+    if not cfg.valid_min_us <= us <= cfg.valid_max_us:
+        return 0.0
+    return thrust_from_channel(us, cfg)
 
 
 class RcMapper:
@@ -110,7 +120,7 @@ class RcMapper:
             yaw_rate_stick_rad_s=yaw_rate_from_stick(_pulse(rc, cfg.yaw_channel), cfg),
             valid=True,
             reason="",
-            forward_thrust=thrust_from_channel(_pulse(rc, cfg.thrust_channel), cfg),
+            forward_thrust=_thrust(rc, cfg),
         )
         self._last_valid = result
         self._was_valid = True

@@ -105,3 +105,11 @@ def test_forward_thrust_slider_scaled_clamped_and_zero_on_loss() -> None:
     assert m.map(rc(0, ch8=2000), S).forward_thrust == 0.0  # RC lost
     other = RcMapper(RcConfig(thrust_channel=3)).map(rc(ch3=1500, ch8=1000), 0)
     assert other.forward_thrust == pytest.approx(0.5)
+
+
+def test_a_transmitter_without_the_thrust_slider_still_flies() -> None:
+    # 7 channels (no slider on channel 8), or an unused/bad pulse there: RC stays valid, thrust 0
+    for msg in (rc(chancount=7), rc(ch8=65535), rc(ch8=0)):
+        out = RcMapper(CFG).map(msg, 0)
+        assert out.valid, out.reason
+        assert out.forward_thrust == 0.0
