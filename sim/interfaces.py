@@ -27,6 +27,9 @@ class PlantInputs:
     # FC2's four quad motors, normalised thrust command 0..1 each (front-right, rear-left, front-left, rear-right:
     # PX4's quad-x order).
     quad_throttle: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    # FC2's fixed-wing pitch command (an elevator), -1..+1, + = nose up. The plant applies it only in forward
+    # flight (wing same/latched, rotor stopped) as a pitch moment proportional to dynamic pressure.
+    fw_elevator: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -204,7 +204,7 @@ class Plant:
         qt = u.quad_throttle
         total = (
             u.rotor_esc + u.cb_throttle_left + u.cb_throttle_right + u.cb_tilt_left + u.cb_tilt_right + u.cop_rail
-        ) + (u.wing_flip_target_deg + qt[0] + qt[1] + qt[2] + qt[3])
+        ) + (u.wing_flip_target_deg + qt[0] + qt[1] + qt[2] + qt[3] + u.fw_elevator)
         if not math.isfinite(total):  # a physical actuator cannot take NaN: hold the last good value
             u = self._sanitise(u)
         self._last_good = u
@@ -334,6 +334,9 @@ class Plant:
             self._latched and abs(s[14]) <= cfg.ff_max_rotor_speed_rad_s and abs(s[13]) <= cfg.ff_max_rotor_angle_rad
         )
         self._cop_cg = cfg.cop_cg_per_rail * self._rail
+        # elevator moment per (0.5 rho V^2 S) of the wing, so _deriv scales it by the wing's qs
+        elev = cfg.elevator_moment_n_m_per_pa * _clip(u.fw_elevator, -1.0, 1.0)
+        self._elev_per_qs = elev / p.wing_area_ff_m2
 
     def _deriv(self, s: _State, record: bool = False) -> _State:
         px, py, pz, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr, _phi, wrot = s
@@ -380,6 +383,7 @@ class Plant:
                 fbz += (-wing_lift * ub - wing_drag * wb) * inv
                 # static margin: the CoP aft of the CG restores towards the trimmed angle of attack
                 m_pitch += -self._cop_cg * (wing_lift - qs * self._cl_trim)
+                m_pitch += self._elev_per_qs * qs  # the elevator: authority proportional to dynamic pressure
         # world forces
         kd = self._k_body_drag * airspeed
         fn = r00 * fbx + r02 * fbz - kd * an

@@ -54,6 +54,10 @@ class PlantConfig:
     wing_incidence_rad: float | None = None
     # CoP-to-CG distance per metre of rail travel (0.6 gives the paper's 0.03 m at the 0.05 m stroke).
     cop_cg_per_rail: float = 0.6
+    # Elevator (FC2's FW pitch command, -1..+1) in forward flight: pitch moment = k * cmd * dynamic pressure,
+    # N m per Pa at full command (an assumption: about 1 N m at 20 m/s, which moves the trimmed angle of attack by
+    # k / (cop_cg * S * lift_slope) = 0.26 rad per unit command with the rail aft).
+    elevator_moment_n_m_per_pa: float = 0.004
     # Aerodynamic rate damping in forward flight: moment = -k * airspeed * rate (N m per (m/s * rad/s)).
     ff_rate_damping_n_m_s2_rad: float = 0.01
     # A little roll/pitch air damping at all speeds (N m per rad/s), keeps an uncontrolled body bounded;

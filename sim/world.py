@@ -43,6 +43,7 @@ from sim.scenarios import FaultSpec, Scenario
 from sim.vicon import ViconEmulator, ViconEmulatorConfig
 from spero_onboard import __version__
 from spero_onboard.config import load_config
+from spero_onboard.control.config import ControlConfig
 from spero_onboard.core.states import FlightState
 from spero_onboard.px4.params import default_param_file
 
@@ -102,6 +103,7 @@ system_id = 2
 loop_hz = 100
 actuator_hz = 50
 lift_feedforward = {lift_feedforward}
+forward_speed_limit_m_s = {forward_limit}
 
 [geofence]
 enabled = {geofence}
@@ -203,6 +205,7 @@ class World:
                 **ports,
                 lift_feedforward="true" if lift_feedforward else "false",
                 geofence="false" if scenario.open_air else "true",
+                forward_limit=25.0 if scenario.open_air else ControlConfig().forward_speed_limit_m_s,
                 state_dir=work_dir,
                 log_dir=work_dir / "logs",
             )

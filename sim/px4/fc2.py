@@ -45,6 +45,14 @@ MAV_LANDED_STATE_LANDING = 4
 IDLE_THROTTLE = 0.05  # armed on the ground: motors spin at idle
 TAKEOFF_HEIGHT_M = 0.5  # TAKEOFF -> IN_AIR above this height over the take-off point
 LAND_CONFIRM_S = 0.5  # ground contact with low thrust demand for this long -> ON_GROUND
+# FW altitude hold -> pitch setpoint -> elevator (see Fc2Board._fw_pitch_control); tuned in the sim's plant
+FW_ALT_P_RAD_M = 0.15  # pitch setpoint per metre below the altitude setpoint
+FW_ALT_I_RAD_M_S = 0.05  # its integral (TECS' pitch integrator), limited to FW_ALT_I_MAX_RAD
+FW_ALT_I_MAX_RAD = 0.15
+FW_SINK_D_RAD_M_S = 0.1  # pitch setpoint per m/s of sink
+FW_PITCH_MAX_RAD = 0.35
+FW_PITCH_P = 4.0  # elevator per rad of pitch error at VT_ARSP_TRANS
+FW_PITCH_RATE_D = 0.5  # elevator per rad/s of pitch rate at VT_ARSP_TRANS
 _MASK_POS = 0b111
 _MASK_VEL = 0b111000
 _MASK_ACC = 0b111000000
@@ -70,7 +78,8 @@ class Fc2Setpoint:
 class Fc2Outputs:
     quad_throttle: tuple[float, float, float, float]  # PX4 quad-x order FR, RL, FL, RR, 0..1
     vtol_state: VtolMode
-    fw_pitch_setpoint_rad: float  # FW altitude hold's pitch demand (no elevator channel in PlantInputs)
+    fw_pitch_setpoint_rad: float  # FW altitude hold's pitch demand
+    fw_elevator: float = 0.0  # FW pitch command to the elevator, -1..+1 (+ = nose up); 0 outside FW
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,6 +146,8 @@ class Fc2Board(Px4Board):
         self._yaw_sp = 0.0
         self._fw_alt_sp: float = 0.0
         self.fw_pitch_setpoint_rad = 0.0
+        self.fw_elevator = 0.0
+        self._fw_alt_integ_rad = 0.0
         self._quad: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._setpoint = Fc2Setpoint((math.nan,) * 3, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, "idle")
         self._add_stream(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 0.2, self._msg_ext_sys_state)
@@ -150,7 +161,7 @@ class Fc2Board(Px4Board):
     def outputs(self) -> Fc2Outputs:
         if not self.armed or self.kill_engaged or self.rebooting or self.terminated:  # at once, not next step
             return Fc2Outputs((0.0, 0.0, 0.0, 0.0), self.vtol_state, 0.0)
-        return Fc2Outputs(self._quad, self.vtol_state, self.fw_pitch_setpoint_rad)
+        return Fc2Outputs(self._quad, self.vtol_state, self.fw_pitch_setpoint_rad, self.fw_elevator)
 
     def landed(self) -> bool:
         return self.landed_state == MAV_LANDED_STATE_ON_GROUND
@@ -200,10 +211,7 @@ class Fc2Board(Px4Board):
         if self.vtol_state == VtolMode.FW:
             self._quad = (0.0, 0.0, 0.0, 0.0)
             self.controller.reset()
-            z = self.ekf.pos_ned_m[2]
-            vz = truth.vel_ned_m_s[2]
-            # TECS-like: pitch up when below the altitude setpoint (NED: z > z_sp) or sinking
-            self.fw_pitch_setpoint_rad = max(-0.35, min(0.35, 0.15 * (z - self._fw_alt_sp) + 0.1 * vz))
+            self._fw_pitch_control(dt_s, truth)
             self._setpoint = Fc2Setpoint(
                 (math.nan, math.nan, self._fw_alt_sp),
                 truth.vel_ned_m_s,
@@ -219,11 +227,49 @@ class Fc2Board(Px4Board):
             dt_s, sp, pos=pos, vel=truth.vel_ned_m_s, q=truth.q_frd_to_ned_wxyz, rates=truth.rates_frd_rad_s
         )
         self._quad = out.quad_throttle
+        w = self._mc_weight(now_s, truth)
+        if w < 1.0:  # PX4's transition blend: quads (thrust and torques) x w, the FW controls x (1 - w)
+            self._quad = (w * self._quad[0], w * self._quad[1], w * self._quad[2], w * self._quad[3])
+            self._fw_alt_sp = sp.pos_ned_m[2]
+            self._fw_pitch_control(dt_s, truth)
+            self.fw_elevator *= 1.0 - w
+        else:
+            self.fw_elevator = 0.0
+            self._fw_alt_integ_rad = 0.0
         r, p, _ = quat_to_euler(out.q_sp)
         self._setpoint = Fc2Setpoint(sp.pos_ned_m, sp.vel_ff_ned_m_s, sp.yaw_rad, r, p, mode)
         self._land_detect(now_s, truth, out.thrust_norm)
 
     # ================================================================ internals
+    def _mc_weight(self, now_s: float, truth: PlantTruth) -> float:
+        """PX4 standard VTOL, TRANSITION_TO_FW: the MC share falls linearly from 1 at VT_ARSP_BLEND to 0 at
+        VT_ARSP_TRANS once VT_TRANS_MIN_TM has passed. 1 in every other state (the back transition gives the
+        quads full control at once: PX4's VT_B_TRANS_RAMP is not modelled)."""
+        if self.vtol_state != VtolMode.TRANSITION_TO_FW:
+            return 1.0
+        p = self.params
+        blend, trans = p.get("VT_ARSP_BLEND", 8.0), p.get("VT_ARSP_TRANS", 10.0)
+        if not 0.0 < blend < trans or now_s - self._vtol_since_s < p.get("VT_TRANS_MIN_TM", 2.0):
+            return 1.0
+        return max(0.0, min(1.0, (trans - truth.airspeed_m_s) / (trans - blend)))
+
+    def _fw_pitch_control(self, dt_s: float, truth: PlantTruth) -> None:
+        """FW altitude hold, TECS in its simplest form: altitude error (PI) and sink rate -> pitch setpoint ->
+        a PD on pitch and pitch rate -> the elevator, scaled by (VT_ARSP_TRANS / airspeed)^2 as the elevator's
+        authority grows with dynamic pressure (PX4's airspeed scaling). The pusher is the daemon's."""
+        _, pitch, _ = quat_to_euler(truth.q_frd_to_ned_wxyz)
+        self.fw_pitch_setpoint_rad, self.fw_elevator, self._fw_alt_integ_rad = fw_pitch_law(
+            dt_s,
+            z_ned_m=self.ekf.pos_ned_m[2],
+            z_sp_ned_m=self._fw_alt_sp,
+            vz_ned_m_s=truth.vel_ned_m_s[2],
+            pitch_rad=pitch,
+            pitch_rate_rad_s=truth.rates_frd_rad_s[1],
+            airspeed_m_s=truth.airspeed_m_s,
+            trim_airspeed_m_s=self.params.get("VT_ARSP_TRANS", 10.0),
+            integ_rad=self._fw_alt_integ_rad,
+        )
+
     def _make_sp(self, mode: str, truth: PlantTruth) -> Fc2Setpoint:
         return Fc2Setpoint(
             (self._pos_sp[0], self._pos_sp[1], self._pos_sp[2]), (0.0, 0.0, 0.0), self._yaw_sp, 0.0, 0.0, mode
@@ -488,3 +534,29 @@ def _wrap(a: float) -> float:
 
 def quad_throttles(values: Sequence[float]) -> tuple[float, float, float, float]:
     return (float(values[0]), float(values[1]), float(values[2]), float(values[3]))
+
+
+def fw_pitch_law(
+    dt_s: float,
+    *,
+    z_ned_m: float,
+    z_sp_ned_m: float,
+    vz_ned_m_s: float,
+    pitch_rad: float,
+    pitch_rate_rad_s: float,
+    airspeed_m_s: float,
+    trim_airspeed_m_s: float,
+    integ_rad: float,
+) -> tuple[float, float, float]:
+    """One step of FC2's FW altitude hold: (pitch setpoint rad, elevator -1..+1, new altitude integral rad).
+
+    Altitude error (P + I) and sink rate -> pitch setpoint (limited to FW_PITCH_MAX_RAD); a PD on pitch and
+    pitch rate -> the elevator, scaled by (trim / airspeed)^2 (limited to 4x) since the elevator's authority
+    grows with dynamic pressure."""
+    err = z_ned_m - z_sp_ned_m  # NED: > 0 = below the setpoint
+    integ = max(-FW_ALT_I_MAX_RAD, min(FW_ALT_I_MAX_RAD, integ_rad + FW_ALT_I_RAD_M_S * err * dt_s))
+    raw = FW_ALT_P_RAD_M * err + FW_SINK_D_RAD_M_S * vz_ned_m_s + integ
+    pitch_sp = max(-FW_PITCH_MAX_RAD, min(FW_PITCH_MAX_RAD, raw))
+    scale = min(4.0, (trim_airspeed_m_s / max(airspeed_m_s, 0.5 * trim_airspeed_m_s)) ** 2)
+    cmd = scale * (FW_PITCH_P * (pitch_sp - pitch_rad) - FW_PITCH_RATE_D * pitch_rate_rad_s)
+    return pitch_sp, max(-1.0, min(1.0, cmd)), integ

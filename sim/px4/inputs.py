@@ -17,4 +17,5 @@ def merge_inputs(fc1_out: Fc1Outputs, fc2_out: Fc2Outputs, wing_flip_target_deg:
         cop_rail=fc1_out.cop_rail,
         wing_flip_target_deg=wing_flip_target_deg,
         quad_throttle=fc2_out.quad_throttle,
+        fw_elevator=fc2_out.fw_elevator,
     )
