@@ -289,7 +289,9 @@ class FlightModeCore:
 
     def _fc2_forward(self, i: ModeInputs) -> VtolMode:
         """FW requested from ``fw_request_speed_m_s`` (the paper's hybrid limit), MC below it - hysteresis; MC on
-        the VTOL command (slowing for the back transition) or with the speed unknown.
+        the VTOL command (slowing for the back transition) or with the speed unknown; MC once FC2 flies FW and
+        the speed falls below ``fw_trim_speed_m_s`` - hysteresis (the wing no longer carries the weight), and no
+        new FW request while FC2 is still in that TRANSITION_TO_MC.
 
         Stock PX4: the FW request starts TRANSITION_TO_FW (quads hold altitude, the counterbalances push); PX4
         itself completes to FW (quads off) at VT_ARSP_TRANS = the wing's trim speed, or aborts to MC after
@@ -299,6 +301,10 @@ class FlightModeCore:
         m = self.modes
         if i.command != Command.FORWARD_FLIGHT or v is None or not math.isfinite(v):
             self._fw = False
+        elif i.vtol_state == VtolMode.FW and v < m.fw_trim_speed_m_s - m.fw_trim_hysteresis_m_s:
+            self._fw = False  # FC2 flies on the wing alone but it no longer carries the weight: the quads back
+        elif i.vtol_state == VtolMode.TRANSITION_TO_MC and not self._fw:
+            pass  # that return to the quads runs to its end before FW is asked for again
         elif v >= m.fw_request_speed_m_s:
             self._fw = True
         elif v < m.fw_request_speed_m_s - m.fw_trim_hysteresis_m_s:

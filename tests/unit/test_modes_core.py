@@ -180,6 +180,17 @@ def test_fc2_asked_for_fw_from_the_hybrid_limit_with_hysteresis_and_mc_when_slow
     assert c.step(replace(ff, horizontal_speed_m_s=21.0), 0.05).fc2_vtol_request == VtolMode.FW
     assert c.step(replace(ff, horizontal_speed_m_s=math.nan), 0.055).fc2_vtol_request == VtolMode.MC  # unknown
     assert c.step(replace(ff, horizontal_speed_m_s=21.0), 0.058).fc2_vtol_request == VtolMode.FW
+    # FC2 flies FW (wing alone): below trim speed - hysteresis (18 m/s) the wing no longer carries the
+    # weight, so the quads are asked back at once, and not asked off again before FC2 is back in MC
+    fw = replace(ff, vtol_state=VtolMode.FW)
+    assert c.step(replace(fw, horizontal_speed_m_s=18.5), 0.059).fc2_vtol_request == VtolMode.FW
+    assert c.step(replace(fw, horizontal_speed_m_s=17.5), 0.0595).fc2_vtol_request == VtolMode.MC
+    back = replace(ff, vtol_state=VtolMode.TRANSITION_TO_MC, horizontal_speed_m_s=15.0)
+    assert c.step(back, 0.0597).fc2_vtol_request == VtolMode.MC
+    assert c.step(replace(back, vtol_state=VtolMode.MC), 0.0598).fc2_vtol_request == VtolMode.FW  # pushes again
+    # before FC2 reaches FW (TRANSITION_TO_FW) the same speeds keep the request: the pusher accelerates it
+    tr = replace(ff, vtol_state=VtolMode.TRANSITION_TO_FW, horizontal_speed_m_s=15.0)
+    assert c.step(tr, 0.0599).fc2_vtol_request == VtolMode.FW
     out = c.step(replace(ff, horizontal_speed_m_s=21.0), 0.06)
     assert out.telemetry["cb_thrust_left_n"] == pytest.approx(0.5 * PAPER.cb_max_thrust_n)  # half the slider
     slowing = c.step(replace(ff, command=C.VTOL, horizontal_speed_m_s=21.0), 0.07)
