@@ -116,7 +116,11 @@ def trimmed_forward() -> Scenario:
     actions = [
         *_takeoff_and_hover(0.0),
         Action.at(30.0, mode=Command.FORWARD_FLIGHT),
-        Action.at(38.0, vx_stick=1.0, thrust=1.0),
+        # the pilot opens the pusher gradually while FC2 still flies MC (it holds 3 m/s^2), then fully
+        Action.at(38.0, vx_stick=1.0, thrust=0.3),
+        Action.at(40.0, thrust=0.5),
+        Action.at(42.0, thrust=0.7),
+        Action.at(44.0, thrust=1.0),
         Action.at(70.0, vx_stick=0.0, thrust=0.0),
         Action.at(90.0, mode=Command.VTOL),
         *_land_and_disarm(105.0),
