@@ -84,6 +84,10 @@ class ModesConfig:
     rotor_stopped_rad_s: float = 0.5  # |rotor speed| below this = "rotor stopped"
     cb_stopped_rad_s: float = 20.0  # counterbalance motor speed below this = "stopped"
     home_angle_tol_rad: float = 0.05  # |rotor angle - lock angle| below this = "homed"
+    # the rotor-deceleration states abort when the body's yaw rate runs away from the pilot's yaw-rate command
+    # by more than this for settle_s (the tilt servos are not measured: a stuck tilt shows up only as yaw)
+    yaw_runaway_rad_s: float = 0.5
+    yaw_runaway_settle_s: float = 0.05  # short: a runaway grows by tens of rad/s^2
     min_forward_height_m: float = 1.0  # above the floor, to start the forward transition (the sim's room)
     back_transition_speed_m_s: float = 10.0  # FORWARD_FLIGHT -> VTOL_INITIATION only below this
     fw_trim_speed_m_s: float = 20.0  # the wing carries the weight (FC2's VT_ARSP_TRANS: its quads stop above it)
@@ -129,6 +133,8 @@ class ModesConfig:
             "rotor_stopped_rad_s",
             "cb_stopped_rad_s",
             "home_angle_tol_rad",
+            "yaw_runaway_rad_s",
+            "yaw_runaway_settle_s",
             "back_transition_speed_m_s",
             "fw_trim_speed_m_s",
             "fw_request_speed_m_s",

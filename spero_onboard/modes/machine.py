@@ -374,6 +374,9 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         if cmd != Command.FORWARD_FLIGHT:
             return S.ROTOR_ACCELERATION, f"{label} aborted: command {cmd.name}", "warning"
         why = _abort_reason(lost, timed_out, stalled, timing)
+        if not why and ctx.held("yaw_runaway", _yaw_runaway(i, cfg), cfg.yaw_runaway_settle_s):
+            assert i.yaw_rate_rad_s is not None
+            why = f"yaw rate runaway ({i.yaw_rate_rad_s:+.2f} rad/s, stick {i.yaw_rate_stick_rad_s:+.2f})"
         if why:
             ctx.abort(cmd, f"{label} {why}")
             return S.ROTOR_ACCELERATION, f"{label} aborted: {why}", "warning"
@@ -473,6 +476,12 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         return S.DISARMED, "kill released, arm off, command NULL", "notice"
     ctx.notice("to leave KILL: release kill, arm switch off, command NULL", "notice")
     return None, "", ""
+
+
+def _yaw_runaway(i: ModeInputs, cfg: ModesConfig) -> bool:
+    """The body's yaw rate is far from what the pilot commands (yaw control lost, e.g. a stuck tilt servo)."""
+    r = i.yaw_rate_rad_s
+    return r is not None and math.isfinite(r) and abs(r - i.yaw_rate_stick_rad_s) > cfg.yaw_runaway_rad_s
 
 
 def _abort_reason(lost: list[str], timed_out: bool, stalled: bool, timing: StateTiming | None) -> str:

@@ -551,3 +551,18 @@ def test_refusal_is_said_once_per_distinct_reason() -> None:
     tr = transition(tr.memory, low, 1.02, CFG)
     assert len(tr.events) == 1
     assert "height below" in tr.events[0].text
+
+
+@pytest.mark.parametrize("state", [S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION])
+def test_yaw_rate_runaway_aborts_the_deceleration_fast(state: FlightState) -> None:
+    # a stuck tilt servo is not measured: it shows up only as the body spinning away from the pilot's command
+    spinning = _i(command=C.FORWARD_FLIGHT, rotor_speed_rad_s=60.0, yaw_rate_rad_s=0.8)
+    got, texts = drive(state, spinning, seconds=0.2, geometry=GEO_DECEL)
+    assert got == S.ROTOR_ACCELERATION
+    assert any("yaw rate runaway" in t for t in texts)
+    # the same yaw rate asked for by the pilot is no runaway
+    asked = replace(spinning, yaw_rate_stick_rad_s=0.8)
+    got, _ = drive(state, asked, seconds=0.2, geometry=GEO_DECEL)
+    assert got == state
+    # a single sample is never enough: below the settle time nothing happens
+    assert drive(state, spinning, seconds=CFG.yaw_runaway_settle_s / 2, geometry=GEO_DECEL)[0] == state
