@@ -52,7 +52,22 @@ def parse_fault(text: str) -> FaultSpec:
     return FaultSpec(name, t_s)
 
 
+def _exit_on_sigterm(signum: int, _frame: object) -> None:
+    # unwind (the runner's finally stops the daemon it started) instead of dying with the child left behind
+    raise SystemExit(128 + signum)
+
+
 def run(args: argparse.Namespace) -> int:
+    import signal
+
+    previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    try:
+        return _run(args)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from sim.plots import write_plots
