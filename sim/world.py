@@ -1,11 +1,12 @@
 """The lockstep runner: the plant, the Vicon emulator, both emulated PX4 boards, the top rotor and the
 scripted pilot around the daemon, which runs unchanged as its own process (``spero-onboard run``).
 
-One synchronisation per daemon tick (docs/ARCHITECTURE.md, "Lockstep"): the runner sends every sensor
-datagram for time t, then the tick ``SPTK(t)``; while the daemon computes, the runner records the row
-for t; on ``SPDN(t)`` it reads the daemon's commands in a fixed order (FC1, FC2) and advances the plant
-from t to t + dt with them (500 Hz RK4 sub-steps). The daemon's commands therefore act one tick after
-the sensors they answer, which is the one-tick delay the sampled-stability check assumes.
+One synchronisation per daemon tick (docs/ARCHITECTURE.md, "Lockstep"): the runner advances the plant to
+t with the boards' current outputs, sends every sensor datagram for time t, then the tick ``SPTK(t)``;
+while the daemon computes, the runner records the row for t; on ``SPDN(t)`` it reads the daemon's commands
+in a fixed order (FC1, FC2), and they act on the plant over [t, t + dt] (zero-order hold, 500 Hz RK4
+sub-steps). There is no transport delay beyond the Vicon emulator's configurable latency (0 by default),
+so the sim is less delayed than the sampled-stability check assumes (one tick).
 
 When the daemon does not answer within ``answer_timeout_s`` of wall time (crashed, hung, restarting),
 simulated time goes on at real-time pace until the daemon's first actuator command after it answers
@@ -312,7 +313,7 @@ class World:
             self._apply_faults(t)
             self._send_sensors(t)
             self._send_tick(t_ns, k)
-            # while the daemon computes tick k (on the other core), record the row for t
+            # while the daemon computes tick k, record the row for t
             self._record(t)
             pacing = self.realtime or self._paced_until_actuator is not None
             answered = self._wait_done(k, 0.0 if pacing else 1.0)
