@@ -419,8 +419,8 @@ def sampled_verdict(loop: DiscreteLoop, margin: float = DEFAULT_MARGIN) -> Verdi
     return Verdict("sampled", cond.holds, (cond,), coeffs, roots, max_abs, margin)
 
 
-def sampled_single(
-    gains: PidGains,
+def sampled(
+    gains: PidGains | CascadedGains,
     eta: float,
     rate_hz: float,
     delay_ticks: int,
@@ -429,22 +429,14 @@ def sampled_single(
     margin: float = DEFAULT_MARGIN,
     derivative_filter_s: float = 0.0,
 ) -> Verdict:
+    """Sampled stability of either architecture at ``rate_hz`` with the delay and actuator lag."""
     loop = discrete_loop(gains, eta, rate_hz, delay_ticks, lag_s, derivative_filter_s=derivative_filter_s)
     return sampled_verdict(loop, margin)
 
 
-def sampled_cascaded(
-    gains: CascadedGains,
-    eta: float,
-    rate_hz: float,
-    delay_ticks: int,
-    lag_s: float,
-    *,
-    margin: float = DEFAULT_MARGIN,
-    derivative_filter_s: float = 0.0,
-) -> Verdict:
-    loop = discrete_loop(gains, eta, rate_hz, delay_ticks, lag_s, derivative_filter_s=derivative_filter_s)
-    return sampled_verdict(loop, margin)
+# the architecture-named spellings the CLI, docs and tests use
+sampled_single = sampled
+sampled_cascaded = sampled
 
 
 # --- the start-up checks ---------------------------------------------------------------------------

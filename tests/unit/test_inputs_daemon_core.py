@@ -28,6 +28,7 @@ from spero_onboard.links.session import (
 from spero_onboard.mocap.types import MocapSample
 from spero_onboard.modes.core import ResumeObservation
 from spero_onboard.relay.relay import MocapRelay
+from tests.unit.standins import QueueMocap
 from tests.unit.test_links_support import Board, FakePort
 
 pytestmark = pytest.mark.unit
@@ -39,26 +40,6 @@ CONFIG = {
     "fc2": {"url": "udpout:127.0.0.1:14562", "system_id": 2},
     "daemon": {"settle_s": 0.5, "state_file": ""},
 }
-
-
-class FakeMocap:
-    """Stand-in MocapSource: samples queued by the test come out on the next poll."""
-
-    def __init__(self) -> None:
-        self.queue: list[MocapSample] = []
-
-    def fileno(self) -> int | None:
-        return None
-
-    def poll(self, now_ns: int) -> list[MocapSample]:
-        out, self.queue = self.queue, []
-        return out
-
-    def close(self) -> None:
-        return None
-
-    def counters(self) -> dict[str, int]:
-        return {}
 
 
 @dataclass
@@ -131,7 +112,7 @@ class Rig:
     p2: FakePort
     b1: Board
     b2: Board
-    mocap: FakeMocap
+    mocap: QueueMocap
     modes: ScriptedModes
     ground: FakeGround
     fc1_armed: bool = False
@@ -160,7 +141,7 @@ def rig(script: Callable[[ModeInputs], ModeOutput], dry_run: bool = False, **cfg
     clock = ManualClock(1_000 * MS)
     p1, p2 = FakePort(1), FakePort(2)
     modes = ScriptedModes(script)
-    mocap = FakeMocap()
+    mocap = QueueMocap()
     ground = FakeGround()
     core = DaemonCore(
         cfg=cfg,

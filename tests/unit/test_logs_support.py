@@ -26,6 +26,7 @@ from spero_onboard.logs.flight import FlightLogs, run_info
 from spero_onboard.mocap.types import MocapSample
 from spero_onboard.modes.core import FlightModeCore
 from spero_onboard.relay.relay import MocapRelay
+from tests.unit.standins import QueueMocap
 from tests.unit.test_links_support import Board, FakePort
 
 MS = 1_000_000
@@ -55,26 +56,6 @@ settle_s = 0.5
 state_file = "{state_file}"
 log_dir = "{log_dir}"
 """
-
-
-class ListMocap:
-    """Stand-in MocapSource: what the test queues comes out on the next poll."""
-
-    def __init__(self) -> None:
-        self.queue: list[MocapSample] = []
-
-    def fileno(self) -> int | None:
-        return None
-
-    def poll(self, now_ns: int) -> list[MocapSample]:
-        out, self.queue = self.queue, []
-        return out
-
-    def close(self) -> None:
-        return None
-
-    def counters(self) -> dict[str, int]:
-        return {}
 
 
 @dataclass
@@ -121,7 +102,7 @@ def record_session(
     clock = ManualClock(5_000 * MS)
     p1, p2 = FakePort(1), FakePort(2)
     b1, b2 = Board(1), Board(2)
-    mocap = ListMocap()
+    mocap = QueueMocap()
     core = DaemonCore(
         cfg=cfg,
         mocap=mocap,
