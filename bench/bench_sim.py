@@ -6,10 +6,13 @@ the real-time factor, and the per-tick cost of each side:
 
 - sim side: the runner's own work per tick (wall time of the loop minus the time spent waiting for SPDN),
   and its CPU time per tick (which includes polling for SPDN);
-- daemon side: the round trip per tick, from the runner sending SPTK to it seeing SPDN (the daemon's
-  tick plus the two datagram hops; the runner records its row meanwhile), and the daemon process's CPU
-  time per tick (user + system, from /proc; includes its polling for the next tick);
-- wait: the runner's wall time per tick spent waiting for SPDN after recording its row.
+- daemon side: the round trip per tick, from the runner sending SPTK to it seeing SPDN, and the daemon
+  process's CPU time per tick (user + system, from /proc; includes its polling for the next tick). With
+  the default pipelined runner (``--command-delay-ticks 1``) the runner does its own work for the next
+  tick inside that window, so the round trip is the longer of the two sides plus the hops; with
+  ``--command-delay-ticks 0`` (sequential) it is the daemon's tick plus the two datagram hops (the runner
+  records its row meanwhile);
+- wait: the runner's wall time per tick spent waiting for SPDN after its own work.
 
 Run: ``.venv/bin/python bench/bench_sim.py`` (hover and a 60 s slice of bidirectional), or
 ``--scenario hover``; ``--repeats N`` keeps the best run. The targets (issues 3 and 7) are a real-time
@@ -92,12 +95,12 @@ class TimedWorld(World):
             self.ticks = round(self.scenario.duration_s * self.loop_hz)
 
 
-def run_once(name: str, seed: int) -> dict[str, float]:
+def run_once(name: str, seed: int, delay: int = 1) -> dict[str, float]:
     scenario = SCENARIOS[name]()
     if scenario.duration_s > SLICE_S:
         scenario = dataclasses.replace(scenario, duration_s=SLICE_S)
     with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
-        world = TimedWorld(scenario, seed=seed, work_dir=Path(tmp), lift_feedforward=True)
+        world = TimedWorld(scenario, seed=seed, work_dir=Path(tmp), lift_feedforward=True, command_delay_ticks=delay)
         rec = world.run(None)
     n = max(world.ticks, 1)
     return {
@@ -119,11 +122,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", action="append", choices=sorted(SCENARIOS), help="repeatable; default both")
     ap.add_argument("--repeats", type=int, default=1, help="runs per scenario; the fastest is printed")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument(
+        "--command-delay-ticks", type=int, choices=(0, 1), default=1, help="1: pipelined (default); 0: sequential"
+    )
     args = ap.parse_args(argv)
     names = args.scenario or list(DEFAULT)
     print(
         f"machine: nproc {os.cpu_count()}, {cpu_model()}, Python {platform.python_version()}, "
-        f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}"
+        f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, "
+        f"command delay {args.command_delay_ticks} tick ({'pipelined' if args.command_delay_ticks else 'sequential'})"
     )
     header = (
         f"{'scenario':14s} {'sim s':>6s} {'wall s':>7s} {'RTF':>6s} {'sim ms/tick':>12s} "
@@ -131,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(header)
     for name in names:
-        runs = [run_once(name, args.seed) for _ in range(max(1, args.repeats))]
+        runs = [run_once(name, args.seed, args.command_delay_ticks) for _ in range(max(1, args.repeats))]
         r = min(runs, key=lambda x: x["wall_s"])
         print(
             f"{name:14s} {r['sim_s']:6.1f} {r['wall_s']:7.2f} {r['rtf']:5.1f}x {r['sim_ms']:12.3f} "

@@ -37,6 +37,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="skip the second run without the lift feedforward (faster; its report fields are null)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress line")
+    parser.add_argument(
+        "--command-delay-ticks",
+        type=int,
+        choices=(0, 1),
+        default=1,
+        help="lockstep: a daemon command computed at t acts from t + 1 tick (1, default: pipelined, as on the "
+        "rig) or over the same tick (0: sequential, slower)",
+    )
 
 
 def parse_fault(text: str) -> FaultSpec:
@@ -82,15 +90,28 @@ def _run(args: argparse.Namespace) -> int:
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     progress = None if args.quiet else sys.stderr
+    delay: int = args.command_delay_ticks
     rec, info = run_scenario(
-        scenario, seed=args.seed, realtime=args.realtime, out_dir=out, lift_feedforward=True, progress=progress
+        scenario,
+        seed=args.seed,
+        realtime=args.realtime,
+        out_dir=out,
+        lift_feedforward=True,
+        progress=progress,
+        command_delay_ticks=delay,
     )
     no_ff = None
     if not args.no_compare and scenario.name == "bidirectional" and not extra:
         if progress is not None:
             print("\nsecond run, same seed, lift feedforward off ...", file=progress)
         no_ff, _ = run_scenario(
-            scenario, seed=args.seed, realtime=args.realtime, out_dir=None, lift_feedforward=False, progress=progress
+            scenario,
+            seed=args.seed,
+            realtime=args.realtime,
+            out_dir=None,
+            lift_feedforward=False,
+            progress=progress,
+            command_delay_ticks=delay,
         )
     report = build_report(rec, scenario, sim_time_s=info.sim_time_s, no_ff=no_ff, versions=info.versions)
     print()

@@ -52,6 +52,7 @@ class SimRecord:
     wall_time_s: float = 0.0
     daemon_restarts: int = 0
     realtime_paced_s: float = 0.0
+    command_delay_ticks: int = 1  # lockstep: ticks between a daemon command's computation and its effect
 
     def column(self, name: str) -> list[float]:
         i = COLUMNS.index(name)
@@ -82,6 +83,7 @@ class SimRecord:
             "scenario": self.scenario,
             "seed": self.seed,
             "faults": self.faults,
+            "command_delay_ticks": self.command_delay_ticks,
         }
         path.write_text(json.dumps(data, separators=(",", ":")))
 
@@ -94,6 +96,7 @@ class SimRecord:
         rec.rows = [tuple(float(v) for v in r) for r in data["rows"]]
         rec.events = [(float(t), str(s), str(x)) for t, s, x in data["events"]]
         rec.faults = list(data.get("faults", []))
+        rec.command_delay_ticks = int(data.get("command_delay_ticks", 0))  # traces before it existed: 0
         return rec
 
 

@@ -271,6 +271,7 @@ def build_report(
     return {
         "scenario": scenario.name,
         "seed": rec.seed,
+        "command_delay_ticks": rec.command_delay_ticks,
         "passed": all(e.passed for e in exps),
         "expectations": [{"name": e.name, "passed": e.passed, "detail": e.detail} for e in exps],
         "states": [
@@ -294,7 +295,8 @@ def format_table(report: dict[str, Any]) -> str:
     lines = [
         f"scenario {report['scenario']}  seed {report['seed']}  "
         f"sim {report['sim_time_s']:.1f} s in {report['wall_time_s']:.1f} s wall "
-        f"({report['sim_time_s'] / max(report['wall_time_s'], 1e-9):.1f}x real time)",
+        f"({report['sim_time_s'] / max(report['wall_time_s'], 1e-9):.1f}x real time)  "
+        f"command delay {report.get('command_delay_ticks', 1)} tick",
         "",
     ]
     lines.append(f"{'figure':34s} {'measured':>10s} {'paper':>8s}")

@@ -54,6 +54,7 @@ PLANT_HZ = 500
 SPIN_S = 0.005  # lockstep: poll for SPDN this long before blocking (the runner has its own core)
 WATCHDOG_S = 2.0  # systemd/spero-onboard.service WatchdogSec
 FLIP_RANGE_DEG = 190.0
+DAEMON_FAULTS = frozenset({"daemon-crash", "daemon-hang"})
 
 
 @dataclass
@@ -187,9 +188,19 @@ class DaemonProcess:
 
 class World:
     def __init__(
-        self, scenario: Scenario, *, seed: int, work_dir: Path, lift_feedforward: bool, realtime: bool = False
+        self,
+        scenario: Scenario,
+        *,
+        seed: int,
+        work_dir: Path,
+        lift_feedforward: bool,
+        realtime: bool = False,
+        command_delay_ticks: int = 1,
     ) -> None:
+        if command_delay_ticks not in (0, 1):
+            raise ValueError(f"command_delay_ticks is 0 or 1, got {command_delay_ticks}")
         self.scenario = scenario
+        self.command_delay_ticks = command_delay_ticks
         self.seed = seed
         self.realtime = realtime
         self.work_dir = work_dir
@@ -238,17 +249,22 @@ class World:
         self.tick_addr = ("127.0.0.1", ports["lockstep_port"])
         self.daemon_log = (work_dir / "daemon.log").open("ab")
         self.daemon = DaemonProcess(self.config_path, self.daemon_log)
-        self.record = SimRecord(scenario=scenario.name, seed=seed)
+        self.record = SimRecord(scenario=scenario.name, seed=seed, command_delay_ticks=command_delay_ticks)
         self._statustexts_seen = [0, 0]
+        # the daemon's faults act between two of its ticks (after SPDN), the others where the sensors are built
         self._fault_events: list[tuple[float, FaultSpec, bool]] = []
+        self._daemon_fault_events: list[tuple[float, FaultSpec, bool]] = []
         for f in scenario.faults:
-            self._fault_events.append((f.t_s, f, True))
+            events = self._daemon_fault_events if f.name in DAEMON_FAULTS else self._fault_events
+            events.append((f.t_s, f, True))
             if f.duration_s is not None:
-                self._fault_events.append((f.t_s + f.duration_s, f, False))
+                events.append((f.t_s + f.duration_s, f, False))
         self._fault_events.sort(key=lambda e: e[0])
+        self._daemon_fault_events.sort(key=lambda e: e[0])
         self._paced_until_actuator: int | None = None  # FC1 actuator-command count to wait past
         self._hung_since_wall: float | None = None
         self._spin = False  # set when the runner and the daemon have a core each (lockstep, >= 2 cores)
+        self._vicon_out: list[bytes] = []  # the Vicon datagrams of the next sensor time, not sent yet
 
     # ------------------------------------------------------------------ the loop
     def run(self, progress: IO[str] | None = None) -> SimRecord:
@@ -284,53 +300,70 @@ class World:
         deadline = time.monotonic() + 30.0
         # the sensors of t = 0 are sent once (they wait in the daemon's sockets); only the tick is retried,
         # so how long the daemon takes to start changes nothing in the flight
-        self._send_sensors(0.0)
+        self._build_sensors(0.0)
+        self._send_sensors()
         while time.monotonic() < deadline:
             if not self.daemon.alive():
                 raise RuntimeError(f"the daemon exited at start-up; see {self.work_dir / 'daemon.log'}")
             self._send_tick(0, 0)
             if self._wait_done(0, 0.2):
-                self.fc1.receive(0.0)
-                self.fc2.receive(0.0)
+                self.fc1.collect()
+                self.fc2.collect()
                 return
         raise RuntimeError(f"the daemon did not answer the lockstep tick in 30 s; see {self.work_dir / 'daemon.log'}")
 
     def _loop(self, progress: IO[str] | None, wall0: float) -> None:
+        """The lockstep: per tick, the sensors of t go out, then SPTK(t); the daemon answers SPDN when its
+        commands are in the boards' sockets; the boards collect them at once (so the next tick's frames
+        never mix in).
+
+        ``command_delay_ticks`` 1 (the default, pipelined): while the daemon computes tick k, the runner
+        handles tick k - 1's commands, steps the plant from t to t + dt and builds the sensors of t + dt,
+        so both processes work at the same time; a command computed from the sensors of t acts over
+        [t + dt, t + 2 dt], one tick of computation and transport delay as on the rig. 0 (sequential):
+        the runner waits for tick k's commands before it steps, and they act over [t, t + dt]."""
         n_ticks = round(self.scenario.duration_s * self.loop_hz)
-        sub_dt = self.dt_s / self.substeps
+        dt = self.dt_s
+        pipelined = self.command_delay_ticks == 1
         paced_wall0: float | None = None
         paced_sim0 = 0.0
         last_progress = -1.0
-        # tick 0 was answered in _wait_first_answer; its commands are in the boards already
+        # tick 0 was answered in _wait_first_answer; its commands are collected in the boards
+        if pipelined:
+            self._advance_to(dt)  # with the boards' outputs of before tick 0's commands
         for k in range(1, n_ticks + 1):
-            t = k * self.dt_s
-            t_ns = k * round(self.dt_s * 1e9)
-            # advance the plant from t - dt to t with the boards' outputs (commands up to tick k - 1)
-            # the boards' outputs change only when they receive or step, i.e. once per tick
-            inputs = merge_inputs(self.fc1.outputs(), self.fc2.outputs(), self._flip_target_deg)
-            for _ in range(self.substeps):
-                self.plant.step(inputs, sub_dt)
-            self._apply_faults(t)
-            self._send_sensors(t)
+            t = k * dt
+            t_ns = k * round(dt * 1e9)
+            if not pipelined:
+                self._handle_commands((k - 1) * dt)
+                self._advance_to(t)
+            self._send_sensors()
             self._send_tick(t_ns, k)
-            # while the daemon computes tick k, record the row for t
+            # while the daemon computes tick k: the row for t, then (pipelined) the step to t + dt
             self._record(t)
+            if progress is not None and (t - last_progress >= 2.0 or k == n_ticks):
+                last_progress = t
+                self._progress(progress, t, wall0)
+            if pipelined:
+                self._handle_commands(t)
+                if k < n_ticks:
+                    self._advance_to(t + dt)
             pacing = self.realtime or self._paced_until_actuator is not None
             answered = self._wait_done(k, 0.0 if pacing else 1.0)
             if not answered and not pacing:
                 # crashed or hung: real-time pacing from here until its first actuator command
                 self._paced_until_actuator = self.fc1.actuator_commands
                 self._hung_since_wall = time.monotonic()
-            self.fc1.receive(t)
-            self.fc2.receive(t)
-            self._read_statustexts(t)
+            self.fc1.collect()
+            self.fc2.collect()
+            self._apply_daemon_faults(t + dt)  # between two ticks, so a kill never lands mid-tick
             if self._paced_until_actuator is not None or self.realtime:
                 if paced_wall0 is None:
                     paced_wall0, paced_sim0 = time.monotonic(), t
                 delay = (t - paced_sim0) - (time.monotonic() - paced_wall0)
                 if delay > 0:
                     time.sleep(delay)
-                self.record.realtime_paced_s += self.dt_s
+                self.record.realtime_paced_s += dt
                 self._supervise_daemon(t)
                 if (
                     not self.realtime
@@ -341,11 +374,26 @@ class World:
                     self._hung_since_wall = None
                     paced_wall0 = None
                     self.record.events.append((t, "sim", "daemon back in control: lockstep resumed"))
-            if progress is not None and (t - last_progress >= 2.0 or k == n_ticks):
-                last_progress = t
-                self._progress(progress, t, wall0)
         if progress is not None:
             progress.write("\n")
+
+    def _handle_commands(self, t: float) -> None:
+        """The boards handle the daemon's collected frames at ``t``."""
+        self.fc1.handle_collected(t)
+        self.fc2.handle_collected(t)
+        self._read_statustexts(t)
+
+    def _advance_to(self, t: float) -> None:
+        """Step the plant from t - dt to ``t`` with the boards' outputs, apply the faults due, and build
+        (queue, not send) the sensors of ``t``. The boards' outputs change only when they handle commands
+        or step, so they are read once."""
+        inputs = merge_inputs(self.fc1.outputs(), self.fc2.outputs(), self._flip_target_deg)
+        sub_dt = self.dt_s / self.substeps
+        step = self.plant.step
+        for _ in range(self.substeps):
+            step(inputs, sub_dt)
+        self._apply_faults(t)
+        self._build_sensors(t)
 
     # ------------------------------------------------------------------ pieces
     @property
@@ -356,16 +404,25 @@ class World:
     _pilot_cmd: PilotCommand = PilotCommand()
     _truth: PlantTruth | None = None  # the plant's truth at the last sensor time (read once per tick)
 
-    def _send_sensors(self, t: float) -> None:
+    def _build_sensors(self, t: float) -> None:
+        """The pilot's RC, the boards' step and the Vicon frame at ``t``, queued for ``_send_sensors``."""
         self._pilot_cmd = self.pilot.command(t)
         channels = self.rcmap.encode(self._pilot_cmd)
         self.fc1.set_rc(channels)
         self.fc2.set_rc(channels)
         truth = self._truth = self.plant.truth()  # the plant stands still until the next step: read it once
-        self.fc1.step(t, truth)
-        self.fc2.step(t, truth)
-        for dgram in self.vicon.frame(t, truth):
-            self.vicon_sock.sendto(dgram, self.vicon_addr)
+        self.fc1.step(t, truth, send=False)
+        self.fc2.step(t, truth, send=False)
+        self._vicon_out = self.vicon.frame(t, truth)
+
+    def _send_sensors(self) -> None:
+        """Send what ``_build_sensors`` queued: FC1's and FC2's telemetry, then the Vicon datagrams."""
+        self.fc1.flush()
+        self.fc2.flush()
+        sock, addr = self.vicon_sock, self.vicon_addr
+        for dgram in self._vicon_out:
+            sock.sendto(dgram, addr)
+        self._vicon_out = []
 
     def _send_tick(self, t_ns: int, seq: int) -> None:
         self.tick_sock.sendto(TICK + struct.pack("<QI", t_ns, seq), self.tick_addr)
@@ -422,8 +479,15 @@ class World:
             self._hung_since_wall = time.monotonic()
 
     def _apply_faults(self, t: float) -> None:
-        while self._fault_events and self._fault_events[0][0] <= t + 1e-9:
-            _t, spec, active = self._fault_events.pop(0)
+        events = self._fault_events
+        while events and events[0][0] <= t + 1e-9:
+            _t, spec, active = events.pop(0)
+            self._set_fault(spec, active, t)
+
+    def _apply_daemon_faults(self, t: float) -> None:
+        events = self._daemon_fault_events
+        while events and events[0][0] <= t + 1e-9:
+            _t, spec, active = events.pop(0)
             self._set_fault(spec, active, t)
 
     def _set_fault(self, spec: FaultSpec, active: bool, t: float) -> None:
@@ -526,6 +590,7 @@ def run_scenario(
     out_dir: Path | None,
     lift_feedforward: bool,
     progress: IO[str] | None,
+    command_delay_ticks: int = 1,
 ) -> tuple[SimRecord, RunInfo]:
     """Fly one scenario; returns the record and what was written."""
     if out_dir is not None:
@@ -533,14 +598,28 @@ def run_scenario(
         if work.exists():
             shutil.rmtree(work)  # a previous flight's logs must not mix with this one's
         work.mkdir(parents=True)
-        world = World(scenario, seed=seed, work_dir=work, lift_feedforward=lift_feedforward, realtime=realtime)
+        world = World(
+            scenario,
+            seed=seed,
+            work_dir=work,
+            lift_feedforward=lift_feedforward,
+            realtime=realtime,
+            command_delay_ticks=command_delay_ticks,
+        )
         rec = world.run(progress)
         files = [world.config_path, work / "daemon.log"]
         if lift_feedforward:
             files.insert(0, _collect_tlog(work / "logs", out_dir / "flight.tlog"))
     else:
         with tempfile.TemporaryDirectory(prefix="spero-sim-") as tmp:
-            world = World(scenario, seed=seed, work_dir=Path(tmp), lift_feedforward=lift_feedforward, realtime=realtime)
+            world = World(
+                scenario,
+                seed=seed,
+                work_dir=Path(tmp),
+                lift_feedforward=lift_feedforward,
+                realtime=realtime,
+                command_delay_ticks=command_delay_ticks,
+            )
             rec = world.run(progress)
             files = []
     _judge_faults(rec)

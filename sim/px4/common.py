@@ -16,6 +16,7 @@ import socket
 import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
@@ -190,6 +191,7 @@ class Px4Board:
             self._mav.signing.allow_unsigned_callback = None
         self.rx_bad_signature = 0  # frames dropped for a missing or wrong signature (signing on)
         self._out: list[bytes] = []
+        self._inbox: list[tuple[bytes, Any]] = []  # collected datagrams and their senders, not yet handled
         self.ekf = EkfStandIn(
             noise_std_m=ekf_noise_std_m, seed=seed, noaid_timeout_s=params.get("EKF2_NOAID_TOUT", 5e6) / 1e6
         )
@@ -288,29 +290,50 @@ class Px4Board:
 
     def receive(self, now_s: float) -> int:
         """Drain the socket and handle every message in arrival order; returns the number handled."""
-        self._now_s = now_s
-        handled = 0
+        self.collect()
+        return self.handle_collected(now_s)
+
+    def collect(self) -> int:
+        """Read every datagram waiting in the socket into the inbox, unparsed; returns how many.
+
+        The pipelined lockstep (sim/world.py) collects right after the daemon's SPDN, so the inbox holds
+        exactly that tick's frames, and parses them later, while the daemon computes the next tick."""
         sock = self._sock
         if sock is None:
             return 0
+        inbox = self._inbox
+        n = 0
         while True:
             try:
-                data, addr = sock.recvfrom(65535)
+                inbox.append(sock.recvfrom(65535))
             except BlockingIOError:
-                break
+                return n
             except OSError as exc:  # e.g. ICMP port unreachable surfaced on Linux
                 if exc.errno in (errno.ECONNREFUSED, errno.EAGAIN):
                     continue
                 raise
+            n += 1
+
+    def handle_collected(self, now_s: float) -> int:
+        """Handle the collected datagrams' messages in arrival order at ``now_s``; returns the number handled.
+
+        A datagram collected while the link is down or the board reboots is dropped here."""
+        self._now_s = now_s
+        handled = 0
+        inbox = self._inbox
+        if not inbox:
+            return 0
+        self._inbox = []
+        mav = self._mav
+        for data, addr in inbox:
             if not self.link_up or self._reboot_until_s is not None:
                 self.rx_dropped_link_down += 1
                 continue
             try:
-                msgs = self._mav.parse_buffer(data)
+                msgs = mav.parse_buffer(data)
             except mavlink.MAVError:
                 self.rx_bad += 1
                 continue
-            mav = self._mav
             if mav.buf_len() > 0:  # a frame cut off at the datagram's end never continues in the next one
                 self.rx_bad += 1
                 mav.buf = bytearray()
@@ -334,11 +357,11 @@ class Px4Board:
                 except (ValueError, TypeError, ArithmeticError, KeyError, IndexError, struct.error) as exc:
                     self.rx_errors += 1  # a malformed field must never stop the board's loop
                     self.last_rx_error = f"{msg.get_type()} from {addr[0]}:{addr[1]}: {exc}"
-
         return handled
 
-    def step(self, now_s: float, truth: PlantTruth) -> None:
-        """Advance the board to ``now_s`` with the plant's truth and send what is due."""
+    def step(self, now_s: float, truth: PlantTruth, *, send: bool = True) -> None:
+        """Advance the board to ``now_s`` with the plant's truth and send what is due (``send=False``: queue
+        it for the next ``flush``, as the pipelined lockstep does)."""
         self._now_s = now_s
         self._truth = truth
         if self._reboot_until_s is not None:
@@ -365,7 +388,8 @@ class Px4Board:
                     self._queue(msg)
                 nxt = s.next_due_s + s.interval_s
                 s.next_due_s = nxt if nxt > now_s else now_s + s.interval_s
-        self.flush()
+        if send:
+            self.flush()
 
     def flush(self) -> None:
         """Send the queued messages, bundled into datagrams (dropped while the link is down)."""
