@@ -17,6 +17,7 @@ restarted after the unit's ``WatchdogSec``, as systemd would.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import math
 import os
 import shutil
@@ -27,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -54,6 +56,7 @@ PLANT_HZ = 500
 SPIN_S = 0.005  # lockstep: poll for SPDN this long before blocking (the runner has its own core)
 WATCHDOG_S = 2.0  # systemd/spero-onboard.service WatchdogSec
 FLIP_RANGE_DEG = 190.0
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 DAEMON_FAULTS = frozenset({"daemon-crash", "daemon-hang"})
 
 
@@ -126,6 +129,21 @@ def _cpus() -> list[int]:
     return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
 
 
+def _die_with_parent(parent_pid: int) -> Callable[[], None]:
+    """For the daemon child (Linux): SIGKILL when the runner dies, even by SIGKILL, so no daemon is left
+    waiting for ticks. ``prctl(PR_SET_PDEATHSIG)`` fires when the thread that started the child exits: the
+    runner starts it from the thread that runs the loop."""
+
+    prctl = ctypes.CDLL(None, use_errno=True).prctl  # looked up here, in the parent, before the fork
+
+    def set_death_signal() -> None:
+        prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        if os.getppid() != parent_pid:  # the runner died before prctl took effect
+            os._exit(1)
+
+    return set_death_signal
+
+
 class DaemonProcess:
     """``spero-onboard run`` as a child process; kill/restart/stop for the daemon faults."""
 
@@ -147,6 +165,8 @@ class DaemonProcess:
             stdout=self.log or subprocess.DEVNULL,
             stderr=subprocess.STDOUT if self.log else subprocess.DEVNULL,
             env=env,
+            # preexec_fn only calls prctl (looked up before the fork); the runner starts no threads of its own
+            preexec_fn=_die_with_parent(os.getpid()) if sys.platform == "linux" else None,  # noqa: PLW1509
         )
         self.starts += 1
         if self.cpu is not None:
