@@ -4,7 +4,9 @@ and the lockstep clock."""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import select
 
 os.environ["MAVLINK20"] = "1"
 
@@ -26,6 +28,13 @@ from tests.conftest import free_udp_port
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def idle(peers: tuple[Peer, ...], timeout_s: float) -> None:
+    """Wait until a datagram reaches one of ``peers`` or ``timeout_s`` passes (the next heartbeat is due):
+    the real-time daemon's peers wake on its traffic, not on a fixed sleep."""
+    fds = [p.conn.port.fileno() for p in peers]
+    select.select(fds, [], [], timeout_s)
 
 
 class Peer:
@@ -119,7 +128,11 @@ def stop(proc: subprocess.Popen[str], peers: tuple[Peer, ...] = ()) -> tuple[int
         for p in peers:
             p.heartbeat_if_due()
             p.pump()
-        time.sleep(0.02)
+        if peers:
+            idle(peers, 0.02)  # wakes on the daemon's traffic; heartbeats stay at their 0.2 s interval
+        else:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
     if proc.poll() is None:
         proc.kill()
     _, err = proc.communicate(timeout=10)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.integration.test_daemon import ROOT, Peer, _port, start, write_config
+from tests.integration.test_daemon import ROOT, Peer, _port, idle, start, write_config
 
 pytestmark = pytest.mark.integration
 
@@ -45,7 +45,7 @@ def _run_cli(config: Path, *args: str, peers: tuple[Peer, Peer], fc2_armed: bool
             if m.get_type() == "COMMAND_LONG" and id(m) not in acked:
                 acked.add(id(m))
                 p1.conn.mav.command_ack_send(m.command, 0)
-        time.sleep(0.005)
+        idle((p1, p2), 0.005)
     out, err = proc.communicate(timeout=10)
     return int(proc.returncode), out, err
 
@@ -106,7 +106,7 @@ def test_sigterm_while_armed_keeps_control_until_the_second(tmp_path: Path) -> N
                         p.conn.mav.extended_sys_state_send(3, 1)  # MC, on the ground
                     p._next = time.monotonic() + 0.1  # type: ignore[attr-defined]
                 p.pump()
-            time.sleep(0.005)
+            idle((p1, p2), 0.005)
 
     try:
         p1.wait(lambda m: m.get_type() == "HEARTBEAT", 20.0, p2)

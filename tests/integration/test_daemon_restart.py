@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from tests.integration.test_daemon import Peer, _port, start, stop, write_config
+from tests.integration.test_daemon import Peer, _port, idle, start, stop, write_config
 
 pytestmark = pytest.mark.integration
 
@@ -49,7 +49,7 @@ class Boards:
                     self.p2.conn.mav.attitude_send(boot_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             for p in (self.p1, self.p2):
                 p.pump()
-            time.sleep(0.002)
+            idle((self.p1, self.p2), max(0.0, min(self._next, end) - time.monotonic()))
 
     def take(self, p: Peer) -> list[Any]:
         got, p.received = p.received, []
