@@ -1,12 +1,14 @@
 """The lockstep runner: the plant, the Vicon emulator, both emulated PX4 boards, the top rotor and the
 scripted pilot around the daemon, which runs unchanged as its own process (``spero-onboard run``).
 
-One synchronisation per daemon tick (docs/ARCHITECTURE.md, "Lockstep"): the runner advances the plant to
-t with the boards' current outputs, sends every sensor datagram for time t, then the tick ``SPTK(t)``;
-while the daemon computes, the runner records the row for t; on ``SPDN(t)`` it reads the daemon's commands
-in a fixed order (FC1, FC2), and they act on the plant over [t, t + dt] (zero-order hold, 500 Hz RK4
-sub-steps). There is no transport delay beyond the Vicon emulator's configurable latency (0 by default),
-so the sim is less delayed than the sampled-stability check assumes (one tick).
+One synchronisation per daemon tick (docs/ARCHITECTURE.md, "Lockstep"): the runner sends every sensor
+datagram for time t, then the tick ``SPTK(t)``; on ``SPDN(t)`` it collects the daemon's frames in a fixed
+order (FC1, FC2). Pipelined (the default, ``command_delay_ticks=1``): while the daemon computes tick t the
+runner records the row for t, has the boards handle tick t - dt's commands, steps the plant to t + dt
+(zero-order hold, 500 Hz RK4 sub-steps) and builds the sensors of t + dt, so a command computed at t acts
+over [t + dt, t + 2 dt]: the one tick of delay the sampled-stability check assumes. Sequential
+(``command_delay_ticks=0``): the runner waits for tick t's commands before it steps; they act over
+[t, t + dt]. The Vicon emulator's latency (0 frames by default) adds to either.
 
 When the daemon does not answer within ``answer_timeout_s`` of wall time (crashed, hung, restarting),
 simulated time goes on at real-time pace until the daemon's first actuator command after it answers
