@@ -2,9 +2,26 @@
 
 Modes: position mode from the RC sticks (default), offboard (SET_POSITION_TARGET_LOCAL_NED after
 MAV_CMD_DO_SET_MODE custom main mode 6, needs a > 2 Hz stream, falls back to position mode after
-COM_OF_LOSS_T), and a failsafe descend when the local position is lost in the air. VTOL: MC,
-TRANSITION_TO_FW (quads hold altitude level, completes at VT_ARSP_TRANS after VT_TRANS_MIN_TM, aborts after
-VT_TRANS_TIMEOUT), FW (quads off, altitude held with a pitch setpoint), TRANSITION_TO_MC (VT_B_TRANS_DUR).
+COM_OF_LOSS_T), and a failsafe descend when the local position is lost in the air.
+
+VTOL, as stock PX4 (v1.14-v1.16) flies a standard VTOL in position mode (vtol_att_control's standard.cpp,
+flight_mode_manager's FlightTaskTransition, mc_pos_control):
+
+- TRANSITION_TO_FW: the MC position controller runs with no altitude setpoint, only a vertical velocity
+  setpoint that decays to zero (time constant 2 s) from the last one, and a horizontal acceleration that
+  stands for the pitch FW_PSP_OFF (0: level). The MC share (thrust and torques) is 1 up to VT_ARSP_BLEND
+  and falls linearly to 0 at VT_ARSP_TRANS once VT_TRANS_MIN_TM has passed; the FW pitch control tracks
+  FW_PSP_OFF x (1 - share). It completes at VT_ARSP_TRANS after VT_TRANS_MIN_TM and aborts to MC after
+  VT_TRANS_TIMEOUT.
+- FW: quads off; the altitude at the switch is held with a pitch setpoint (TECS in its simplest form).
+- TRANSITION_TO_MC: the MC share ramps from 0 to 1 over VT_B_TRANS_RAMP (it scales the MC thrust as well
+  as the torques), the FW pitch control keeps the rest; vertical as in the front transition (velocity
+  only); the pitch setpoint comes from the deceleration controller (integral of VT_B_DEC_MSS minus the
+  measured deceleration, gain VT_B_DEC_I, 0..0.3 rad). It ends when the forward ground speed falls below
+  MPC_XY_CRUISE or after VT_B_TRANS_DUR; position mode then starts from the current velocity.
+
+PX4 has no altitude setpoint in a transition. So that the sim can still measure how well the altitude holds,
+``Fc2Setpoint.pos_ned_m`` reports the altitude at the transition's start there (the altitude the pilot held).
 """
 
 from __future__ import annotations
@@ -34,7 +51,7 @@ from sim.px4.common import (
 from sim.px4.ekf import quat_to_euler
 from sim.px4.mc_control import McController, McGains, McSetpoint
 from sim.px4.params import ParamStore
-from spero_onboard.core.params import PAPER, VehicleParams
+from spero_onboard.core.params import GRAVITY_M_S2, PAPER, VehicleParams
 from spero_onboard.core.states import VtolMode
 
 MAV_CMD_DO_VTOL_TRANSITION = 3000
@@ -53,6 +70,22 @@ FW_SINK_D_RAD_M_S = 0.1  # pitch setpoint per m/s of sink
 FW_PITCH_MAX_RAD = 0.35
 FW_PITCH_P = 4.0  # elevator per rad of pitch error at VT_ARSP_TRANS
 FW_PITCH_RATE_D = 0.5  # elevator per rad/s of pitch rate at VT_ARSP_TRANS
+# PX4 defaults of the VTOL parameters FC2 reads (v1.15 parameter definitions), for names the file leaves out
+PX4_VTOL_DEFAULTS: dict[str, float] = {
+    "VT_ARSP_BLEND": 8.0,
+    "VT_ARSP_TRANS": 10.0,
+    "VT_TRANS_MIN_TM": 2.0,
+    "VT_TRANS_TIMEOUT": 15.0,
+    "VT_B_TRANS_DUR": 10.0,  # the back transition's maximum duration
+    "VT_B_TRANS_RAMP": 3.0,  # MC motors ramp up to the commanded thrust over this (capped at VT_B_TRANS_DUR)
+    "VT_B_DEC_MSS": 2.0,  # deceleration the back transition's pitch controller tracks, m/s^2
+    "VT_B_DEC_I": 0.1,  # its integral gain, rad per (m/s^2 s)
+    "MPC_XY_CRUISE": 5.0,  # the back transition ends below this forward ground speed
+    "FW_PSP_OFF": 0.0,  # pitch setpoint offset, deg: the front transition's pitch (x (1 - MC share))
+}
+TRANSITION_VZ_TIME_CONSTANT_S = 2.0  # FlightTaskTransition: the vertical velocity setpoint decays to 0
+BACK_TRANSITION_PITCH_MAX_RAD = 0.3  # FlightTaskTransition: the deceleration integrator's limit
+ACC_ESTIMATE_TIME_CONSTANT_S = 0.05  # the local position's horizontal acceleration (IMU-based in PX4)
 _MASK_POS = 0b111
 _MASK_VEL = 0b111000
 _MASK_ACC = 0b111000000
@@ -148,6 +181,11 @@ class Fc2Board(Px4Board):
         self.fw_pitch_setpoint_rad = 0.0
         self.fw_elevator = 0.0
         self._fw_alt_integ_rad = 0.0
+        self._trans_vz_sp = 0.0  # FlightTaskTransition's vertical velocity setpoint (NED, m/s)
+        self._trans_z_ref = 0.0  # altitude at the transition's start: reported as the setpoint, not controlled
+        self._decel_int_rad = 0.0  # back transition: the deceleration controller's pitch setpoint
+        self._acc_xy = [0.0, 0.0]  # horizontal acceleration estimate (NED, m/s^2)
+        self._acc_last_vel: Vec3 | None = None
         self._quad: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._setpoint = Fc2Setpoint((math.nan,) * 3, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, "idle")
         self._add_stream(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 0.2, self._msg_ext_sys_state)
@@ -208,9 +246,10 @@ class Fc2Board(Px4Board):
             else:
                 self._setpoint = self._make_sp("idle", truth)
                 return
+        self._update_acc_estimate(dt_s, truth)
         if self.vtol_state == VtolMode.FW:
             self._quad = (0.0, 0.0, 0.0, 0.0)
-            self.controller.reset()
+            self.controller.reset_rate_loop()
             self._fw_pitch_control(dt_s, truth)
             self._setpoint = Fc2Setpoint(
                 (math.nan, math.nan, self._fw_alt_sp),
@@ -227,31 +266,95 @@ class Fc2Board(Px4Board):
             dt_s, sp, pos=pos, vel=truth.vel_ned_m_s, q=truth.q_frd_to_ned_wxyz, rates=truth.rates_frd_rad_s
         )
         self._quad = out.quad_throttle
-        w = self._mc_weight(now_s, truth)
-        if w < 1.0:  # PX4's transition blend: quads (thrust and torques) x w, the FW controls x (1 - w)
+        r, p, _ = quat_to_euler(out.q_sp)
+        if mode == "transition":
+            # PX4's transition blend: the quads (thrust and torques) x w, the FW torques x (1 - w), both
+            # attitude controllers tracking the same attitude setpoint
+            w = self._mc_weight(now_s, truth)
             self._quad = (w * self._quad[0], w * self._quad[1], w * self._quad[2], w * self._quad[3])
-            self._fw_alt_sp = sp.pos_ned_m[2]
-            self._fw_pitch_control(dt_s, truth)
-            self.fw_elevator *= 1.0 - w
+            if self.vtol_state == VtolMode.TRANSITION_TO_FW:
+                p = math.radians(self._p("FW_PSP_OFF")) * (1.0 - w)
+            self.fw_pitch_setpoint_rad = p
+            self.fw_elevator = (1.0 - w) * self._fw_elevator_for(p, truth)
+            self._fw_alt_integ_rad = 0.0
+            pos_report: Vec3 = (math.nan, math.nan, self._trans_z_ref)
         else:
             self.fw_elevator = 0.0
             self._fw_alt_integ_rad = 0.0
-        r, p, _ = quat_to_euler(out.q_sp)
-        self._setpoint = Fc2Setpoint(sp.pos_ned_m, sp.vel_ff_ned_m_s, sp.yaw_rad, r, p, mode)
+            pos_report = sp.pos_ned_m
+        self._setpoint = Fc2Setpoint(pos_report, sp.vel_ff_ned_m_s, sp.yaw_rad, r, p, mode)
         self._land_detect(now_s, truth, out.thrust_norm)
 
     # ================================================================ internals
+    def _p(self, name: str) -> float:
+        return self.params.get(name, PX4_VTOL_DEFAULTS[name])
+
     def _mc_weight(self, now_s: float, truth: PlantTruth) -> float:
-        """PX4 standard VTOL, TRANSITION_TO_FW: the MC share falls linearly from 1 at VT_ARSP_BLEND to 0 at
-        VT_ARSP_TRANS once VT_TRANS_MIN_TM has passed. 1 in every other state (the back transition gives the
-        quads full control at once: PX4's VT_B_TRANS_RAMP is not modelled)."""
+        """PX4 standard VTOL's MC share (its mc weight: MC thrust and torques x w, FW torques x (1 - w)).
+
+        TRANSITION_TO_FW: 1 below VT_ARSP_BLEND or before VT_TRANS_MIN_TM, then falling linearly to 0 at
+        VT_ARSP_TRANS. TRANSITION_TO_MC: rising linearly from 0 to 1 over VT_B_TRANS_RAMP (PX4 caps the ramp at
+        VT_B_TRANS_DUR; 0 = full share at once). 1 in MC, 0 in FW."""
+        since = now_s - self._vtol_since_s
+        if self.vtol_state == VtolMode.TRANSITION_TO_MC:
+            ramp = min(self._p("VT_B_TRANS_RAMP"), self._p("VT_B_TRANS_DUR"))
+            return 1.0 if ramp <= 0.0 else max(0.0, min(1.0, since / ramp))
+        if self.vtol_state == VtolMode.FW:
+            return 0.0
         if self.vtol_state != VtolMode.TRANSITION_TO_FW:
             return 1.0
-        p = self.params
-        blend, trans = p.get("VT_ARSP_BLEND", 8.0), p.get("VT_ARSP_TRANS", 10.0)
-        if not 0.0 < blend < trans or now_s - self._vtol_since_s < p.get("VT_TRANS_MIN_TM", 2.0):
+        blend, trans = self._p("VT_ARSP_BLEND"), self._p("VT_ARSP_TRANS")
+        if not 0.0 < blend < trans or since < self._p("VT_TRANS_MIN_TM") or truth.airspeed_m_s < blend:
             return 1.0
         return max(0.0, min(1.0, (trans - truth.airspeed_m_s) / (trans - blend)))
+
+    def _update_acc_estimate(self, dt_s: float, truth: PlantTruth) -> None:
+        """Horizontal acceleration (PX4's local position ax, ay), low-passed from the velocity."""
+        v = truth.vel_ned_m_s
+        last = self._acc_last_vel
+        self._acc_last_vel = v
+        if last is None or dt_s <= 0.0:
+            return
+        a = dt_s / (ACC_ESTIMATE_TIME_CONSTANT_S + dt_s)
+        for i in range(2):
+            self._acc_xy[i] += a * ((v[i] - last[i]) / dt_s - self._acc_xy[i])
+
+    def _back_transition_pitch(self, dt_s: float, truth: PlantTruth) -> float:
+        """FlightTaskTransition's back-transition pitch setpoint (position mode: no target point, so the
+        deceleration setpoint is VT_B_DEC_MSS): the integral of VT_B_DEC_I x (setpoint - measured
+        deceleration along the ground track), limited to 0..0.3 rad."""
+        vx, vy = truth.vel_ned_m_s[0], truth.vel_ned_m_s[1]
+        speed = math.hypot(vx, vy)
+        ux, uy = (vx / speed, vy / speed) if speed > 1e-6 else (0.0, 0.0)
+        decel = -(self._acc_xy[0] * ux + self._acc_xy[1] * uy)
+        err = self._p("VT_B_DEC_MSS") - decel
+        self._decel_int_rad += self._p("VT_B_DEC_I") * err * dt_s
+        self._decel_int_rad = max(0.0, min(BACK_TRANSITION_PITCH_MAX_RAD, self._decel_int_rad))
+        return self._decel_int_rad
+
+    def _start_transition(self, state: VtolMode, now_s: float, vz_sp_ned_m_s: float) -> None:
+        self._set_vtol(state, now_s)
+        self._trans_vz_sp = vz_sp_ned_m_s
+        self._trans_z_ref = self.ekf.pos_ned_m[2]
+        self._decel_int_rad = 0.0
+
+    def _enter_mc_from_transition(self, truth: PlantTruth) -> None:
+        """MC after a transition: position mode's task starts from the current state, the velocity setpoint
+        from the current horizontal velocity and the transition's vertical one (PX4's flight tasks activate
+        from the last setpoint, NaN parts from the estimate), then ramps to the sticks at MPC_ACC_HOR."""
+        self._hold_here(truth)
+        v = truth.vel_ned_m_s
+        self._vel_ff = [v[0], v[1], self._trans_vz_sp]
+
+    def _fw_elevator_for(self, pitch_sp_rad: float, truth: PlantTruth) -> float:
+        _, pitch, _ = quat_to_euler(truth.q_frd_to_ned_wxyz)
+        return fw_elevator_law(
+            pitch_sp_rad,
+            pitch_rad=pitch,
+            pitch_rate_rad_s=truth.rates_frd_rad_s[1],
+            airspeed_m_s=truth.airspeed_m_s,
+            trim_airspeed_m_s=self._p("VT_ARSP_TRANS"),
+        )
 
     def _fw_pitch_control(self, dt_s: float, truth: PlantTruth) -> None:
         """FW altitude hold, TECS in its simplest form: altitude error (PI) and sink rate -> pitch setpoint ->
@@ -266,7 +369,7 @@ class Fc2Board(Px4Board):
             pitch_rad=pitch,
             pitch_rate_rad_s=truth.rates_frd_rad_s[1],
             airspeed_m_s=truth.airspeed_m_s,
-            trim_airspeed_m_s=self.params.get("VT_ARSP_TRANS", 10.0),
+            trim_airspeed_m_s=self._p("VT_ARSP_TRANS"),
             integ_rad=self._fw_alt_integ_rad,
         )
 
@@ -307,7 +410,7 @@ class Fc2Board(Px4Board):
             -sz * g.vel_max_up_m_s if sz > 0.0 else -sz * g.vel_max_dn_m_s,
         ]
         if transitioning:
-            target[0] = target[1] = 0.0
+            return self._transition_setpoint(dt_s, truth), "transition"
         acc = [0.0, 0.0, 0.0]
         for i in range(3):
             lim = g.acc_hor_m_s2 if i < 2 else (g.acc_up_m_s2 if target[2] < self._vel_ff[2] else g.acc_down_m_s2)
@@ -318,18 +421,6 @@ class Fc2Board(Px4Board):
                 self._pos_sp[i] = self.ekf.pos_ned_m[i]
             self._pos_sp[i] += self._vel_ff[i] * dt_s
         self._yaw_sp = _wrap(self._yaw_sp + syaw * g.man_yaw_max_rad_s * dt_s)
-        if transitioning:  # PX4 keeps the vehicle level and holds altitude while the pusher accelerates it
-            p = self.ekf.pos_ned_m
-            self._pos_sp[0], self._pos_sp[1] = p[0], p[1]
-            return (
-                McSetpoint(
-                    (math.nan, math.nan, self._pos_sp[2]),
-                    (0.0, 0.0, self._vel_ff[2]),
-                    yaw_rad=self._yaw_sp,
-                    level_xy=True,
-                ),
-                "transition",
-            )
         return (
             McSetpoint(
                 (self._pos_sp[0], self._pos_sp[1], self._pos_sp[2]),
@@ -339,6 +430,29 @@ class Fc2Board(Px4Board):
                 syaw * g.man_yaw_max_rad_s,
             ),
             "position",
+        )
+
+    def _transition_setpoint(self, dt_s: float, truth: PlantTruth) -> McSetpoint:
+        """PX4's FlightTaskTransition (both directions; the sticks are not read): no position setpoint; the
+        vertical velocity setpoint decays to 0 with a 2 s time constant; horizontally only an acceleration,
+        the one that tilts the thrust by the pitch setpoint (FW_PSP_OFF forwards, the deceleration
+        controller backwards) along the heading."""
+        a = dt_s / (TRANSITION_VZ_TIME_CONSTANT_S + dt_s)
+        self._trans_vz_sp += a * (0.0 - self._trans_vz_sp)
+        if self.vtol_state == VtolMode.TRANSITION_TO_MC:
+            pitch_sp = self._back_transition_pitch(dt_s, truth)
+        else:
+            pitch_sp = math.radians(self._p("FW_PSP_OFF"))
+        heading = quat_to_euler(truth.q_frd_to_ned_wxyz)[2]
+        acc = -math.tan(pitch_sp) * GRAVITY_M_S2  # along the heading: nose up = decelerate
+        p = self.ekf.pos_ned_m
+        self._pos_sp = [p[0], p[1], p[2]]
+        return McSetpoint(
+            (math.nan, math.nan, math.nan),
+            (0.0, 0.0, self._trans_vz_sp),
+            (acc * math.cos(heading), acc * math.sin(heading), 0.0),
+            yaw_rad=self._yaw_sp,
+            level_xy=True,
         )
 
     def _offboard_setpoint(self, truth: PlantTruth) -> McSetpoint:
@@ -404,18 +518,22 @@ class Fc2Board(Px4Board):
 
     def _step_vtol(self, now_s: float, truth: PlantTruth) -> None:
         since = now_s - self._vtol_since_s
-        p = self.params
         if self.vtol_state == VtolMode.TRANSITION_TO_FW:
-            if truth.airspeed_m_s >= p.get("VT_ARSP_TRANS", 10.0) and since >= p.get("VT_TRANS_MIN_TM", 2.0):
+            if truth.airspeed_m_s >= self._p("VT_ARSP_TRANS") and since >= self._p("VT_TRANS_MIN_TM"):
                 self._set_vtol(VtolMode.FW, now_s)
                 self._fw_alt_sp = self.ekf.pos_ned_m[2]
                 self._say(MAV_SEVERITY_INFO, "Transition to fixed-wing complete")
-            elif since >= p.get("VT_TRANS_TIMEOUT", 15.0):
+            elif since >= self._p("VT_TRANS_TIMEOUT"):
                 self._set_vtol(VtolMode.MC, now_s)
+                self._enter_mc_from_transition(truth)
                 self._say(MAV_SEVERITY_CRITICAL, "Transition timeout: aborted to MC")
-        elif self.vtol_state == VtolMode.TRANSITION_TO_MC and since >= p.get("VT_B_TRANS_DUR", 4.0):
+        elif self.vtol_state == VtolMode.TRANSITION_TO_MC and (
+            # PX4: over when the ground speed along the body's x axis falls below MPC_XY_CRUISE, or after
+            # VT_B_TRANS_DUR
+            _body_x_speed(truth) < self._p("MPC_XY_CRUISE") or since >= self._p("VT_B_TRANS_DUR")
+        ):
             self._set_vtol(VtolMode.MC, now_s)
-            self._hold_here(truth)
+            self._enter_mc_from_transition(truth)
             self._say(MAV_SEVERITY_INFO, "Transition to multicopter complete")
         if not self.armed and self.vtol_state != VtolMode.MC:
             self._set_vtol(VtolMode.MC, now_s)
@@ -500,7 +618,7 @@ class Fc2Board(Px4Board):
             if not self.armed or self.landed():
                 self._say(MAV_SEVERITY_CRITICAL, "Transition denied: vehicle landed or disarmed")
                 return MAV_RESULT_TEMPORARILY_REJECTED
-            self._set_vtol(VtolMode.TRANSITION_TO_FW, now_s)
+            self._start_transition(VtolMode.TRANSITION_TO_FW, now_s, self._vel_ff[2])
             return MAV_RESULT_ACCEPTED
         if target == int(VtolMode.MC):
             if self.vtol_state in (VtolMode.MC, VtolMode.TRANSITION_TO_MC):
@@ -508,11 +626,10 @@ class Fc2Board(Px4Board):
             if self.vtol_state == VtolMode.TRANSITION_TO_FW:  # abort: straight back to MC, as PX4 does
                 self._set_vtol(VtolMode.MC, now_s)
                 if self._truth is not None:
-                    self._hold_here(self._truth)
+                    self._enter_mc_from_transition(self._truth)
                 return MAV_RESULT_ACCEPTED
-            self._set_vtol(VtolMode.TRANSITION_TO_MC, now_s)
-            p = self.ekf.pos_ned_m
-            self._pos_sp[2] = p[2]
+            vz = self._truth.vel_ned_m_s[2] if self._truth is not None else 0.0  # no MC setpoint in FW
+            self._start_transition(VtolMode.TRANSITION_TO_MC, now_s, vz)
             return MAV_RESULT_ACCEPTED
         return MAV_RESULT_DENIED
 
@@ -530,6 +647,14 @@ class Fc2Board(Px4Board):
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _body_x_speed(truth: PlantTruth) -> float:
+    """The velocity's component along the body's x (forward) axis, m/s."""
+    w, x, y, z = truth.q_frd_to_ned_wxyz
+    bx = (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y))  # body x in NED
+    v = truth.vel_ned_m_s
+    return bx[0] * v[0] + bx[1] * v[1] + bx[2] * v[2]
 
 
 def quad_throttles(values: Sequence[float]) -> tuple[float, float, float, float]:
@@ -557,6 +682,21 @@ def fw_pitch_law(
     integ = max(-FW_ALT_I_MAX_RAD, min(FW_ALT_I_MAX_RAD, integ_rad + FW_ALT_I_RAD_M_S * err * dt_s))
     raw = FW_ALT_P_RAD_M * err + FW_SINK_D_RAD_M_S * vz_ned_m_s + integ
     pitch_sp = max(-FW_PITCH_MAX_RAD, min(FW_PITCH_MAX_RAD, raw))
+    cmd = fw_elevator_law(
+        pitch_sp,
+        pitch_rad=pitch_rad,
+        pitch_rate_rad_s=pitch_rate_rad_s,
+        airspeed_m_s=airspeed_m_s,
+        trim_airspeed_m_s=trim_airspeed_m_s,
+    )
+    return pitch_sp, cmd, integ
+
+
+def fw_elevator_law(
+    pitch_sp_rad: float, *, pitch_rad: float, pitch_rate_rad_s: float, airspeed_m_s: float, trim_airspeed_m_s: float
+) -> float:
+    """FC2's FW pitch attitude control: a PD on pitch and pitch rate -> the elevator (-1..+1), scaled by
+    (trim / airspeed)^2 (limited to 4x) since the elevator's authority grows with dynamic pressure."""
     scale = min(4.0, (trim_airspeed_m_s / max(airspeed_m_s, 0.5 * trim_airspeed_m_s)) ** 2)
-    cmd = scale * (FW_PITCH_P * (pitch_sp - pitch_rad) - FW_PITCH_RATE_D * pitch_rate_rad_s)
-    return pitch_sp, max(-1.0, min(1.0, cmd)), integ
+    cmd = scale * (FW_PITCH_P * (pitch_sp_rad - pitch_rad) - FW_PITCH_RATE_D * pitch_rate_rad_s)
+    return max(-1.0, min(1.0, cmd))

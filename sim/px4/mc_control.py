@@ -122,7 +122,9 @@ class McSetpoint:
     acc_ff_ned_m_s2: Vec3 = (0.0, 0.0, 0.0)
     yaw_rad: float = 0.0
     yaw_rate_ff_rad_s: float = 0.0
-    level_xy: bool = False  # ignore xy: hold zero tilt (transitions, failsafe descend)
+    # xy by acceleration only: no position or velocity loop in xy, the tilt follows ``acc_ff_ned_m_s2``'s xy
+    # (PX4's FlightTaskTransition: level, or a pitch expressed as a horizontal acceleration)
+    level_xy: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -220,9 +222,20 @@ class McController:
 
     def reset(self) -> None:
         self._vel_int = [0.0, 0.0, 0.0]
+        self.reset_rate_loop()
+
+    def reset_rate_loop(self) -> None:
+        """What PX4 resets while a VTOL flies FW: the MC rate controller's integrators (mc_rate_control resets
+        them whenever the vehicle type is not rotary wing) and the velocity-derivative memory. The position
+        controller's velocity integrators are kept: PX4 does not reset them when MC position control is
+        enabled again in the air, so a back transition starts from the integrator the last MC flight left."""
         self._rate_int = [0.0, 0.0, 0.0]
         self._last_vel: Vec3 | None = None
         self._vel_dot = [0.0, 0.0, 0.0]
+
+    @property
+    def vel_integral_z_m_s2(self) -> float:
+        return self._vel_int[2]
 
     def update(
         self, dt_s: float, sp: McSetpoint, *, pos: Vec3, vel: Vec3, q: Quat, rates: Vec3, thrust_scale: float = 1.0
@@ -254,9 +267,10 @@ class McController:
                 kp, ki, kd = g.xy_vel_p, g.xy_vel_i, g.xy_vel_d
             err = vsp[i] - vel[i]
             acc[i] = sp.acc_ff_ned_m_s2[i] + kp * err + self._vel_int[i] - kd * self._vel_dot[i]
-            self._vel_int[i] = _clamp(self._vel_int[i] + ki * err * dt_s, -GRAVITY_M_S2 * 0.5, GRAVITY_M_S2 * 0.5)
+            if i < 2:
+                self._vel_int[i] = _clamp(self._vel_int[i] + ki * err * dt_s, -GRAVITY_M_S2 * 0.5, GRAVITY_M_S2 * 0.5)
         if sp.level_xy:
-            acc[0] = acc[1] = 0.0
+            acc[0], acc[1] = sp.acc_ff_ned_m_s2[0], sp.acc_ff_ned_m_s2[1]
             self._vel_int[0] = self._vel_int[1] = 0.0
         # --- acceleration -> tilt + collective thrust (PX4's _accelerationControl) ---
         bz = [-acc[0], -acc[1], GRAVITY_M_S2]
@@ -268,6 +282,11 @@ class McController:
             bz = [bz[0] * s, bz[1] * s, math.cos(g.tilt_max_rad)]
         hover = g.hover_thrust
         coll = (acc[2] * (hover / GRAVITY_M_S2) - hover) / max(0.1, bz[2])
+        # PX4's vertical anti-windup: no integration while the thrust is saturated in the error's direction;
+        # the integral is limited to g (PositionControl::_velocityControl)
+        ez = vsp[2] - vel[2]
+        if not ((coll >= -g.thr_min and ez >= 0.0) or (coll <= -g.thr_max and ez <= 0.0)):
+            self._vel_int[2] = _clamp(self._vel_int[2] + g.z_vel_i * ez * dt_s, -GRAVITY_M_S2, GRAVITY_M_S2)
         coll = _clamp(coll, -g.thr_max, -g.thr_min)  # negative: up in NED
         thrust_norm = -coll
         q_sp = body_z_to_quat((bz[0], bz[1], bz[2]), sp.yaw_rad)

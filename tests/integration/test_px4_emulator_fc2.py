@@ -7,6 +7,7 @@ from collections.abc import Iterator
 
 import pytest
 
+from sim.interfaces import PlantTruth
 from sim.px4.fc2 import Fc2Board
 from sim.px4.quad_plant import static_truth
 from spero_onboard.core.states import VtolMode
@@ -96,6 +97,19 @@ def test_vtol_transition_fw_denied_on_ground(rig: Rig) -> None:
     assert _board(rig).vtol_state == VtolMode.MC
 
 
+def _moving(speed_m_s: float, z_m: float = -3.0) -> PlantTruth:
+    """In the air, level, flying north (the body's x axis) at ``speed_m_s`` through still air."""
+    return static_truth(0.0, (0.0, 0.0, z_m), landed=False, airspeed_m_s=speed_m_s, vel_ned_m_s=(speed_m_s, 0.0, 0.0))
+
+
+def _to_fw(rig: Rig, b: Fc2Board) -> None:
+    rig.gcs.command(VTOL, 4)
+    fast = _moving(b.params.get("VT_ARSP_TRANS", 10.0) + 0.5)
+    rig.truth_fn = lambda t: fast
+    rig.tick(int(b.params.get("VT_TRANS_MIN_TM", 2.0) * 100) + 5)
+    assert b.vtol_state == VtolMode.FW
+
+
 def test_vtol_transition_waits_for_airspeed_then_quads_stop(rig: Rig) -> None:
     b = _fly(rig)
     rig.gcs.command(VTOL, 4)
@@ -104,7 +118,8 @@ def test_vtol_transition_waits_for_airspeed_then_quads_stop(rig: Rig) -> None:
     assert b.vtol_state == VtolMode.TRANSITION_TO_FW  # no airspeed yet
     assert rig.gcs.of("EXTENDED_SYS_STATE")[-1].vtol_state == int(VtolMode.TRANSITION_TO_FW)
     assert max(b.outputs().quad_throttle) > 0.3  # quads still carry it
-    fast = static_truth(0.0, (0.0, 0.0, -3.0), landed=False, airspeed_m_s=b.params.get("VT_ARSP_TRANS", 10.0) + 0.5)
+    carry = sum(b.outputs().quad_throttle)
+    fast = _moving(b.params.get("VT_ARSP_TRANS", 10.0) + 0.5)
     rig.truth_fn = lambda t: fast
     rig.tick(30)
     assert b.vtol_state == VtolMode.FW
@@ -112,9 +127,113 @@ def test_vtol_transition_waits_for_airspeed_then_quads_stop(rig: Rig) -> None:
     rig.gcs.command(VTOL, 3)
     rig.tick()
     assert b.vtol_state == VtolMode.TRANSITION_TO_MC
+    # PX4 ramps the MC share (thrust included) in from 0 over VT_B_TRANS_RAMP: no step to hover thrust
+    ramp_s = b.params.get("VT_B_TRANS_RAMP", 3.0)
+    rig.tick(int(ramp_s * 10))  # a tenth of the ramp
+    assert 0.0 < sum(b.outputs().quad_throttle) < 0.2 * carry
+    rig.tick(int(ramp_s * 100))
     assert max(b.outputs().quad_throttle) > 0.3
-    rig.tick(int(b.params.get("VT_B_TRANS_DUR", 4.0) * 100) + 5)
+    assert b.vtol_state == VtolMode.TRANSITION_TO_MC  # still faster than MPC_XY_CRUISE
+    slow = _moving(b.params.get("MPC_XY_CRUISE", 5.0) - 1.0)
+    rig.truth_fn = lambda t: slow
+    rig.tick(2)
     assert b.vtol_state == VtolMode.MC
+
+
+@pytest.fixture
+def ramp_rig() -> Iterator[Rig]:
+    """FC2 with a 2 s back-transition ramp, no deceleration pitch (it would add torques) and a 6 s limit."""
+    r = fc2_rig(VT_B_TRANS_RAMP=2.0, VT_B_DEC_I=0.0, VT_B_TRANS_DUR=6.0)
+    r.board.set_rc(RC_IDLE)
+    r.navigate()
+    yield r
+    r.close()
+
+
+def test_back_transition_ramps_the_mc_thrust_in_linearly_then_ends_on_time(ramp_rig: Rig) -> None:
+    rig = ramp_rig
+    b = _fly(rig)
+    _to_fw(rig, b)
+    rig.gcs.command(VTOL, 3)
+    thrust: list[float] = []
+    for _ in range(6):
+        rig.tick(50)
+        assert b.vtol_state == VtolMode.TRANSITION_TO_MC  # faster than MPC_XY_CRUISE: runs on
+        thrust.append(sum(b.outputs().quad_throttle))
+    full = thrust[-1]
+    assert full > 1.5  # about hover thrust once the ramp is over
+    assert thrust[0] / full == pytest.approx(0.25, abs=0.03)  # 0.5 s of 2 s
+    assert thrust[1] / full == pytest.approx(0.5, abs=0.03)
+    assert thrust[2] / full == pytest.approx(0.75, abs=0.03)
+    assert thrust[4] / full == pytest.approx(1.0, abs=0.02)
+    assert b.outputs().fw_elevator == 0.0  # the FW share is gone with the ramp
+    rig.tick(310)  # VT_B_TRANS_DUR = 6 s: over even at this speed
+    assert b.vtol_state == VtolMode.MC
+    assert any("Transition to multicopter complete" in t for t in rig.gcs.texts())
+
+
+def test_transitions_control_vertical_velocity_only_and_report_the_start_altitude(rig: Rig) -> None:
+    """PX4's FlightTaskTransition has no altitude setpoint: an altitude offset at zero vertical speed changes
+    nothing in a transition, while position mode corrects it. The reported setpoint is the start altitude."""
+    b = _fly(rig)
+    rig.gcs.command(VTOL, 4)  # no airspeed: stays in TRANSITION_TO_FW
+    rig.tick(100)
+    assert b.setpoint.mode == "transition"
+    z0 = b.setpoint.pos_ned_m[2]
+    assert z0 == pytest.approx(-3.0, abs=0.05)
+    at_start = sum(b.outputs().quad_throttle)
+    rig.vision_pos = (0.0, 0.0, -2.0)  # 1 m below the start altitude, not moving
+    rig.truth_fn = lambda t: static_truth(0.0, (0.0, 0.0, -2.0), landed=False)
+    rig.tick(100)
+    assert b.ekf.pos_ned_m[2] == pytest.approx(-2.0, abs=0.05)
+    assert sum(b.outputs().quad_throttle) == pytest.approx(at_start, rel=1e-3)  # no altitude correction
+    assert b.setpoint.pos_ned_m[2] == z0  # the excursion stays measurable
+    rig.gcs.command(VTOL, 3)  # abort: straight back to MC, position mode from here
+    rig.tick()
+    assert b.vtol_state == VtolMode.MC
+    here = sum(b.outputs().quad_throttle)
+    rig.vision_pos = (0.0, 0.0, -1.0)  # 1 m below the new hold altitude
+    rig.truth_fn = lambda t: static_truth(0.0, (0.0, 0.0, -1.0), landed=False)
+    rig.tick(100)
+    assert sum(b.outputs().quad_throttle) > here + 0.1  # position mode climbs back
+
+
+def test_back_transition_pitches_up_to_track_vt_b_dec_mss(rig: Rig) -> None:
+    b = _fly(rig)
+    _to_fw(rig, b)
+    dec = b.params.get("VT_B_DEC_MSS", 2.0)
+    gain = b.params.get("VT_B_DEC_I", 0.1)
+    t0 = rig.t
+    # decelerating faster than VT_B_DEC_MSS: no pitch up
+    rig.truth_fn = lambda t: _moving(18.0 - 2.0 * dec * (t - t0))
+    rig.gcs.command(VTOL, 3)
+    rig.tick(50)
+    assert b.vtol_state == VtolMode.TRANSITION_TO_MC
+    assert b.setpoint.pitch_rad == pytest.approx(0.0, abs=1e-6)
+    # not decelerating: the pitch setpoint integrates VT_B_DEC_I x VT_B_DEC_MSS, up to 0.3 rad
+    still = _moving(rig.truth_fn(rig.t).vel_ned_m_s[0])  # no step in speed
+    rig.truth_fn = lambda t: still
+    rig.tick(50)
+    assert b.setpoint.pitch_rad == pytest.approx(gain * dec * 0.5, abs=0.02)
+    rig.tick(400)
+    assert b.setpoint.pitch_rad == pytest.approx(0.3, abs=1e-6)
+
+
+def test_position_mode_after_the_back_transition_starts_from_the_current_velocity(rig: Rig) -> None:
+    b = _fly(rig)
+    _to_fw(rig, b)
+    rig.gcs.command(VTOL, 3)
+    rig.tick(20)
+    exit_speed = b.params.get("MPC_XY_CRUISE", 5.0) - 0.5
+    slow = _moving(exit_speed)
+    rig.truth_fn = lambda t: slow
+    rig.tick(2)
+    assert b.vtol_state == VtolMode.MC
+    assert b.setpoint.mode == "position"
+    # the velocity setpoint ramps down from the speed at the switch (MPC_ACC_HOR), not a step to zero
+    assert b.setpoint.vel_ned_m_s[0] == pytest.approx(exit_speed, abs=0.1)
+    rig.tick(50)
+    assert 0.0 < b.setpoint.vel_ned_m_s[0] < exit_speed - 1.0
 
 
 def test_vtol_transition_times_out_back_to_mc(rig: Rig) -> None:
