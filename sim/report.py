@@ -21,6 +21,13 @@ TRANSITION_TOLERANCE = 0.25
 #: "No loss of yaw or altitude control": the bounds the report checks while airborne, in every phase.
 YAW_CONTROL_BOUND_RAD = 0.5
 ALTITUDE_CONTROL_BOUND_M = 0.5
+#: FC2's own VTOL transitions (PX4 TRANSITION_TO_FW / TRANSITION_TO_MC, only in open air): PX4's transition
+#: task has no altitude setpoint, it drives the vertical velocity to zero (FlightTaskTransition), so the wing's
+#: changing lift makes it drift by metres (docs/px4-setup.md). There the report checks that the vertical speed
+#: stays within PX4's own limits (MPC_Z_VEL_MAX_UP / _DN, read from FC2's parameter file) and that the drift
+#: from the altitude at the transition's start stays under this bound.
+PX4_TRANSITION_DRIFT_BOUND_M = 3.0
+PX4_TRANSITION_STATES = {1: "TRANSITION_TO_FW", 2: "TRANSITION_TO_MC"}  # MAV_VTOL_STATE
 
 FORWARD_STATES = (S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION, S.FORWARD_FLIGHT_INITIATION)
 BACKWARD_STATES = (S.VTOL_INITIATION, S.ROTOR_ACCELERATION)
@@ -159,9 +166,11 @@ def max_errors(rec: SimRecord) -> tuple[dict[str, float | None], dict[str, float
 
 
 def control_bounds(rec: SimRecord) -> Expectation:
-    """No loss of yaw or altitude control in any phase, while airborne."""
+    """No loss of yaw or altitude control in any phase, while airborne (FC2's own VTOL transitions: the
+    altitude part is ``px4_transitions``)."""
     errs = _errors(rec)
     landed = rec.column("landed")
+    vtol = rec.column("vtol_state")
     t = rec.column("t_s")
     worst_yaw = (0.0, 0.0)
     worst_alt = (0.0, 0.0)
@@ -170,15 +179,81 @@ def control_bounds(rec: SimRecord) -> Expectation:
             continue
         if abs(errs["yaw_rad"][i]) > worst_yaw[0]:
             worst_yaw = (abs(errs["yaw_rad"][i]), t[i])
-        if abs(errs["z_m"][i]) > worst_alt[0]:
+        if int(vtol[i]) not in PX4_TRANSITION_STATES and abs(errs["z_m"][i]) > worst_alt[0]:
             worst_alt = (abs(errs["z_m"][i]), t[i])
     ok = worst_yaw[0] < YAW_CONTROL_BOUND_RAD and worst_alt[0] < ALTITUDE_CONTROL_BOUND_M
+    outside = " outside FC2's VTOL transitions" if any(int(v) in PX4_TRANSITION_STATES for v in vtol) else ""
     return Expectation(
         "no loss of yaw or altitude control",
         ok,
         f"airborne, every phase: max |yaw error| {worst_yaw[0]:.3f} rad at {worst_yaw[1]:.1f} s "
-        f"(bound {YAW_CONTROL_BOUND_RAD} rad), max |altitude error| {worst_alt[0]:.3f} m at {worst_alt[1]:.1f} s "
-        f"(bound {ALTITUDE_CONTROL_BOUND_M} m)",
+        f"(bound {YAW_CONTROL_BOUND_RAD} rad), max |altitude error|{outside} {worst_alt[0]:.3f} m at "
+        f"{worst_alt[1]:.1f} s (bound {ALTITUDE_CONTROL_BOUND_M} m)",
+    )
+
+
+def px4_vertical_limits_m_s() -> tuple[float, float]:
+    """(climb, sink) speed limits of FC2's parameter file: MPC_Z_VEL_MAX_UP, MPC_Z_VEL_MAX_DN."""
+    from sim.px4.params import load_params_file
+    from spero_onboard.px4.params import default_param_file
+
+    values = {e.name: e.value for e in load_params_file(default_param_file(2))}
+    return float(values.get("MPC_Z_VEL_MAX_UP", 3.0)), float(values.get("MPC_Z_VEL_MAX_DN", 1.5))
+
+
+def px4_transitions(rec: SimRecord) -> list[dict[str, Any]]:
+    """Each of FC2's own VTOL transitions: kind, start, duration, the altitude drift from its start and the
+    fastest climb and sink (from the true z, one tick apart)."""
+    vtol = rec.column("vtol_state")
+    t = rec.column("t_s")
+    z = rec.column("z_m")
+    out: list[dict[str, Any]] = []
+    i = 0
+    n = len(t)
+    while i < n:
+        kind = int(vtol[i])
+        if kind not in PX4_TRANSITION_STATES:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and int(vtol[j + 1]) == kind:
+            j += 1
+        z0 = z[i - 1] if i > 0 else z[i]
+        drift = max(abs(z[k] - z0) for k in range(i, j + 1))
+        rates = [-(z[k] - z[k - 1]) / (t[k] - t[k - 1]) for k in range(max(i, 1), j + 1) if t[k] > t[k - 1]]
+        out.append(
+            {
+                "kind": PX4_TRANSITION_STATES[kind],
+                "t_start_s": round(t[i], 3),
+                "duration_s": round(t[j] - t[i] + (t[1] - t[0] if n > 1 else 0.0), 3),
+                "max_altitude_drift_m": round(drift, 4),
+                "max_climb_m_s": round(max([0.0, *rates]), 3),
+                "max_sink_m_s": round(max([0.0, *(-r for r in rates)]), 3),
+            }
+        )
+        i = j + 1
+    return out
+
+
+def px4_transition_bounds(trans: Sequence[dict[str, Any]]) -> Expectation:
+    """FC2's own VTOL transitions: vertical speed within PX4's limits, drift under the bound."""
+    up, dn = px4_vertical_limits_m_s()
+    ok = all(
+        tr["max_altitude_drift_m"] < PX4_TRANSITION_DRIFT_BOUND_M
+        and tr["max_climb_m_s"] <= up
+        and tr["max_sink_m_s"] <= dn
+        for tr in trans
+    )
+    parts = [
+        f"{tr['kind']} at {tr['t_start_s']:.1f} s: drift {tr['max_altitude_drift_m']:.2f} m, "
+        f"climb {tr['max_climb_m_s']:.2f} / sink {tr['max_sink_m_s']:.2f} m/s"
+        for tr in trans
+    ]
+    return Expectation(
+        "vertical speed held through FC2's VTOL transitions",
+        ok,
+        "; ".join(parts) + f" (bounds: drift {PX4_TRANSITION_DRIFT_BOUND_M} m, climb {up} / sink {dn} m/s, PX4's "
+        "MPC_Z_VEL_MAX_UP/_DN: PX4 holds vertical speed there, not altitude)",
     )
 
 
@@ -245,6 +320,9 @@ def expectations(
     if scenario.require_fw_s > 0.0:
         out.append(trimmed_flight(rec, scenario.require_fw_s))
     out.append(control_bounds(rec))
+    fc2_transitions = px4_transitions(rec)
+    if fc2_transitions:
+        out.append(px4_transition_bounds(fc2_transitions))
     for fault in rec.faults:
         out.append(Expectation(f"fault {fault['name']} ends safe", bool(fault.get("safe")), str(fault.get("outcome"))))
     return out
@@ -282,6 +360,7 @@ def build_report(
         "hover_rmse": hover_rmse(rec),
         "max_altitude_error_m": alt,
         "max_yaw_error_rad": yaw,
+        "fc2_vtol_transitions": px4_transitions(rec),
         "faults": rec.faults,
         "sim_time_s": round(sim_time_s, 3),
         "wall_time_s": round(rec.wall_time_s, 3),
@@ -320,6 +399,16 @@ def format_table(report: dict[str, Any]) -> str:
     lines.append(f"{'max altitude error (m)':34s} {'with ff':>10s} {'no ff':>8s}")
     for phase in ("forward_transition", "backward_transition"):
         lines.append(f"{'  ' + phase:34s} {fmt(alt.get(phase)):>10s} {fmt(alt.get(phase + '_no_feedforward')):>8s}")
+    fc2 = report.get("fc2_vtol_transitions") or []
+    if fc2:
+        lines.append("")
+        lines.append(f"{'FC2 (PX4) VTOL transitions':34s} {'drift m':>10s} {'climb/sink m/s':>16s} {'s':>6s}")
+        for tr in fc2:
+            rates = f"{tr['max_climb_m_s']:.2f}/{tr['max_sink_m_s']:.2f}"
+            lines.append(
+                f"{'  ' + tr['kind'] + ' at ' + format(tr['t_start_s'], '.1f') + ' s':34s} "
+                f"{tr['max_altitude_drift_m']:>10.3f} {rates:>16s} {tr['duration_s']:>6.1f}"
+            )
     lines.append("")
     for e in report["expectations"]:
         lines.append(f"  [{'ok' if e['passed'] else 'FAIL'}] {e['name']}: {e['detail']}")

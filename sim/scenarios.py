@@ -112,24 +112,31 @@ def hover() -> Scenario:
 
 
 def trimmed_forward() -> Scenario:
-    """Beyond the paper: open air, accelerate to the wing's trim speed, FC2 in FW, quads off."""
+    """Beyond the paper: open air, accelerate to the wing's trim speed, FC2 in FW, quads off.
+
+    Flown as a test pilot would in open air: climb to about 10 m first, since PX4's own VTOL transitions
+    hold vertical speed, not altitude (FlightTaskTransition), and drift by metres at 20 m/s."""
     actions = [
         *_takeoff_and_hover(0.0),
-        Action.at(30.0, mode=Command.FORWARD_FLIGHT),
+        Action.at(26.0, climb_stick=0.5),  # 1.5 m/s (MPC_Z_VEL_MAX_UP 3 m/s) for 6 s: to about 10 m
+        Action.at(32.0, climb_stick=0.0),
+        Action.at(36.0, mode=Command.FORWARD_FLIGHT),
         # the pilot opens the pusher gradually while FC2 still flies MC (it holds 3 m/s^2), then fully
-        Action.at(38.0, vx_stick=1.0, thrust=0.3),
-        Action.at(40.0, thrust=0.5),
-        Action.at(42.0, thrust=0.7),
-        Action.at(44.0, thrust=1.0),
-        Action.at(70.0, vx_stick=0.0, thrust=0.0),
-        Action.at(90.0, mode=Command.VTOL),
-        *_land_and_disarm(105.0),
+        Action.at(44.0, vx_stick=1.0, thrust=0.3),
+        Action.at(46.0, thrust=0.5),
+        Action.at(48.0, thrust=0.7),
+        Action.at(50.0, thrust=1.0),
+        Action.at(76.0, vx_stick=0.0, thrust=0.0),
+        Action.at(96.0, mode=Command.VTOL),
+        Action.at(108.0, climb_stick=-0.6),  # 0.9 m/s down (MPC_Z_VEL_MAX_DN 1.5 m/s) for 9 s
+        Action.at(117.0, climb_stick=0.0),
+        *_land_and_disarm(120.0),
     ]
     return Scenario(
         name="trimmed-forward",
-        description="open air: forward flight up to the wing's trim speed (about 20 m/s) with FC2 in FW "
-        "and the quads off, then back to VTOL",
-        duration_s=128.0,
+        description="open air: climb to about 10 m, forward flight up to the wing's trim speed (about 20 m/s) "
+        "with FC2 in FW and the quads off, then back to VTOL and land",
+        duration_s=143.0,
         actions=tuple(actions),
         must_visit=(S.VTOL, S.FORWARD_FLIGHT, S.VTOL_INITIATION, S.VTOL),
         open_air=True,

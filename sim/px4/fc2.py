@@ -26,6 +26,7 @@ PX4 has no altitude setpoint in a transition. So that the sim can still measure 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -345,6 +346,12 @@ class Fc2Board(Px4Board):
         self._hold_here(truth)
         v = truth.vel_ned_m_s
         self._vel_ff = [v[0], v[1], self._trans_vz_sp]
+        self._report_setpoint((self._pos_sp[0], self._pos_sp[1], self._pos_sp[2]), "position")
+
+    def _report_setpoint(self, pos_ned_m: Vec3, mode: str) -> None:
+        """The setpoint of a mode entered after this tick's control update, reported from this tick on (the
+        controller flies it from the next update)."""
+        self._setpoint = dataclasses.replace(self._setpoint, pos_ned_m=pos_ned_m, mode=mode)
 
     def _fw_elevator_for(self, pitch_sp_rad: float, truth: PlantTruth) -> float:
         _, pitch, _ = quat_to_euler(truth.q_frd_to_ned_wxyz)
@@ -522,6 +529,7 @@ class Fc2Board(Px4Board):
             if truth.airspeed_m_s >= self._p("VT_ARSP_TRANS") and since >= self._p("VT_TRANS_MIN_TM"):
                 self._set_vtol(VtolMode.FW, now_s)
                 self._fw_alt_sp = self.ekf.pos_ned_m[2]
+                self._report_setpoint((math.nan, math.nan, self._fw_alt_sp), "fw")
                 self._say(MAV_SEVERITY_INFO, "Transition to fixed-wing complete")
             elif since >= self._p("VT_TRANS_TIMEOUT"):
                 self._set_vtol(VtolMode.MC, now_s)

@@ -140,6 +140,39 @@ def test_vtol_transition_waits_for_airspeed_then_quads_stop(rig: Rig) -> None:
     assert b.vtol_state == VtolMode.MC
 
 
+def _tick_until_state_changes(rig: Rig, b: Fc2Board, limit: int = 2000) -> None:
+    before = b.vtol_state
+    for _ in range(limit):
+        rig.tick()
+        if b.vtol_state != before:
+            return
+    raise AssertionError(f"FC2 stayed {before.name} for {limit} ticks")
+
+
+def test_the_setpoint_of_a_mode_entered_is_reported_from_the_tick_it_is_entered(rig: Rig) -> None:
+    """The sim's report compares the true altitude with FC2's setpoint: at the tick a transition ends, the
+    setpoint must be the new mode's (FW: the altitude there; MC: hold here), not the transition's."""
+    b = _fly(rig)
+    rig.gcs.command(VTOL, 4)
+    rig.tick()
+    assert b.vtol_state == VtolMode.TRANSITION_TO_FW
+    fast = _moving(b.params.get("VT_ARSP_TRANS", 10.0) + 0.5)
+    rig.truth_fn = lambda t: fast
+    _tick_until_state_changes(rig, b)
+    assert b.vtol_state == VtolMode.FW
+    assert b.setpoint.mode == "fw"
+    assert b.setpoint.pos_ned_m[2] == pytest.approx(b.ekf.pos_ned_m[2])
+    rig.gcs.command(VTOL, 3)
+    rig.tick()
+    assert b.vtol_state == VtolMode.TRANSITION_TO_MC
+    slow = _moving(b.params.get("MPC_XY_CRUISE", 5.0) - 1.0)
+    rig.truth_fn = lambda t: slow
+    _tick_until_state_changes(rig, b)
+    assert b.vtol_state == VtolMode.MC
+    assert b.setpoint.mode == "position"
+    assert b.setpoint.pos_ned_m == pytest.approx(b.ekf.pos_ned_m)
+
+
 @pytest.fixture
 def ramp_rig() -> Iterator[Rig]:
     """FC2 with a 2 s back-transition ramp, no deceleration pitch (it would add torques) and a 6 s limit."""
