@@ -53,3 +53,14 @@ def test_same_seed_same_flight_and_another_seed_differs() -> None:
         r.pop("wall_time_s")
     assert reports[0] == reports[1]
     assert reports[0]["rmse"] != reports[2]["rmse"]
+
+
+def test_trimmed_forward_flies_fw_with_the_quads_off_and_holds_its_bounds() -> None:
+    scenario = SCENARIOS["trimmed-forward"]()
+    rec, info = run_scenario(scenario, seed=1, realtime=False, out_dir=None, lift_feedforward=True, progress=None)
+    report = build_report(rec, scenario, sim_time_s=info.sim_time_s, no_ff=None, versions=info.versions)
+    failed = [e for e in report["expectations"] if not e["passed"]]
+    assert failed == [], failed
+    kinds = [tr["kind"] for tr in report["fc2_vtol_transitions"]]
+    assert kinds == ["TRANSITION_TO_FW", "TRANSITION_TO_MC"]  # PX4's own, once each way
+    assert max(rec.column("airspeed_m_s")) > 19.0  # at the wing's trim speed
