@@ -22,6 +22,7 @@ from typing import Any
 from pymavlink import mavutil
 
 from spero_onboard.errors import ConfigError, LinkError
+from spero_onboard.links.mav2_fast import FastMav2, parse_datagram
 from spero_onboard.links.port import FrameLog, NullFrameLog
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
@@ -80,6 +81,7 @@ class MavlinkPort:
             raise LinkError(f"{name}: cannot open {url!r}: {exc}") from exc
         self._conn.mav.robust_parsing = True
         self._udp = isinstance(self._conn, mavutil.mavudp)
+        self._fast = FastMav2(self._conn.mav) if self._udp else None
         if hasattr(self._conn, "handle_eof"):  # tcp: a closed or reset connection is a lost link, not a print
             self._conn.handle_eof = self._closed_by_peer
             self._conn.handle_disconnect = self._closed_by_peer
@@ -116,13 +118,14 @@ class MavlinkPort:
         return out
 
     def _drain_udp(self, now_ns: int) -> list[Any]:
-        """UDP: one ``recvfrom`` per datagram (mavutil's ``recv`` keeps its udpin client list), then the
-        parser over the datagram's bytes and whatever it still buffers; the same frames, in the same
-        order, as the ``recv_match`` loop, without its per-message bookkeeping that nothing here reads."""
+        """UDP: one ``recvfrom`` per datagram (mavutil's ``recv`` keeps its udpin client list), then its
+        frames (links/mav2_fast.py: whole unsigned v2 frames decoded directly, the rest by pymavlink's
+        parser); the same frames, in the same order, as the ``recv_match`` loop, without its per-message
+        bookkeeping that nothing here reads."""
         out: list[Any] = []
         conn = self._conn
         mav = conn.mav
-        signing = mav.signing
+        fast = self._fast
         while True:
             try:
                 data = conn.recv()
@@ -132,18 +135,11 @@ class MavlinkPort:
                 return out
             if conn.first_byte:
                 conn.auto_mavlink_version(data)
-            chunk: bytes | str = data
-            while True:
-                badsig_before = signing.badsig_count
-                try:
-                    msg = mav.parse_char(chunk)
-                except Exception:  # pymavlink MAVError on a malformed frame: count it, never crash the loop
+            for msg, badsig_before in parse_datagram(mav, data, fast):
+                if msg is None:  # pymavlink MAVError on a malformed frame: count it, never crash the loop
                     self._counters["bad_data"] += 1
-                    break  # what the parser still holds is read with the next datagram
-                if msg is None:
-                    break
-                chunk = b""
-                self._accept(msg, badsig_before, now_ns, out)
+                else:
+                    self._accept(msg, badsig_before, now_ns, out)
 
     def _accept(self, msg: Any, badsig_before: int, now_ns: int, out: list[Any]) -> None:
         if msg.get_type() == "BAD_DATA":
