@@ -82,6 +82,35 @@ def euler_to_quat(angles: Vec3, convention: str = "XYZ") -> Quat:
     return quat_normalise(q)
 
 
+def euler_xyz_to_quat(a: float, b: float, c: float) -> Quat:
+    """``euler_to_quat((a, b, c), "XYZ")`` with the calls written out: the same operations in the same order
+    (the zero terms of the axis quaternions included, so signed zeros come out the same), bit for bit.
+    The mocap source's per-body hot path; tests/unit/test_frames_euler_fast.py checks it against the above."""
+    h = 0.5 * a
+    c1, s1 = math.cos(h), math.sin(h)
+    h = 0.5 * b
+    c2, s2 = math.cos(h), math.sin(h)
+    h = 0.5 * c
+    c3, s3 = math.cos(h), math.sin(h)
+    z = 0.0
+    # quat_mul((c1, s1, 0, 0), (c2, 0, s2, 0))
+    w12 = c1 * c2 - s1 * z - z * s2 - z * z
+    x12 = c1 * z + s1 * c2 + z * z - z * s2
+    y12 = c1 * s2 - s1 * z + z * c2 + z * z
+    z12 = c1 * z + s1 * s2 - z * z + z * c2
+    # quat_mul(q12, (c3, 0, 0, s3))
+    w = w12 * c3 - x12 * z - y12 * z - z12 * s3
+    x = w12 * z + x12 * c3 + y12 * s3 - z12 * z
+    y = w12 * z - x12 * s3 + y12 * c3 + z12 * z
+    zz = w12 * s3 + x12 * z - y12 * z + z12 * c3
+    # quat_normalise
+    n = math.sqrt(w * w + x * x + y * y + zz * zz)
+    if not (n > 1e-12 and math.isfinite(n)):
+        raise ValueError(f"quaternion {(w, x, y, zz)} cannot be normalised (norm {n})")
+    k = 1.0 / n if w >= 0.0 else -1.0 / n
+    return (w * k, x * k, y * k, zz * k)
+
+
 def quat_to_euler_rpy(q: Quat) -> Vec3:
     """Roll, pitch, yaw (rad) of a body-to-world quaternion, aerospace Z-Y-X order (as PX4 reports)."""
     w, x, y, z = q

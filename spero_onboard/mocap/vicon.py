@@ -4,7 +4,9 @@ Datagram layout (little-endian): uint32 frame number, uint8 items in block, then
 (0 = object), uint16 item data size (72), then the item data: 24-byte NUL-padded name, 3 float64 position
 (mm), 3 float64 rotation (rad, Euler angles, intrinsic X-Y-Z by default); the datagram is padded to the
 block size. The decoder walks the items by count and size (never by datagram length), skips item types it
-does not know by their size, and rejects a truncated item with a named error.
+does not know by their size, and rejects a truncated item with a named error. ``ViconSource`` takes the
+usual datagram (every item a 72-byte object, XYZ Euler angles) through ``decode_objects_fast``: one unpack
+per item, no intermediate objects, the same samples bit for bit (tests/unit/test_vicon_fast.py).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from dataclasses import dataclass
 from types import TracebackType
 
 from spero_onboard.errors import ProtocolError
-from spero_onboard.frames.rotations import euler_to_quat
+from spero_onboard.frames.rotations import euler_to_quat, euler_xyz_to_quat
 from spero_onboard.mocap.config import MocapConfig, host_port
 from spero_onboard.mocap.types import MocapSample
 
@@ -29,6 +31,10 @@ _ITEM_HEADER = struct.Struct("<BH")
 _OBJECT = struct.Struct("<24s6d")
 OBJECT_ITEM_ID = 0
 OBJECT_DATA_SIZE = _OBJECT.size  # 72
+_ITEM = struct.Struct("<BH24s6d")  # item header + object data: the fast path's one unpack per item
+_NAN4 = (math.nan, math.nan, math.nan, math.nan)
+_IDENTITY = (1.0, 0.0, 0.0, 0.0)
+_FastObject = tuple[str, float, float, float, float, float, float]  # name, x y z (mm), a b c (rad)
 
 
 class ViconDecodeError(ProtocolError):
@@ -107,6 +113,44 @@ def object_to_sample(
     return MocapSample(source, obj.name, frame_number, capture_ns, pos_m, q, None, occluded)
 
 
+def decode_objects_fast(data: bytes) -> tuple[int, list[_FastObject]] | None:
+    """The usual datagram (every item an object of exactly 72 bytes, names UTF-8) as (frame number,
+    [(name, x, y, z mm, a, b, c rad)]), one unpack per item and no per-item objects; None for anything
+    else (the caller then uses ``decode_datagram``, which names the problem or skips other items)."""
+    n = len(data)
+    if n < 5:
+        return None
+    frame_number, count = _HEADER.unpack_from(data, 0)
+    if 5 + count * 75 > n:
+        return None
+    out: list[_FastObject] = []
+    off = 5
+    for _ in range(count):
+        item_id, size, raw_name, px, py, pz, ra, rb, rc = _ITEM.unpack_from(data, off)
+        if item_id != OBJECT_ITEM_ID or size != OBJECT_DATA_SIZE:
+            return None
+        try:
+            name = raw_name.split(b"\0", 1)[0].decode("utf-8")
+        except UnicodeDecodeError:
+            return None
+        out.append((name, px, py, pz, ra, rb, rc))
+        off += 75
+    return frame_number, out
+
+
+def _sample_xyz(obj: _FastObject, frame_number: int, capture_ns: int) -> MocapSample:
+    """``object_to_sample`` for the intrinsic XYZ convention without the intermediate objects (same values)."""
+    name, px, py, pz, ra, rb, rc = obj
+    occluded = px == 0.0 and py == 0.0 and pz == 0.0 and ra == 0.0 and rb == 0.0 and rc == 0.0
+    if occluded:
+        q = _IDENTITY
+    elif not (math.isfinite(ra) and math.isfinite(rb) and math.isfinite(rc)):
+        q = _NAN4
+    else:
+        q = euler_xyz_to_quat(ra, rb, rc)
+    return MocapSample("vicon", name, frame_number, capture_ns, (px * 1e-3, py * 1e-3, pz * 1e-3), q, None, occluded)
+
+
 class FrameAssembler:
     """Merges the datagrams of one frame number: each (frame, body) is emitted once, duplicates are counted."""
 
@@ -143,6 +187,7 @@ class ViconSource:
         self._assembler = FrameAssembler()
         self._counters: dict[str, int] = {"datagrams": 0, "samples": 0, "decode_error": 0, "duplicate": 0}
         self._bufsize = max(65535, cfg.block_size)
+        self._xyz = cfg.euler == "XYZ"  # the default convention has a fast path (same samples)
 
     @property
     def address(self) -> tuple[str, int]:
@@ -164,6 +209,15 @@ class ViconSource:
                 log.warning("vicon: receive error on %s: %s", self._cfg.listen, exc)
                 break
             self._counters["datagrams"] += 1
+            fast = decode_objects_fast(data) if self._xyz else None
+            if fast is not None:
+                frame_number, objects = fast
+                for item in objects:
+                    if not self._assembler.accept(frame_number, item[0]):
+                        self._counters["duplicate"] += 1
+                        continue
+                    out.append(_sample_xyz(item, frame_number, capture_ns))
+                continue
             try:
                 dg = decode_datagram(data)
             except ViconDecodeError as exc:
