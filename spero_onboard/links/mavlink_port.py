@@ -23,6 +23,7 @@ from pymavlink import mavutil
 
 from spero_onboard.errors import ConfigError, LinkError
 from spero_onboard.links.mav2_fast import FastMav2, parse_datagram
+from spero_onboard.links.mav2_pack import FastSend
 from spero_onboard.links.port import FrameLog, NullFrameLog
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
@@ -82,6 +83,7 @@ class MavlinkPort:
         self._conn.mav.robust_parsing = True
         self._udp = isinstance(self._conn, mavutil.mavudp)
         self._fast = FastMav2(self._conn.mav) if self._udp else None
+        self._sender = FastSend(self._conn.mav)
         if hasattr(self._conn, "handle_eof"):  # tcp: a closed or reset connection is a lost link, not a print
             self._conn.handle_eof = self._closed_by_peer
             self._conn.handle_disconnect = self._closed_by_peer
@@ -158,12 +160,12 @@ class MavlinkPort:
 
     def send(self, msg: Any, now_ns: int) -> None:
         try:
-            self._conn.mav.send(msg)
+            raw = self._sender.send(self._conn.mav, msg)  # links/mav2_pack.py: what mav.send(msg) writes
         except OSError:
             self._counters["send_errors"] += 1
             return
         self._counters["tx"] += 1
-        self._log.record("out", self.name, now_ns, bytes(msg.get_msgbuf()))
+        self._log.record("out", self.name, now_ns, raw)
 
     def counters(self) -> Mapping[str, int]:
         return dict(self._counters)
