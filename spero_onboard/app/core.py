@@ -159,7 +159,7 @@ class DaemonCore:
     _ground_override_arm: bool | None = None
     _ground_override_cmd: Command | None = None
     _last_state: FlightState | None = None
-    _last_fence_reason: str = ""
+    _last_fence_key: tuple[bool, bool, bool, bool] | None = None
     _pending_events: list[Event] = field(default_factory=list)
     _telemetry_cycles: int = 0
 
@@ -415,9 +415,9 @@ class DaemonCore:
             yaw_rate = att.rate_frd_rad_s[2]
         self.fence = check_geofence(pos, cfg.geofence)
         # said once per change of status (inside / outside / far outside), not every tick as the distance grows
-        fence_key = f"{self.fence.inside}/{self.fence.far_outside}/{self.fence.kill}/{self.fence.known}"
-        if fence_key != self._last_fence_reason:
-            self._last_fence_reason = fence_key
+        fence_key = (self.fence.inside, self.fence.far_outside, self.fence.kill, self.fence.known)
+        if fence_key != self._last_fence_key:
+            self._last_fence_key = fence_key
             if not self.fence.inside:
                 self._event(now_ns, Event("critical" if self.fence.kill else "warning", self.fence.reason))
         fence_kill = self.fence.kill and self._any_armed()

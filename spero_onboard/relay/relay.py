@@ -67,6 +67,7 @@ class _Track:
     jump_reason: str = "speed_gate"
     vel: AlphaBetaVelocity | None = None
     vel_ned: Vec3 | None = None
+    view: BodyPose | None = None  # body()'s answer for (last, vel_ned), built once per accepted pose
 
 
 class MocapRelay:
@@ -132,7 +133,10 @@ class MocapRelay:
         if tr is None or tr.last is None:
             return None
         p = tr.last
-        return BodyPose(name, p.source, p.frame_number, p.capture_ns, p.pos_ned_m, p.q, tr.vel_ned)
+        view = tr.view
+        if view is None:  # _accept clears it
+            view = tr.view = BodyPose(name, p.source, p.frame_number, p.capture_ns, p.pos_ned_m, p.q, tr.vel_ned)
+        return view
 
     def vehicle(self) -> BodyPose | None:
         return self.body(self._cfg.body)
@@ -179,7 +183,16 @@ class MocapRelay:
         if s.occluded or pos == (0.0, 0.0, 0.0):
             self._reject("occluded")
             return
-        if not all(math.isfinite(v) for v in (*pos, *q)):
+        isfinite = math.isfinite
+        if not (
+            isfinite(pos[0])
+            and isfinite(pos[1])
+            and isfinite(pos[2])
+            and isfinite(q[0])
+            and isfinite(q[1])
+            and isfinite(q[2])
+            and isfinite(q[3])
+        ):
             self._reject("non_finite")
             return
         n = quat_norm(q)
@@ -262,6 +275,7 @@ class MocapRelay:
 
     def _accept(self, tr: _Track, pose: _Pose, *, reset: bool) -> None:
         tr.last = pose
+        tr.view = None
         tr.lost = False
         if tr.vel is not None:
             if reset:
