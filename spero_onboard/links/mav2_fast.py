@@ -27,11 +27,46 @@ _mcrf4xx = crc16.mcrf4xx
 _MARKER_V2 = 0xFD
 _HEADER_LEN = 10
 _PAYLOAD_OFFSET_QUIRK = 6  # pymavlink's decode takes _payload from offset 6 (the v1 header length), v2 too
-_CRC = struct.Struct("<H")
+_HEADER = struct.Struct("<BBBBBBBHB")  # marker, len, incompat, compat, seq, sysid, compid, id low 16, id high 8
 
-# per message id: (class, crc_extra byte, unpacker, payload size, plan) with plan None (no arrays: the
-# field order) or a list of (tip, length) of pymavlink's array decoding
-_Plan = tuple[Any, bytes, struct.Struct, int, tuple[int, ...] | None, tuple[tuple[int, int], ...] | None]
+
+class _Plan:
+    """How pymavlink's ``decode`` turns one message type's payload into constructor arguments."""
+
+    __slots__ = ("arrays", "bytes_idx", "cls", "csize", "extra", "orders", "unpack")
+
+    def __init__(self, cls: Any) -> None:
+        self.cls = cls
+        self.extra = bytes([cls.crc_extra])
+        self.unpack = cls.unpacker.unpack
+        self.csize: int = cls.unpacker.size
+        lengths = list(cls.lengths)
+        self.orders: tuple[int, ...] | None = None
+        self.arrays: tuple[tuple[int, int], ...] | None = None
+        if sum(lengths) == len(lengths):  # no arrays: the fields in constructor order
+            self.orders = tuple(cls.orders)
+        else:
+            self.arrays = tuple((sum(lengths[: int(o)]), lengths[o]) for o in cls.orders)
+        # which constructor arguments are bytes (NUL-stripped): fixed by the struct format, so found on
+        # the first decode of the type (None until then)
+        self.bytes_idx: tuple[int, ...] | None = None
+
+    def fields(self, payload: bytes) -> list[Any]:
+        t = self.unpack(payload)
+        if self.orders is not None:
+            fields: list[Any] = [t[i] for i in self.orders]
+        else:
+            assert self.arrays is not None
+            fields = []
+            for tip, length in self.arrays:
+                f = t[tip]
+                fields.append(f if length == 1 or isinstance(f, bytes) else list(t[tip : tip + length]))
+        idx = self.bytes_idx
+        if idx is None:
+            idx = self.bytes_idx = tuple(i for i, f in enumerate(fields) if isinstance(f, bytes))
+        for i in idx:
+            fields[i] = fields[i].rstrip(b"\x00")
+        return fields
 
 
 class FastMav2:
@@ -54,20 +89,10 @@ class FastMav2:
         )
 
     def _plan(self, msg_id: int) -> _Plan | None:
-        if msg_id in self._plans:
-            return self._plans[msg_id]
-        cls = self._map.get(msg_id)
-        plan: _Plan | None = None
-        if cls is not None:
-            orders = tuple(cls.orders)
-            lengths = list(cls.lengths)
-            if sum(lengths) == len(lengths):
-                plan = (cls, bytes([cls.crc_extra]), cls.unpacker, cls.unpacker.size, orders, None)
-            else:
-                arrays = tuple((sum(lengths[:o]), lengths[o]) for o in orders)
-                plan = (cls, bytes([cls.crc_extra]), cls.unpacker, cls.unpacker.size, None, arrays)
-        self._plans[msg_id] = plan
-        return plan
+        if msg_id not in self._plans:
+            cls = self._map.get(msg_id)
+            self._plans[msg_id] = _Plan(cls) if cls is not None else None
+        return self._plans[msg_id]
 
     def decode_prefix(self, mav: Any, data: bytes) -> tuple[list[Any], int]:
         """Decode the leading whole unsigned v2 frames of ``data``; return them and the offset it stopped at.
@@ -76,39 +101,28 @@ class FastMav2:
         n = len(data)
         off = 0
         header_cls = self._header_cls
-        while off + 3 <= n and data[off] == _MARKER_V2 and data[off + 2] == 0:
-            mlen = data[off + 1]
+        plans = self._plans
+        while off + 12 <= n and data[off] == _MARKER_V2:
+            _, mlen, incompat, compat, seq, sysid, compid, id_low, id_high = _HEADER.unpack_from(data, off)
             end = off + mlen + 12
-            if end > n:
+            if incompat != 0 or end > n:
                 break
-            msg_id = data[off + 7] | (data[off + 8] << 8) | (data[off + 9] << 16)
-            plan = self._plan(msg_id)
+            msg_id = id_low | (id_high << 16)
+            plan = plans[msg_id] if msg_id in plans else self._plan(msg_id)
             if plan is None:
                 break
-            cls, extra, unpacker, csize, orders, arrays = plan
-            body_end = off + _HEADER_LEN + mlen
+            body_end = end - 2
             crc = data[body_end] | (data[body_end + 1] << 8)
-            if _mcrf4xx(extra, _mcrf4xx(data[off + 1 : body_end], 0xFFFF)) != crc:
+            if _mcrf4xx(plan.extra, _mcrf4xx(data[off + 1 : body_end], 0xFFFF)) != crc:
                 break
             payload = data[off + _HEADER_LEN : body_end]
+            csize = plan.csize
             if mlen < csize:
                 payload += bytes(csize - mlen)
             elif mlen > csize:
                 payload = payload[:csize]
             try:
-                t = unpacker.unpack(payload)
-                if orders is not None:
-                    fields: list[Any] = [t[i] for i in orders]
-                else:
-                    assert arrays is not None
-                    fields = []
-                    for tip, length in arrays:
-                        f = t[tip]
-                        fields.append(f if length == 1 or isinstance(f, bytes) else list(t[tip : tip + length]))
-                for i, f in enumerate(fields):
-                    if isinstance(f, bytes):
-                        fields[i] = f.rstrip(b"\x00")
-                m = cls(*fields)
+                m = plan.cls(*plan.fields(payload))
             except Exception:  # whatever pymavlink makes of it (BAD_DATA), it makes itself
                 break
             msgbuf = bytearray(data[off:end])
@@ -116,13 +130,14 @@ class FastMav2:
             m._msgbuf = msgbuf
             m._payload = msgbuf[_PAYLOAD_OFFSET_QUIRK:-2]
             m._crc = crc
-            m._header = header_cls(msg_id, 0, data[off + 3], mlen, data[off + 4], data[off + 5], data[off + 6])
+            m._header = header_cls(msg_id, 0, compat, mlen, seq, sysid, compid)
             out.append(m)
-            mav.total_bytes_received += end - off
-            mav.total_packets_received += 1
+            off = end
+        if out:
+            mav.total_bytes_received += off
+            mav.total_packets_received += len(out)
             mav.expected_length = _HEADER_LEN + 2
             mav.have_prefix_error = False
-            off = end
         return out, off
 
 

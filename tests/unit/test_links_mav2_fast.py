@@ -14,7 +14,7 @@ import random
 from typing import Any
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common
 
@@ -119,6 +119,7 @@ def test_same_messages_and_parser_state_as_pymavlink(datagrams: list[bytes]) -> 
 @settings(max_examples=100, deadline=None)
 @given(st.lists(frames(), min_size=2, max_size=6).map(b"".join), st.data())
 def test_frames_split_across_datagrams(stream: bytes, data: st.DataObject) -> None:
+    assume(len(stream) >= 2)
     cuts = sorted(data.draw(st.lists(st.integers(1, len(stream) - 1), max_size=3, unique=True)))
     parts = [stream[a:b] for a, b in zip([0, *cuts], [*cuts, len(stream)], strict=True)]
     got_ref, got_new, _, _ = _both(parts)
