@@ -75,6 +75,7 @@ KILL_REPEAT_S = 0.2  # force-disarm on kill repeats this often until both boards
 VTOL_RETRY_S = 1.0
 GROUND_KILL_HOLD_S = 1.0  # a ground kill is held this long (the KILL state then needs arm off, command NULL)
 HORIZONTAL_SPEED_MAX_AGE_S = 0.3
+_ORIGIN_TYPES = frozenset({"HEARTBEAT", "LOCAL_POSITION_NED", "GPS_GLOBAL_ORIGIN"})  # what _origin_on_message reads
 
 
 def _rotation_about(q: tuple[float, float, float, float], axis: int) -> float:
@@ -217,8 +218,11 @@ class DaemonCore:
         for s in (self.fc1, self.fc2):
             for msg in s.poll(now_ns):
                 self.recorder.record(s.name, now_ns, msg)
-                self.preflight.on_message(s.name, msg)
-                self._origin_on_message(s, msg, now_s)
+                kind = msg.get_type()
+                if kind == "PARAM_VALUE":  # the only type the preflight reads
+                    self.preflight.on_message(s.name, msg)
+                elif kind in _ORIGIN_TYPES:
+                    self._origin_on_message(s, msg, now_s)
         # 3. ground
         commands = self.ground.poll_commands() if self.ground is not None else []
         for cmd in commands:
