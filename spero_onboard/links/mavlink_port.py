@@ -15,6 +15,7 @@ import os
 os.environ["MAVLINK20"] = "1"
 
 import contextlib
+import select
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -84,6 +85,12 @@ class MavlinkPort:
         self._udp = isinstance(self._conn, mavutil.mavudp)
         self._fast = FastMav2(self._conn.mav) if self._udp else None
         self._sender = FastSend(self._conn.mav)
+        # UDP: after the first datagram of a drain, ask poll(0) before each further recv, so the drain ends
+        # without the EAGAIN exception (any event, an error included, still goes to recv as before)
+        self._poller: Any = None
+        if self._udp and hasattr(select, "poll"):
+            self._poller = select.poll()
+            self._poller.register(self._conn.port.fileno(), select.POLLIN)
         if hasattr(self._conn, "handle_eof"):  # tcp: a closed or reset connection is a lost link, not a print
             self._conn.handle_eof = self._closed_by_peer
             self._conn.handle_disconnect = self._closed_by_peer
@@ -128,7 +135,11 @@ class MavlinkPort:
         conn = self._conn
         mav = conn.mav
         fast = self._fast
+        first = True
         while True:
+            if not first and self._poller is not None and not self._poller.poll(0):
+                return out  # nothing queued and no socket error: recv would end the drain with EAGAIN
+            first = False
             try:
                 data = conn.recv()
             except OSError as exc:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import math
+import select
 import socket
 import struct
 from collections.abc import Mapping
@@ -188,6 +189,12 @@ class ViconSource:
         self._counters: dict[str, int] = {"datagrams": 0, "samples": 0, "decode_error": 0, "duplicate": 0}
         self._bufsize = max(65535, cfg.block_size)
         self._xyz = cfg.euler == "XYZ"  # the default convention has a fast path (same samples)
+        # after the first datagram of a poll, poll(0) before each further recvfrom: the drain then ends
+        # without raising BlockingIOError (any event, an error included, still goes to recvfrom)
+        self._poller: select.poll | None = None
+        if hasattr(select, "poll"):
+            self._poller = select.poll()
+            self._poller.register(sock.fileno(), select.POLLIN)
 
     @property
     def address(self) -> tuple[str, int]:
@@ -200,7 +207,11 @@ class ViconSource:
     def poll(self, now_ns: int) -> list[MocapSample]:
         out: list[MocapSample] = []
         capture_ns = now_ns - self._latency_ns
+        first = True
         while True:
+            if not first and self._poller is not None and not self._poller.poll(0):
+                break  # nothing queued and no socket error: recvfrom would raise BlockingIOError
+            first = False
             try:
                 data, addr = self._sock.recvfrom(self._bufsize)
             except (BlockingIOError, InterruptedError):

@@ -47,3 +47,21 @@ def test_source_poll_same_samples_with_and_without_the_fast_path() -> None:
     assert src.counters()["duplicate"] == 5
     tx.close()
     src.close()
+
+
+def test_one_poll_reads_every_queued_datagram() -> None:
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    src = ViconSource(MocapConfig(body="SPERO"), sock=rx)
+    assert src.poll(0) == []
+    for frame in range(3):
+        item = struct.pack("<BH", 0, 72) + b"SPERO".ljust(24, b"\0") + struct.pack("<6d", 1.0, 2.0, 3.0, 0, 0, 0.1)
+        tx.sendto((struct.pack("<IB", frame, 1) + item).ljust(512, b"\0"), rx.getsockname())
+    assert select.select([rx], [], [], 2.0)[0]
+    got = src.poll(1)
+    assert [s.frame_number for s in got] == [0, 1, 2]
+    assert src.counters()["datagrams"] == 3
+    assert src.poll(2) == []
+    tx.close()
+    src.close()
