@@ -1,7 +1,7 @@
 """A lean path through pymavlink's parser for whole, unsigned MAVLink 2 frames in one UDP datagram.
 
 pymavlink's ``MAVLink.parse_char`` handles every case (v1, signing, frames split over reads, bad prefixes,
-CRC errors) byte-buffer by byte-buffer, at ~20 us a frame here. In the daemon's UDP drain almost every
+CRC errors) byte-buffer by byte-buffer, ~6 us a frame here (~3 us this way). In the daemon's UDP drain almost every
 frame is a complete, unsigned v2 frame at the start of an empty parser buffer. ``parse_datagram`` decodes
 those itself, exactly as ``MAVLink.decode`` would (same message class, field values, ``_msgbuf``,
 ``_payload``, ``_crc``, ``_header``, and the same parser counters), and hands everything else (the rest
