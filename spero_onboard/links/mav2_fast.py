@@ -1,0 +1,169 @@
+"""A lean path through pymavlink's parser for whole, unsigned MAVLink 2 frames in one UDP datagram.
+
+pymavlink's ``MAVLink.parse_char`` handles every case (v1, signing, frames split over reads, bad prefixes,
+CRC errors) byte-buffer by byte-buffer, ~6 us a frame here (~3 us this way). In the daemon's UDP drain almost every
+frame is a complete, unsigned v2 frame at the start of an empty parser buffer. ``parse_datagram`` decodes
+those itself, exactly as ``MAVLink.decode`` would (same message class, field values, ``_msgbuf``,
+``_payload``, ``_crc``, ``_header``, and the same parser counters), and hands everything else (the rest
+of the datagram from the first frame it does not take: v1, signed or flagged frames, a bad prefix, a bad
+CRC, an unknown id, a partial frame) to pymavlink's own ``parse_char``, so BAD_DATA and its counting are
+pymavlink's. The fast path is off while the parser holds bytes, with a signing key, a message callback or
+``MAV_IGNORE_CRC``. tests/unit/test_links_mav2_fast.py checks it against pymavlink over random frames.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["MAVLINK20"] = "1"
+
+import struct
+import sys
+from typing import Any
+
+from fastcrc import crc16
+
+_mcrf4xx = crc16.mcrf4xx
+_MARKER_V2 = 0xFD
+_HEADER_LEN = 10
+_PAYLOAD_OFFSET_QUIRK = 6  # pymavlink's decode takes _payload from offset 6 (the v1 header length), v2 too
+_HEADER = struct.Struct("<BBBBBBBHB")  # marker, len, incompat, compat, seq, sysid, compid, id low 16, id high 8
+
+
+class _Plan:
+    """How pymavlink's ``decode`` turns one message type's payload into constructor arguments."""
+
+    __slots__ = ("arrays", "bytes_idx", "cls", "csize", "extra", "orders", "unpack")
+
+    def __init__(self, cls: Any) -> None:
+        self.cls = cls
+        self.extra = bytes([cls.crc_extra])
+        self.unpack = cls.unpacker.unpack
+        self.csize: int = cls.unpacker.size
+        lengths = list(cls.lengths)
+        self.orders: tuple[int, ...] | None = None
+        self.arrays: tuple[tuple[int, int], ...] | None = None
+        if sum(lengths) == len(lengths):  # no arrays: the fields in constructor order
+            self.orders = tuple(cls.orders)
+        else:
+            self.arrays = tuple((sum(lengths[: int(o)]), lengths[o]) for o in cls.orders)
+        # which constructor arguments are bytes (NUL-stripped): fixed by the struct format, so found on
+        # the first decode of the type (None until then)
+        self.bytes_idx: tuple[int, ...] | None = None
+
+    def fields(self, payload: bytes) -> list[Any]:
+        t = self.unpack(payload)
+        if self.orders is not None:
+            fields: list[Any] = [t[i] for i in self.orders]
+        else:
+            assert self.arrays is not None
+            fields = []
+            for tip, length in self.arrays:
+                f = t[tip]
+                fields.append(f if length == 1 or isinstance(f, bytes) else list(t[tip : tip + length]))
+        idx = self.bytes_idx
+        if idx is None:
+            idx = self.bytes_idx = tuple(i for i, f in enumerate(fields) if isinstance(f, bytes))
+        for i in idx:
+            fields[i] = fields[i].rstrip(b"\x00")
+        return fields
+
+
+class FastMav2:
+    """The decode plans of one pymavlink dialect module, built on first use per message id."""
+
+    def __init__(self, mav: Any) -> None:
+        module = sys.modules[type(mav).__module__]
+        self._map: dict[int, Any] = module.mavlink_map
+        self._header_cls: Any = module.MAVLink_header
+        self._ignore_crc = bool(getattr(module, "MAVLINK_IGNORE_CRC", 0))
+        self._plans: dict[int, _Plan | None] = {}
+
+    def usable(self, mav: Any) -> bool:
+        """The fast path gives pymavlink's result only with an empty parser buffer and no signing/callback."""
+        return (
+            not self._ignore_crc
+            and len(mav.buf) == mav.buf_index
+            and mav.signing.secret_key is None
+            and mav.callback is None
+        )
+
+    def _plan(self, msg_id: int) -> _Plan | None:
+        if msg_id not in self._plans:
+            cls = self._map.get(msg_id)
+            self._plans[msg_id] = _Plan(cls) if cls is not None else None
+        return self._plans[msg_id]
+
+    def decode_prefix(self, mav: Any, data: bytes) -> tuple[list[Any], int]:
+        """Decode the leading whole unsigned v2 frames of ``data``; return them and the offset it stopped at.
+        Updates the parser's counters as ``parse_char`` would for those frames."""
+        out: list[Any] = []
+        n = len(data)
+        off = 0
+        header_cls = self._header_cls
+        plans = self._plans
+        while off + 12 <= n and data[off] == _MARKER_V2:
+            _, mlen, incompat, compat, seq, sysid, compid, id_low, id_high = _HEADER.unpack_from(data, off)
+            end = off + mlen + 12
+            if incompat != 0 or end > n:
+                break
+            msg_id = id_low | (id_high << 16)
+            plan = plans[msg_id] if msg_id in plans else self._plan(msg_id)
+            if plan is None:
+                break
+            body_end = end - 2
+            crc = data[body_end] | (data[body_end + 1] << 8)
+            if _mcrf4xx(plan.extra, _mcrf4xx(data[off + 1 : body_end], 0xFFFF)) != crc:
+                break
+            payload = data[off + _HEADER_LEN : body_end]
+            csize = plan.csize
+            if mlen < csize:
+                payload += bytes(csize - mlen)
+            elif mlen > csize:
+                payload = payload[:csize]
+            try:
+                m = plan.cls(*plan.fields(payload))
+            except Exception:  # whatever pymavlink makes of it (BAD_DATA), it makes itself
+                break
+            msgbuf = bytearray(data[off:end])
+            m._signed = False
+            m._msgbuf = msgbuf
+            m._payload = msgbuf[_PAYLOAD_OFFSET_QUIRK:-2]
+            m._crc = crc
+            m._header = header_cls(msg_id, 0, compat, mlen, seq, sysid, compid)
+            out.append(m)
+            off = end
+        if out:
+            mav.total_bytes_received += off
+            mav.total_packets_received += len(out)
+            mav.expected_length = _HEADER_LEN + 2
+            mav.have_prefix_error = False
+        return out, off
+
+
+def parse_datagram(mav: Any, data: bytes, fast: FastMav2 | None) -> list[tuple[Any, int]]:
+    """Every frame of one datagram, in order, as (message or None for a parser exception, the parser's
+    ``signing.badsig_count`` before it): the fast path for the leading frames it takes, pymavlink's
+    ``parse_char`` for the rest (and for what the parser still buffers)."""
+    out: list[tuple[Any, int]] = []
+    signing = mav.signing
+    chunk: bytes = data
+    if fast is not None and fast.usable(mav):
+        msgs, off = fast.decode_prefix(mav, data)
+        if msgs:
+            badsig = signing.badsig_count
+            out.extend((m, badsig) for m in msgs)
+        if off == len(data):
+            return out
+        chunk = data[off:]
+    while True:
+        badsig_before = signing.badsig_count
+        try:
+            msg = mav.parse_char(chunk)
+        except Exception:  # pymavlink MAVError on a malformed frame
+            out.append((None, badsig_before))
+            return out  # what the parser still holds is read with the next datagram
+        if msg is None:
+            return out
+        chunk = b""
+        out.append((msg, badsig_before))
