@@ -67,6 +67,38 @@ def _wrap_pi(a: float) -> float:
     return (a + math.pi) % _TWO_PI - math.pi
 
 
+def _rk4_combine(s0: _State, k1: _State, k2: _State, k3: _State, k4: _State, *, h6: float) -> _State:
+    """s0 + h/6 (k1 + 2 k2 + 2 k3 + k4) per component (that exact operation order), the quaternion
+    renormalised and the rotor angle wrapped."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14 = s0
+    b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12, b13, b14 = k1
+    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11, c12, c13, c14 = k2
+    d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10, d11, d12, d13, d14 = k3
+    e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11, e12, e13, e14 = k4
+    qw = a6 + h6 * (b6 + 2.0 * c6 + 2.0 * d6 + e6)
+    qx = a7 + h6 * (b7 + 2.0 * c7 + 2.0 * d7 + e7)
+    qy = a8 + h6 * (b8 + 2.0 * c8 + 2.0 * d8 + e8)
+    qz = a9 + h6 * (b9 + 2.0 * c9 + 2.0 * d9 + e9)
+    n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    return (
+        a0 + h6 * (b0 + 2.0 * c0 + 2.0 * d0 + e0),
+        a1 + h6 * (b1 + 2.0 * c1 + 2.0 * d1 + e1),
+        a2 + h6 * (b2 + 2.0 * c2 + 2.0 * d2 + e2),
+        a3 + h6 * (b3 + 2.0 * c3 + 2.0 * d3 + e3),
+        a4 + h6 * (b4 + 2.0 * c4 + 2.0 * d4 + e4),
+        a5 + h6 * (b5 + 2.0 * c5 + 2.0 * d5 + e5),
+        qw * n,
+        qx * n,
+        qy * n,
+        qz * n,
+        a10 + h6 * (b10 + 2.0 * c10 + 2.0 * d10 + e10),
+        a11 + h6 * (b11 + 2.0 * c11 + 2.0 * d11 + e11),
+        a12 + h6 * (b12 + 2.0 * c12 + 2.0 * d12 + e12),
+        (a13 + h6 * (b13 + 2.0 * c13 + 2.0 * d13 + e13) + math.pi) % _TWO_PI - math.pi,
+        a14 + h6 * (b14 + 2.0 * c14 + 2.0 * d14 + e14),
+    )
+
+
 class Plant:
     """The vehicle. ``step(inputs, dt_s)`` advances it; ``truth()`` reads it.
 
@@ -97,6 +129,9 @@ class Plant:
         self._dt_cached = -1.0
         self._lag_a = 0.0
         self._faults: set[str] = set()
+        self._targets_for: PlantInputs | None = None  # the inputs _targets was computed for
+        self._targets: tuple[float, ...] = ()
+        self._slew_steps = (0.0, 0.0, 0.0)
         self._last_good = PlantInputs()
         self.bad_inputs = 0  # steps whose inputs had non-finite fields (held at the last good value)
         self.last_bad_input = ""
@@ -169,6 +204,7 @@ class Plant:
     def set_fault(self, name: str, active: bool) -> None:
         if name not in PLANT_FAULTS:
             raise ValueError(f"unknown plant fault {name!r}; known: {', '.join(PLANT_FAULTS)}")
+        self._targets_for = None  # the actuator targets depend on the faults
         if active:
             if name == "gust" and name not in self._faults:
                 self._gust_t0 = self._t
@@ -214,21 +250,13 @@ class Plant:
         h = dt_s
         hh = 0.5 * h
         d = self._deriv
+        # classic RK4; each stage's state s0 + c k is formed inside _deriv (no per-stage tuple)
         k1 = d(s0)
-        k2 = d(tuple([a + hh * b for a, b in zip(s0, k1, strict=True)]))  # type: ignore[arg-type]
-        k3 = d(tuple([a + hh * b for a, b in zip(s0, k2, strict=True)]))  # type: ignore[arg-type]
-        k4 = d(tuple([a + h * b for a, b in zip(s0, k3, strict=True)]))  # type: ignore[arg-type]
-        h6 = h / 6.0
-        s = [a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s0, k1, k2, k3, k4, strict=True)]
-        # renormalise the quaternion, wrap the rotor angle
-        n = 1.0 / math.sqrt(s[6] * s[6] + s[7] * s[7] + s[8] * s[8] + s[9] * s[9])
-        s[6] *= n
-        s[7] *= n
-        s[8] *= n
-        s[9] *= n
-        s[13] = _wrap_pi(s[13])
-        self._rotor_accel = (s[14] - s0[14]) / h
-        self._s = tuple(s)  # type: ignore[assignment]
+        k2 = d(s0, k1, hh)
+        k3 = d(s0, k2, hh)
+        k4 = d(s0, k3, h)
+        self._s = _rk4_combine(s0, k1, k2, k3, k4, h6=h / 6.0)
+        self._rotor_accel = (self._s[14] - s0[14]) / h
         self._t += h
         self._dirty = True  # truth() evaluates the diagnostics and contact at the new state on demand
 
@@ -249,40 +277,61 @@ class Plant:
         self.last_bad_input = f"t={self._t:.3f}s non-finite PlantInputs field(s) {', '.join(sorted(fixed))}: held"
         return replace(u, **fixed)  # type: ignore[arg-type]
 
+    def _actuator_targets(self, u: PlantInputs) -> tuple[float, ...]:
+        """What each actuator is driven towards under ``u`` and the current faults (cached per inputs
+        object: the runner holds one PlantInputs over a tick's sub-steps). NaN: that actuator is stuck."""
+        p, cfg, faults = self.params, self.cfg, self._faults
+        cbmax = p.cb_max_thrust_n
+        qt = u.quad_throttle
+        tr = 0.0 if "cb-esc-dead" in faults else (_clip(u.cb_throttle_right, -1.0, 1.0) + 1.0) * 0.5 * cbmax
+        tilt_stuck = "cb-tilt-stuck" in faults
+        hi = cfg.latch_fails_stop_deg if "latch-fails" in faults else cfg.flip_max_deg
+        targets = (
+            _clip(u.rotor_esc, -1.0, 1.0) * p.rotor_torque_limit_n_m,
+            (_clip(u.cb_throttle_left, -1.0, 1.0) + 1.0) * 0.5 * cbmax,
+            tr,
+            _clip(qt[0], 0.0, 1.0),
+            _clip(qt[1], 0.0, 1.0),
+            _clip(qt[2], 0.0, 1.0),
+            _clip(qt[3], 0.0, 1.0),
+            math.nan if tilt_stuck else _clip(u.cb_tilt_left, -1.0, 1.0) * 90.0,
+            math.nan if tilt_stuck else _clip(u.cb_tilt_right, -1.0, 1.0) * 90.0,
+            math.nan if "cop-rail-stall" in faults else (_clip(u.cop_rail, -1.0, 1.0) + 1.0) * 0.5 * p.rail_stroke_m,
+            math.nan if "flip-not-done" in faults else _clip(u.wing_flip_target_deg, cfg.flip_min_deg, hi),
+        )
+        self._targets_for = u
+        self._targets = targets
+        return targets
+
     def _advance_actuators(self, u: PlantInputs, dt: float) -> None:
         p, cfg, faults = self.params, self.cfg, self._faults
         if dt != self._dt_cached:
             self._dt_cached = dt
             self._lag_a = math.exp(-dt / p.motor_time_constant_s)
+            self._slew_steps = (p.cb_tilt_slew_deg_s * dt, p.cop_rail_slew_m_s * dt, p.wing_flip_slew_deg_s * dt)
         a = self._lag_a
         b = 1.0 - a
-        # main rotor motor torque: bidirectional ESC, first-order lag
-        tau_cmd = _clip(u.rotor_esc, -1.0, 1.0) * p.rotor_torque_limit_n_m
+        tg = self._targets if u is self._targets_for else self._actuator_targets(u)
+        tau_cmd, tl, tr, c0, c1, c2, c3, tilt_l, tilt_r, rail, flip = tg
+        # main rotor motor torque (bidirectional ESC), counterbalance thrusts, quads: first-order lags
         self._tau_motor = a * self._tau_motor + b * tau_cmd
-        # counterbalance thrusts
-        cbmax = p.cb_max_thrust_n
-        tl = (_clip(u.cb_throttle_left, -1.0, 1.0) + 1.0) * 0.5 * cbmax
-        tr = 0.0 if "cb-esc-dead" in faults else (_clip(u.cb_throttle_right, -1.0, 1.0) + 1.0) * 0.5 * cbmax
         self._cb_thrust_l = a * self._cb_thrust_l + b * tl
         self._cb_thrust_r = a * self._cb_thrust_r + b * tr
-        # quads
         qmax = p.quad_max_thrust_n
-        qt = u.quad_throttle
         q = self._quad
-        for i in range(4):
-            q[i] = a * q[i] + b * _clip(qt[i], 0.0, 1.0) * qmax
-        # servos
-        if "cb-tilt-stuck" not in faults:
-            step_deg = p.cb_tilt_slew_deg_s * dt
-            self._cb_tilt_l = _slew(self._cb_tilt_l, _clip(u.cb_tilt_left, -1.0, 1.0) * 90.0, step_deg)
-            self._cb_tilt_r = _slew(self._cb_tilt_r, _clip(u.cb_tilt_right, -1.0, 1.0) * 90.0, step_deg)
-        if "cop-rail-stall" not in faults:
-            target = (_clip(u.cop_rail, -1.0, 1.0) + 1.0) * 0.5 * p.rail_stroke_m
-            self._rail = _slew(self._rail, target, p.cop_rail_slew_m_s * dt)
-        if "flip-not-done" not in faults:
-            hi = cfg.latch_fails_stop_deg if "latch-fails" in faults else cfg.flip_max_deg
-            target = _clip(u.wing_flip_target_deg, cfg.flip_min_deg, hi)
-            self._flip = _slew(self._flip, target, p.wing_flip_slew_deg_s * dt)
+        q[0] = a * q[0] + b * c0 * qmax
+        q[1] = a * q[1] + b * c1 * qmax
+        q[2] = a * q[2] + b * c2 * qmax
+        q[3] = a * q[3] + b * c3 * qmax
+        # servos: finite slew (a NaN target: stuck by a fault)
+        step_tilt, step_rail, step_flip = self._slew_steps
+        if not math.isnan(tilt_l):
+            self._cb_tilt_l = _slew(self._cb_tilt_l, tilt_l, step_tilt)
+            self._cb_tilt_r = _slew(self._cb_tilt_r, tilt_r, step_tilt)
+        if not math.isnan(rail):
+            self._rail = _slew(self._rail, rail, step_rail)
+        if not math.isnan(flip):
+            self._flip = _slew(self._flip, flip, step_flip)
         # the passive latch
         if self._latched:
             if self._flip < cfg.latch_release_deg:
@@ -338,8 +387,27 @@ class Plant:
         elev = cfg.elevator_moment_n_m_per_pa * _clip(u.fw_elevator, -1.0, 1.0)
         self._elev_per_qs = elev / p.wing_area_ff_m2
 
-    def _deriv(self, s: _State, record: bool = False) -> _State:
-        px, py, pz, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr, _phi, wrot = s
+    def _deriv(self, s: _State, k: _State | None = None, c: float = 0.0, record: bool = False) -> _State:
+        """The state's time derivative at ``s`` (with ``k``: at the RK4 stage state ``s + c k``)."""
+        if k is None:
+            px, py, pz, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr, _phi, wrot = s
+        else:
+            px, py, pz, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr, _phi, wrot = s
+            kpx, kpy, kpz, kvx, kvy, kvz, kqw, kqx, kqy, kqz, kwp, kwq, kwr, _kphi, kwrot = k
+            px = px + c * kpx
+            py = py + c * kpy
+            pz = pz + c * kpz
+            vx = vx + c * kvx
+            vy = vy + c * kvy
+            vz = vz + c * kvz
+            qw = qw + c * kqw
+            qx = qx + c * kqx
+            qy = qy + c * kqy
+            qz = qz + c * kqz
+            wp = wp + c * kwp
+            wq = wq + c * kwq
+            wr = wr + c * kwr
+            wrot = wrot + c * kwrot
         cfg = self.cfg
         # rotation body FRD -> NED (the body y column is not needed: no side force is modelled)
         xx, yy, zz = qx * qx, qy * qy, qz * qz
