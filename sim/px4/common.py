@@ -16,6 +16,7 @@ import socket
 import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from types import MethodType
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -71,6 +72,143 @@ _TIMESYNC_CONVERGE_SAMPLES = 500
 
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
+
+
+# --- a faster MAVLink 2 codec for the boards' per-tick traffic -----------------------------------------
+# Byte-for-byte and object-for-object what pymavlink does, for the common case only: unsigned MAVLink 2
+# frames of known messages with a good CRC, whole inside one datagram. Anything else (signing, MAVLink 1,
+# a bad CRC, garbage, a cut frame, an unknown message, MAV_IGNORE_CRC) goes to pymavlink unchanged, so
+# its error handling and counting stay exactly as they were. Tests: tests/unit/test_px4_fast_codec.py.
+_MAVLINK_V2 = 0xFD
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC16 = struct.Struct("<H")
+_MCRF4XX: Callable[[bytes, int], int] | None = getattr(mavlink, "mcrf4xx", None)
+_FAST_CODEC = _MCRF4XX is not None and not mavlink.MAVLINK_IGNORE_CRC
+
+
+def _crc(data: bytes) -> int:
+    assert _MCRF4XX is not None
+    return _MCRF4XX(data, 0xFFFF)
+
+
+class _RxPlan:
+    """How pymavlink's ``MAVLink.decode`` turns one message type's payload into constructor arguments."""
+
+    __slots__ = ("cls", "crc_extra", "fields", "size", "strings", "unpack")
+
+    def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:
+        self.cls = cls
+        self.crc_extra = bytes((cls.crc_extra,))
+        self.size = cls.unpacker.size
+        self.unpack = cls.unpacker.unpack
+        order_map, len_map = cls.orders, cls.lengths
+        sample = cls.unpacker.unpack(bytes(self.size))
+        fields: list[tuple[int, int]] = []  # (first index in the unpacked tuple, array length or 0)
+        for order in order_map:
+            length = len_map[order]
+            tip = sum(len_map[:order])
+            array = sum(len_map) != len(len_map) and length != 1 and not isinstance(sample[tip], bytes)
+            fields.append((tip, length if array else 0))
+        self.fields = tuple(fields)
+        # the positions whose value is bytes (char fields): pymavlink strips their trailing NULs
+        self.strings = tuple(i for i, (tip, n) in enumerate(fields) if n == 0 and isinstance(sample[tip], bytes))
+
+    def args(self, payload: bytes) -> list[Any]:
+        if len(payload) < self.size:
+            payload = payload + bytes(self.size - len(payload))  # MAVLink 2 trims trailing zeros
+        t = self.unpack(payload[: self.size])
+        out: list[Any] = [t[tip] if n == 0 else list(t[tip : tip + n]) for tip, n in self.fields]
+        for i in self.strings:
+            out[i] = out[i].rstrip(b"\x00")
+        return out
+
+
+_RX_PLANS: dict[int, _RxPlan | None] = {}
+
+
+def _rx_plan(msg_id: int) -> _RxPlan | None:
+    try:
+        return _RX_PLANS[msg_id]
+    except KeyError:
+        cls = mavlink.mavlink_map.get(msg_id)
+        plan = _RX_PLANS[msg_id] = None if cls is None else _RxPlan(cls)
+        return plan
+
+
+def fast_parse_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
+    """The messages of one datagram, exactly as a fresh pymavlink parser's ``parse_buffer`` returns them,
+    when the datagram is nothing but whole, unsigned MAVLink 2 frames of known messages with good CRCs;
+    None otherwise (the caller then hands the datagram to pymavlink)."""
+    n = len(data)
+    if not _FAST_CODEC or n == 0:
+        return None
+    i = 0
+    out: list[mavlink.MAVLink_message] = []
+    while i < n:
+        if n - i < 12 or data[i] != _MAVLINK_V2 or data[i + 2] != 0:  # short, not v2, or flags (signed)
+            return None
+        mlen = data[i + 1]
+        end = i + 12 + mlen
+        if end > n:
+            return None
+        _magic, _mlen, incompat, compat, seq, src_sys, src_comp, id_low, id_high = _HEADER_V2.unpack_from(data, i)
+        msg_id = id_low | (id_high << 16)
+        plan = _rx_plan(msg_id)
+        if plan is None:
+            return None
+        crc = _CRC16.unpack_from(data, end - 2)[0]
+        if _crc(data[i + 1 : end - 2] + plan.crc_extra) != crc:
+            return None
+        try:
+            m = plan.cls(*plan.args(data[i + 10 : end - 2]))
+        except Exception:
+            return None  # pymavlink reports it (its own wording)
+        msgbuf = bytearray(data[i:end])
+        m._signed = False
+        m._msgbuf = msgbuf
+        m._payload = msgbuf[6:-2]  # sic: pymavlink's decode slices the v2 payload from byte 6
+        m._crc = crc
+        m._header = mavlink.MAVLink_header(msg_id, incompat, compat, mlen, seq, src_sys, src_comp)
+        out.append(m)
+        i = end
+    return out
+
+
+def fast_pack(msg: mavlink.MAVLink_message, mav: mavlink.MAVLink) -> bytes:
+    """``msg.pack(mav)`` byte for byte (and with the same ``msg`` attributes afterwards) for an unsigned
+    MAVLink 2 link; pymavlink's own pack when signing is on. The payload still comes from the message's
+    generated ``pack`` (its field order and special cases), only the framing and CRC are done here."""
+    if not _FAST_CODEC or mav.signing.sign_outgoing:
+        return bytes(msg.pack(mav))
+    msg._pack = MethodType(_frame_unsigned, msg)  # the generated pack calls self._pack
+    try:
+        return bytes(msg.pack(mav))
+    finally:
+        del msg._pack
+
+
+def _frame_unsigned(
+    msg: mavlink.MAVLink_message, mav: mavlink.MAVLink, crc_extra: int, payload: bytes, force_mavlink1: bool = False
+) -> bytes:
+    """pymavlink's ``MAVLink_message._pack`` for MAVLink 2 without signing."""
+    if force_mavlink1:
+        return bytes(mavlink.MAVLink_message._pack(msg, mav, crc_extra, payload, force_mavlink1))
+    body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 trims trailing zeros, keeping one byte
+    msg_id = msg._header.msgId
+    header = mavlink.MAVLink_header(msg_id, 0, 0, len(body), mav.seq, mav.srcSystem, mav.srcComponent)
+    frame = (
+        _HEADER_V2.pack(
+            _MAVLINK_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16
+        )
+        + body
+    )
+    crc = _crc(frame[1:] + bytes((crc_extra,)))
+    frame += _CRC16.pack(crc)
+    msg._payload = body
+    msg._header = header
+    msg._msgbuf = bytearray(frame)
+    msg._crc = crc
+    return frame
 
 
 class TimesyncFilter:
@@ -329,16 +467,21 @@ class Px4Board:
             if not self.link_up or self._reboot_until_s is not None:
                 self.rx_dropped_link_down += 1
                 continue
-            try:
-                msgs = mav.parse_buffer(data)
-            except mavlink.MAVError:
-                self.rx_bad += 1
-                continue
-            if mav.buf_len() > 0:  # a frame cut off at the datagram's end never continues in the next one
-                self.rx_bad += 1
-                mav.buf = bytearray()
-                mav.buf_index = 0
-                mav.expected_length = 8  # HEADER_LEN_V1 + 2, the parser's initial state
+            msgs = None if mav.signing.secret_key is not None else fast_parse_datagram(data)
+            if msgs is not None:  # the common case, parsed as pymavlink would; its counters kept too
+                mav.total_bytes_received += len(data)
+                mav.total_packets_received += len(msgs)
+            else:
+                try:
+                    msgs = mav.parse_buffer(data)
+                except mavlink.MAVError:
+                    self.rx_bad += 1
+                    continue
+                if mav.buf_len() > 0:  # a frame cut off at the datagram's end never continues in the next one
+                    self.rx_bad += 1
+                    mav.buf = bytearray()
+                    mav.buf_index = 0
+                    mav.expected_length = 8  # HEADER_LEN_V1 + 2, the parser's initial state
             if not msgs:
                 continue
             if any(m.get_type() != "BAD_DATA" for m in msgs):
@@ -475,7 +618,7 @@ class Px4Board:
 
     def _queue(self, msg: mavlink.MAVLink_message) -> None:
         mav = self._mav
-        self._out.append(msg.pack(mav))
+        self._out.append(fast_pack(msg, mav))
         mav.seq = (mav.seq + 1) & 0xFF
 
     def _say(self, severity: int, text: str) -> None:

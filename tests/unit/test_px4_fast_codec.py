@@ -1,0 +1,255 @@
+"""The emulated boards' fast MAVLink 2 codec (sim/px4/common.py) against pymavlink, which it must equal:
+the same bytes out of ``fast_pack`` as ``msg.pack``, the same message objects (every attribute, header
+included) out of ``fast_parse_datagram`` as a fresh parser's ``parse_buffer``, and None (pymavlink's
+turn) for anything it does not handle. Then a board's counters for good and bad datagrams, with and
+without the fast path."""
+
+from __future__ import annotations
+
+import os
+import random
+import struct
+from typing import Any
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink
+
+from sim.px4 import common
+from sim.px4.common import fast_pack, fast_parse_datagram
+from sim.px4.fc1 import Fc1Board
+from sim.px4.fc2 import Fc2Board
+from sim.px4.params import ParamStore, default_params_path, load_params_file
+
+pytestmark = pytest.mark.unit
+
+# what the boards send, and what the daemon sends them
+BOARD_TX = [
+    "HEARTBEAT", "TIMESYNC", "ATTITUDE", "LOCAL_POSITION_NED", "SYS_STATUS", "BATTERY_STATUS",
+    "GPS_GLOBAL_ORIGIN", "RAW_RPM", "EXTENDED_SYS_STATE", "RC_CHANNELS", "COMMAND_ACK", "STATUSTEXT",
+    "PARAM_VALUE", "AUTOPILOT_VERSION",
+]  # fmt: skip
+BOARD_RX = [
+    "ODOMETRY", "COMMAND_LONG", "SET_POSITION_TARGET_LOCAL_NED", "NAMED_VALUE_FLOAT", "HEARTBEAT", "TIMESYNC",
+    "STATUSTEXT", "PARAM_REQUEST_READ", "PARAM_REQUEST_LIST", "PARAM_SET", "SET_GPS_GLOBAL_ORIGIN",
+    "VISION_POSITION_ESTIMATE", "ATT_POS_MOCAP",
+]  # fmt: skip
+CLASSES = {cls.msgname: cls for cls in mavlink.mavlink_map.values()}
+
+_INT_RANGES = {
+    "uint8_t": (0, 0xFF), "int8_t": (-0x80, 0x7F), "uint16_t": (0, 0xFFFF), "int16_t": (-0x8000, 0x7FFF),
+    "uint32_t": (0, 0xFFFFFFFF), "int32_t": (-0x80000000, 0x7FFFFFFF), "uint64_t": (0, 2**64 - 1),
+    "int64_t": (-(2**63), 2**63 - 1), "uint8_t_mavlink_version": (0, 0xFF),
+}  # fmt: skip
+
+
+def _field_specs(cls: type[mavlink.MAVLink_message]) -> list[tuple[str, int]]:
+    """(type, array length or 0) per constructor argument (``fieldnames`` order)."""
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+    return [(t, lengths[name]) for name, t in zip(cls.fieldnames, cls.fieldtypes, strict=True)]
+
+
+def _value(t: str, n: int, draw: Any) -> Any:
+    """One argument: ``draw(kind, *args)`` picks it (hypothesis or a seeded Random)."""
+    if t == "char":
+        return draw("bytes", n or 1)
+    if n:
+        return [_value(t, 0, draw) for _ in range(n)]
+    if t in ("float", "double"):
+        return draw("float", t == "float")
+    lo, hi = _INT_RANGES[t]
+    return draw("int", lo, hi)
+
+
+def _random_args(cls: type[mavlink.MAVLink_message], rng: random.Random) -> list[Any]:
+    def draw(kind: str, *a: Any) -> Any:
+        if kind == "bytes":
+            return bytes(rng.choice([0, 0, 65, 97, 255]) for _ in range(rng.randint(0, a[0])))
+        if kind == "float":
+            x = rng.choice([0.0, -0.0, float("nan"), float("inf"), rng.uniform(-1e6, 1e6), 1.5])
+            return struct.unpack("<f", struct.pack("<f", x))[0] if a[0] else x
+        return rng.choice([a[0], a[1], 0, rng.randint(a[0], a[1])]) if a[0] <= 0 <= a[1] else rng.randint(a[0], a[1])
+
+    return [_value(t, n, draw) for t, n in _field_specs(cls)]
+
+
+def _mav(sysid: int = 1, comp: int = 1, seq: int = 0) -> mavlink.MAVLink:
+    m = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=comp)
+    m.seq = seq
+    m.robust_parsing = True
+    return m
+
+
+def _state(m: mavlink.MAVLink_message) -> dict[str, str]:
+    """Every attribute of a message, header included, as text (so NaN equals NaN)."""
+    out = {k: repr(v) for k, v in vars(m).items() if k != "_header"}
+    out.update({f"_header.{k}": repr(v) for k, v in vars(m._header).items()})
+    return out
+
+
+def _check_pack(cls: type[mavlink.MAVLink_message], args: list[Any], seq: int) -> bytes:
+    ref_msg, fast_msg = cls(*args), cls(*args)
+    ref = bytes(ref_msg.pack(_mav(7, 191, seq)))
+    got = fast_pack(fast_msg, _mav(7, 191, seq))
+    assert got == ref, cls.msgname
+    assert _state(fast_msg) == _state(ref_msg), cls.msgname
+    return ref
+
+
+def _check_parse(data: bytes) -> list[mavlink.MAVLink_message] | None:
+    fast = fast_parse_datagram(data)
+    ref = _mav(9).parse_buffer(data)
+    if fast is not None:
+        assert ref is not None
+        assert [_state(m) for m in fast] == [_state(m) for m in ref]
+    return fast
+
+
+@pytest.mark.parametrize("name", sorted(CLASSES))
+def test_every_common_message_packs_and_parses_as_pymavlink(name: str) -> None:
+    cls = CLASSES[name]
+    rng = random.Random(name)
+    for i in range(4):
+        frame = _check_pack(cls, _random_args(cls, rng), seq=i * 77)
+        assert _check_parse(frame) is not None, name
+
+
+def _hypothesis_args(data: st.DataObject, cls: type[mavlink.MAVLink_message]) -> list[Any]:
+    def draw(kind: str, *a: Any) -> Any:
+        if kind == "bytes":
+            return data.draw(st.binary(max_size=a[0]))
+        if kind == "float":
+            return data.draw(st.floats(width=32 if a[0] else 64))
+        return data.draw(st.integers(a[0], a[1]))
+
+    return [_value(t, n, draw) for t, n in _field_specs(cls)]
+
+
+@settings(max_examples=150, deadline=None)
+@given(data=st.data())
+def test_datagrams_of_the_boards_traffic_match_pymavlink(data: st.DataObject) -> None:
+    """Several frames per datagram (as PX4 and the daemon bundle them), both directions' message types."""
+    frames = []
+    for _ in range(data.draw(st.integers(1, 6))):
+        cls = CLASSES[data.draw(st.sampled_from(BOARD_TX + BOARD_RX))]
+        frames.append(_check_pack(cls, _hypothesis_args(data, cls), seq=data.draw(st.integers(0, 255))))
+    got = _check_parse(b"".join(frames))
+    assert got is not None
+    assert len(got) == len(frames)
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.data())
+def test_damaged_datagrams_go_to_pymavlink(data: st.DataObject) -> None:
+    """A flipped byte, a cut, garbage around the frames: the fast parser declines (or, if the damage left a
+    valid datagram, agrees with pymavlink)."""
+    frames = []
+    for _ in range(data.draw(st.integers(1, 3))):
+        cls = CLASSES[data.draw(st.sampled_from(BOARD_RX))]
+        frames.append(_check_pack(cls, _hypothesis_args(data, cls), seq=0))
+    raw = bytearray(b"".join(frames))
+    how = data.draw(st.sampled_from(["flip", "cut", "prefix", "suffix"]))
+    if how == "flip":
+        i = data.draw(st.integers(0, len(raw) - 1))
+        raw[i] ^= data.draw(st.integers(1, 255))
+    elif how == "cut":
+        raw = raw[: data.draw(st.integers(0, len(raw) - 1))]
+    elif how == "prefix":
+        raw = bytearray(data.draw(st.binary(min_size=1, max_size=20))) + raw
+    else:
+        raw += data.draw(st.binary(min_size=1, max_size=20))
+    got = _check_parse(bytes(raw))
+    if how == "cut":
+        assert got is None or len(got) < len(frames) or not raw
+
+
+def test_signed_mavlink1_and_unknown_frames_are_left_to_pymavlink() -> None:
+    msg = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+    signer = _mav(3)
+    signer.signing.secret_key = bytes(range(32))
+    signer.signing.sign_outgoing = True
+    signed = msg.pack(signer)
+    assert fast_parse_datagram(bytes(signed)) is None
+    v1 = bytes(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(_mav(3), force_mavlink1=True))
+    assert fast_parse_datagram(v1) is None
+    unknown = bytearray(bytes(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(_mav(3))))
+    unknown[7:10] = (60000).to_bytes(3, "little")  # no such message in common.xml
+    assert fast_parse_datagram(bytes(unknown)) is None
+    assert fast_parse_datagram(b"") is None
+
+
+def test_signing_on_packs_with_pymavlink() -> None:
+    key = bytes(range(32))
+    a, b = _mav(2), _mav(2)
+    for m in (a, b):
+        m.signing.secret_key = key
+        m.signing.sign_outgoing = True
+        m.signing.timestamp = 1000
+    ref = bytes(mavlink.MAVLink_raw_rpm_message(0, 123.0).pack(a))
+    assert fast_pack(mavlink.MAVLink_raw_rpm_message(0, 123.0), b) == ref
+    assert ref[2] & 1  # signed: the flag and the signature block
+    assert len(ref) == 12 + ref[1] + 13
+
+
+def _boards() -> tuple[Fc1Board, Fc2Board]:
+    return (
+        Fc1Board(port=None, params=ParamStore(load_params_file(default_params_path("fc1")))),
+        Fc2Board(port=None, params=ParamStore(load_params_file(default_params_path("fc2")))),
+    )
+
+
+def _feed(board: Any, datagrams: list[bytes]) -> dict[str, Any]:
+    for i, d in enumerate(datagrams):
+        board._inbox.append((d, ("127.0.0.1", 5000 + i)))
+    board.handle_collected(1.0)
+    return {
+        "rx_count": board.rx_count,
+        "rx_bad": board.rx_bad,
+        "rx_errors": board.rx_errors,
+        "bad_sig": board.rx_bad_signature,
+        "texts": list(board.statustexts),
+        "mode": board.companion_custom_mode,
+        "remote": board._remote,
+        "out": list(board._out),
+        "fused": board.ekf.counters.fused,
+        "drops": dict(board.ekf.counters.drops),
+        "packets": board._mav.total_packets_received,
+        "bytes": board._mav.total_bytes_received,
+    }
+
+
+def test_a_board_counts_and_handles_the_same_with_and_without_the_fast_parser(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    daemon = _mav(1, 191)
+
+    def frame(msg: mavlink.MAVLink_message) -> bytes:
+        b = bytes(msg.pack(daemon))
+        daemon.seq = (daemon.seq + 1) & 0xFF
+        return b
+
+    nan21 = [float("nan")] * 21
+    odo = mavlink.MAVLink_odometry_message(
+        10_000, 1, 12, 1.0, 2.0, -0.8, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, nan21, nan21, 0, 2, 100
+    )
+    good = frame(mavlink.MAVLink_heartbeat_message(18, 8, 0, 5, 4, 3)) + frame(odo)
+    text = frame(mavlink.MAVLink_statustext_message(6, b"rotor stopped"))
+    nvf = frame(mavlink.MAVLink_named_value_float_message(5, b"rotor_w", 80.0))
+    cmd = frame(mavlink.MAVLink_command_long_message(0, 1, 187, 0, 0.5, 0.2, 0.2, 0.0, 0.0, -1.0, 0.0))
+    req = frame(mavlink.MAVLink_param_request_read_message(0, 1, b"MAV_TYPE", -1))
+    bad_crc = bytearray(nvf)
+    bad_crc[-1] ^= 0xFF
+    datagrams = [good, text + nvf, cmd + req, bytes(bad_crc), good[:-3], b"\x01\x02garbage" + nvf, nvf + b"\xfd\x09"]
+    results = []
+    for fast in (True, False):
+        if not fast:
+            monkeypatch.setattr(common, "fast_parse_datagram", lambda data: None)
+        results.append([_feed(b, datagrams) for b in _boards()])
+    assert results[0] == results[1]
+    fc1 = results[0][0]
+    assert fc1["rx_bad"] >= 3
+    assert fc1["rx_count"] >= 6
+    assert fc1["texts"] == ["rotor stopped"]
