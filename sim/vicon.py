@@ -47,18 +47,38 @@ def encode_frame(frame_number: int, objects: Sequence[ViconObject], block_size: 
     """The datagrams of one Tracker frame. Raises ValueError naming the bad field."""
     if block_size not in BLOCK_SIZES:
         raise ValueError(f"vicon block_size must be one of {BLOCK_SIZES}, got {block_size}")
+    return _datagrams(frame_number, [_encode_item(obj) for obj in objects], block_size)
+
+
+def _encode_item(obj: ViconObject) -> bytes:
+    """One object's 75 bytes (id, size, name, position, rotation). Raises ValueError for a bad name."""
+    return ITEM.pack(0, ITEM_DATA_SIZE, _name_bytes(obj.name), *obj.pos_mm, *obj.euler_xyz_rad)
+
+
+_NAMES: dict[str, bytes] = {}  # valid object names, encoded
+
+
+def _name_bytes(name: str) -> bytes:
+    try:
+        return _NAMES[name]
+    except KeyError:
+        raw = name.encode("utf-8")
+        if not raw or len(raw) > MAX_NAME_BYTES or b"\0" in raw:
+            raise ValueError(f"vicon object name {name!r}: need 1..{MAX_NAME_BYTES} bytes without NUL") from None
+        _NAMES[name] = raw
+        return raw
+
+
+def _datagrams(frame_number: int, items: Sequence[bytes | ViconObject], block_size: int) -> list[bytes]:
+    """The datagrams of one frame from its encoded items (a ViconObject still to encode: its name is
+    checked there, so a bad one raises as ``encode_frame`` does)."""
     if not 0 <= frame_number <= 0xFFFFFFFF:
         raise ValueError(f"vicon frame_number {frame_number} does not fit uint32")
+    encoded = [it if type(it) is bytes else _encode_item(it) for it in items]  # type: ignore[arg-type]
     per_block = (block_size - HEADER.size) // ITEM_SIZE
-    items: list[bytes] = []
-    for obj in objects:
-        name = obj.name.encode("utf-8")
-        if not name or len(name) > MAX_NAME_BYTES or b"\0" in name:
-            raise ValueError(f"vicon object name {obj.name!r}: need 1..{MAX_NAME_BYTES} bytes without NUL")
-        items.append(ITEM.pack(0, ITEM_DATA_SIZE, name, *obj.pos_mm, *obj.euler_xyz_rad))
     out: list[bytes] = []
-    for start in range(0, max(len(items), 1), per_block):
-        chunk = items[start : start + per_block]
+    for start in range(0, max(len(encoded), 1), per_block):
+        chunk = encoded[start : start + per_block]
         body = HEADER.pack(frame_number, len(chunk)) + b"".join(chunk)
         out.append(body + bytes(block_size - len(body)))
     return out
@@ -172,12 +192,15 @@ class ViconEmulator:
         self.cfg = cfg
         self._rng = random.Random(seed)
         self._frame_number = cfg.first_frame_number
-        self._queue: deque[list[ViconObject]] = deque()
+        # each measured frame as its objects' encoded items (an object whose name is invalid stays a
+        # ViconObject, so encoding it raises when that frame goes out, as encode_frame would)
+        self._queue: deque[list[bytes | ViconObject]] = deque()
         self._last: list[bytes] = []
-        self._last_objects: list[ViconObject] = []
+        self._last_items: list[bytes | ViconObject] = []
         self._forced_dropout = False
         self._jump: Vec3 | None = None
         self.frames_sent = 0
+        self._decoys = [_item_or_object(d) for d in cfg.decoys]
 
     def set_dropout(self, active: bool) -> None:
         """Occlude the vehicle's objects (sent as all zeros) until cleared."""
@@ -189,51 +212,64 @@ class ViconEmulator:
 
     def frame(self, t_s: float, truth: PlantTruth) -> list[bytes]:
         cfg = self.cfg
-        if _in_windows(t_s, cfg.freeze_windows_s) and self._last:
+        if cfg.freeze_windows_s and _in_windows(t_s, cfg.freeze_windows_s) and self._last:
             self.frames_sent += 1
             if cfg.freeze_repeats_bytes:
                 return list(self._last)
-            self._last = encode_frame(self._frame_number, self._last_objects, cfg.block_size)
+            self._last = _datagrams(self._frame_number, self._last_items, cfg.block_size)
             self._frame_number = (self._frame_number + 1) & 0xFFFFFFFF
             return list(self._last)
-        self._queue.append(self._measure(t_s, truth))
-        if len(self._queue) <= cfg.latency_frames:
+        queue = self._queue
+        queue.append(self._measure(t_s, truth))
+        if len(queue) <= cfg.latency_frames:
             return []
-        objects = self._queue.popleft()
-        datagrams = encode_frame(self._frame_number, objects, cfg.block_size)
-        self._last_objects = objects
+        items = queue.popleft()
+        datagrams = _datagrams(self._frame_number, items, cfg.block_size)
+        self._last_items = items
         self._frame_number = (self._frame_number + 1) & 0xFFFFFFFF
         self._last = datagrams
         self.frames_sent += 1
         return datagrams
 
-    def _measure(self, t_s: float, truth: PlantTruth) -> list[ViconObject]:
+    def _measure(self, t_s: float, truth: PlantTruth) -> list[bytes | ViconObject]:
         cfg = self.cfg
-        gauss = self._rng.gauss
+        rng = self._rng
+        gauss = rng.gauss
         q_body = truth.q_frd_to_ned_wxyz
         pos = truth.pos_ned_m
         lever = _rotate(q_body, cfg.lever_arm_frd_m)
-        jump: Vec3 = (0.0, 0.0, 0.0)
+        jx = jy = jz = 0.0
         if cfg.jump_at_s is not None and t_s >= cfg.jump_at_s:
-            jump = cfg.jump_offset_ned_m
+            jx, jy, jz = cfg.jump_offset_ned_m
         if self._jump is not None:
-            jump = (jump[0] + self._jump[0], jump[1] + self._jump[1], jump[2] + self._jump[2])
-        occluded_all = self._forced_dropout or _in_windows(t_s, cfg.dropout_windows_s)
+            jx, jy, jz = jx + self._jump[0], jy + self._jump[1], jz + self._jump[2]
+        occluded_all = self._forced_dropout or (bool(cfg.dropout_windows_s) and _in_windows(t_s, cfg.dropout_windows_s))
+        p_drop = cfg.dropout_probability
+        sp, sa = cfg.pos_noise_mm, cfg.angle_noise_rad
 
-        def make(name: str, p_ned: Vec3, q_ned: Quat) -> ViconObject:
+        def make(name: str, p_ned: Vec3, q_ned: Quat) -> bytes | ViconObject:
             # random draws happen in the same order whatever the outcome, so runs stay comparable
-            drop = self._rng.random() < cfg.dropout_probability
-            n = [gauss(0.0, 1.0) for _ in range(6)]
+            drop = rng.random() < p_drop
+            n0 = gauss(0.0, 1.0)
+            n1 = gauss(0.0, 1.0)
+            n2 = gauss(0.0, 1.0)
+            n3 = gauss(0.0, 1.0)
+            n4 = gauss(0.0, 1.0)
+            n5 = gauss(0.0, 1.0)
             if occluded_all or drop:
-                return ViconObject(name, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
-            p = ned_to_room((p_ned[0] + jump[0], p_ned[1] + jump[1], p_ned[2] + jump[2]))
-            e = euler_xyz_from_quat(frd_ned_to_flu_room(q_ned))
-            sp, sa = cfg.pos_noise_mm, cfg.angle_noise_rad
-            return ViconObject(
-                name,
-                (p[0] * 1000.0 + sp * n[0], p[1] * 1000.0 + sp * n[1], p[2] * 1000.0 + sp * n[2]),
-                (e[0] + sa * n[3], e[1] + sa * n[4], e[2] + sa * n[5]),
-            )
+                obj = ViconObject(name, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+            else:
+                # room frame: north = x, east = -y, down = -z (+ 0.0: never a negative zero), in mm
+                px = (p_ned[0] + jx) + 0.0
+                py = -(p_ned[1] + jy) + 0.0
+                pz = -(p_ned[2] + jz) + 0.0
+                e = euler_xyz_from_quat((q_ned[0], q_ned[1], -q_ned[2], -q_ned[3]))
+                obj = ViconObject(
+                    name,
+                    (px * 1000.0 + sp * n0, py * 1000.0 + sp * n1, pz * 1000.0 + sp * n2),
+                    (e[0] + sa * n3, e[1] + sa * n4, e[2] + sa * n5),
+                )
+            return _item_or_object(obj)
 
         vehicle = [make(cfg.body_name, (pos[0] + lever[0], pos[1] + lever[1], pos[2] + lever[2]), q_body)]
         if cfg.rotor_name is not None or cfg.wing_name is not None:
@@ -248,5 +284,13 @@ class ViconEmulator:
                 axis = 0 if cfg.wing_flip_axis == "x" else 1
                 q_wing = quat_mul(q_rotor, _axis_quat(axis, math.radians(truth.wing_flip_deg)))
                 vehicle.append(make(cfg.wing_name, p_rotor, q_wing))
-        decoys = list(cfg.decoys)
+        decoys = self._decoys
         return decoys + vehicle if cfg.decoys_first else vehicle + decoys
+
+
+def _item_or_object(obj: ViconObject) -> bytes | ViconObject:
+    """The object's encoded item, or the object itself when it cannot be encoded (it raises later)."""
+    try:
+        return _encode_item(obj)
+    except (ValueError, TypeError, struct.error):
+        return obj
