@@ -348,6 +348,8 @@ class Px4Board:
         self.last_rx_error = ""
         self.send_errors = 0
         self.rc_channels_us: tuple[int, ...] = ()
+        self._kill_ch = 0  # RC_MAP_KILL_SW, read again when the parameters change
+        self._kill_ch_version = -1
         self._boot_s = now_s
         self._reboot_until_s: float | None = None
         self.reboot_count = 0
@@ -397,14 +399,17 @@ class Px4Board:
 
     @property
     def kill_engaged(self) -> bool:
-        ch = int(self.params.get("RC_MAP_KILL_SW", 0))
+        if self._kill_ch_version != self.params.version:
+            self._kill_ch = int(self.params.get("RC_MAP_KILL_SW", 0))
+            self._kill_ch_version = self.params.version
+        ch = self._kill_ch
         if ch <= 0 or ch > len(self.rc_channels_us):
             return False
         return self.rc_channels_us[ch - 1] > KILL_SWITCH_ENGAGED_US
 
     def set_rc(self, channels_us: Sequence[int]) -> None:
         """The receiver's SBUS: channel values in us (channel 1 first)."""
-        self.rc_channels_us = tuple(int(c) for c in channels_us)
+        self.rc_channels_us = tuple(map(int, channels_us))
 
     def set_link_up(self, up: bool) -> None:
         """Link-loss fault: while down, every datagram in both directions is dropped."""

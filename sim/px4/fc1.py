@@ -99,6 +99,8 @@ class Fc1Board(Px4Board):
         self.actuator_commands = 0
         self._limits: list[tuple[float, float, float]] = []
         self._limits_version = -1
+        self._outputs: Fc1Outputs | None = None  # the last outputs() and what it was computed from
+        self._outputs_key: tuple[object, ...] = ()
         self._add_stream(MSG_ID_RAW_RPM, RAW_RPM_DEFAULT_INTERVAL_S, self._msg_raw_rpm, on_at_boot=raw_rpm_on_at_boot)
 
     # ------------------------------------------------------------------ outputs
@@ -119,16 +121,14 @@ class Fc1Board(Px4Board):
 
     def _pwm_float(self) -> list[float]:
         """Per output, the PWM in us (0 = no pulse), unrounded."""
-        out: list[float] = []
-        active = self.outputs_active
-        for i in range(6):
-            lo, hi, dis = self._pwm_limits(i)
-            v = self.actuator_values[i]
-            if active and not math.isnan(v):
-                out.append(lo + (v + 1.0) * 0.5 * (hi - lo))
-            else:
-                out.append(dis)  # disarmed, killed, or never set (PX4 outputs the disarmed value for NaN)
-        return out
+        self._pwm_limits(0)  # refresh the cached limits if the parameters changed
+        if not self.outputs_active:
+            return [dis for _lo, _hi, dis in self._limits]  # disarmed or killed: the disarmed PWM
+        # PX4 outputs the disarmed value for a set never given a value (NaN)
+        return [
+            dis if math.isnan(v) else lo + (v + 1.0) * 0.5 * (hi - lo)
+            for (lo, hi, dis), v in zip(self._limits, self.actuator_values, strict=True)
+        ]
 
     @property
     def pwm_outputs(self) -> tuple[int, int, int, int, int, int]:
@@ -138,11 +138,17 @@ class Fc1Board(Px4Board):
     def outputs(self) -> Fc1Outputs:
         """The plant's view of the six outputs, derived from the PWM: a pulse maps back linearly to -1..+1
         (so a disarmed PWM of 1500 on a servo centres it, 1500 on the 3D ESC is neutral); no pulse (0) means
-        an ESC stops (rotor 0 = no torque, counterbalance -1) and a servo holds its last position."""
+        an ESC stops (rotor 0 = no torque, counterbalance -1) and a servo holds its last position.
+
+        What it depends on (the latched values, whether outputs are active, the parameters) is compared with
+        the last call's; unchanged, the last result is returned (the held servo positions it set still hold)."""
+        key = (self.outputs_active, self.params.version, *self.actuator_values)
+        if key == self._outputs_key and self._outputs is not None:
+            return self._outputs
         pwm = self._pwm_float()
         vals: list[float] = []
         for i in range(6):
-            lo, hi, _ = self._pwm_limits(i)
+            lo, hi, _ = self._limits[i]
             if pwm[i] <= 0.0:
                 if i == 0:
                     vals.append(0.0)
@@ -156,7 +162,9 @@ class Fc1Board(Px4Board):
             if i >= 3:
                 self._held[i - 3] = v
             vals.append(v)
-        return Fc1Outputs(vals[0], vals[1], vals[2], vals[3], vals[4], vals[5])
+        self._outputs = Fc1Outputs(vals[0], vals[1], vals[2], vals[3], vals[4], vals[5])
+        self._outputs_key = key
+        return self._outputs
 
     # ------------------------------------------------------------------ board hooks
     def _on_reboot(self) -> None:
