@@ -132,6 +132,8 @@ class Plant:
         self._targets_for: PlantInputs | None = None  # the inputs _targets was computed for
         self._targets: tuple[float, ...] = ()
         self._slew_steps = (0.0, 0.0, 0.0)
+        self._tilt_trig_for = (math.nan, math.nan)  # the tilt angles _tilt_trig holds sin, cos of
+        self._tilt_trig = (0.0, 1.0, 0.0, 1.0)
         self._last_good = PlantInputs()
         self.bad_inputs = 0  # steps whose inputs had non-finite fields (held at the last good value)
         self.last_bad_input = ""
@@ -369,8 +371,16 @@ class Plant:
         self._quad_pitch = d * (q0 - q1 + q2 - q3)
         # 0, 1 spin CCW seen from above: their reaction turns the body CW = +yaw (FRD z); 2, 3 the opposite
         self._quad_yaw = p.quad_yaw_moment_m * (q0 + q1 - q2 - q3)
-        sl, cl = math.sin(math.radians(self._cb_tilt_l)), math.cos(math.radians(self._cb_tilt_l))
-        sr, cr = math.sin(math.radians(self._cb_tilt_r)), math.cos(math.radians(self._cb_tilt_r))
+        tilts = (self._cb_tilt_l, self._cb_tilt_r)
+        if tilts != self._tilt_trig_for:  # the servos rest most of the time: their sines and cosines with them
+            self._tilt_trig_for = tilts
+            self._tilt_trig = (
+                math.sin(math.radians(tilts[0])),
+                math.cos(math.radians(tilts[0])),
+                math.sin(math.radians(tilts[1])),
+                math.cos(math.radians(tilts[1])),
+            )
+        sl, cl, sr, cr = self._tilt_trig
         self._cb_fwd = self._cb_thrust_l * cl + self._cb_thrust_r * cr
         self._cb_yaw = p.cb_arm_m * (self._cb_thrust_l * sl + self._cb_thrust_r * sr)
         tau = self._tau_motor
@@ -384,7 +394,8 @@ class Plant:
         )
         self._cop_cg = cfg.cop_cg_per_rail * self._rail
         # elevator moment per (0.5 rho V^2 S) of the wing, so _deriv scales it by the wing's qs
-        elev = cfg.elevator_moment_n_m_per_pa * _clip(u.fw_elevator, -1.0, 1.0)
+        fw = u.fw_elevator
+        elev = cfg.elevator_moment_n_m_per_pa * (-1.0 if fw < -1.0 else 1.0 if fw > 1.0 else fw)
         self._elev_per_qs = elev / p.wing_area_ff_m2
 
     def _deriv(self, s: _State, k: _State | None = None, c: float = 0.0, record: bool = False) -> _State:

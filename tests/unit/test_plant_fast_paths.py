@@ -109,6 +109,8 @@ def bits(x: float) -> str:
 
 
 def assert_same(a: Plant, b: Plant) -> None:
+    tl, tr = math.radians(a._cb_tilt_l), math.radians(a._cb_tilt_r)
+    assert a._tilt_trig == (math.sin(tl), math.cos(tl), math.sin(tr), math.cos(tr))  # the cache is current
     assert [bits(x) for x in a._s] == [bits(x) for x in b._s]
     assert bits(a._rotor_accel) == bits(b._rotor_accel)
     assert bits(a.t_s) == bits(b.t_s)
