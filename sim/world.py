@@ -527,22 +527,26 @@ class World:
     def _record(self, t: float) -> None:
         truth: PlantTruth = self._truth if self._truth is not None else self.plant.truth()
         roll, pitch, yaw = _euler_zyx(truth.q_frd_to_ned_wxyz)
-        sp = self.fc2.setpoint
-        state = self.companion_state()
+        fc2 = self.fc2
+        sp = fc2.setpoint
         # FC2's setpoint is in its EKF's local frame: take out an origin-before-fusion z offset if there is one
-        z_offset = self.fc2.ekf_origin_z_offset_m
+        x, y, z = truth.pos_ned_m
         spx, spy, spz = sp.pos_ned_m
+        qt = truth.quad_thrust_n
+        isfinite = math.isfinite
         self.record.rows.append(
             (
                 t,
-                float(state),
-                *truth.pos_ned_m,
+                float(self.companion_state()),
+                x,
+                y,
+                z,
                 roll,
                 pitch,
                 yaw,
-                spx if math.isfinite(spx) else truth.pos_ned_m[0],
-                spy if math.isfinite(spy) else truth.pos_ned_m[1],
-                (spz - z_offset) if math.isfinite(spz) else truth.pos_ned_m[2],
+                spx if isfinite(spx) else x,
+                spy if isfinite(spy) else y,
+                (spz - fc2.ekf_origin_z_offset_m) if isfinite(spz) else z,
                 sp.roll_rad,
                 sp.pitch_rad,
                 sp.yaw_rad,
@@ -555,10 +559,10 @@ class World:
                 truth.cop_rail_m,
                 truth.wing_flip_deg,
                 1.0 if truth.wing_latched else 0.0,
-                sum(truth.quad_thrust_n),
+                sum(qt),
                 truth.airspeed_m_s,
                 1.0 if truth.landed else 0.0,
-                float(int(self.fc2.vtol_state)),
+                float(int(fc2.vtol_state)),
                 self._pilot_cmd.climb_stick,
             )
         )
