@@ -246,6 +246,7 @@ class ViconEmulator:
         occluded_all = self._forced_dropout or (bool(cfg.dropout_windows_s) and _in_windows(t_s, cfg.dropout_windows_s))
         p_drop = cfg.dropout_probability
         sp, sa = cfg.pos_noise_mm, cfg.angle_noise_rad
+        names, pack = _NAMES, ITEM.pack
 
         def make(name: str, p_ned: Vec3, q_ned: Quat) -> bytes | ViconObject:
             # random draws happen in the same order whatever the outcome, so runs stay comparable
@@ -257,19 +258,20 @@ class ViconEmulator:
             n4 = gauss(0.0, 1.0)
             n5 = gauss(0.0, 1.0)
             if occluded_all or drop:
-                obj = ViconObject(name, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+                pos_mm: Vec3 = (0.0, 0.0, 0.0)
+                euler: Vec3 = (0.0, 0.0, 0.0)
             else:
                 # room frame: north = x, east = -y, down = -z (+ 0.0: never a negative zero), in mm
                 px = (p_ned[0] + jx) + 0.0
                 py = -(p_ned[1] + jy) + 0.0
                 pz = -(p_ned[2] + jz) + 0.0
                 e = euler_xyz_from_quat((q_ned[0], q_ned[1], -q_ned[2], -q_ned[3]))
-                obj = ViconObject(
-                    name,
-                    (px * 1000.0 + sp * n0, py * 1000.0 + sp * n1, pz * 1000.0 + sp * n2),
-                    (e[0] + sa * n3, e[1] + sa * n4, e[2] + sa * n5),
-                )
-            return _item_or_object(obj)
+                pos_mm = (px * 1000.0 + sp * n0, py * 1000.0 + sp * n1, pz * 1000.0 + sp * n2)
+                euler = (e[0] + sa * n3, e[1] + sa * n4, e[2] + sa * n5)
+            name_b = names.get(name)
+            if name_b is not None:  # a name already checked: pack the item straight away
+                return pack(0, ITEM_DATA_SIZE, name_b, *pos_mm, *euler)
+            return _item_or_object(ViconObject(name, pos_mm, euler))
 
         vehicle = [make(cfg.body_name, (pos[0] + lever[0], pos[1] + lever[1], pos[2] + lever[2]), q_body)]
         if cfg.rotor_name is not None or cfg.wing_name is not None:

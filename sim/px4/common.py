@@ -473,20 +473,25 @@ class Px4Board:
                 self.rx_dropped_link_down += 1
                 continue
             msgs = None if mav.signing.secret_key is not None else fast_parse_datagram(data)
-            if msgs is not None:  # the common case, parsed as pymavlink would; its counters kept too
+            if msgs is not None:  # the common case, parsed as pymavlink would (no BAD_DATA); its counters too
                 mav.total_bytes_received += len(data)
                 mav.total_packets_received += len(msgs)
-            else:
-                try:
-                    msgs = mav.parse_buffer(data)
-                except mavlink.MAVError:
-                    self.rx_bad += 1
-                    continue
-                if mav.buf_len() > 0:  # a frame cut off at the datagram's end never continues in the next one
-                    self.rx_bad += 1
-                    mav.buf = bytearray()
-                    mav.buf_index = 0
-                    mav.expected_length = 8  # HEADER_LEN_V1 + 2, the parser's initial state
+                self._remote = addr
+                for msg in msgs:
+                    self.rx_count += 1
+                    handled += 1
+                    self._dispatch_safely(msg, now_s, addr)
+                continue
+            try:
+                msgs = mav.parse_buffer(data)
+            except mavlink.MAVError:
+                self.rx_bad += 1
+                continue
+            if mav.buf_len() > 0:  # a frame cut off at the datagram's end never continues in the next one
+                self.rx_bad += 1
+                mav.buf = bytearray()
+                mav.buf_index = 0
+                mav.expected_length = 8  # HEADER_LEN_V1 + 2, the parser's initial state
             if not msgs:
                 continue
             if any(m.get_type() != "BAD_DATA" for m in msgs):
@@ -500,12 +505,15 @@ class Px4Board:
                     continue
                 self.rx_count += 1
                 handled += 1
-                try:
-                    self._dispatch(msg, now_s)
-                except (ValueError, TypeError, ArithmeticError, KeyError, IndexError, struct.error) as exc:
-                    self.rx_errors += 1  # a malformed field must never stop the board's loop
-                    self.last_rx_error = f"{msg.get_type()} from {addr[0]}:{addr[1]}: {exc}"
+                self._dispatch_safely(msg, now_s, addr)
         return handled
+
+    def _dispatch_safely(self, msg: mavlink.MAVLink_message, now_s: float, addr: Any) -> None:
+        try:
+            self._dispatch(msg, now_s)
+        except (ValueError, TypeError, ArithmeticError, KeyError, IndexError, struct.error) as exc:
+            self.rx_errors += 1  # a malformed field must never stop the board's loop
+            self.last_rx_error = f"{msg.get_type()} from {addr[0]}:{addr[1]}: {exc}"
 
     def step(self, now_s: float, truth: PlantTruth, *, send: bool = True) -> None:
         """Advance the board to ``now_s`` with the plant's truth and send what is due (``send=False``: queue
