@@ -26,7 +26,7 @@ from sim.interfaces import PlantTruth
 from sim.px4.ekf import MAV_ESTIMATOR_TYPE_VISION, MAV_FRAME_LOCAL_NED, EkfStandIn
 from sim.px4.params import ParamEntry, ParamStore, decode_bytewise, encode_bytewise
 
-__all__ = ["BatteryModel", "Px4Board", "TimesyncFilter", "mavlink"]
+__all__ = ["BatteryModel", "Px4Board", "TimesyncFilter", "TxFrame", "fast_pack", "fast_parse_datagram", "mavlink"]
 
 # --- MAVLink constants (common.xml; names kept short) --------------------------------------------------
 MAV_AUTOPILOT_PX4 = 12
@@ -211,6 +211,35 @@ def _frame_unsigned(
     return frame
 
 
+class TxFrame:
+    """One message type framed straight from its payload fields in wire order (the order the generated
+    ``pack`` passes them: ``cls.ordered_fieldnames``), without building a pymavlink object: what ``msg.pack``
+    returns on an unsigned MAVLink 2 link, byte for byte (tests/unit/test_px4_fast_codec.py). For the
+    boards' most frequent telemetry; ``Px4Board._fast_tx`` says when it may be used."""
+
+    __slots__ = ("crc_extra", "id_high", "id_low", "pack")
+
+    def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:
+        self.pack: Callable[..., bytes] = cls.unpacker.pack
+        self.crc_extra = bytes((cls.crc_extra,))
+        self.id_low, self.id_high = cls.id & 0xFFFF, cls.id >> 16
+
+    def frame(self, mav: mavlink.MAVLink, *wire_values: Any) -> bytes:
+        payload = self.pack(*wire_values)
+        body = payload.rstrip(b"\x00") or payload[:1]
+        head = _HEADER_V2.pack(
+            _MAVLINK_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, self.id_low, self.id_high
+        )
+        frame = head + body
+        return frame + _CRC16.pack(_crc(frame[1:] + self.crc_extra))
+
+
+TX_ATTITUDE = TxFrame(mavlink.MAVLink_attitude_message)
+TX_LOCAL_POSITION_NED = TxFrame(mavlink.MAVLink_local_position_ned_message)
+TX_TIMESYNC = TxFrame(mavlink.MAVLink_timesync_message)
+TX_COMMAND_ACK = TxFrame(mavlink.MAVLink_command_ack_message)
+
+
 class TimesyncFilter:
     """PX4's TIMESYNC request side: requests carry ``ts1`` = board time in ns; a reply (tc1 != 0, ts1 one of
     ours) with RTT < 10 ms updates the offset (remote minus board clock). Converged after 500 such replies;
@@ -285,7 +314,7 @@ class _Stream:
     boot_interval_s: float | None  # the rate at boot (None: off until asked)
     interval_s: float | None
     next_due_s: float
-    build: Callable[[float], mavlink.MAVLink_message | None]
+    build: Callable[[float], mavlink.MAVLink_message | bytes | None]  # bytes: a TxFrame's frame
 
 
 class Px4Board:
@@ -614,7 +643,7 @@ class Px4Board:
         self,
         msg_id: int,
         default_interval_s: float | None,
-        build: Callable[[float], mavlink.MAVLink_message | None],
+        build: Callable[[float], mavlink.MAVLink_message | bytes | None],
         *,
         on_at_boot: bool = True,
     ) -> None:
@@ -629,9 +658,15 @@ class Px4Board:
         except OSError:
             self.send_errors += 1
 
-    def _queue(self, msg: mavlink.MAVLink_message) -> None:
+    @property
+    def _fast_tx(self) -> bool:
+        """Telemetry may be framed by TxFrame (unsigned MAVLink 2; pymavlink frames it when signing is on)."""
+        return _FAST_CODEC and not self._mav.signing.sign_outgoing
+
+    def _queue(self, msg: mavlink.MAVLink_message | bytes) -> None:
+        """Queue a message, or a frame a TxFrame built just now (at the current sequence number)."""
         mav = self._mav
-        self._out.append(fast_pack(msg, mav))
+        self._out.append(msg if isinstance(msg, bytes) else fast_pack(msg, mav))
         mav.seq = (mav.seq + 1) & 0xFF
 
     def _say(self, severity: int, text: str) -> None:
@@ -639,6 +674,11 @@ class Px4Board:
         self._queue(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
 
     def _ack(self, msg: mavlink.MAVLink_command_long_message, result: int) -> None:
+        if self._fast_tx:
+            self._queue(
+                TX_COMMAND_ACK.frame(self._mav, msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+            )
+            return
         self._queue(
             mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
         )
@@ -860,23 +900,30 @@ class Px4Board:
             3,
         )
 
-    def _msg_timesync(self, now_s: float) -> mavlink.MAVLink_message:
+    def _msg_timesync(self, now_s: float) -> mavlink.MAVLink_message | bytes:
         board_ns = round((now_s - self._boot_s) * 1e9)
-        return mavlink.MAVLink_timesync_message(0, self.timesync.request(board_ns))
+        ts1 = self.timesync.request(board_ns)
+        if self._fast_tx:
+            return TX_TIMESYNC.frame(self._mav, 0, ts1)
+        return mavlink.MAVLink_timesync_message(0, ts1)
 
-    def _msg_attitude(self, now_s: float) -> mavlink.MAVLink_message | None:
+    def _msg_attitude(self, now_s: float) -> mavlink.MAVLink_message | bytes | None:
         if self._truth is None:
             return None
         r, p, y = self.ekf.euler_rad()
         w = self.ekf.rates_frd_rad_s
+        if self._fast_tx:
+            return TX_ATTITUDE.frame(self._mav, self.time_boot_ms(now_s), r, p, y, w[0], w[1], w[2])
         return mavlink.MAVLink_attitude_message(self.time_boot_ms(now_s), r, p, y, w[0], w[1], w[2])
 
-    def _msg_local_position(self, now_s: float) -> mavlink.MAVLink_message | None:
+    def _msg_local_position(self, now_s: float) -> mavlink.MAVLink_message | bytes | None:
         ekf = self.ekf
         if not ekf.navigating:
             return None  # no valid local position: PX4's estimate is invalid, the daemon sees it stop
         p = ekf.pos_ned_m
         v = ekf.vel_ned_m_s
+        if self._fast_tx:
+            return TX_LOCAL_POSITION_NED.frame(self._mav, self.time_boot_ms(now_s), p[0], p[1], p[2], v[0], v[1], v[2])
         return mavlink.MAVLink_local_position_ned_message(self.time_boot_ms(now_s), p[0], p[1], p[2], v[0], v[1], v[2])
 
     def battery_voltage_v(self, now_s: float) -> float:

@@ -27,6 +27,7 @@ from sim.px4.common import (
     MAV_TYPE_GENERIC,
     BatteryModel,
     Px4Board,
+    TxFrame,
     mavlink,
 )
 from sim.px4.params import ParamStore
@@ -35,6 +36,7 @@ MAV_CMD_DO_SET_ACTUATOR = 187
 MSG_ID_RAW_RPM = 339
 RAW_RPM_DEFAULT_INTERVAL_S = 0.2  # PX4's onboard-mode default for RAW_RPM is 5 Hz
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+_TX_RAW_RPM = TxFrame(mavlink.MAVLink_raw_rpm_message)  # wire order: frequency, index
 # (default min, max, disarmed) PWM per output 1..6 (MAIN1..6 carry sets 1..6 on this airframe)
 _PWM_DEFAULTS = (
     (1000, 2000, 1500),  # 1 main rotor ESC, bidirectional: disarmed = neutral
@@ -194,11 +196,16 @@ class Fc1Board(Px4Board):
         rotor = 0.0 if math.isnan(a[0]) else abs(a[0])
         return min(1.0, 0.5 * cb + 0.5 * rotor)
 
-    def _msg_raw_rpm(self, now_s: float) -> mavlink.MAVLink_message | None:
+    def _msg_raw_rpm(self, now_s: float) -> mavlink.MAVLink_message | bytes | None:
         t = self._truth
         if t is None:
             return None
         # index 1 and 2 go out with index 0, in order
+        if self._fast_tx:  # each frame built at its own sequence number, just before it is queued
+            mav = self._mav
+            self._queue(_TX_RAW_RPM.frame(mav, t.rotor_speed_rad_s * _RAD_S_TO_RPM, 0))
+            self._queue(_TX_RAW_RPM.frame(mav, t.cb_speed_left_rad_s * _RAD_S_TO_RPM, 1))
+            return _TX_RAW_RPM.frame(mav, t.cb_speed_right_rad_s * _RAD_S_TO_RPM, 2)
         self._queue(mavlink.MAVLink_raw_rpm_message(0, t.rotor_speed_rad_s * _RAD_S_TO_RPM))
         self._queue(mavlink.MAVLink_raw_rpm_message(1, t.cb_speed_left_rad_s * _RAD_S_TO_RPM))
         return mavlink.MAVLink_raw_rpm_message(2, t.cb_speed_right_rad_s * _RAD_S_TO_RPM)

@@ -19,10 +19,12 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
 from sim.px4 import common
+from sim.px4 import fc1 as fc1_module
 from sim.px4.common import fast_pack, fast_parse_datagram
 from sim.px4.fc1 import Fc1Board
 from sim.px4.fc2 import Fc2Board
 from sim.px4.params import ParamStore, default_params_path, load_params_file
+from sim.px4.quad_plant import static_truth
 
 pytestmark = pytest.mark.unit
 
@@ -253,3 +255,85 @@ def test_a_board_counts_and_handles_the_same_with_and_without_the_fast_parser(
     assert fc1["rx_bad"] >= 3
     assert fc1["rx_count"] >= 6
     assert fc1["texts"] == ["rotor stopped"]
+
+
+TX_FRAMES = {
+    "ATTITUDE": common.TX_ATTITUDE,
+    "LOCAL_POSITION_NED": common.TX_LOCAL_POSITION_NED,
+    "TIMESYNC": common.TX_TIMESYNC,
+    "COMMAND_ACK": common.TX_COMMAND_ACK,
+    "RAW_RPM": fc1_module._TX_RAW_RPM,
+}
+
+
+@settings(max_examples=150, deadline=None)
+@given(data=st.data())
+def test_tx_frames_equal_pymavlink_pack(data: st.DataObject) -> None:
+    name = data.draw(st.sampled_from(sorted(TX_FRAMES)))
+    cls = CLASSES[name]
+    msg = cls(*_hypothesis_args(data, cls))
+    seq = data.draw(st.integers(0, 255))
+    wire = [getattr(msg, f) for f in cls.ordered_fieldnames]
+    assert TX_FRAMES[name].frame(_mav(7, 1, seq), *wire) == bytes(msg.pack(_mav(7, 1, seq)))
+
+
+def _session(fast: bool, monkeypatch: pytest.MonkeyPatch) -> list[list[bytes]]:
+    """Both boards through arming, commands, streams and one-shot requests; every frame they queue."""
+    monkeypatch.setattr(common, "_FAST_CODEC", fast)
+    boards = _boards()
+    daemon = _mav(1, 191)
+    out: list[list[bytes]] = [[], []]
+    rc = [1500, 1500, 1000, 1500, 1000, 1000, 1000, 1000]
+    nan21 = [float("nan")] * 21
+    truth = static_truth(0.0, (0.0, 0.0, -0.8), rotor_speed_rad_s=80.0, cb_speeds_rad_s=(300.0, 310.0))
+    for i in range(400):
+        t = i * 0.01
+        for b, board in enumerate(boards):
+            sends: list[mavlink.MAVLink_message] = []
+            sid = board.system_id
+            if i == 1:
+                sends.append(mavlink.MAVLink_set_gps_global_origin_message(sid, 423601000, -710942000, 10000))
+            if i % 2 == 0:
+                sends.append(
+                    mavlink.MAVLink_odometry_message(
+                        round(t * 1e6), 1, 12, 0.0, 0.1, -0.8, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                        nan21, nan21, 0, 2, 100,
+                    )
+                )  # fmt: skip
+            if i == 30:
+                sends.append(mavlink.MAVLink_command_long_message(sid, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+                sends.append(mavlink.MAVLink_command_long_message(sid, 1, 511, 0, 339, 20000, 0, 0, 0, 0, 0))
+            if i == 50:
+                sends.append(mavlink.MAVLink_command_long_message(sid, 1, 512, 0, 30, 0, 0, 0, 0, 0, 0))
+                sends.append(mavlink.MAVLink_command_long_message(sid, 1, 512, 0, 32, 0, 0, 0, 0, 0, 0))
+            if b == 0 and i > 30:
+                sends.append(mavlink.MAVLink_command_long_message(1, 1, 187, 0, 0.5, 0.2, -0.2, 0.0, 0.0, -1.0, 0.0))
+            data = b""
+            for m in sends:
+                data += bytes(m.pack(daemon))
+                daemon.seq = (daemon.seq + 1) & 0xFF
+            if data:
+                board._inbox.append((data, ("127.0.0.1", 14550)))
+            board.handle_collected(t)
+            board.set_rc(rc)
+            board.step(t, truth, send=False)
+            out[b].extend(board._out)
+            board._out.clear()
+            # the daemon answers the board's TIMESYNC requests
+            for frame in list(out[b][-8:]):
+                if frame[7] == 111 and frame[1] > 8:  # TIMESYNC with a ts1 (a request)
+                    (req,) = mavlink.MAVLink(None).parse_buffer(frame) or []
+                    if req.tc1 == 0:
+                        ans = mavlink.MAVLink_timesync_message(req.ts1 + 1, req.ts1).pack(daemon)
+                        board._inbox.append((bytes(ans), ("127.0.0.1", 14550)))
+    for board in boards:
+        assert board.armed, board.sent_statustexts
+    return out
+
+
+def test_the_boards_send_the_same_bytes_with_and_without_the_fast_codec(monkeypatch: pytest.MonkeyPatch) -> None:
+    fast = _session(True, monkeypatch)
+    slow = _session(False, monkeypatch)
+    assert fast == slow
+    ids = {f[7] | f[8] << 8 for f in fast[0] + fast[1]}
+    assert {30, 32, 77, 111, 339} <= ids  # ATTITUDE, LOCAL_POSITION_NED, COMMAND_ACK, TIMESYNC, RAW_RPM
