@@ -117,6 +117,10 @@ class Plant:
         self._inv_m = 1.0 / p.mass_kg
         self._weight = p.mass_kg * GRAVITY_M_S2
         self._ixx, self._iyy, self._izz, self._ir = p.i_xx_kg_m2, p.i_yy_kg_m2, p.i_body_z_kg_m2, p.i_rotor_z_kg_m2
+        self._i_diffs = (self._iyy - self._izz, self._izz - self._ixx, self._ixx - self._iyy)
+        self._table_z = -cfg.table_height_m  # the table top (NED z), its radius squared, and where it matters
+        self._table_r2 = cfg.table_radius_m * cfg.table_radius_m
+        self._table_z_near = self._table_z + 0.2
         rho = p.air_density_kg_m3
         self._k_rotor_lift = 0.5 * rho * p.wing_cl * p.a_ref_m2 * p.r_cop_m**2
         self._k_rotor_drag = 0.5 * rho * p.wing_cd * p.a_ref_m2 * p.r_cop_m**3
@@ -470,9 +474,8 @@ class Plant:
         fd = r20 * fbx + r22 * fbz - kd * ad + self._weight
         # ground contact at the gear, below the CG
         zc = pz + cfg.cg_height_m
-        zt = -cfg.table_height_m
-        tr = cfg.table_radius_m
-        zs = zt if (px * px + py * py <= tr * tr and zc < zt + 0.2) else 0.0
+        zt = self._table_z
+        zs = zt if (px * px + py * py <= self._table_r2 and zc < self._table_z_near) else 0.0
         pen = zc - zs
         tx = ty = tz = 0.0
         normal = 0.0
@@ -510,10 +513,11 @@ class Plant:
             damp += damp_yaw
         h_rotor = self._ir * omega
         ixx, iyy, izz = self._ixx, self._iyy, self._izz
+        i_yz, i_zx, i_xy = self._i_diffs  # (iyy - izz), (izz - ixx), (ixx - iyy)
         tau_m = self._tau_eff
-        dp = (self._quad_roll + tx - damp * wp + (iyy - izz) * wq * wr - wq * h_rotor) / ixx
-        dq = (self._quad_pitch + m_pitch + ty - damp * wq + (izz - ixx) * wp * wr + wp * h_rotor) / iyy
-        dr = (self._quad_yaw + self._cb_yaw + tz - damp_yaw * wr - tau_m + (ixx - iyy) * wp * wq) / izz
+        dp = (self._quad_roll + tx - damp * wp + i_yz * wq * wr - wq * h_rotor) / ixx
+        dq = (self._quad_pitch + m_pitch + ty - damp * wq + i_zx * wp * wr + wp * h_rotor) / iyy
+        dr = (self._quad_yaw + self._cb_yaw + tz - damp_yaw * wr - tau_m + i_xy * wp * wq) / izz
         domega = (tau_m - rotor_drag) / self._ir  # the rotor: motor torque and air drag only
         if record:
             self._last_normal_n = normal
