@@ -243,13 +243,14 @@ class Plant:
         if not dt_s > 0.0:
             raise ValueError(f"Plant.step: dt_s must be positive, got {dt_s!r}")
         u = inputs
-        qt = u.quad_throttle
-        total = (
-            u.rotor_esc + u.cb_throttle_left + u.cb_throttle_right + u.cb_tilt_left + u.cb_tilt_right + u.cop_rail
-        ) + (u.wing_flip_target_deg + qt[0] + qt[1] + qt[2] + qt[3] + u.fw_elevator)
-        if not math.isfinite(total):  # a physical actuator cannot take NaN: hold the last good value
-            u = self._sanitise(u)
-        self._last_good = u
+        if u is not self._last_good:  # the last good inputs are finite (a runner holds one over a tick)
+            qt = u.quad_throttle
+            total = (
+                u.rotor_esc + u.cb_throttle_left + u.cb_throttle_right + u.cb_tilt_left + u.cb_tilt_right + u.cop_rail
+            ) + (u.wing_flip_target_deg + qt[0] + qt[1] + qt[2] + qt[3] + u.fw_elevator)
+            if not math.isfinite(total):  # a physical actuator cannot take NaN: hold the last good value
+                u = self._sanitise(u)
+            self._last_good = u
         self._advance_actuators(u, dt_s)
         self._update_step_constants(u)
         s0 = self._s

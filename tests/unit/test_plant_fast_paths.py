@@ -56,7 +56,7 @@ inputs = st.builds(
 @given(data=st.data())
 def test_fast_plant_steps_to_the_reference_bits(data: st.DataObject) -> None:
     """Random inputs, states and faults; a fault toggles at step 10, the inputs change at 20 (a NaN field
-    at 25: held and counted), one object reused over several steps as the runner does."""
+    at 25-27: held and counted each step), one object reused over several steps as the runner does."""
     u = data.draw(inputs)
     u2 = data.draw(inputs)
     pos = data.draw(st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-5.0, -0.2)))
@@ -81,7 +81,7 @@ def test_fast_plant_steps_to_the_reference_bits(data: st.DataObject) -> None:
         if i == 10:
             for p in (fast, ref):
                 p.set_fault(toggle, toggle not in p.faults())
-        v = bad if i == 25 else u if i < 20 else u2
+        v = bad if 25 <= i < 28 else u if i < 20 else u2
         fast.step(v, DT)
         ref.step(v, DT)
         if i % 7 == 0:
