@@ -16,6 +16,7 @@ import socket
 import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from types import MethodType
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -25,7 +26,7 @@ from sim.interfaces import PlantTruth
 from sim.px4.ekf import MAV_ESTIMATOR_TYPE_VISION, MAV_FRAME_LOCAL_NED, EkfStandIn
 from sim.px4.params import ParamEntry, ParamStore, decode_bytewise, encode_bytewise
 
-__all__ = ["BatteryModel", "Px4Board", "TimesyncFilter", "mavlink"]
+__all__ = ["BatteryModel", "Px4Board", "TimesyncFilter", "TxFrame", "fast_pack", "fast_parse_datagram", "mavlink"]
 
 # --- MAVLink constants (common.xml; names kept short) --------------------------------------------------
 MAV_AUTOPILOT_PX4 = 12
@@ -71,6 +72,172 @@ _TIMESYNC_CONVERGE_SAMPLES = 500
 
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
+
+
+# --- a faster MAVLink 2 codec for the boards' per-tick traffic -----------------------------------------
+# Byte-for-byte and object-for-object what pymavlink does, for the common case only: unsigned MAVLink 2
+# frames of known messages with a good CRC, whole inside one datagram. Anything else (signing, MAVLink 1,
+# a bad CRC, garbage, a cut frame, an unknown message, MAV_IGNORE_CRC) goes to pymavlink unchanged, so
+# its error handling and counting stay exactly as they were. Tests: tests/unit/test_px4_fast_codec.py.
+_MAVLINK_V2 = 0xFD
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC16 = struct.Struct("<H")
+_MCRF4XX: Callable[[bytes, int], int] | None = getattr(mavlink, "mcrf4xx", None)
+_FAST_CODEC = _MCRF4XX is not None and not mavlink.MAVLINK_IGNORE_CRC
+
+
+def _crc(data: bytes) -> int:
+    assert _MCRF4XX is not None
+    return _MCRF4XX(data, 0xFFFF)
+
+
+class _RxPlan:
+    """How pymavlink's ``MAVLink.decode`` turns one message type's payload into constructor arguments."""
+
+    __slots__ = ("cls", "crc_extra", "fields", "size", "strings", "unpack")
+
+    def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:
+        self.cls = cls
+        self.crc_extra = bytes((cls.crc_extra,))
+        self.size = cls.unpacker.size
+        self.unpack = cls.unpacker.unpack
+        order_map, len_map = cls.orders, cls.lengths
+        sample = cls.unpacker.unpack(bytes(self.size))
+        fields: list[tuple[int, int]] = []  # (first index in the unpacked tuple, array length or 0)
+        for order in order_map:
+            length = len_map[order]
+            tip = sum(len_map[:order])
+            array = sum(len_map) != len(len_map) and length != 1 and not isinstance(sample[tip], bytes)
+            fields.append((tip, length if array else 0))
+        self.fields = tuple(fields)
+        # the positions whose value is bytes (char fields): pymavlink strips their trailing NULs
+        self.strings = tuple(i for i, (tip, n) in enumerate(fields) if n == 0 and isinstance(sample[tip], bytes))
+
+    def args(self, payload: bytes) -> list[Any]:
+        if len(payload) < self.size:
+            payload = payload + bytes(self.size - len(payload))  # MAVLink 2 trims trailing zeros
+        t = self.unpack(payload[: self.size])
+        out: list[Any] = [t[tip] if n == 0 else list(t[tip : tip + n]) for tip, n in self.fields]
+        for i in self.strings:
+            out[i] = out[i].rstrip(b"\x00")
+        return out
+
+
+_RX_PLANS: dict[int, _RxPlan | None] = {}
+
+
+def _rx_plan(msg_id: int) -> _RxPlan | None:
+    try:
+        return _RX_PLANS[msg_id]
+    except KeyError:
+        cls = mavlink.mavlink_map.get(msg_id)
+        plan = _RX_PLANS[msg_id] = None if cls is None else _RxPlan(cls)
+        return plan
+
+
+def fast_parse_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
+    """The messages of one datagram, exactly as a fresh pymavlink parser's ``parse_buffer`` returns them,
+    when the datagram is nothing but whole, unsigned MAVLink 2 frames of known messages with good CRCs;
+    None otherwise (the caller then hands the datagram to pymavlink)."""
+    n = len(data)
+    if not _FAST_CODEC or n == 0:
+        return None
+    i = 0
+    out: list[mavlink.MAVLink_message] = []
+    while i < n:
+        if n - i < 12 or data[i] != _MAVLINK_V2 or data[i + 2] != 0:  # short, not v2, or flags (signed)
+            return None
+        mlen = data[i + 1]
+        end = i + 12 + mlen
+        if end > n:
+            return None
+        _magic, _mlen, incompat, compat, seq, src_sys, src_comp, id_low, id_high = _HEADER_V2.unpack_from(data, i)
+        msg_id = id_low | (id_high << 16)
+        plan = _rx_plan(msg_id)
+        if plan is None:
+            return None
+        crc = _CRC16.unpack_from(data, end - 2)[0]
+        if _crc(data[i + 1 : end - 2] + plan.crc_extra) != crc:
+            return None
+        try:
+            m = plan.cls(*plan.args(data[i + 10 : end - 2]))
+        except Exception:
+            return None  # pymavlink reports it (its own wording)
+        msgbuf = bytearray(data[i:end])
+        m._signed = False
+        m._msgbuf = msgbuf
+        m._payload = msgbuf[6:-2]  # sic: pymavlink's decode slices the v2 payload from byte 6
+        m._crc = crc
+        m._header = mavlink.MAVLink_header(msg_id, incompat, compat, mlen, seq, src_sys, src_comp)
+        out.append(m)
+        i = end
+    return out
+
+
+def fast_pack(msg: mavlink.MAVLink_message, mav: mavlink.MAVLink) -> bytes:
+    """``msg.pack(mav)`` byte for byte (and with the same ``msg`` attributes afterwards) for an unsigned
+    MAVLink 2 link; pymavlink's own pack when signing is on. The payload still comes from the message's
+    generated ``pack`` (its field order and special cases), only the framing and CRC are done here."""
+    if not _FAST_CODEC or mav.signing.sign_outgoing:
+        return bytes(msg.pack(mav))
+    msg._pack = MethodType(_frame_unsigned, msg)  # the generated pack calls self._pack
+    try:
+        return bytes(msg.pack(mav))
+    finally:
+        del msg._pack
+
+
+def _frame_unsigned(
+    msg: mavlink.MAVLink_message, mav: mavlink.MAVLink, crc_extra: int, payload: bytes, force_mavlink1: bool = False
+) -> bytes:
+    """pymavlink's ``MAVLink_message._pack`` for MAVLink 2 without signing."""
+    if force_mavlink1:
+        return bytes(mavlink.MAVLink_message._pack(msg, mav, crc_extra, payload, force_mavlink1))
+    body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 trims trailing zeros, keeping one byte
+    msg_id = msg._header.msgId
+    header = mavlink.MAVLink_header(msg_id, 0, 0, len(body), mav.seq, mav.srcSystem, mav.srcComponent)
+    frame = (
+        _HEADER_V2.pack(
+            _MAVLINK_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16
+        )
+        + body
+    )
+    crc = _crc(frame[1:] + bytes((crc_extra,)))
+    frame += _CRC16.pack(crc)
+    msg._payload = body
+    msg._header = header
+    msg._msgbuf = bytearray(frame)
+    msg._crc = crc
+    return frame
+
+
+class TxFrame:
+    """One message type framed straight from its payload fields in wire order (the order the generated
+    ``pack`` passes them: ``cls.ordered_fieldnames``), without building a pymavlink object: what ``msg.pack``
+    returns on an unsigned MAVLink 2 link, byte for byte (tests/unit/test_px4_fast_codec.py). For the
+    boards' most frequent telemetry; ``Px4Board._fast_tx`` says when it may be used."""
+
+    __slots__ = ("crc_extra", "id_high", "id_low", "pack")
+
+    def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:
+        self.pack: Callable[..., bytes] = cls.unpacker.pack
+        self.crc_extra = bytes((cls.crc_extra,))
+        self.id_low, self.id_high = cls.id & 0xFFFF, cls.id >> 16
+
+    def frame(self, mav: mavlink.MAVLink, *wire_values: Any) -> bytes:
+        payload = self.pack(*wire_values)
+        body = payload.rstrip(b"\x00") or payload[:1]
+        head = _HEADER_V2.pack(
+            _MAVLINK_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, self.id_low, self.id_high
+        )
+        frame = head + body
+        return frame + _CRC16.pack(_crc(frame[1:] + self.crc_extra))
+
+
+TX_ATTITUDE = TxFrame(mavlink.MAVLink_attitude_message)
+TX_LOCAL_POSITION_NED = TxFrame(mavlink.MAVLink_local_position_ned_message)
+TX_TIMESYNC = TxFrame(mavlink.MAVLink_timesync_message)
+TX_COMMAND_ACK = TxFrame(mavlink.MAVLink_command_ack_message)
 
 
 class TimesyncFilter:
@@ -147,7 +314,7 @@ class _Stream:
     boot_interval_s: float | None  # the rate at boot (None: off until asked)
     interval_s: float | None
     next_due_s: float
-    build: Callable[[float], mavlink.MAVLink_message | None]
+    build: Callable[[float], mavlink.MAVLink_message | bytes | None]  # bytes: a TxFrame's frame
 
 
 class Px4Board:
@@ -210,6 +377,8 @@ class Px4Board:
         self.last_rx_error = ""
         self.send_errors = 0
         self.rc_channels_us: tuple[int, ...] = ()
+        self._kill_ch = 0  # RC_MAP_KILL_SW, read again when the parameters change
+        self._kill_ch_version = -1
         self._boot_s = now_s
         self._reboot_until_s: float | None = None
         self.reboot_count = 0
@@ -259,14 +428,17 @@ class Px4Board:
 
     @property
     def kill_engaged(self) -> bool:
-        ch = int(self.params.get("RC_MAP_KILL_SW", 0))
+        if self._kill_ch_version != self.params.version:
+            self._kill_ch = int(self.params.get("RC_MAP_KILL_SW", 0))
+            self._kill_ch_version = self.params.version
+        ch = self._kill_ch
         if ch <= 0 or ch > len(self.rc_channels_us):
             return False
         return self.rc_channels_us[ch - 1] > KILL_SWITCH_ENGAGED_US
 
     def set_rc(self, channels_us: Sequence[int]) -> None:
         """The receiver's SBUS: channel values in us (channel 1 first)."""
-        self.rc_channels_us = tuple(int(c) for c in channels_us)
+        self.rc_channels_us = tuple(map(int, channels_us))
 
     def set_link_up(self, up: bool) -> None:
         """Link-loss fault: while down, every datagram in both directions is dropped."""
@@ -329,6 +501,16 @@ class Px4Board:
             if not self.link_up or self._reboot_until_s is not None:
                 self.rx_dropped_link_down += 1
                 continue
+            msgs = None if mav.signing.secret_key is not None else fast_parse_datagram(data)
+            if msgs is not None:  # the common case, parsed as pymavlink would (no BAD_DATA); its counters too
+                mav.total_bytes_received += len(data)
+                mav.total_packets_received += len(msgs)
+                self._remote = addr
+                for msg in msgs:
+                    self.rx_count += 1
+                    handled += 1
+                    self._dispatch_safely(msg, now_s, addr)
+                continue
             try:
                 msgs = mav.parse_buffer(data)
             except mavlink.MAVError:
@@ -352,12 +534,15 @@ class Px4Board:
                     continue
                 self.rx_count += 1
                 handled += 1
-                try:
-                    self._dispatch(msg, now_s)
-                except (ValueError, TypeError, ArithmeticError, KeyError, IndexError, struct.error) as exc:
-                    self.rx_errors += 1  # a malformed field must never stop the board's loop
-                    self.last_rx_error = f"{msg.get_type()} from {addr[0]}:{addr[1]}: {exc}"
+                self._dispatch_safely(msg, now_s, addr)
         return handled
+
+    def _dispatch_safely(self, msg: mavlink.MAVLink_message, now_s: float, addr: Any) -> None:
+        try:
+            self._dispatch(msg, now_s)
+        except (ValueError, TypeError, ArithmeticError, KeyError, IndexError, struct.error) as exc:
+            self.rx_errors += 1  # a malformed field must never stop the board's loop
+            self.last_rx_error = f"{msg.get_type()} from {addr[0]}:{addr[1]}: {exc}"
 
     def step(self, now_s: float, truth: PlantTruth, *, send: bool = True) -> None:
         """Advance the board to ``now_s`` with the plant's truth and send what is due (``send=False``: queue
@@ -458,7 +643,7 @@ class Px4Board:
         self,
         msg_id: int,
         default_interval_s: float | None,
-        build: Callable[[float], mavlink.MAVLink_message | None],
+        build: Callable[[float], mavlink.MAVLink_message | bytes | None],
         *,
         on_at_boot: bool = True,
     ) -> None:
@@ -473,9 +658,15 @@ class Px4Board:
         except OSError:
             self.send_errors += 1
 
-    def _queue(self, msg: mavlink.MAVLink_message) -> None:
+    @property
+    def _fast_tx(self) -> bool:
+        """Telemetry may be framed by TxFrame (unsigned MAVLink 2; pymavlink frames it when signing is on)."""
+        return _FAST_CODEC and not self._mav.signing.sign_outgoing
+
+    def _queue(self, msg: mavlink.MAVLink_message | bytes) -> None:
+        """Queue a message, or a frame a TxFrame built just now (at the current sequence number)."""
         mav = self._mav
-        self._out.append(msg.pack(mav))
+        self._out.append(msg if isinstance(msg, bytes) else fast_pack(msg, mav))
         mav.seq = (mav.seq + 1) & 0xFF
 
     def _say(self, severity: int, text: str) -> None:
@@ -483,6 +674,11 @@ class Px4Board:
         self._queue(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
 
     def _ack(self, msg: mavlink.MAVLink_command_long_message, result: int) -> None:
+        if self._fast_tx:
+            self._queue(
+                TX_COMMAND_ACK.frame(self._mav, msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+            )
+            return
         self._queue(
             mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
         )
@@ -704,23 +900,30 @@ class Px4Board:
             3,
         )
 
-    def _msg_timesync(self, now_s: float) -> mavlink.MAVLink_message:
+    def _msg_timesync(self, now_s: float) -> mavlink.MAVLink_message | bytes:
         board_ns = round((now_s - self._boot_s) * 1e9)
-        return mavlink.MAVLink_timesync_message(0, self.timesync.request(board_ns))
+        ts1 = self.timesync.request(board_ns)
+        if self._fast_tx:
+            return TX_TIMESYNC.frame(self._mav, 0, ts1)
+        return mavlink.MAVLink_timesync_message(0, ts1)
 
-    def _msg_attitude(self, now_s: float) -> mavlink.MAVLink_message | None:
+    def _msg_attitude(self, now_s: float) -> mavlink.MAVLink_message | bytes | None:
         if self._truth is None:
             return None
         r, p, y = self.ekf.euler_rad()
         w = self.ekf.rates_frd_rad_s
+        if self._fast_tx:
+            return TX_ATTITUDE.frame(self._mav, self.time_boot_ms(now_s), r, p, y, w[0], w[1], w[2])
         return mavlink.MAVLink_attitude_message(self.time_boot_ms(now_s), r, p, y, w[0], w[1], w[2])
 
-    def _msg_local_position(self, now_s: float) -> mavlink.MAVLink_message | None:
+    def _msg_local_position(self, now_s: float) -> mavlink.MAVLink_message | bytes | None:
         ekf = self.ekf
         if not ekf.navigating:
             return None  # no valid local position: PX4's estimate is invalid, the daemon sees it stop
         p = ekf.pos_ned_m
         v = ekf.vel_ned_m_s
+        if self._fast_tx:
+            return TX_LOCAL_POSITION_NED.frame(self._mav, self.time_boot_ms(now_s), p[0], p[1], p[2], v[0], v[1], v[2])
         return mavlink.MAVLink_local_position_ned_message(self.time_boot_ms(now_s), p[0], p[1], p[2], v[0], v[1], v[2])
 
     def battery_voltage_v(self, now_s: float) -> float:
