@@ -77,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from dataclasses import replace
+    from functools import partial
 
     from sim.plots import write_plots
     from sim.report import build_report, format_table
@@ -90,29 +91,20 @@ def _run(args: argparse.Namespace) -> int:
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     progress = None if args.quiet else sys.stderr
-    delay: int = args.command_delay_ticks
-    rec, info = run_scenario(
+    fly = partial(
+        run_scenario,
         scenario,
         seed=args.seed,
         realtime=args.realtime,
-        out_dir=out,
-        lift_feedforward=True,
         progress=progress,
-        command_delay_ticks=delay,
+        command_delay_ticks=args.command_delay_ticks,
     )
+    rec, info = fly(out_dir=out, lift_feedforward=True)
     no_ff = None
     if not args.no_compare and scenario.name == "bidirectional" and not extra:
         if progress is not None:
             print("\nsecond run, same seed, lift feedforward off ...", file=progress)
-        no_ff, _ = run_scenario(
-            scenario,
-            seed=args.seed,
-            realtime=args.realtime,
-            out_dir=None,
-            lift_feedforward=False,
-            progress=progress,
-            command_delay_ticks=delay,
-        )
+        no_ff, _ = fly(out_dir=None, lift_feedforward=False)
     report = build_report(rec, scenario, sim_time_s=info.sim_time_s, no_ff=no_ff, versions=info.versions)
     print()
     print(format_table(report))
