@@ -241,7 +241,9 @@ class DaemonCore:
             now_ns, fc1=self.fc1, fc2=self.fc2, mocap=mocap_health, loop=self.loop
         )
         rc = self.rc_mapper.map(self.fc2.telemetry.rc, now_ns)
-        kill, arm, command, replies = self._arbitrate(rc, commands, now_ns)
+        # while settling, ground commands are refused below and must not act (a kill hold, an override)
+        settling = not self.resumed and not self._settled(now_ns)
+        kill, arm, command, replies = self._arbitrate(rc, [] if settling else commands, now_ns)
         inputs = self._build_inputs(now_ns, rc, (kill, arm, command), mocap_health.healthy)
         self.last_inputs = inputs
         if not self.resumed:
@@ -250,10 +252,10 @@ class DaemonCore:
                 self._asked_heartbeat = True
                 for s in (self.fc1, self.fc2):
                     s.request_message(MAVLINK_MSG_ID_HEARTBEAT, now_ns)
-            if not self._settled(now_ns):
+            if settling:
                 self.counters.settle_ticks += 1
                 for cmd in commands:
-                    self._reply(cmd, False, "daemon starting: reading the boards' state")
+                    self._refuse(cmd, "daemon starting: reading the boards' state", now_ns)
                 # still starting: MAV_STATE_BOOT, and the state the previous daemon left (it is not ours yet)
                 last = self._persisted.state if self._persisted is not None else FlightState.DISARMED
                 self._send_heartbeats(now_ns, last, booting=True)
@@ -354,6 +356,7 @@ class DaemonCore:
                 replies.append((cmd, accepted, decision.reason))
             if not accepted:
                 self.counters.ground_refused += 1
+                self._event(now_ns, _refusal_event(cmd, replies[-1][2]))
                 continue
             if cmd.kind is GroundCommandKind.KILL:
                 self._ground_kill_until_ns = now_ns + round(GROUND_KILL_HOLD_S * 1e9)
@@ -651,6 +654,12 @@ class DaemonCore:
             if self.ground is not None:
                 self.ground.publish_event(ev.severity, ev.text, now_ns / 1e9)
 
+    def _refuse(self, cmd: GroundCommand, reason: str, now_ns: int) -> None:
+        """Answer a ground command "refused", count it and say so in the events."""
+        self.counters.ground_refused += 1
+        self._event(now_ns, _refusal_event(cmd, reason))
+        self._reply(cmd, False, reason)
+
     def _reply(self, cmd: GroundCommand, accepted: bool, reason: str) -> None:
         if self.ground is not None:
             self.ground.reply(cmd, accepted, reason)
@@ -673,3 +682,7 @@ class DaemonCore:
             self.counters.actuator_commands += 1
         self._event(now_ns, Event("notice", "spero-onboard stopping: actuators driven to safe values"))
         self._flush_events(now_ns)
+
+
+def _refusal_event(cmd: GroundCommand, reason: str) -> Event:
+    return Event("warning", f"ground {cmd.kind.value} from {cmd.sender} refused: {reason}")

@@ -337,6 +337,10 @@ def test_ground_kill_wins_and_contradicting_arm_is_refused() -> None:
     assert r.ground.replies[-1][:2] == ("arm", False)
     assert "contradicts" in r.ground.replies[-1][2]
     assert not r.modes.inputs[-1].arm
+    # the refusal is an event too: the events log, STATUSTEXT and the ground link's events name it
+    (text,) = [t for t in r.ground.events if t.startswith("ground arm from op refused")]
+    assert "contradicts" in text
+    assert r.core.counters.ground_refused == 1
     r.ground.commands.append(GroundCommand(GroundCommandKind.KILL, "op", 2, "k1"))
     r.tick()
     assert r.ground.replies[-1][:2] == ("kill", True)
@@ -352,6 +356,8 @@ def test_ground_commands_refused_while_settling() -> None:
     r.ground.commands.append(GroundCommand(GroundCommandKind.VTOL, "op", 1, "v1"))
     r.tick()
     assert r.ground.replies == [("vtol", False, "daemon starting: reading the boards' state")]
+    assert [t for t in r.ground.events if t.startswith("ground vtol from op refused: daemon starting")]
+    assert r.core.counters.ground_refused == 1
 
 
 def test_preflight_names_each_failure() -> None:
@@ -440,3 +446,13 @@ def test_heartbeat_while_settling_says_booting_with_the_persisted_state(tmp_path
     r2.tick(10)
     (hb2, *_) = r2.p1.take("HEARTBEAT")
     assert (hb2.system_status, hb2.custom_mode) == (1, 0)
+
+
+def test_a_ground_kill_refused_while_settling_does_not_act_after_it() -> None:
+    r = rig(idle())
+    r.ground.commands.append(GroundCommand(GroundCommandKind.KILL, "op", 1, "k1"))
+    r.tick()
+    assert r.ground.replies == [("kill", False, "daemon starting: reading the boards' state")]
+    settled(r)  # 0.6 s later, inside the 1 s a ground kill is held for
+    r.tick()
+    assert not r.modes.inputs[-1].kill  # answered "refused", so it must not have been applied
