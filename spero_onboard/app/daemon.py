@@ -24,13 +24,14 @@ from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 from spero_onboard import __version__
+from spero_onboard.app.build import build_core
 from spero_onboard.app.core import DaemonCore
 from spero_onboard.app.lockstep import LockstepPort
 from spero_onboard.app.notify import Notifier
 from spero_onboard.app.ports import InputRecorder, NullRecorder
-from spero_onboard.app.preflight import LoopHealth, Preflight
+from spero_onboard.app.preflight import LoopHealth
 from spero_onboard.app.state_file import StateFile
-from spero_onboard.config.schema import Config, LinkConfig
+from spero_onboard.config.schema import Config
 from spero_onboard.core.clock import Clock, ManualClock, SystemClock
 from spero_onboard.core.messages import Event
 from spero_onboard.core.states import FlightState
@@ -42,9 +43,7 @@ from spero_onboard.links.port import FrameLog
 from spero_onboard.links.session import FcSession
 from spero_onboard.mocap.source import MocapSource, open_source
 from spero_onboard.mocap.types import MocapSample
-from spero_onboard.modes.core import FlightModeCore
 from spero_onboard.px4.params import load_params
-from spero_onboard.relay.relay import MocapRelay
 
 log = logging.getLogger("spero_onboard.daemon")
 
@@ -106,20 +105,6 @@ class _ClosedPort:
         return None
 
 
-def _session(name: str, lc: LinkConfig, rpm_hz: float) -> FcSession:
-    return FcSession(
-        name=name,
-        port=_ClosedPort(name),
-        system_id=lc.system_id,
-        target_component=lc.target_component,
-        heartbeat_hz=lc.heartbeat_hz,
-        heartbeat_timeout_s=lc.heartbeat_timeout_s,
-        command_retries=lc.command_retries,
-        command_timeout_s=lc.command_timeout_s,
-        rpm_hz=rpm_hz,
-    )
-
-
 @dataclass(slots=True)
 class Daemon:
     cfg: Config
@@ -142,28 +127,17 @@ class Daemon:
         cfg = self.cfg
         lockstep = cfg.sim.lockstep_address() if cfg.sim is not None else None
         self.clock = ManualClock(0) if lockstep is not None else SystemClock()
-        modes = FlightModeCore(cfg.modes, cfg.control, cfg.actuators, cfg.physics)  # raises StabilityError
-        fc1 = _session("fc1", cfg.fc1, cfg.daemon.rpm_hz)
-        fc2 = _session("fc2", cfg.fc2, 0.0)
-        preflight = Preflight(
-            cfg.preflight,
-            load_params(cfg.px4.param_file(1)),
-            load_params(cfg.px4.param_file(2)),
-            param_interval_s=cfg.px4.param_request_interval_s,
-            param_retries=cfg.px4.param_retries,
-        )
-        self.core = DaemonCore(
-            cfg=cfg,
+        self.core = build_core(  # raises StabilityError for gains that fail the stability check
+            cfg,
             mocap=_NoMocap(),
-            relay=MocapRelay(cfg.mocap),
-            fc1=fc1,
-            fc2=fc2,
-            modes=modes,
-            preflight=preflight,
+            fc1_port=_ClosedPort("fc1"),
+            fc2_port=_ClosedPort("fc2"),
+            fc1_params=load_params(cfg.px4.param_file(1)),
+            fc2_params=load_params(cfg.px4.param_file(2)),
             start_ns=self.clock.monotonic_ns(),
-            dry_run=self.dry_run or cfg.daemon.dry_run,
             recorder=self.recorder,
             state_file=StateFile(cfg.daemon.state_file),
+            dry_run=self.dry_run or cfg.daemon.dry_run,
             version=__version__,
             config_hash=self.config_hash,
             wall_clock_s=self.wall_clock_s,

@@ -31,15 +31,15 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from spero_onboard import __version__
+from spero_onboard.app.build import build_core
 from spero_onboard.app.core import DaemonCore
-from spero_onboard.app.preflight import LoopHealth, Preflight
+from spero_onboard.app.preflight import LoopHealth
 from spero_onboard.app.state_file import StateFile
 from spero_onboard.config import parse_config
-from spero_onboard.config.schema import Config, LinkConfig
+from spero_onboard.config.schema import Config
 from spero_onboard.core.messages import ModeInputs, ModeOutput
 from spero_onboard.core.states import FlightState
 from spero_onboard.ground.protocol import GroundCommand
-from spero_onboard.links.session import FcSession
 from spero_onboard.logs.files import run_dirs
 from spero_onboard.logs.rawlog import (
     KIND_EVENT,
@@ -62,9 +62,7 @@ from spero_onboard.logs.rawlog import (
     segments,
 )
 from spero_onboard.mocap.types import MocapSample
-from spero_onboard.modes.core import FlightModeCore
 from spero_onboard.px4.params import parse_params
-from spero_onboard.relay.relay import MocapRelay
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
 
@@ -275,21 +273,6 @@ def replay_config(header: Mapping[str, Any], scratch: Path) -> Config:
     return parse_config(data, f"{header.get('config_path', 'config')} (recorded in the raw log)")
 
 
-def _session(name: str, lc: LinkConfig, rpm_hz: float, port: ReplayFcPort) -> FcSession:
-    # as spero_onboard.app.daemon._session builds the daemon's sessions
-    return FcSession(
-        name=name,
-        port=port,
-        system_id=lc.system_id,
-        target_component=lc.target_component,
-        heartbeat_hz=lc.heartbeat_hz,
-        heartbeat_timeout_s=lc.heartbeat_timeout_s,
-        command_retries=lc.command_retries,
-        command_timeout_s=lc.command_timeout_s,
-        rpm_hz=rpm_hz,
-    )
-
-
 def build_replay_core(header: Mapping[str, Any], scratch: Path) -> tuple[DaemonCore, _Feed, _ResultRecorder]:
     cfg = replay_config(header, scratch)
     feed = _Feed()
@@ -299,28 +282,20 @@ def build_replay_core(header: Mapping[str, Any], scratch: Path) -> tuple[DaemonC
         path = scratch / "state.json"
         path.write_text(str(header["state_file_text"]))
         state_file = StateFile(str(path))
-    preflight = Preflight(
-        cfg.preflight,
-        parse_params(str(header["fc1_params_text"]), "fc1 parameters (recorded)"),
-        parse_params(str(header["fc2_params_text"]), "fc2 parameters (recorded)"),
-        param_interval_s=cfg.px4.param_request_interval_s,
-        param_retries=cfg.px4.param_retries,
-    )
-    core = DaemonCore(
-        cfg=cfg,
+    core = build_core(  # as the daemon built it (spero_onboard/app/build.py)
+        cfg,
         mocap=ReplayMocap(feed),
-        relay=MocapRelay(cfg.mocap),
-        fc1=_session("fc1", cfg.fc1, cfg.daemon.rpm_hz, ReplayFcPort("fc1", cfg.fc1.system_id, feed)),
-        fc2=_session("fc2", cfg.fc2, 0.0, ReplayFcPort("fc2", cfg.fc2.system_id, feed)),
-        modes=FlightModeCore(cfg.modes, cfg.control, cfg.actuators, cfg.physics),
-        preflight=preflight,
+        fc1_port=ReplayFcPort("fc1", cfg.fc1.system_id, feed),
+        fc2_port=ReplayFcPort("fc2", cfg.fc2.system_id, feed),
+        fc1_params=parse_params(str(header["fc1_params_text"]), "fc1 parameters (recorded)"),
+        fc2_params=parse_params(str(header["fc2_params_text"]), "fc2 parameters (recorded)"),
         start_ns=int(header["start_ns"]),
-        ground=ReplayGround(feed) if header.get("ground") else None,
-        dry_run=bool(header.get("dry_run", False)),
         recorder=recorder,
         state_file=state_file,
+        dry_run=bool(header.get("dry_run", False)),
         version=str(header.get("software_version", "")),
         config_hash=str(header.get("config_hash", "")),
+        ground=ReplayGround(feed) if header.get("ground") else None,
     )
     return core, feed, recorder
 
