@@ -319,6 +319,7 @@ class DaemonCore:
             cb_speed_right_rad_s=inputs.cb_speed_right_rad_s,
             last_state=self._persisted.state if self._persisted is not None else None,
             wing_flip_deg=inputs.wing_flip_deg,
+            command=inputs.command,
         )
         state = self.modes.resume(obs, now_ns / 1e9)
         self.resumed = True

@@ -52,6 +52,7 @@ class ResumeObservation:
     cb_speed_right_rad_s: float | None = None
     last_state: FlightState | None = None  # persisted by the previous daemon
     wing_flip_deg: float | None = None
+    command: Command = Command.NULL  # the pilot's command as the new daemon first sees it
 
 
 def resume_state(obs: ResumeObservation, modes: ModesConfig, hover_rad_s: float) -> tuple[FlightState, str]:
@@ -172,7 +173,11 @@ class FlightModeCore:
     def resume(self, observed: ResumeObservation, now_s: float) -> FlightState:
         """After a daemon restart: adopt the state matching the boards; controllers start from the measurements."""
         st, why = resume_state(observed, self.modes, self.control.hover_speed_rad_s)
-        self._mem = ModeMemory(state=st, entered_s=now_s)
+        # the switch position found at a restart never starts a transition (spin-up, forward): the pilot
+        # moves the mode switch out and back, as after an automatic abort
+        cmd = observed.command
+        block = (cmd, "the daemon restarted") if cmd in (Command.VTOL, Command.FORWARD_FLIGHT) else None
+        self._mem = ModeMemory(state=st, entered_s=now_s, retry_block=block)
         self._geo = GeometryEstimate()
         self._tilt_since.clear()
         self._rail_since.clear()

@@ -72,8 +72,9 @@ class ModeMemory:
     timed_out: bool = False
     geometry: GeometryStatus = field(default_factory=GeometryStatus)
     # after an automatic abort (loss, timeout, no progress) with the pilot's command still asking for the
-    # aborted direction: (that command, why). The direction is refused until the command is seen to
-    # differ (the pilot moved the mode switch out and back), so an abort is never retried silently.
+    # aborted direction, or after a daemon restart: (that command, why it is blocked). The direction is
+    # refused until the command is seen to differ (the pilot moved the mode switch out and back), so an
+    # abort is never retried silently and a restarted daemon never starts a transition by itself.
     retry_block: tuple[Command, str] | None = None
 
 
@@ -106,13 +107,13 @@ class _Ctx:
 
     def abort(self, command: Command, why: str) -> None:
         """An automatic abort: refuse ``command``'s direction until the switch has left it."""
-        self.block = (command, why)
+        self.block = (command, f"aborted earlier ({why})")
 
     def blocked(self, command: Command) -> str:
         """The refusal text while ``command`` is blocked by an earlier abort, else ""."""
         if self.block is None or self.block[0] != command:
             return ""
-        return f"aborted earlier ({self.block[1]}): move the mode switch out of {command.name} and back to retry"
+        return f"{self.block[1]}: move the mode switch out of {command.name} and back to retry"
 
     def held(self, name: str, cond: bool, settle_s: float | None = None) -> bool:
         """``cond`` has been true continuously for the settle time (never a single sample)."""

@@ -290,6 +290,32 @@ def test_resume_picks_the_matching_state(obs: ResumeObservation, expected: Fligh
     assert st == expected, why
 
 
+def test_a_restart_never_starts_a_forward_transition_from_the_switch_it_finds() -> None:
+    """The pilot's switch is at FORWARD_FLIGHT when the new daemon resumes in VTOL (an abort before the
+    crash, or a crash just as the pilot switched): nothing starts until the switch moves out and back."""
+    c = core()
+    hover = replace(BASE, command=C.FORWARD_FLIGHT, rotor_speed_rad_s=80.0, height_m=1.5)
+    obs = ResumeObservation(True, True, VtolMode.MC, False, 80.0, command=C.FORWARD_FLIGHT)
+    assert c.resume(obs, 5.0) == S.VTOL
+    outs = run(c, hover, 1.0, t0=5.0)
+    assert {o.state for o in outs} == {S.VTOL}
+    texts = [e.text for o in outs for e in o.events]
+    assert sum("the daemon restarted: move the mode switch out of FORWARD_FLIGHT" in t for t in texts) == 1
+    run(c, replace(hover, command=C.VTOL), 0.05, t0=6.0)
+    outs = run(c, hover, 0.05, t0=6.05)
+    assert outs[-1].state == S.DECELERATION_PREPARATION  # the pilot's fresh FORWARD_FLIGHT
+
+
+def test_a_restart_on_the_ground_never_spins_up_from_the_switch_it_finds() -> None:
+    c = core()
+    ground = replace(BASE, command=C.VTOL, landed=True, rotor_speed_rad_s=0.0)
+    assert c.resume(ResumeObservation(True, True, VtolMode.MC, True, 0.0, command=C.VTOL), 5.0) == S.ARMED
+    outs = run(c, ground, 1.0, t0=5.0)
+    assert {o.state for o in outs} == {S.ARMED}
+    run(c, replace(ground, command=C.NULL), 0.05, t0=6.0)
+    assert run(c, ground, 0.05, t0=6.05)[-1].state == S.ROTOR_SPIN_UP
+
+
 def test_resume_never_stops_a_spinning_rotor() -> None:
     c = core()
     assert c.resume(ResumeObservation(True, True, VtolMode.MC, False, 80.0), 5.0) == S.VTOL
