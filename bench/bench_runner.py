@@ -1,0 +1,151 @@
+"""The lockstep runner's own work per tick, without the daemon's noise: one live run records every datagram
+the boards collect from the daemon, then the runner's loop (sim/world.py ``World._loop``, unchanged) is
+replayed against that recording with no daemon at all, several times, and timed per tick.
+
+Prints, per scenario: the runner's work per tick as the sum over ticks of each tick's fastest time across
+the replays (filters out preemption by other processes), the best wall and CPU per tick, and whether the
+replayed record is the live one (it must be: same seed, same commands). Use it to compare runner changes;
+bench_sim.py measures the whole sim.
+
+    .venv/bin/python bench/bench_runner.py                      # hover and a 60 s slice of bidirectional
+    .venv/bin/python bench/bench_runner.py --scenario hover --repeats 8
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import os
+import platform
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from sim.px4.common import Px4Board
+from sim.record import SimRecord
+from sim.scenarios import SCENARIOS, Scenario
+from sim.world import World
+
+SLICE_S = 60.0
+Collected = dict[int, list[list[tuple[bytes, Any]]]]  # board system id -> per collect, its datagrams
+
+
+def _rows_hash(rec: SimRecord) -> str:
+    return hashlib.blake2b(repr(rec.rows).encode(), digest_size=12).hexdigest()
+
+
+class RecordingWorld(World):
+    """The live run: every board's collect is kept."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.collected: Collected = {}
+        for board in (self.fc1, self.fc2):  # from the first collect on (tick 0's answer)
+            self._wrap(board)
+
+    def _wrap(self, board: Px4Board) -> None:
+        log = self.collected.setdefault(board.system_id, [])
+        collect = board.collect
+
+        def recording() -> int:
+            n = collect()
+            log.append(list(board._inbox))  # the bench reads what the board collected
+            return n
+
+        board.collect = recording  # type: ignore[method-assign]
+
+
+class ReplayWorld(World):
+    """The runner's loop against a recording: no daemon, no tick datagrams, a clock around each tick."""
+
+    marks: list[float]
+
+    def replay(self, collected: Collected) -> float:
+        self.marks = []
+        for board in (self.fc1, self.fc2):
+            feed: Iterator[list[tuple[bytes, Any]]] = iter(collected[board.system_id])
+
+            def replayed(board: Px4Board = board, feed: Iterator[list[tuple[bytes, Any]]] = feed) -> int:
+                got = next(feed)
+                board._inbox.extend(got)
+                return len(got)
+
+            board.collect = replayed  # type: ignore[method-assign]
+        self._build_sensors(0.0)  # what _wait_first_answer does, without a daemon
+        self._send_sensors()
+        self.fc1.collect()
+        self.fc2.collect()
+        t0 = time.perf_counter()
+        self._loop(None, t0)
+        return time.perf_counter() - t0
+
+    def _send_tick(self, t_ns: int, seq: int) -> None:
+        pass
+
+    def _wait_done(self, seq: int, timeout_s: float) -> bool:
+        self.marks.append(time.perf_counter())
+        return True
+
+
+def _scenario(name: str) -> Scenario:
+    sc = SCENARIOS[name]()
+    return dataclasses.replace(sc, duration_s=min(sc.duration_s, SLICE_S))
+
+
+def run(name: str, repeats: int, seed: int) -> dict[str, Any]:
+    sc = _scenario(name)
+    with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
+        live = RecordingWorld(sc, seed=seed, work_dir=Path(tmp), lift_feedforward=True)
+        live_rec = live.run(None)
+    per_tick: list[float] | None = None
+    best_wall = best_cpu = float("inf")
+    same = True
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
+            w = ReplayWorld(sc, seed=seed, work_dir=Path(tmp), lift_feedforward=True)
+            c0 = time.process_time()
+            wall = w.replay(live.collected)
+            cpu = time.process_time() - c0
+            w.close()
+        same = same and _rows_hash(w.record) == _rows_hash(live_rec)
+        d = [b - a for a, b in zip(w.marks, w.marks[1:], strict=False)]
+        per_tick = d if per_tick is None else [min(x, y) for x, y in zip(per_tick, d, strict=False)]
+        best_wall, best_cpu = min(best_wall, wall), min(best_cpu, cpu)
+    n = round(sc.duration_s * live.loop_hz)
+    assert per_tick is not None
+    return {
+        "sim_s": sc.duration_s,
+        "per_tick_us": sum(per_tick) / len(per_tick) * 1e6,
+        "wall_us": best_wall / n * 1e6,
+        "cpu_us": best_cpu / n * 1e6,
+        "same": same,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None)
+    ap.add_argument("--scenario", action="append", choices=sorted(SCENARIOS), help="repeatable; default both")
+    ap.add_argument("--repeats", type=int, default=5, help="replays per scenario (default 5)")
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args(argv)
+    print(
+        f"machine: nproc {os.cpu_count()}, {platform.processor() or platform.machine()}, "
+        f"Python {platform.python_version()}, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}"
+    )
+    print(f"{'scenario':14s} {'sim s':>6s} {'runner us/tick':>15s} {'wall us/tick':>13s} {'cpu us/tick':>12s}  record")
+    for name in args.scenario or ["hover", "bidirectional"]:
+        r = run(name, max(1, args.repeats), args.seed)
+        print(
+            f"{name:14s} {r['sim_s']:6.1f} {r['per_tick_us']:15.1f} {r['wall_us']:13.1f} {r['cpu_us']:12.1f}  "
+            + ("same as live" if r["same"] else "DIFFERS from live")
+        )
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
