@@ -3,8 +3,10 @@
 Startup: build every piece from the config (the flight-mode core refuses unstable gains), open the FC
 links (pymavlink), the mocap source and the ground link, then tick: on the SystemClock at
 ``control.loop_hz`` (overruns and late ticks counted), or under ``[sim] lockstep`` on a ManualClock set
-by the sim's tick datagrams. A link that fails (LinkError) ends the TaskGroup; the reconnect loop OUTSIDE
-it reopens every connection after ``reconnect_s`` while the daemon core (state, telemetry memory) lives on.
+by the sim's tick datagrams. An FC link whose read fails (LinkError) is dropped by its session and
+reopened alone by its own task every ``reconnect_s`` while the tick goes on with everything else (the
+flight-mode core sees that link down); the reconnect loop outside the TaskGroup reopens every connection
+only when something else fails, while the daemon core (state, telemetry memory) lives on.
 
 SIGTERM (or SIGINT): disarmed -> stop cleanly (actuators to safe values, flush); armed -> keep
 controlling, say so loudly (STATUSTEXT + log), stop when disarmed, or at once on a second SIGTERM, after
@@ -31,7 +33,7 @@ from spero_onboard.app.notify import Notifier
 from spero_onboard.app.ports import InputRecorder, NullRecorder
 from spero_onboard.app.preflight import LoopHealth
 from spero_onboard.app.state_file import StateFile
-from spero_onboard.config.schema import Config
+from spero_onboard.config.schema import Config, LinkConfig
 from spero_onboard.core.clock import Clock, ManualClock, SystemClock
 from spero_onboard.core.messages import Event
 from spero_onboard.core.states import FlightState
@@ -39,7 +41,7 @@ from spero_onboard.errors import LinkError
 from spero_onboard.ground.config import load_key
 from spero_onboard.ground.link import GroundLink
 from spero_onboard.links.mavlink_port import MavlinkPort, load_signing_key
-from spero_onboard.links.port import FrameLog
+from spero_onboard.links.port import ClosedPort, FrameLog
 from spero_onboard.links.session import FcSession
 from spero_onboard.mocap.source import MocapSource, open_source
 from spero_onboard.mocap.types import MocapSample
@@ -75,36 +77,6 @@ class StopControl:
         return self.requests >= 2
 
 
-class _ClosedPort:
-    """A link that is not open (before the first connect, between reconnects): nothing in, sends dropped."""
-
-    def __init__(self, name: str) -> None:
-        self.name = name
-        self.dropped = 0
-        import os
-
-        os.environ["MAVLINK20"] = "1"
-        from pymavlink.dialects.v20 import common
-
-        self._mav = common.MAVLink(None, srcSystem=0, srcComponent=191)
-
-    @property
-    def mav(self) -> object:
-        return self._mav
-
-    def drain(self, now_ns: int) -> list[object]:
-        return []
-
-    def send(self, msg: object, now_ns: int) -> None:
-        self.dropped += 1
-
-    def counters(self) -> dict[str, int]:
-        return {"dropped_closed": self.dropped}
-
-    def close(self) -> None:
-        return None
-
-
 @dataclass(slots=True)
 class Daemon:
     cfg: Config
@@ -130,8 +102,8 @@ class Daemon:
         self.core = build_core(  # raises StabilityError for gains that fail the stability check
             cfg,
             mocap=_NoMocap(),
-            fc1_port=_ClosedPort("fc1"),
-            fc2_port=_ClosedPort("fc2"),
+            fc1_port=ClosedPort("fc1"),
+            fc2_port=ClosedPort("fc2"),
             fc1_params=load_params(cfg.px4.param_file(1)),
             fc2_params=load_params(cfg.px4.param_file(2)),
             start_ns=self.clock.monotonic_ns(),
@@ -172,13 +144,10 @@ class Daemon:
     async def _connected_run(self) -> None:
         cfg = self.cfg
         async with contextlib.AsyncExitStack() as stack:
-            for session, lc in ((self.core.fc1, cfg.fc1), (self.core.fc2, cfg.fc2)):
-                key = load_signing_key(lc.signing_key_file) if lc.signing_key_file else None
-                port = MavlinkPort(session.name, lc.url, lc.system_id, baud=lc.baud, signing_key=key,
-                                   frame_log=self.frame_log)  # fmt: skip
-                await stack.enter_async_context(port)
-                session.port = port
-                stack.callback(self._close_session, session)
+            links = [
+                (session, lc, load_signing_key(lc.signing_key_file) if lc.signing_key_file else None)
+                for session, lc in ((self.core.fc1, cfg.fc1), (self.core.fc2, cfg.fc2))
+            ]  # a bad key file is a config error at start, before anything opens
             source = open_source(cfg.mocap)
             if isinstance(source, contextlib.AbstractAsyncContextManager):
                 await stack.enter_async_context(source)  # the sources are async context managers
@@ -195,14 +164,48 @@ class Daemon:
                 lockstep_port = LockstepPort(host, port_no)
                 stack.callback(lockstep_port.close)
             async with asyncio.TaskGroup() as tg:
-                if lockstep_port is not None:
-                    tg.create_task(self._lockstep_loop(lockstep_port), name="tick-lockstep")
-                else:
-                    tg.create_task(self._realtime_loop(), name="tick")
-            self._shutdown()
+                # each FC link is kept open by its own task (``_keep_link``), created before the tick so
+                # the first open happens before the first tick: a link that fails is reopened alone, while
+                # the tick goes on with the other link, the mocap and the ground link
+                keepers = [tg.create_task(self._keep_link(s, lc, key), name=f"link-{s.name}") for s, lc, key in links]
+                loop = self._lockstep_loop(lockstep_port) if lockstep_port is not None else self._realtime_loop()
+                await tg.create_task(loop, name="tick")
+                self._shutdown()  # the last commands go out while the links are still open
+                for k in keepers:
+                    k.cancel()
 
-    def _close_session(self, session: FcSession) -> None:
-        session.port = _ClosedPort(session.name)
+    def _link_failed(self, session: FcSession, lc: LinkConfig, exc: LinkError) -> None:
+        self.reconnects += 1
+        log.error("%s; reopening %s in %.1f s", exc, session.name, lc.reconnect_s)
+        self._event(Event("critical", f"{session.name} link failed: {exc}; reopening in {lc.reconnect_s:.1f} s"))
+
+    def _report_failure(self, session: FcSession, lc: LinkConfig) -> None:
+        if session.failure is not None:
+            self._link_failed(session, lc, session.failure)
+
+    async def _keep_link(self, session: FcSession, lc: LinkConfig, key: bytes | None) -> None:
+        """Keep ``session``'s link open: ``async with`` the port until the tick reports a failed read
+        (``FcSession.on_failure``: the session has already swapped in a ``ClosedPort``), then reopen it
+        every ``reconnect_s`` until it opens. The reconnect loop sits outside the ``async with``."""
+        failed = asyncio.Event()
+        session.on_failure = lambda _exc: failed.set()  # in the tick: only wake this task
+        try:
+            while True:
+                try:
+                    async with MavlinkPort(session.name, lc.url, lc.system_id, baud=lc.baud, signing_key=key,
+                                           frame_log=self.frame_log) as port:  # fmt: skip
+                        session.port = port
+                        session.failure = None
+                        await failed.wait()
+                        self._report_failure(session, lc)  # said here, outside the tick
+                except LinkError as exc:  # could not open it
+                    self._link_failed(session, lc, exc)
+                finally:
+                    session.port = ClosedPort(session.name)
+                failed.clear()
+                await asyncio.sleep(lc.reconnect_s)
+        finally:
+            session.on_failure = None
 
     def _unset_mocap(self) -> None:
         self.core.mocap = _NoMocap()

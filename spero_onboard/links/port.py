@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from typing import Any, Protocol
 
@@ -41,3 +42,32 @@ class FcPort(Protocol):
     def counters(self) -> Mapping[str, int]: ...
 
     def close(self) -> None: ...
+
+
+class ClosedPort:
+    """An FC link that is not open (before the first connect, after a failure, between reconnects): nothing
+    in, sends dropped and counted. Implements ``FcPort``."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.dropped = 0
+        os.environ["MAVLINK20"] = "1"
+        from pymavlink.dialects.v20 import common  # imported after MAVLINK20 is set
+
+        self._mav = common.MAVLink(None, srcSystem=0, srcComponent=191)
+
+    @property
+    def mav(self) -> object:
+        return self._mav
+
+    def drain(self, now_ns: int) -> list[object]:
+        return []
+
+    def send(self, msg: object, now_ns: int) -> None:
+        self.dropped += 1
+
+    def counters(self) -> dict[str, int]:
+        return {"dropped_closed": self.dropped}
+
+    def close(self) -> None:
+        return None

@@ -11,12 +11,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from spero_onboard.errors import LinkError
 from spero_onboard.links.commands import CommandOutcome, CommandTracker
-from spero_onboard.links.port import FcPort
+from spero_onboard.links.port import ClosedPort, FcPort
 from spero_onboard.links.statustext import chunks, mav_severity
 from spero_onboard.links.telemetry import RAW_RPM_MSG_ID, FcTelemetry
 from spero_onboard.relay.timesync import timesync_reply
@@ -49,6 +52,7 @@ class SessionCounters:
     rpm_requests: int = 0
     odometry_sent: int = 0
     decode_errors: int = 0
+    link_failures: int = 0  # reads that failed (LinkError): the port was dropped for a reconnect
 
 
 @dataclass(slots=True)
@@ -72,6 +76,9 @@ class FcSession:
     _rpm_ok: bool = False
     _text_id: int = 0
     _was_up: bool = False
+    # called (in the tick) when a read fails: the owner reopens the link; the session carries on closed
+    on_failure: Callable[[LinkError], None] | None = None
+    failure: LinkError | None = None  # the last read failure, until the link is reopened
 
     def __post_init__(self) -> None:
         if self.system_id == 0:
@@ -81,7 +88,19 @@ class FcSession:
 
     # --- in -------------------------------------------------------------------------------------
     def poll(self, now_ns: int) -> list[Any]:
-        msgs = self.port.drain(now_ns)
+        try:
+            msgs = self.port.drain(now_ns)
+        except LinkError as exc:
+            # a dead link never stops the tick: drop the port (nothing in, sends dropped) and let the owner
+            # reopen it; the heartbeat timeout then reports the link down to the flight-mode core
+            self.failure = exc
+            self.counters.link_failures += 1
+            failed, self.port = self.port, ClosedPort(self.name)
+            with contextlib.suppress(Exception):  # closing a failed link may fail again: it is gone either way
+                failed.close()
+            if self.on_failure is not None:
+                self.on_failure(exc)
+            return []
         for msg in msgs:
             try:
                 kind = self.telemetry.update(msg, now_ns)

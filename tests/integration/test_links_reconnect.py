@@ -67,3 +67,52 @@ def test_tcp_link_closed_by_the_board_is_reopened(tmp_path: Path) -> None:
         p2.close()
     assert code == 0, err
     assert "closed by the peer" in err
+
+
+def test_one_dead_link_never_stops_the_other(tmp_path: Path) -> None:
+    """FC1's TCP link dies and cannot be reopened for a while: the daemon keeps ticking on FC2 (its
+    heartbeats go on, it says what failed), and reopens FC1 alone once the board is back."""
+    server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    server.bind(("127.0.0.1", free_tcp_port()))
+    port = server.getsockname()[1]
+    server.listen(4)
+    p2 = Peer(0, 2)
+    cfg = write_config(tmp_path, 1, _port(p2))
+    text = cfg.read_text().replace('url = "udpout:127.0.0.1:1"', f'url = "tcp:127.0.0.1:{port}"')
+    text = text.replace("system_id = 1\n", "system_id = 1\nreconnect_s = 1.5\n", 1)
+    cfg.write_text(text)
+    proc = start(cfg)
+    try:
+        first = _accept(server, 20.0, p2)
+        assert _read_some(first, 5.0, p2)[:1] == b"\xfd"
+        first.close()
+        server.close()  # the board is gone: every reopen is refused until it is back
+
+        def said_fc1_failed(m: object) -> bool:
+            return getattr(m, "get_type", lambda: "")() == "STATUSTEXT" and "fc1 link failed" in str(m.text)
+
+        p2.wait(said_fc1_failed, 10.0)
+        heartbeats = 0
+
+        def third_heartbeat(m: object) -> bool:
+            nonlocal heartbeats
+            if getattr(m, "get_type", lambda: "")() == "HEARTBEAT" and m.get_srcComponent() == 191:  # type: ignore[attr-defined]
+                heartbeats += 1
+            return heartbeats >= 3
+
+        p2.received.clear()
+        p2.wait(third_heartbeat, 10.0)  # FC2 still hears the daemon while FC1 is down
+        server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        server.bind(("127.0.0.1", port))
+        server.listen(4)
+        second = _accept(server, 10.0, p2)  # FC1 reopened
+        assert _read_some(second, 5.0, p2)[:1] == b"\xfd"
+        second.close()
+    finally:
+        code, err = stop(proc, (p2,))
+        server.close()
+        p2.close()
+    assert code == 0, err
+    assert "reopening fc1" in err

@@ -200,3 +200,29 @@ def test_messages_from_another_system_and_companion_heartbeats_ignored() -> None
     s.poll(0)
     assert s.telemetry.heartbeat is None
     assert s.telemetry.ignored_other_system == 1
+
+
+class _FailingPort(FakePort):
+    def drain(self, now_ns: int) -> list[object]:
+        from spero_onboard.errors import LinkError
+
+        raise LinkError("fc1: read from '/dev/ttyAMA0' failed: device gone")
+
+
+def test_a_failed_read_drops_the_port_and_tells_the_owner_without_raising() -> None:
+    from spero_onboard.links.port import ClosedPort
+
+    port = _FailingPort(1)
+    told: list[str] = []
+    s = FcSession("fc1", port, 1)
+    s.on_failure = lambda exc: told.append(str(exc))
+    assert s.poll(1_000) == []  # the tick goes on
+    assert isinstance(s.port, ClosedPort)
+    assert port.closed
+    assert s.counters.link_failures == 1
+    assert told == ["fc1: read from '/dev/ttyAMA0' failed: device gone"]
+    assert s.failure is not None
+    assert s.poll(2_000) == []  # closed now: nothing in, no second failure
+    assert s.counters.link_failures == 1
+    s.heartbeat_hz = 1.0
+    s.service(3_000_000_000, 0, 3)  # sends go nowhere, without an error
