@@ -1,6 +1,6 @@
-"""The reconnect loop outside the TaskGroup: a TCP FC link closed by the board raises LinkError, the
-daemon reopens every connection after ``reconnect_s`` and carries on (heartbeats again on the new
-connection), and still stops cleanly on SIGTERM."""
+"""Reconnecting an FC link: a TCP link closed by the board raises LinkError in the tick's read; that link's
+keeper task reopens it after ``reconnect_s`` (heartbeats again on the new connection) while the tick goes
+on with the other link, and the daemon still stops cleanly on SIGTERM."""
 
 from __future__ import annotations
 
