@@ -107,6 +107,11 @@ def test_restart_mid_vtol_resumes_and_keeps_the_rotor_driven(tmp_path: Path) -> 
                 if attempt == 0:
                     proc.send_signal(signal.SIGKILL)
                     proc.communicate(timeout=10)
+                    # the dead daemon's last frames are all in the peers' sockets now (loopback delivers
+                    # within the send): drop them, or its last VTOL heartbeat would pass for the new one's
+                    for p in (b.p1, b.p2):
+                        p.pump()
+                        b.take(p)
                 else:
                     # armed: the first SIGTERM keeps control, the second stops (after the safe values)
                     proc.send_signal(signal.SIGTERM)
