@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from spero_onboard.logs.files import run_dirs
+from spero_onboard.logs.replay import load_run, replay_run
 from tests.conftest import free_tcp_port
 from tests.integration.test_daemon import Peer, _port, start, stop, write_config
 
@@ -116,3 +118,9 @@ def test_one_dead_link_never_stops_the_other(tmp_path: Path) -> None:
         p2.close()
     assert code == 0, err
     assert "reopening fc1" in err
+    # the recorded run, link failure and all, replays exactly: the tick with the failed read went on
+    (run_dir,) = run_dirs(tmp_path / "logs")
+    run = load_run(run_dir)
+    report = replay_run(run)
+    assert report.ok, report.summary()
+    assert report.compared >= len(run.ticks) - 1 > 100  # seconds of ticks, across the failure
