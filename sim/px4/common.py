@@ -16,7 +16,6 @@ import socket
 import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from types import MethodType
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -25,6 +24,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from sim.interfaces import PlantTruth
 from sim.px4.ekf import MAV_ESTIMATOR_TYPE_VISION, MAV_FRAME_LOCAL_NED, EkfStandIn
 from sim.px4.params import ParamEntry, ParamStore, decode_bytewise, encode_bytewise
+from spero_onboard.links.mav2_fast import FastMav2
+from spero_onboard.links.mav2_pack import FastSend
 
 __all__ = ["BatteryModel", "Px4Board", "TimesyncFilter", "TxFrame", "fast_pack", "fast_parse_datagram", "mavlink"]
 
@@ -78,7 +79,8 @@ MAV_COMP_ID_ONBOARD_COMPUTER = 191
 # Byte-for-byte and object-for-object what pymavlink does, for the common case only: unsigned MAVLink 2
 # frames of known messages with a good CRC, whole inside one datagram. Anything else (signing, MAVLink 1,
 # a bad CRC, garbage, a cut frame, an unknown message, MAV_IGNORE_CRC) goes to pymavlink unchanged, so
-# its error handling and counting stay exactly as they were. Tests: tests/unit/test_px4_fast_codec.py.
+# its error handling and counting stay exactly as they were. The parsing and the framing are the daemon's
+# (spero_onboard/links); TxFrame, below, is the boards' own. Tests: tests/unit/test_px4_fast_codec.py.
 _MAVLINK_V2 = 0xFD
 _HEADER_V2 = struct.Struct("<BBBBBBBHB")
 _CRC16 = struct.Struct("<H")
@@ -91,124 +93,29 @@ def _crc(data: bytes) -> int:
     return _MCRF4XX(data, 0xFFFF)
 
 
-class _RxPlan:
-    """How pymavlink's ``MAVLink.decode`` turns one message type's payload into constructor arguments."""
-
-    __slots__ = ("cls", "crc_extra", "fields", "size", "strings", "unpack")
-
-    def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:
-        self.cls = cls
-        self.crc_extra = bytes((cls.crc_extra,))
-        self.size = cls.unpacker.size
-        self.unpack = cls.unpacker.unpack
-        order_map, len_map = cls.orders, cls.lengths
-        sample = cls.unpacker.unpack(bytes(self.size))
-        fields: list[tuple[int, int]] = []  # (first index in the unpacked tuple, array length or 0)
-        for order in order_map:
-            length = len_map[order]
-            tip = sum(len_map[:order])
-            array = sum(len_map) != len(len_map) and length != 1 and not isinstance(sample[tip], bytes)
-            fields.append((tip, length if array else 0))
-        self.fields = tuple(fields)
-        # the positions whose value is bytes (char fields): pymavlink strips their trailing NULs
-        self.strings = tuple(i for i, (tip, n) in enumerate(fields) if n == 0 and isinstance(sample[tip], bytes))
-
-    def args(self, payload: bytes) -> list[Any]:
-        if len(payload) < self.size:
-            payload = payload + bytes(self.size - len(payload))  # MAVLink 2 trims trailing zeros
-        t = self.unpack(payload[: self.size])
-        out: list[Any] = [t[tip] if n == 0 else list(t[tip : tip + n]) for tip, n in self.fields]
-        for i in self.strings:
-            out[i] = out[i].rstrip(b"\x00")
-        return out
-
-
-_RX_PLANS: dict[int, _RxPlan | None] = {}
-
-
-def _rx_plan(msg_id: int) -> _RxPlan | None:
-    try:
-        return _RX_PLANS[msg_id]
-    except KeyError:
-        cls = mavlink.mavlink_map.get(msg_id)
-        plan = _RX_PLANS[msg_id] = None if cls is None else _RxPlan(cls)
-        return plan
+# the daemon's fast codec (spero_onboard/links/mav2_fast.py, mav2_pack.py), on parsers of the boards' own
+_FAST_RX = FastMav2(mavlink.MAVLink(None))
+_RX_SCRATCH = mavlink.MAVLink(None)  # decode_prefix keeps a parser's counters: a scratch one, never read
+_FAST_TX = FastSend(mavlink.MAVLink(None))
 
 
 def fast_parse_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
     """The messages of one datagram, exactly as a fresh pymavlink parser's ``parse_buffer`` returns them,
     when the datagram is nothing but whole, unsigned MAVLink 2 frames of known messages with good CRCs;
     None otherwise (the caller then hands the datagram to pymavlink)."""
-    n = len(data)
-    if not _FAST_CODEC or n == 0:
+    if not _FAST_CODEC or not data:
         return None
-    i = 0
-    out: list[mavlink.MAVLink_message] = []
-    while i < n:
-        if n - i < 12 or data[i] != _MAVLINK_V2 or data[i + 2] != 0:  # short, not v2, or flags (signed)
-            return None
-        mlen = data[i + 1]
-        end = i + 12 + mlen
-        if end > n:
-            return None
-        _magic, _mlen, incompat, compat, seq, src_sys, src_comp, id_low, id_high = _HEADER_V2.unpack_from(data, i)
-        msg_id = id_low | (id_high << 16)
-        plan = _rx_plan(msg_id)
-        if plan is None:
-            return None
-        crc = _CRC16.unpack_from(data, end - 2)[0]
-        if _crc(data[i + 1 : end - 2] + plan.crc_extra) != crc:
-            return None
-        try:
-            m = plan.cls(*plan.args(data[i + 10 : end - 2]))
-        except Exception:
-            return None  # pymavlink reports it (its own wording)
-        msgbuf = bytearray(data[i:end])
-        m._signed = False
-        m._msgbuf = msgbuf
-        m._payload = msgbuf[6:-2]  # sic: pymavlink's decode slices the v2 payload from byte 6
-        m._crc = crc
-        m._header = mavlink.MAVLink_header(msg_id, incompat, compat, mlen, seq, src_sys, src_comp)
-        out.append(m)
-        i = end
-    return out
+    msgs, end = _FAST_RX.decode_prefix(_RX_SCRATCH, data)
+    return msgs if end == len(data) else None
 
 
 def fast_pack(msg: mavlink.MAVLink_message, mav: mavlink.MAVLink) -> bytes:
     """``msg.pack(mav)`` byte for byte (and with the same ``msg`` attributes afterwards) for an unsigned
     MAVLink 2 link; pymavlink's own pack when signing is on. The payload still comes from the message's
-    generated ``pack`` (its field order and special cases), only the framing and CRC are done here."""
+    generated ``pack`` (its field order and special cases), only the framing and CRC are done apart."""
     if not _FAST_CODEC or mav.signing.sign_outgoing:
         return bytes(msg.pack(mav))
-    msg._pack = MethodType(_frame_unsigned, msg)  # the generated pack calls self._pack
-    try:
-        return bytes(msg.pack(mav))
-    finally:
-        del msg._pack
-
-
-def _frame_unsigned(
-    msg: mavlink.MAVLink_message, mav: mavlink.MAVLink, crc_extra: int, payload: bytes, force_mavlink1: bool = False
-) -> bytes:
-    """pymavlink's ``MAVLink_message._pack`` for MAVLink 2 without signing."""
-    if force_mavlink1:
-        return bytes(mavlink.MAVLink_message._pack(msg, mav, crc_extra, payload, force_mavlink1))
-    body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 trims trailing zeros, keeping one byte
-    msg_id = msg._header.msgId
-    header = mavlink.MAVLink_header(msg_id, 0, 0, len(body), mav.seq, mav.srcSystem, mav.srcComponent)
-    frame = (
-        _HEADER_V2.pack(
-            _MAVLINK_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16
-        )
-        + body
-    )
-    crc = _crc(frame[1:] + bytes((crc_extra,)))
-    frame += _CRC16.pack(crc)
-    msg._payload = body
-    msg._header = header
-    msg._msgbuf = bytearray(frame)
-    msg._crc = crc
-    return frame
+    return _FAST_TX.pack(mav, msg)
 
 
 class TxFrame:

@@ -36,15 +36,20 @@ class FastSend:
     def usable(self, mav: Any) -> bool:
         return self._v2 and not mav.signing.sign_outgoing and mav.send_callback is None
 
+    def pack(self, mav: Any, msg: Any) -> bytes:
+        """``msg.pack(mav)`` on an unsigned MAVLink 2 link: the same bytes and message attributes, ``mav``
+        unchanged (no write, no ``seq`` step). The emulated boards frame their telemetry with it too."""
+        msg._pack = types.MethodType(self._pack, msg)  # the type's pack() calls self._pack(mav, crc_extra, payload)
+        try:
+            return bytes(msg.pack(mav))
+        finally:
+            del msg._pack
+
     def send(self, mav: Any, msg: Any) -> bytes:
         if not self.usable(mav):
             mav.send(msg)
             return bytes(msg.get_msgbuf())
-        msg._pack = types.MethodType(self._pack, msg)  # the type's pack() calls self._pack(mav, crc_extra, payload)
-        try:
-            buf: bytes = msg.pack(mav)
-        finally:
-            del msg._pack
+        buf = self.pack(mav, msg)
         mav.file.write(buf)
         mav.seq = (mav.seq + 1) % 256
         mav.total_packets_sent += 1
