@@ -46,16 +46,28 @@ def _read_some(conn: socket.socket, timeout_s: float, peer: Peer) -> bytes:
     return data
 
 
-def test_tcp_link_closed_by_the_board_is_reopened(tmp_path: Path) -> None:
+def _listen(port: int) -> socket.socket:
+    """FC1 as a TCP board on 127.0.0.1:``port`` (reusable at once after it closes)."""
     server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    server.bind(("127.0.0.1", free_tcp_port()))
+    server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    server.bind(("127.0.0.1", port))
     server.listen(4)
-    p2 = Peer(0, 2)
+    return server
+
+
+def _config_fc1_tcp(tmp_path: Path, fc1_port: int, p2: Peer, reconnect_s: float) -> Path:
+    """The daemon's config with FC1 over TCP (reopened every ``reconnect_s``) and FC2 on ``p2``."""
     cfg = write_config(tmp_path, 1, _port(p2))
-    text = cfg.read_text().replace('url = "udpout:127.0.0.1:1"', f'url = "tcp:127.0.0.1:{server.getsockname()[1]}"')
-    text = text.replace("system_id = 1\n", "system_id = 1\nreconnect_s = 0.2\n", 1)
+    text = cfg.read_text().replace('url = "udpout:127.0.0.1:1"', f'url = "tcp:127.0.0.1:{fc1_port}"')
+    text = text.replace("system_id = 1\n", f"system_id = 1\nreconnect_s = {reconnect_s}\n", 1)
     cfg.write_text(text)
-    proc = start(cfg)
+    return cfg
+
+
+def test_tcp_link_closed_by_the_board_is_reopened(tmp_path: Path) -> None:
+    server = _listen(free_tcp_port())
+    p2 = Peer(0, 2)
+    proc = start(_config_fc1_tcp(tmp_path, server.getsockname()[1], p2, 0.2))
     try:
         first = _accept(server, 20.0, p2)
         assert _read_some(first, 5.0, p2)[:1] == b"\xfd"  # MAVLink 2 from the daemon
@@ -74,17 +86,10 @@ def test_tcp_link_closed_by_the_board_is_reopened(tmp_path: Path) -> None:
 def test_one_dead_link_never_stops_the_other(tmp_path: Path) -> None:
     """FC1's TCP link dies and cannot be reopened for a while: the daemon keeps ticking on FC2 (its
     heartbeats go on, it says what failed), and reopens FC1 alone once the board is back."""
-    server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    server.bind(("127.0.0.1", free_tcp_port()))
+    server = _listen(free_tcp_port())
     port = server.getsockname()[1]
-    server.listen(4)
     p2 = Peer(0, 2)
-    cfg = write_config(tmp_path, 1, _port(p2))
-    text = cfg.read_text().replace('url = "udpout:127.0.0.1:1"', f'url = "tcp:127.0.0.1:{port}"')
-    text = text.replace("system_id = 1\n", "system_id = 1\nreconnect_s = 1.5\n", 1)
-    cfg.write_text(text)
-    proc = start(cfg)
+    proc = start(_config_fc1_tcp(tmp_path, port, p2, 1.5))
     try:
         first = _accept(server, 20.0, p2)
         assert _read_some(first, 5.0, p2)[:1] == b"\xfd"
@@ -105,10 +110,7 @@ def test_one_dead_link_never_stops_the_other(tmp_path: Path) -> None:
 
         p2.received.clear()
         p2.wait(third_heartbeat, 10.0)  # FC2 still hears the daemon while FC1 is down
-        server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        server.bind(("127.0.0.1", port))
-        server.listen(4)
+        server = _listen(port)
         second = _accept(server, 10.0, p2)  # FC1 reopened
         assert _read_some(second, 5.0, p2)[:1] == b"\xfd"
         second.close()
