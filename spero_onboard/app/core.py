@@ -356,8 +356,7 @@ class DaemonCore:
             else:
                 replies.append((cmd, accepted, decision.reason))
             if not accepted:
-                self.counters.ground_refused += 1
-                self._event(now_ns, _refusal_event(cmd, replies[-1][2]))
+                self._note_refusal(cmd, replies[-1][2], now_ns)  # answered with the other replies
                 continue
             if cmd.kind is GroundCommandKind.KILL:
                 self._ground_kill_until_ns = now_ns + round(GROUND_KILL_HOLD_S * 1e9)
@@ -657,9 +656,12 @@ class DaemonCore:
 
     def _refuse(self, cmd: GroundCommand, reason: str, now_ns: int) -> None:
         """Answer a ground command "refused", count it and say so in the events."""
-        self.counters.ground_refused += 1
-        self._event(now_ns, _refusal_event(cmd, reason))
+        self._note_refusal(cmd, reason, now_ns)
         self._reply(cmd, False, reason)
+
+    def _note_refusal(self, cmd: GroundCommand, reason: str, now_ns: int) -> None:
+        self.counters.ground_refused += 1
+        self._event(now_ns, Event("warning", f"ground {cmd.kind.value} from {cmd.sender} refused: {reason}"))
 
     def _reply(self, cmd: GroundCommand, accepted: bool, reason: str) -> None:
         if self.ground is not None:
@@ -683,7 +685,3 @@ class DaemonCore:
             self.counters.actuator_commands += 1
         self._event(now_ns, Event("notice", "spero-onboard stopping: actuators driven to safe values"))
         self._flush_events(now_ns)
-
-
-def _refusal_event(cmd: GroundCommand, reason: str) -> Event:
-    return Event("warning", f"ground {cmd.kind.value} from {cmd.sender} refused: {reason}")
