@@ -279,7 +279,11 @@ def _is_subsequence(needle: Sequence[FlightState], hay: Sequence[FlightState]) -
 
 
 def expectations(
-    rec: SimRecord, scenario: Scenario, trans: dict[str, Any], rmse: dict[str, dict[str, float]]
+    rec: SimRecord,
+    scenario: Scenario,
+    trans: dict[str, Any],
+    rmse: dict[str, dict[str, float]],
+    fc2_transitions: Sequence[dict[str, Any]],
 ) -> list[Expectation]:
     seq = [s for s, _a, _b in rec.state_sequence()]
     names = " → ".join(s.name for s in seq) or "(none)"
@@ -320,7 +324,6 @@ def expectations(
     if scenario.require_fw_s > 0.0:
         out.append(trimmed_flight(rec, scenario.require_fw_s))
     out.append(control_bounds(rec))
-    fc2_transitions = px4_transitions(rec)
     if fc2_transitions:
         out.append(px4_transition_bounds(fc2_transitions))
     for fault in rec.faults:
@@ -345,7 +348,8 @@ def build_report(
         alt_noff, _ = max_errors(no_ff)
         alt["forward_transition_no_feedforward"] = alt_noff["forward_transition"]
         alt["backward_transition_no_feedforward"] = alt_noff["backward_transition"]
-    exps = expectations(rec, scenario, trans, rmse)
+    fc2_transitions = px4_transitions(rec)
+    exps = expectations(rec, scenario, trans, rmse, fc2_transitions)
     return {
         "scenario": scenario.name,
         "seed": rec.seed,
@@ -360,7 +364,7 @@ def build_report(
         "hover_rmse": hover_rmse(rec),
         "max_altitude_error_m": alt,
         "max_yaw_error_rad": yaw,
-        "fc2_vtol_transitions": px4_transitions(rec),
+        "fc2_vtol_transitions": fc2_transitions,
         "faults": rec.faults,
         "sim_time_s": round(sim_time_s, 3),
         "wall_time_s": round(rec.wall_time_s, 3),
