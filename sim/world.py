@@ -501,13 +501,12 @@ class World:
             self._hung_since_wall = time.monotonic()
 
     def _apply_faults(self, t: float) -> None:
-        events = self._fault_events
-        while events and events[0][0] <= t + 1e-9:
-            _t, spec, active = events.pop(0)
-            self._set_fault(spec, active, t)
+        self._apply_due(self._fault_events, t)
 
     def _apply_daemon_faults(self, t: float) -> None:
-        events = self._daemon_fault_events
+        self._apply_due(self._daemon_fault_events, t)
+
+    def _apply_due(self, events: list[tuple[float, FaultSpec, bool]], t: float) -> None:
         while events and events[0][0] <= t + 1e-9:
             _t, spec, active = events.pop(0)
             self._set_fault(spec, active, t)
