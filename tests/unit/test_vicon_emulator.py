@@ -339,3 +339,15 @@ def test_bad_config_is_refused_by_name() -> None:
         ViconEmulator(ViconEmulatorConfig(latency_frames=-1))
     with pytest.raises(ValueError, match="block_size"):
         ViconEmulator(ViconEmulatorConfig(block_size=100))
+
+
+def test_ideal_mocap_link_delivers_at_capture_time_in_order() -> None:
+    from sim.mocap_link import IdealMocapLink
+
+    link = IdealMocapLink()
+    link.send(0.01, [b"a", b"b"])
+    link.send(0.02, [b"c"])
+    assert link.arrivals_until(0.005) == []
+    assert link.arrivals_until(0.01) == [(0.01, b"a"), (0.01, b"b")]
+    assert link.arrivals_until(1.0) == [(0.02, b"c")]
+    assert link.counters() == {"sent": 3, "delivered": 3, "dropped": 0}

@@ -1,0 +1,20 @@
+"""Fuzz target: the lockstep tick datagram (spero_onboard/app/lockstep.py), which answers None for anything
+that is not a tick request and never raises."""
+
+from __future__ import annotations
+
+from spero_onboard.app.lockstep import TickRequest, encode_done, encode_tick, parse_tick
+from tests.fuzz.harness import FuzzTarget
+
+
+def _seeds() -> list[bytes]:
+    return [encode_tick(0, 0), encode_tick(10_000_000, 1), encode_tick(2**63, 2**32 - 1), encode_done(5, 5)]
+
+
+def _check(_data: bytes, result: object) -> str | None:
+    if result is not None and not isinstance(result, TickRequest):
+        return f"parse_tick answered {type(result).__name__}"
+    return None
+
+
+TARGETS = [FuzzTarget("lockstep-tick", _seeds, parse_tick, allowed=(), check=_check, max_len=64)]
