@@ -26,6 +26,13 @@ from sim.px4.ekf import MAV_ESTIMATOR_TYPE_VISION, MAV_FRAME_LOCAL_NED, EkfStand
 from sim.px4.params import ParamEntry, ParamStore, decode_bytewise, encode_bytewise
 from spero_onboard.links.mav2_fast import FastMav2
 from spero_onboard.links.mav2_pack import FastSend
+from spero_onboard.px4.board import (
+    PIXHAWK_6X_PRODUCT_ID,
+    PIXHAWK_6X_VENDOR_ID,
+    PX4_SITL_BOARD_VERSION,
+    BoardKind,
+)
+from spero_onboard.px4.metadata import board_only
 
 __all__ = ["BatteryModel", "Px4Board", "TimesyncFilter", "TxFrame", "fast_pack", "fast_parse_datagram", "mavlink"]
 
@@ -62,6 +69,20 @@ PX4_CUSTOM_MAIN_MODE_MANUAL = 1
 PX4_CUSTOM_MAIN_MODE_POSCTL = 3
 PX4_CUSTOM_MAIN_MODE_OFFBOARD = 6
 MSG_ID_AUTOPILOT_VERSION = 148
+MSG_ID_ESTIMATOR_STATUS = 230
+MAV_PARAM_ERROR_DOES_NOT_EXIST = 1
+# ESTIMATOR_STATUS_FLAGS (common.xml), as EKF2's get_ekf_soln_status fills them
+ESTIMATOR_ATTITUDE = 1
+ESTIMATOR_VELOCITY_HORIZ = 2
+ESTIMATOR_VELOCITY_VERT = 4
+ESTIMATOR_POS_HORIZ_REL = 8
+ESTIMATOR_POS_HORIZ_ABS = 16
+ESTIMATOR_POS_VERT_ABS = 32
+ESTIMATOR_CONST_POS_MODE = 128
+ESTIMATOR_PRED_POS_HORIZ_REL = 256
+# rcS: what "param reset_all" keeps when SYS_AUTOCONFIG is set (real boards) / the SITL airframe changed (posix rcS)
+_RESET_KEEP_BOARD = ("SYS_AUTOSTART", "SYS_PARAM_VER", "RC", "CAL_", "COM_FLTMODE", "LND_FLIGHT", "TC_", "COM_FLIGHT")
+_RESET_KEEP_SITL = ("SYS_AUTO", "RC", "COM_FLTMODE", "LND_FLIGHT", "TC_", "CAL_ACC", "CAL_GYRO", "COM_FLIGHT")
 # MAV_PROTOCOL_CAPABILITY bits PX4 reports: MISSION_INT, COMMAND_INT, PARAM_ENCODE_BYTEWISE, SET_ATTITUDE_TARGET,
 # SET_POSITION_TARGET_LOCAL_NED, SET_POSITION_TARGET_GLOBAL_INT, FLIGHT_TERMINATION, MAVLINK2
 CAPABILITIES = 4 | 8 | 16 | 64 | 128 | 256 | 2048 | 8192
@@ -243,9 +264,24 @@ class Px4Board:
         battery: BatteryModel | None = None,
         reboot_duration_s: float = 3.0,
         signing_key: bytes | None = None,
+        board_kind: BoardKind = BoardKind.PIXHAWK_6X,
+        sitl_airframe: int = 10040,
+        param_error: bool = True,
     ) -> None:
         self.system_id = system_id
         self.params = params
+        # What the board is (AUTOPILOT_VERSION), and what follows: a SITL has none of the real boards' serial-port
+        # and PWM-driver parameters, and runs the airframe it was started with (posix rcS: a different
+        # SYS_AUTOSTART at boot resets every parameter and restores it).
+        self.board_kind = board_kind
+        self.sitl_airframe = sitl_airframe
+        self.param_error = param_error  # PX4 main answers an unknown name with PARAM_ERROR; v1.15/v1.16: nothing
+        self.console_log: list[str] = []  # what PX4 would print on its console (PX4_ERR), not sent over MAVLink
+        if board_kind is BoardKind.SITL:
+            params.drop([e.name for e in params.entries() if board_only(e.name)])
+            if "SYS_AUTOSTART" in params:
+                params.set("SYS_AUTOSTART", sitl_airframe)
+                params.apply_at_boot()
         self._sock: socket.socket | None = None
         self.port = 0  # port None: no socket at all (pure tests drive the board's methods directly)
         if port is not None:
@@ -254,7 +290,11 @@ class Px4Board:
             self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
             self._sock.bind((host, port))
             self.port = int(self._sock.getsockname()[1])
-        self._remote = remote  # where to send before anyone spoke to us (PX4's "-o" port); then last sender
+        # where to send before anyone spoke to us (PX4's "-o" port); then the first sender, for the whole run: PX4's
+        # UDP link records its partner once (mavlink_receiver: only while get_client_source_initialized() is false)
+        self._remote = remote
+        self._partner: Any = None
+        self.rx_from_others = 0  # datagrams handled from a sender that is not the partner (answers go to the partner)
         self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=MAV_COMP_ID_AUTOPILOT1)
         self._mav.robust_parsing = True
         if signing_key is not None:  # MAVLink 2 signing: sign everything, drop unsigned and badly signed frames
@@ -303,6 +343,7 @@ class Px4Board:
         self._add_stream(mavlink.MAVLINK_MSG_ID_SYS_STATUS, 0.2, self._msg_sys_status)
         self._add_stream(mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 1.0, self._msg_battery)
         self._add_stream(mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, 1.0, self._msg_origin)
+        self._add_stream(MSG_ID_ESTIMATOR_STATUS, 1.0, self._msg_estimator_status)  # PX4 onboard mode: 1 Hz
 
     # ================================================================ public API
     def close(self) -> None:
@@ -412,7 +453,7 @@ class Px4Board:
             if msgs is not None:  # the common case, parsed as pymavlink would (no BAD_DATA); its counters too
                 mav.total_bytes_received += len(data)
                 mav.total_packets_received += len(msgs)
-                self._remote = addr
+                self._learn_partner(addr)
                 for msg in msgs:
                     self.rx_count += 1
                     handled += 1
@@ -431,7 +472,7 @@ class Px4Board:
             if not msgs:
                 continue
             if any(m.get_type() != "BAD_DATA" for m in msgs):
-                self._remote = addr  # answer whoever last sent a valid (and, with signing, signed) frame
+                self._learn_partner(addr)  # the first sender of a valid (and, with signing, signed) frame
             for msg in msgs:
                 if msg.get_type() == "BAD_DATA":
                     if "signature" in str(getattr(msg, "reason", "")).lower():
@@ -443,6 +484,18 @@ class Px4Board:
                 handled += 1
                 self._dispatch_safely(msg, now_s, addr)
         return handled
+
+    def _learn_partner(self, addr: Any) -> None:
+        if self._partner is None:
+            self._partner = addr
+            self._remote = addr
+        elif addr != self._partner:
+            self.rx_from_others += 1
+
+    @property
+    def partner(self) -> Any:
+        """The address the board answers (the first sender), None before anyone spoke."""
+        return self._partner
 
     def _dispatch_safely(self, msg: mavlink.MAVLink_message, now_s: float, addr: Any) -> None:
         try:
@@ -461,6 +514,7 @@ class Px4Board:
                 return
             self._boot_s = self._reboot_until_s
             self._reboot_until_s = None
+            self._boot_params()
             for s in self._streams.values():
                 s.next_due_s = now_s
         self.ekf.step(now_s, truth.vel_ned_m_s, truth.q_frd_to_ned_wxyz, truth.rates_frd_rad_s)
@@ -502,6 +556,31 @@ class Px4Board:
         if chunk:
             self._sendto(b"".join(chunk))
         out.clear()
+
+    def _boot_params(self) -> None:
+        """What PX4's startup does with the parameters: rcS resets them (SYS_AUTOCONFIG set; on a SITL, a
+        SYS_AUTOSTART other than its airframe), then every reboot-required value is in force."""
+        p = self.params
+        p.apply_at_boot()
+        if (
+            self.board_kind is BoardKind.SITL
+            and "SYS_AUTOSTART" in p
+            and int(p.get("SYS_AUTOSTART", 0)) != (self.sitl_airframe)
+        ):
+            self.console_log.append(f"SYS_AUTOSTART {int(p.get('SYS_AUTOSTART', 0))} is not this SITL's airframe:"
+                                    " parameters reset")  # fmt: skip
+            p.reset_to_defaults(lambda n: n.startswith(_RESET_KEEP_SITL))
+            p.set("SYS_AUTOSTART", self.sitl_airframe)
+            p.apply_at_boot()
+        elif int(p.get("SYS_AUTOCONFIG", 0)) > 0:
+            self.console_log.append("SYS_AUTOCONFIG: parameters reset")
+            p.reset_to_defaults(lambda n: n.startswith(_RESET_KEEP_BOARD))
+            p.set("SYS_AUTOCONFIG", 0)
+            p.apply_at_boot()
+        sysid = int(p.get("MAV_SYS_ID", self.system_id))
+        if "MAV_SYS_ID" in p and 1 <= sysid <= 250 and sysid != self.system_id:
+            self.system_id = sysid  # MAV_SYS_ID acts at boot
+            self._mav.srcSystem = sysid
 
     # ================================================================ hooks for the boards
     def _step_board(self, now_s: float, truth: PlantTruth) -> None:
@@ -697,18 +776,35 @@ class Px4Board:
         self._queue(mavlink.MAVLink_param_value_message(e.name.encode(), encode_bytewise(e), e.type_id, count, index))
 
     def _on_param_read(self, msg: mavlink.MAVLink_param_request_read_message) -> None:
+        name = _param_name(msg.param_id)
         if msg.param_index >= 0:
             e = self.params.by_index(msg.param_index)
         else:
-            e = self.params.entry(_param_name(msg.param_id))
+            e = self.params.entry(name)
         if e is not None:
             self._queue_param(e, self.params.index_of(e.name), len(self.params))
+        elif msg.param_index >= 0:
+            self.console_log.append(f"ERROR [mavlink] Unknown param index: {msg.param_index}")
+            self._param_error(msg, "", msg.param_index)
+        else:
+            self.console_log.append(f"ERROR [mavlink] Unknown param name: {name}")
+            self._param_error(msg, name, -1)
+
+    def _param_error(self, msg: mavlink.MAVLink_message, name: str, index: int) -> None:
+        """PX4 main (PX4-Autopilot#25699): PARAM_ERROR DOES_NOT_EXIST to the asker; v1.15/v1.16: nothing."""
+        if self.param_error:
+            self._queue(
+                mavlink.MAVLink_param_error_message(
+                    msg.get_srcSystem(), msg.get_srcComponent(), name.encode(), index, MAV_PARAM_ERROR_DOES_NOT_EXIST
+                )
+            )
 
     def _on_param_set(self, msg: mavlink.MAVLink_param_set_message) -> None:
         name = _param_name(msg.param_id)
         old = self.params.entry(name)
         if old is None:
-            self._say(MAV_SEVERITY_WARNING, f"unknown param: {name}")
+            self.console_log.append(f"ERROR [mavlink] unknown param: {name}")  # PX4_ERR: the console, not MAVLink
+            self._param_error(msg, name, -1)
             return
         new = self.params.set(name, decode_bytewise(msg.param_value, old.type_id))
         if new is not None:
@@ -824,14 +920,33 @@ class Px4Board:
         return mavlink.MAVLink_attitude_message(self.time_boot_ms(now_s), r, p, y, w[0], w[1], w[2])
 
     def _msg_local_position(self, now_s: float) -> mavlink.MAVLink_message | bytes | None:
+        """Sent whenever the estimator runs, valid or not: PX4 streams LOCAL_POSITION_NED on every update since
+        v1.14 (PX4-Autopilot#20389); the message has no validity field, ESTIMATOR_STATUS carries it."""
         ekf = self.ekf
-        if not ekf.navigating:
-            return None  # no valid local position: PX4's estimate is invalid, the daemon sees it stop
+        if self._truth is None:
+            return None
         p = ekf.pos_ned_m
         v = ekf.vel_ned_m_s
         if self._fast_tx:
             return TX_LOCAL_POSITION_NED.frame(self._mav, self.time_boot_ms(now_s), p[0], p[1], p[2], v[0], v[1], v[2])
         return mavlink.MAVLink_local_position_ned_message(self.time_boot_ms(now_s), p[0], p[1], p[2], v[0], v[1], v[2])
+
+    def _msg_estimator_status(self, now_s: float) -> mavlink.MAVLink_message | None:
+        """EKF2's solution flags (Ekf::get_ekf_soln_status) from the estimator's ``status()``."""
+        if self._truth is None:
+            return None
+        st = self.ekf.status()
+        flags = ESTIMATOR_ATTITUDE if st.attitude_valid else 0
+        if st.xy_valid:
+            flags |= ESTIMATOR_VELOCITY_HORIZ | ESTIMATOR_POS_HORIZ_REL
+            flags |= ESTIMATOR_POS_HORIZ_ABS if self.ekf.origin_set else 0
+        else:
+            flags |= ESTIMATOR_CONST_POS_MODE
+        flags |= ESTIMATOR_VELOCITY_VERT if st.z_valid else 0
+        flags |= ESTIMATOR_POS_VERT_ABS | ESTIMATOR_PRED_POS_HORIZ_REL if st.fusing_vision else 0
+        return mavlink.MAVLink_estimator_status_message(
+            int((now_s - self._boot_s) * 1e6), flags, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        )
 
     def battery_voltage_v(self, now_s: float) -> float:
         return self.battery.voltage_v(now_s - self._boot_s, self._load())
@@ -857,9 +972,16 @@ class Px4Board:
         )
 
     def _msg_autopilot_version(self) -> mavlink.MAVLink_message:
+        if self.board_kind is BoardKind.SITL:
+            board_version, vendor, product = PX4_SITL_BOARD_VERSION, 0, 0
+        elif self.board_kind is BoardKind.PIXHAWK_6X:
+            board_version, vendor, product = PIXHAWK_6X_PRODUCT_ID, PIXHAWK_6X_VENDOR_ID, PIXHAWK_6X_PRODUCT_ID
+        else:
+            board_version, vendor, product = 0x0011, 0x26AC, 0x0011  # a Pixhawk 1 (fmu-v2's USB ids)
         return mavlink.MAVLink_autopilot_version_message(
-            CAPABILITIES, (1 << 24) | (15 << 16), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.system_id
-        )
+            CAPABILITIES, (1 << 24) | (15 << 16), 0, 0, board_version, [0] * 8, [0] * 8, [0] * 8, vendor, product,
+            self.system_id,
+        )  # fmt: skip
 
 
 def _param_name(raw: str | bytes) -> str:

@@ -214,6 +214,28 @@ class EkfStandIn:
     def euler_rad(self) -> tuple[float, float, float]:
         return quat_to_euler(self._q)
 
+    def status(self) -> EkfStatus:
+        """What PX4's estimator reports about itself (ESTIMATOR_STATUS flags, the local position's validity)."""
+        return EkfStatus(
+            attitude_valid=True,  # attitude from the (ideal) IMU
+            xy_valid=self.navigating,
+            z_valid=self.navigating,
+            fusing_vision=self.fusing,
+            dead_reckoning=self.navigating and not self.fusing,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class EkfStatus:
+    """The estimator's own view of its solution (EKF2: vehicle_local_position xy_valid/z_valid, the control
+    status's ev_pos, inertial dead reckoning). Both the EKF stand-in and the new EKF provide ``status()``."""
+
+    attitude_valid: bool
+    xy_valid: bool  # local horizontal position valid (LOCAL_POSITION_NED is sent valid or not)
+    z_valid: bool  # local vertical position valid
+    fusing_vision: bool  # external vision fused recently (EKF2 ev_pos / ev_hgt)
+    dead_reckoning: bool  # valid only by inertial dead reckoning (no aiding for up to EKF2_NOAID_TOUT)
+
 
 def quat_to_euler(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
     """(roll, pitch, yaw) of a w,x,y,z quaternion, aerospace Z-Y-X convention."""

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+
+from spero_onboard.px4.metadata import lookup, reboot_required
 
 MAV_PARAM_TYPE_INT32 = 6
 MAV_PARAM_TYPE_REAL32 = 9
@@ -93,12 +95,18 @@ def decode_bytewise(value: float, type_id: int) -> float:
 
 class ParamStore:
     """Ordered name -> value store. Unknown names read as the caller's default (the board falls back and
-    says so in its README); PARAM_SET of an unknown name is refused like PX4 does (no PARAM_VALUE)."""
+    says so in its README); PARAM_SET of an unknown name is refused like PX4 does (no PARAM_VALUE).
+
+    Reboot-required parameters (PX4's metadata marks them ``rebootRequired``: SYS_AUTOSTART, EKF2_HGT_REF,
+    EKF2_MAG_TYPE, MAV_SYS_ID, MAV_1_*...) act as PX4's do: a PARAM_SET stores the new value (PARAM_VALUE
+    reports it at once) while ``get`` keeps answering the value the board booted with, until
+    ``apply_at_boot`` (the board's next boot). ``overrides`` given here are the values it boots with."""
 
     def __init__(self, entries: Iterable[ParamEntry], overrides: Mapping[str, float] | None = None) -> None:
         self._entries: list[ParamEntry] = list(entries)
         self.version = 0  # bumped on every change, so readers may cache derived values
         self._index: dict[str, int] = {e.name: i for i, e in enumerate(self._entries)}
+        self._boot_values: dict[str, float] = {}  # reboot-required names set since boot: the value in force
         for name, value in (overrides or {}).items():
             if name in self._index:
                 self.set(name, value)
@@ -106,6 +114,7 @@ class ParamStore:
                 type_id = MAV_PARAM_TYPE_INT32 if float(value).is_integer() else MAV_PARAM_TYPE_REAL32
                 self._index[name] = len(self._entries)
                 self._entries.append(ParamEntry(name, float(value), type_id))
+        self._boot_values.clear()
 
     def __len__(self) -> int:
         return len(self._entries)
@@ -114,8 +123,43 @@ class ParamStore:
         return name in self._index
 
     def get(self, name: str, default: float) -> float:
+        """The value in force (a reboot-required one set since boot still answers its boot value)."""
         i = self._index.get(name)
-        return default if i is None else self._entries[i].value
+        if i is None:
+            return default
+        boot = self._boot_values.get(name)
+        return self._entries[i].value if boot is None else boot
+
+    @property
+    def pending_reboot(self) -> frozenset[str]:
+        """Reboot-required names whose stored value differs from the one in force."""
+        return frozenset(n for n, v in self._boot_values.items() if self._entries[self._index[n]].value != v)
+
+    def apply_at_boot(self) -> frozenset[str]:
+        """A fresh boot: every stored value is in force. Returns the names that changed."""
+        changed = self.pending_reboot
+        self._boot_values.clear()
+        self.version += 1
+        return changed
+
+    def drop(self, names: Iterable[str]) -> None:
+        """Remove names (a board that does not have them: a SITL lacks the real boards' serial/PWM names)."""
+        gone = set(names)
+        self._entries = [e for e in self._entries if e.name not in gone]
+        self._index = {e.name: i for i, e in enumerate(self._entries)}
+        for n in gone:
+            self._boot_values.pop(n, None)
+        self.version += 1
+
+    def reset_to_defaults(self, keep: Callable[[str], bool]) -> None:
+        """PX4's ``param reset_all KEEP...`` at boot: every name not kept returns to PX4's default (from the
+        metadata fixture; a name it does not know keeps its value)."""
+        for i, e in enumerate(self._entries):
+            meta = lookup(e.name)
+            if keep(e.name) or meta is None:
+                continue
+            self._entries[i] = ParamEntry(e.name, float(meta.default), e.type_id)
+        self.version += 1
 
     def entry(self, name: str) -> ParamEntry | None:
         i = self._index.get(name)
@@ -136,6 +180,8 @@ class ParamStore:
             return None
         old = self._entries[i]
         new = ParamEntry(name, float(round(value)) if old.is_int else float(value), old.type_id)
+        if reboot_required(name) and name not in self._boot_values:
+            self._boot_values[name] = old.value  # PX4 applies it at the next boot
         self._entries[i] = new
         self.version += 1
         return new

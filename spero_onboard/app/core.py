@@ -76,6 +76,7 @@ VTOL_RETRY_S = 1.0
 GROUND_KILL_HOLD_S = 1.0  # a ground kill is held this long (the KILL state then needs arm off, command NULL)
 HORIZONTAL_SPEED_MAX_AGE_S = 0.3
 _ORIGIN_TYPES = frozenset({"HEARTBEAT", "LOCAL_POSITION_NED", "GPS_GLOBAL_ORIGIN"})  # what _origin_on_message reads
+_PREFLIGHT_TYPES = frozenset({"PARAM_VALUE", "PARAM_ERROR", "AUTOPILOT_VERSION"})  # what Preflight.on_message reads
 
 
 def _rotation_about(q: tuple[float, float, float, float], axis: int) -> float:
@@ -219,7 +220,7 @@ class DaemonCore:
             for msg in s.poll(now_ns):
                 self.recorder.record(s.name, now_ns, msg)
                 kind = msg.get_type()
-                if kind == "PARAM_VALUE":  # the only type the preflight reads
+                if kind in _PREFLIGHT_TYPES:
                     self.preflight.on_message(s.name, msg)
                 elif kind in _ORIGIN_TYPES:
                     self._origin_on_message(s, msg, now_s)

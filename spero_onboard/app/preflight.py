@@ -17,9 +17,13 @@ from typing import Any
 from spero_onboard.config.schema import PreflightConfig
 from spero_onboard.core.messages import Event
 from spero_onboard.links.session import FcSession
+from spero_onboard.px4.board import BoardIdentity, identity_from, kind_of
 from spero_onboard.px4.params import ParamSpec
 from spero_onboard.px4.preflight import FetchState, ParamFetch, ParamReport, check_params
 from spero_onboard.relay.messages import MocapHealth
+
+MSG_ID_AUTOPILOT_VERSION = 148
+IDENTITY_REQUEST_INTERVAL_NS = 1_000_000_000
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,6 +50,8 @@ class _BoardParams:
     reboots_seen: int = 0
     started: bool = False
     reported: bool = False
+    identity: BoardIdentity | None = None  # AUTOPILOT_VERSION: SITL or a real board (board-only names)
+    last_identity_request_ns: int | None = None
 
 
 @dataclass(slots=True)
@@ -84,10 +90,17 @@ class Preflight:
             board.reboots_seen = reboots
             board.report = None
             board.reported = False
+        last = board.last_identity_request_ns
+        if board.identity is None and (last is None or now_ns - last >= IDENTITY_REQUEST_INTERVAL_NS):
+            session.request_message(MSG_ID_AUTOPILOT_VERSION, now_ns)
+            board.last_identity_request_ns = now_ns
         for name in board.fetch.due(now_s):
             session.request_param(name, now_ns)
         if board.fetch.state is not FetchState.RUNNING and board.report is None:
-            board.report = check_params(board.specs, board.fetch.values, board.fc)
+            f = board.fetch
+            board.report = check_params(
+                board.specs, f.values, board.fc, board=kind_of(board.identity), unknown=f.unknown
+            )
         if board.report is not None and not board.reported:
             board.reported = True
             if board.report.ok:
@@ -96,10 +109,23 @@ class Preflight:
                 self.events.append(Event("warning", line))
 
     def on_message(self, link: str, msg: Any) -> None:
-        if msg.get_type() != "PARAM_VALUE":
+        """PARAM_VALUE, PARAM_ERROR (PX4 main's answer for a name it lacks) and AUTOPILOT_VERSION."""
+        kind = msg.get_type()
+        board = self.boards[link]
+        if kind == "AUTOPILOT_VERSION":
+            identity = identity_from(msg)
+            if identity != board.identity:
+                board.identity = identity
+                self.events.append(Event("info", f"{link}: {identity.describe()}"))
+                board.report, board.reported = None, False  # judged again for this board
+            return
+        if kind not in ("PARAM_VALUE", "PARAM_ERROR"):
             return
         name = msg.param_id.decode("ascii", "replace") if isinstance(msg.param_id, bytes) else str(msg.param_id)
-        self.boards[link].fetch.on_param_value(name, float(msg.param_value), int(msg.param_type))
+        if kind == "PARAM_ERROR":
+            board.fetch.on_param_error(name, int(msg.error))
+        else:
+            board.fetch.on_param_value(name, float(msg.param_value), int(msg.param_type))
 
     def drain_events(self) -> list[Event]:
         ev, self.events = self.events, []
@@ -127,11 +153,9 @@ class Preflight:
                 if board.report is None:
                     missing = len(board.fetch.missing)
                     failures.append(f"{name} parameters not read yet ({missing} of {len(board.fetch.names)} missing)")
-                elif board.fetch.state is FetchState.TIMED_OUT and board.fetch.missing:
-                    failures.append(f"{name} parameters unreadable: {', '.join(board.fetch.missing[:4])}")
                 elif board.report.arming_refused:
-                    wrong = ", ".join(m.name for m in board.report.essential_wrong[:4])
-                    failures.append(f"{name} essential parameters wrong: {wrong}")
+                    wrong = ", ".join(m.describe() for m in board.report.errors[:4])
+                    failures.append(f"{name} parameters wrong: {wrong}")
         if not mocap.healthy:
             failures.append(f"mocap unhealthy (newest pose {mocap.age_s:.2f} s old)")
         else:

@@ -2,9 +2,18 @@
 
 The daemon drives ``ParamFetch`` from its own pymavlink link (never a second MAVLink stack: MAVSDK
 would answer TIMESYNC too, SPEC section 3): each tick it sends the ``PARAM_REQUEST_READ`` names
-``due(now_s)`` returns, feeds every ``PARAM_VALUE`` to ``on_param_value``, and once ``done`` it calls
-``check_params(expected, fetch.values)``. A report with ``arming_refused`` true blocks arming; its
-``statustext_lines()`` go out as STATUSTEXT and its ``as_dict()`` as telemetry.
+``due(now_s)`` returns, feeds every ``PARAM_VALUE`` to ``on_param_value`` (and every ``PARAM_ERROR``
+to ``on_param_error``), and once ``done`` it calls ``check_params(expected, fetch.values, ...)``. A
+report with ``arming_refused`` true blocks arming; its ``statustext_lines()`` go out as STATUSTEXT and
+its ``as_dict()`` as telemetry.
+
+What PX4 answers for a name it does not have: PX4 main since Oct 2025 (PX4-Autopilot#25699, after the
+v1.17 branch) sends PARAM_ERROR (#345) with MAV_PARAM_ERROR_DOES_NOT_EXIST and logs ``Unknown param
+name: NAME``; v1.15/v1.16 send nothing at all (``send_param`` returns silently). So a name is
+"unknown" on a PARAM_ERROR and "not read" when its retries run out; both are errors (a misspelt name
+in the file is a parameter nobody set), except a board-only name (serial ports, PWM ranges:
+``metadata.board_only``) on a board that has none, a SITL (``board.BoardKind``): that one is listed as
+not applicable. ``SYS_AUTOSTART`` on a SITL is judged by the SITL airframe of the same kind.
 """
 
 from __future__ import annotations
@@ -14,9 +23,19 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 
+from spero_onboard.px4.board import BoardKind, airframe_matches
+from spero_onboard.px4.metadata import board_only
 from spero_onboard.px4.params import ParamSpec, ParamType, decode_param_value, values_equal
 
 STATUSTEXT_MAX = 50  # MAVLink STATUSTEXT text is char[50]
+MAV_PARAM_ERROR_DOES_NOT_EXIST = 1
+
+
+class ParamStatus(Enum):
+    DIFFERS = "DIFFERS"
+    NOT_READ = "NOT READ"  # no answer after every retry (PX4 <= v1.16 answers an unknown name with nothing)
+    UNKNOWN = "UNKNOWN"  # the board answered PARAM_ERROR DOES_NOT_EXIST
+    REBOOT_NEEDED = "SET, REBOOT NEEDED"  # the value is set but PX4 applies it only at boot
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,8 +48,18 @@ class ParamMismatch:
     essential: bool
     why: str
     missing: bool = False
+    status: ParamStatus = ParamStatus.DIFFERS
+
+    @property
+    def is_error(self) -> bool:
+        """Refuses arming: an essential parameter wrong, or any name the board does not answer for."""
+        return self.essential or self.status in (ParamStatus.NOT_READ, ParamStatus.UNKNOWN)
 
     def describe(self) -> str:
+        if self.status is ParamStatus.UNKNOWN:
+            return f"{self.name} unknown to the board"
+        if self.status is ParamStatus.REBOOT_NEEDED:
+            return f"{self.name}={_num(self.actual)} set, reboot needed"
         got = "not read" if self.missing else _num(self.actual)
         return f"{self.name}={got} want {_num(self.expected)}"
 
@@ -48,15 +77,22 @@ class ParamReport:
     fc: int
     checked: int
     mismatches: tuple[ParamMismatch, ...]
+    board: BoardKind = BoardKind.UNKNOWN
+    not_applicable: tuple[str, ...] = ()  # board-only names a SITL does not have (not errors)
 
     @property
     def essential_wrong(self) -> tuple[ParamMismatch, ...]:
         return tuple(m for m in self.mismatches if m.essential)
 
     @property
+    def errors(self) -> tuple[ParamMismatch, ...]:
+        """What refuses arming: essential parameters wrong or unread, and names the board does not have."""
+        return tuple(m for m in self.mismatches if m.is_error)
+
+    @property
     def arming_refused(self) -> bool:
-        """True while any ESSENTIAL parameter is wrong or could not be read."""
-        return bool(self.essential_wrong)
+        """True while any ESSENTIAL parameter is wrong or could not be read, or any name is unknown."""
+        return bool(self.errors)
 
     @property
     def ok(self) -> bool:
@@ -66,16 +102,18 @@ class ParamReport:
         if self.ok:
             return f"FC{self.fc}: all {self.checked} parameters match"
         ess = len(self.essential_wrong)
-        return f"FC{self.fc}: {len(self.mismatches)} of {self.checked} parameters differ ({ess} essential)"
+        text = f"FC{self.fc}: {len(self.mismatches)} of {self.checked} parameters differ ({ess} essential)"
+        unanswered = len([m for m in self.mismatches if m.status in (ParamStatus.NOT_READ, ParamStatus.UNKNOWN)])
+        return text + (f", {unanswered} unknown or unread" if unanswered else "")
 
     def statustext_lines(self) -> list[str]:
         """Short lines (<= 50 chars) for STATUSTEXT: one per mismatch, essential first."""
-        ordered = sorted(self.mismatches, key=lambda m: (not m.essential, m.name))
+        ordered = sorted(self.mismatches, key=lambda m: (not m.is_error, not m.essential, m.name))
         lines: list[str] = []
         if self.arming_refused:
             lines.append(f"FC{self.fc} params: ARMING REFUSED"[:STATUSTEXT_MAX])
         for m in ordered:
-            tag = "!" if m.essential else "~"
+            tag = "!" if m.is_error else "~"
             lines.append(f"FC{self.fc}{tag} {m.describe()}"[:STATUSTEXT_MAX])
         return lines
 
@@ -84,12 +122,16 @@ class ParamReport:
             "fc": self.fc,
             "checked": self.checked,
             "arming_refused": self.arming_refused,
+            "board": self.board.value,
+            "not_applicable": list(self.not_applicable),
             "mismatches": [
                 {
                     "name": m.name,
                     "expected": m.expected,
                     "actual": None if m.missing else m.actual,
                     "essential": m.essential,
+                    "status": m.status.value,
+                    "error": m.is_error,
                     "why": m.why,
                 }
                 for m in self.mismatches
@@ -97,18 +139,46 @@ class ParamReport:
         }
 
 
-def check_params(expected: Iterable[ParamSpec], actual: Mapping[str, float], fc: int = 0) -> ParamReport:
-    """Name every parameter of ``expected`` whose ``actual`` (decoded) value differs or is absent."""
+def check_params(
+    expected: Iterable[ParamSpec],
+    actual: Mapping[str, float],
+    fc: int = 0,
+    *,
+    board: BoardKind = BoardKind.UNKNOWN,
+    unknown: Iterable[str] = (),
+    reboot_pending: Iterable[str] = (),
+) -> ParamReport:
+    """Name every parameter of ``expected`` whose ``actual`` (decoded) value differs or is absent.
+
+    ``unknown``: names the board answered PARAM_ERROR DOES_NOT_EXIST for; ``board``: what the board is
+    (a SITL lacks the board-only names); ``reboot_pending``: names known to be set since the board's last
+    boot while PX4 applies them only at boot (their value matches, yet they do not act yet)."""
     specs = list(expected)
+    unknown_set, pending = set(unknown), set(reboot_pending)
     mismatches: list[ParamMismatch] = []
+    not_applicable: list[str] = []
     for spec in specs:
         if spec.name not in actual:
-            mismatches.append(ParamMismatch(spec.name, spec.value, math.nan, spec.essential, spec.why, missing=True))
+            if board_only(spec.name) and not board.has_board_only_params:
+                not_applicable.append(spec.name)
+                continue
+            status = ParamStatus.UNKNOWN if spec.name in unknown_set else ParamStatus.NOT_READ
+            mismatches.append(
+                ParamMismatch(spec.name, spec.value, math.nan, spec.essential, spec.why, missing=True, status=status)
+            )
             continue
         value = float(actual[spec.name])
-        if not values_equal(spec, value):
+        if spec.name == "SYS_AUTOSTART":
+            same = airframe_matches(spec.value, value, board)
+        else:
+            same = values_equal(spec, value)
+        if not same:
             mismatches.append(ParamMismatch(spec.name, spec.value, value, spec.essential, spec.why))
-    return ParamReport(fc=fc, checked=len(specs), mismatches=tuple(mismatches))
+        elif spec.name in pending:
+            mismatches.append(
+                ParamMismatch(spec.name, spec.value, value, spec.essential, spec.why, status=ParamStatus.REBOOT_NEEDED)
+            )
+    return ParamReport(fc, len(specs), tuple(mismatches), board, tuple(not_applicable))
 
 
 class FetchState(Enum):
@@ -140,6 +210,7 @@ class ParamFetch:
     timeout_s: float = 15.0
     per_tick: int = 8
     values: dict[str, float] = field(default_factory=dict)
+    unknown: set[str] = field(default_factory=set)  # names answered with PARAM_ERROR DOES_NOT_EXIST
     unknown_received: int = 0
     _pending: dict[str, _Pending] = field(default_factory=dict)
     _given_up: set[str] = field(default_factory=set)
@@ -149,6 +220,7 @@ class ParamFetch:
     def start(self, now_s: float) -> None:
         """(Re)start: forget everything received (a reboot may have changed the board)."""
         self.values.clear()
+        self.unknown.clear()
         self._given_up.clear()
         self._pending = {n: _Pending() for n in self.names}
         self._started_s = now_s
@@ -165,6 +237,18 @@ class ParamFetch:
     @property
     def missing(self) -> tuple[str, ...]:
         return tuple(n for n in self.names if n not in self.values)
+
+    def on_param_error(self, name: str, error: int) -> bool:
+        """A PARAM_ERROR arrived (PX4 main: MAV_PARAM_ERROR_DOES_NOT_EXIST = 1 for a name it lacks).
+        Returns True when it was about one of ours; the name is then answered (unknown), not retried."""
+        name = name.rstrip("\x00")
+        if name not in self.names or name in self.values:
+            return False
+        if error == MAV_PARAM_ERROR_DOES_NOT_EXIST:
+            self.unknown.add(name)
+            self._pending.pop(name, None)
+            self._given_up.discard(name)
+        return True
 
     def due(self, now_s: float) -> list[str]:
         if self._started_s is None:

@@ -269,26 +269,39 @@ def test_att_pos_mocap_and_mocap_estimator_never_reach_the_ekf(rig: Rig) -> None
     assert not rig.board.ekf.navigating
     assert rig.board.ekf.drops["att_pos_mocap"] == 10
     assert rig.board.ekf.drops["mocap_estimator"] == 10
-    assert rig.gcs.of("LOCAL_POSITION_NED") == []
+    # PX4 streams LOCAL_POSITION_NED valid or not (PX4-Autopilot#20389); ESTIMATOR_STATUS says it is not valid
+    assert rig.gcs.of("LOCAL_POSITION_NED") != []
+    assert rig.gcs.of("ESTIMATOR_STATUS")[-1].flags & XY_VALID == 0
 
 
-def test_local_position_at_50hz_only_while_valid(rig: Rig) -> None:
+XY_VALID = 8  # ESTIMATOR_POS_HORIZ_REL
+VISION_FUSED = 32 | 256  # ESTIMATOR_POS_VERT_ABS | ESTIMATOR_PRED_POS_HORIZ_REL
+
+
+def test_local_position_at_50hz_valid_or_not_and_estimator_status_says_which(rig: Rig) -> None:
+    rig.tick(100)
+    assert len(rig.gcs.of("LOCAL_POSITION_NED")) >= 50  # before any vision: sent, and not valid
+    assert rig.gcs.of("ESTIMATOR_STATUS")[-1].flags & (XY_VALID | VISION_FUSED) == 0
     rig.navigate()
     n0 = len(rig.gcs.of("LOCAL_POSITION_NED"))
     rig.tick(100)
     n1 = len(rig.gcs.of("LOCAL_POSITION_NED"))
     assert n1 - n0 == 50
     assert abs(rig.gcs.of("LOCAL_POSITION_NED")[-1].z - (-1.0)) < 1e-6  # origin came after fusion: no offset
+    statuses = rig.gcs.of("ESTIMATOR_STATUS")
+    assert statuses[-1].flags & (XY_VALID | VISION_FUSED) == XY_VALID | VISION_FUSED
+    assert statuses[-1].flags & 16  # POS_HORIZ_ABS: the origin is set
     rig.vision = False
     rig.tick(100)  # 1 s: fusion stopped after 400 ms, EKF2 dead-reckons and still publishes
     assert not rig.board.ekf.fusing
+    assert rig.gcs.of("ESTIMATOR_STATUS")[-1].flags & (XY_VALID | VISION_FUSED) == XY_VALID  # valid, dead reckoning
     n2 = len(rig.gcs.of("LOCAL_POSITION_NED"))
     assert n2 - n1 == 50
-    rig.tick(450)  # past EKF2_NOAID_TOUT (5 s after the last sample): the local position is invalid
-    n3 = len(rig.gcs.of("LOCAL_POSITION_NED"))
+    rig.tick(450)  # past EKF2_NOAID_TOUT (5 s after the last sample): the local position is invalid...
     rig.tick(100)
-    assert len(rig.gcs.of("LOCAL_POSITION_NED")) == n3
-    assert n3 - n1 <= 251
+    assert len(rig.gcs.of("LOCAL_POSITION_NED")) - n2 == 275  # ...and still sent at 50 Hz
+    assert rig.gcs.of("ESTIMATOR_STATUS")[-1].flags & XY_VALID == 0
+    assert len(statuses) >= 2  # ESTIMATOR_STATUS at 1 Hz (PX4's onboard-mode rate)
 
 
 def test_origin_before_fusion_offsets_local_z_by_altitude(rig: Rig) -> None:
