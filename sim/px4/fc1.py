@@ -31,6 +31,7 @@ from sim.px4.common import (
     mavlink,
 )
 from sim.px4.params import ParamStore
+from spero_onboard.px4.board import BoardKind
 
 MAV_CMD_DO_SET_ACTUATOR = 187
 MSG_ID_RAW_RPM = 339
@@ -81,6 +82,9 @@ class Fc1Board(Px4Board):
         battery: BatteryModel | None = None,
         reboot_duration_s: float = 3.0,
         signing_key: bytes | None = None,
+        board_kind: BoardKind = BoardKind.PIXHAWK_6X,
+        sitl_airframe: int = 10040,  # a SITL's airframe (sihsim_quadx)
+        param_error: bool = True,
     ) -> None:
         super().__init__(
             system_id=system_id,
@@ -94,6 +98,9 @@ class Fc1Board(Px4Board):
             battery=battery or BatteryModel(cells=6),
             reboot_duration_s=reboot_duration_s,
             signing_key=signing_key,
+            board_kind=board_kind,
+            sitl_airframe=sitl_airframe,
+            param_error=param_error,
         )
         self.actuator_values: list[float] = [math.nan] * 6  # latched, in [-1, 1]; NaN = never set
         # last physical servo command, held while outputs are off (PlantInputs defaults at power-up)

@@ -54,6 +54,7 @@ from sim.px4.mc_control import McController, McGains, McSetpoint
 from sim.px4.params import ParamStore
 from spero_onboard.core.params import GRAVITY_M_S2, PAPER, VehicleParams
 from spero_onboard.core.states import VtolMode
+from spero_onboard.px4.board import BoardKind
 
 MAV_CMD_DO_VTOL_TRANSITION = 3000
 MAV_LANDED_STATE_ON_GROUND = 1
@@ -146,6 +147,9 @@ class Fc2Board(Px4Board):
         battery: BatteryModel | None = None,
         reboot_duration_s: float = 3.0,
         signing_key: bytes | None = None,
+        board_kind: BoardKind = BoardKind.PIXHAWK_6X,
+        sitl_airframe: int = 10043,  # a SITL's airframe (sihsim_standard_vtol)
+        param_error: bool = True,
     ) -> None:
         super().__init__(
             system_id=system_id,
@@ -159,6 +163,9 @@ class Fc2Board(Px4Board):
             battery=battery or BatteryModel(cells=4),
             reboot_duration_s=reboot_duration_s,
             signing_key=signing_key,
+            board_kind=board_kind,
+            sitl_airframe=sitl_airframe,
+            param_error=param_error,
         )
         self.vehicle = vehicle
         self.gains = McGains.from_params(params, vehicle)

@@ -32,7 +32,7 @@ from spero_onboard.app.lockstep import LockstepPort
 from spero_onboard.app.notify import Notifier
 from spero_onboard.app.ports import InputRecorder, NullRecorder
 from spero_onboard.app.preflight import LoopHealth
-from spero_onboard.app.state_file import StateFile
+from spero_onboard.app.state_file import DaemonLock, StateFile
 from spero_onboard.config.schema import Config, LinkConfig
 from spero_onboard.core.clock import Clock, ManualClock, SystemClock
 from spero_onboard.core.messages import Event
@@ -117,6 +117,15 @@ class Daemon:
 
     # --- the whole run ----------------------------------------------------------------------------
     async def run(self) -> int:
+        lock = DaemonLock(self.cfg.daemon.state_file)  # tells px4 check that the boards' links are ours
+        if not lock.acquire() and self.cfg.daemon.state_file:
+            log.warning("%s.lock: held by another process or not writable", self.cfg.daemon.state_file)
+        try:
+            return await self._run()
+        finally:
+            lock.release()
+
+    async def _run(self) -> int:
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGTERM, signal.SIGINT):
             loop.add_signal_handler(sig, self._on_signal)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 from dataclasses import dataclass
@@ -45,3 +46,53 @@ class StateFile:
             os.replace(tmp, self.path)
         except OSError:
             self.write_errors += 1
+
+
+class DaemonLock:
+    """``<state_file>.lock``, held (flock) by a running daemon for its whole run, so an outside tool such as
+    ``px4 check`` can tell that the daemon owns the boards' links. The kernel drops the lock with the process."""
+
+    def __init__(self, state_file: str) -> None:
+        self.path = Path(state_file + ".lock") if state_file else None
+        self._fd: int | None = None
+
+    def acquire(self) -> bool:
+        """Take the lock (False: another process holds it, or the directory is not writable)."""
+        if self.path is None:
+            return False
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError:
+            return False
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            return False
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        self._fd = fd
+        return True
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def holder(self) -> int | None:
+        """The pid of the process holding the lock (0 if it cannot be read), None when nobody holds it."""
+        if self.path is None or not self.path.exists():
+            return None
+        try:
+            fd = os.open(self.path, os.O_RDONLY)
+        except OSError:
+            return None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            text = self.path.read_text(errors="replace").strip()
+            return int(text) if text.isdigit() else 0
+        finally:
+            os.close(fd)
+        return None

@@ -90,6 +90,11 @@ class ParamReport:
         return tuple(m for m in self.mismatches if m.is_error)
 
     @property
+    def reboot_needed(self) -> tuple[str, ...]:
+        """Names set but not yet in force (PX4 applies them at the next boot)."""
+        return tuple(m.name for m in self.mismatches if m.status is ParamStatus.REBOOT_NEEDED)
+
+    @property
     def arming_refused(self) -> bool:
         """True while any ESSENTIAL parameter is wrong or could not be read, or any name is unknown."""
         return bool(self.errors)
