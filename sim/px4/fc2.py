@@ -550,8 +550,11 @@ class Fc2Board(Px4Board):
             self._set_vtol(VtolMode.MC, now_s)
             self._enter_mc_from_transition(truth)
             self._say(MAV_SEVERITY_INFO, "Transition to multicopter complete")
-        if not self.armed and self.vtol_state != VtolMode.MC:
-            self._set_vtol(VtolMode.MC, now_s)
+        # PX4 keeps the VTOL state through disarm (no reset in vtol_att_control): FW on the ground stays FW
+
+    def _on_ground_for_vtol(self) -> bool:
+        """VtolType::can_transition_on_ground(): ``!armed || landed``."""
+        return not self.armed or self.landed()
 
     def _set_vtol(self, state: VtolMode, now_s: float) -> None:
         self.vtol_state = state
@@ -630,13 +633,18 @@ class Fc2Board(Px4Board):
         if target == int(VtolMode.FW):
             if self.vtol_state in (VtolMode.FW, VtolMode.TRANSITION_TO_FW):
                 return MAV_RESULT_ACCEPTED
-            if not self.armed or self.landed():
-                self._say(MAV_SEVERITY_CRITICAL, "Transition denied: vehicle landed or disarmed")
-                return MAV_RESULT_TEMPORARILY_REJECTED
+            if self._on_ground_for_vtol():
+                # PX4 (vtol_att_control): accepted, and VtolType::can_transition_on_ground() (disarmed or landed)
+                # completes the front transition at once: FW on the ground, quads off
+                self._set_vtol(VtolMode.FW, now_s)
+                return MAV_RESULT_ACCEPTED
             self._start_transition(VtolMode.TRANSITION_TO_FW, now_s, self._vel_ff[2])
             return MAV_RESULT_ACCEPTED
         if target == int(VtolMode.MC):
             if self.vtol_state in (VtolMode.MC, VtolMode.TRANSITION_TO_MC):
+                return MAV_RESULT_ACCEPTED
+            if self._on_ground_for_vtol():  # can_transition_on_ground(): straight back to MC
+                self._set_vtol(VtolMode.MC, now_s)
                 return MAV_RESULT_ACCEPTED
             if self.vtol_state == VtolMode.TRANSITION_TO_FW:  # abort: straight back to MC, as PX4 does
                 self._set_vtol(VtolMode.MC, now_s)

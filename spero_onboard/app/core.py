@@ -164,6 +164,8 @@ class DaemonCore:
     _last_fence_key: tuple[bool, bool, bool, bool] | None = None
     _pending_events: list[Event] = field(default_factory=list)
     _telemetry_cycles: int = 0
+    _navigating: dict[str, bool] = field(default_factory=dict)  # per FC: the last "EKF navigating" said
+    _vtol_disagreement: tuple[VtolMode, VtolMode] | None = None  # (FC2 reports, the state requires), said once
 
     def __post_init__(self) -> None:
         self.rc_mapper = RcMapper(self.cfg.rc)
@@ -496,6 +498,9 @@ class DaemonCore:
             self._last_arm_ns[s.name] = now_ns
             self.counters.arm_requests += 1
         req = out.fc2_vtol_request
+        if req is None and out.state is FlightState.DISARMED:
+            req = VtolMode.MC  # on the ground FC2 must be MC (PX4 accepts FW there and switches at once)
+        self._vtol_check(now_ns, req, inputs.vtol_state, out.state)
         if req is not None and not killing and self.fc2.link_up(now_ns) and not self.dry_run:
             current = inputs.vtol_state
             done = current == req or (req is VtolMode.FW and current is VtolMode.TRANSITION_TO_FW)
@@ -511,6 +516,23 @@ class DaemonCore:
                 self.fc2.command(MAV_CMD_DO_VTOL_TRANSITION, (float(int(req)),), now_ns)
                 self._last_vtol_ns = now_ns
                 self.counters.vtol_requests += 1
+
+    def _vtol_check(self, now_ns: int, required: VtolMode | None, reported: VtolMode, state: FlightState) -> None:
+        """FC2's EXTENDED_SYS_STATE against what the state needs: a disagreement is an event (once, and its end);
+        the command that corrects it goes out in the same tick (_send_outputs, right after)."""
+        settled = (VtolMode.MC, VtolMode.TRANSITION_TO_MC) if required is VtolMode.MC else (VtolMode.FW,)
+        transient = required is VtolMode.FW and reported is VtolMode.TRANSITION_TO_FW
+        wrong = required is not None and reported is not VtolMode.UNDEFINED and reported not in settled
+        key = (reported, required) if wrong and not transient and required is not None else None
+        if key == self._vtol_disagreement:
+            return
+        if key is not None:
+            self._event(now_ns, Event("warning", (
+                f"fc2 reports VTOL {reported.name} but {state.name} requires {key[1].name}: commanding {key[1].name}"
+            )))  # fmt: skip
+        elif self._vtol_disagreement is not None:
+            self._event(now_ns, Event("info", f"fc2 VTOL {reported.name}: agrees with {state.name} again"))
+        self._vtol_disagreement = key
 
     def _lift_feedforward(self, now_ns: int, inputs: ModeInputs, out: ModeOutput) -> None:
         """[control] lift_feedforward: FC2 in offboard through the transitions (spero_onboard/app/lift_ff.py)."""
@@ -565,6 +587,13 @@ class DaemonCore:
         now_s = now_ns / 1e9
         for s in (self.fc1, self.fc2):
             mgr = self.origin[s.name]
+            navigating = mgr.navigating(now_s)
+            if navigating != self._navigating.get(s.name, False):  # an event either way, with its figures
+                self._navigating[s.name] = navigating
+                what = "EKF navigating on the mocap" if navigating else "EKF no longer tracks the relayed poses"
+                self._event(
+                    now_ns, Event("info" if navigating else "warning", f"{s.name} {what}: {mgr.figures(now_s)}")
+                )
             if s.link_up(now_ns) and mgr.due(now_s):
                 m = mgr.message()
                 msg = s.port.mav.set_gps_global_origin_encode(
@@ -573,6 +602,10 @@ class DaemonCore:
                 s.send_message(msg, now_ns)
                 mgr.mark_sent(now_s)
                 self.counters.origins_sent += 1
+                self._event(now_ns, Event("info", (
+                    f"{s.name} SET_GPS_GLOBAL_ORIGIN sent (send {mgr.total_sends}): lat {m.latitude_deg_e7 / 1e7:.7f} "
+                    f"lon {m.longitude_deg_e7 / 1e7:.7f} alt {m.altitude_mm / 1000:.3f} m, {mgr.figures(now_s)}"
+                )))  # fmt: skip
 
     def _telemetry(self, now_ns: int, out: ModeOutput, mocap_healthy: bool) -> None:
         if now_ns < self._next_telemetry_ns:

@@ -396,9 +396,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fc2", help="FC2 connection (pymavlink URL), overrides the config")
     parser.add_argument("--all", action="store_true", help="list every parameter, not only essential/differing")
     parser.add_argument("--timeout", type=float, help="seconds for the whole read (default px4.param_fetch_timeout_s)")
-    parser.add_argument(
-        "--load", action="store_true", help="first set every differing value of the file"
-    )
+    parser.add_argument("--load", action="store_true", help="first set every differing value of the file")
     parser.add_argument("--reboot", action="store_true", help="with --load: reboot the board if it must, check again")
 
 

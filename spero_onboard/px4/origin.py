@@ -160,6 +160,15 @@ class OriginManager:
     def confirmed(self) -> bool:
         return self._confirmed
 
+    def figures(self, now_s: float) -> str:
+        """The figures that decide "navigating", for the events: the tracking error and how long it held."""
+        since = self._tracking_since_s
+        held = 0.0 if since is None else now_s - since
+        return (
+            f"LOCAL_POSITION_NED within {self._last_error_m:.3f} m of the relayed pose (tolerance "
+            f"{self.track_tol_m:g} m) for {held:.2f} s (hold {self.track_hold_s:g} s)"
+        )
+
     @property
     def tracking_error_m(self) -> float:
         """The last LOCAL_POSITION_NED-to-relayed-pose distance (NaN before the first)."""

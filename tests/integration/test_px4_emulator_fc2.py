@@ -90,11 +90,19 @@ def test_takeoff_from_position_mode_when_throttle_goes_up(rig: Rig) -> None:
     assert min(b.outputs().quad_throttle) > 0.5
 
 
-def test_vtol_transition_fw_denied_on_ground(rig: Rig) -> None:
+def test_vtol_transition_to_fw_on_the_ground_switches_at_once_as_px4(rig: Rig) -> None:
+    # PX4: DO_VTOL_TRANSITION is accepted while disarmed on the ground and can_transition_on_ground() completes it
     rig.gcs.command(VTOL, 4)
     rig.tick()
-    assert rig.gcs.acks(VTOL) == [TEMP_REJECTED]
-    assert _board(rig).vtol_state == VtolMode.MC
+    assert rig.gcs.acks(VTOL) == [ACCEPTED]
+    b = _board(rig)
+    assert b.vtol_state == VtolMode.FW
+    rig.tick(30)
+    assert b.vtol_state == VtolMode.FW  # stays FW while disarmed: PX4 does not reset it
+    assert rig.gcs.of("EXTENDED_SYS_STATE")[-1].vtol_state == int(VtolMode.FW)
+    rig.gcs.command(VTOL, 3)
+    rig.tick()
+    assert b.vtol_state == VtolMode.MC  # and straight back on the ground
 
 
 def _moving(speed_m_s: float, z_m: float = -3.0) -> PlantTruth:
