@@ -254,14 +254,19 @@ class World:
         self.substeps = max(1, round(PLANT_HZ * self.dt_s))
         self.plant = Plant(self.config.physics, PlantConfig(), seed=seed)
         self.vicon = ViconEmulator(ViconEmulatorConfig(rotor_name="SPERO_rotor", wing_name="SPERO_wing"), seed=seed + 1)
+        # keep_first_partner=False: the daemon's udpout link comes from a new ephemeral port after a restart, and a
+        # real PX4 would keep answering the dead one; until the sim's daemon listens on the boards' "-o" port
+        # (udpin, the same address every run), the sim's boards answer the last sender
         self.fc1 = Fc1Board(
-            port=ports["fc1_port"], params=ParamStore(load_params_file(default_param_file(1))), seed=seed + 2
-        )
+            port=ports["fc1_port"], params=ParamStore(load_params_file(default_param_file(1))), seed=seed + 2,
+            keep_first_partner=False,
+        )  # fmt: skip
         self.fc2 = Fc2Board(
             port=ports["fc2_port"],
             params=ParamStore(load_params_file(default_param_file(2))),
             vehicle=self.config.physics,
             seed=seed + 3,
+            keep_first_partner=False,
         )
         self.pilot = ScriptedPilot(scenario.actions, obeys_flip=scenario.pilot_obeys_flip)
         self.vicon_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -267,8 +267,10 @@ class Px4Board:
         board_kind: BoardKind = BoardKind.PIXHAWK_6X,
         sitl_airframe: int = 10040,
         param_error: bool = True,
+        keep_first_partner: bool = True,
     ) -> None:
         self.system_id = system_id
+        self.keep_first_partner = keep_first_partner  # False: answer the last sender (not PX4; see README)
         self.params = params
         # What the board is (AUTOPILOT_VERSION), and what follows: a SITL has none of the real boards' serial-port
         # and PWM-driver parameters, and runs the airframe it was started with (posix rcS: a different
@@ -486,7 +488,7 @@ class Px4Board:
         return handled
 
     def _learn_partner(self, addr: Any) -> None:
-        if self._partner is None:
+        if self._partner is None or (not self.keep_first_partner and addr != self._partner):
             self._partner = addr
             self._remote = addr
         elif addr != self._partner:

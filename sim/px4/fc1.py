@@ -85,6 +85,7 @@ class Fc1Board(Px4Board):
         board_kind: BoardKind = BoardKind.PIXHAWK_6X,
         sitl_airframe: int = 10040,  # a SITL's airframe (sihsim_quadx)
         param_error: bool = True,
+        keep_first_partner: bool = True,
     ) -> None:
         super().__init__(
             system_id=system_id,
@@ -101,6 +102,7 @@ class Fc1Board(Px4Board):
             board_kind=board_kind,
             sitl_airframe=sitl_airframe,
             param_error=param_error,
+            keep_first_partner=keep_first_partner,
         )
         self.actuator_values: list[float] = [math.nan] * 6  # latched, in [-1, 1]; NaN = never set
         # last physical servo command, held while outputs are off (PlantInputs defaults at power-up)

@@ -150,6 +150,7 @@ class Fc2Board(Px4Board):
         board_kind: BoardKind = BoardKind.PIXHAWK_6X,
         sitl_airframe: int = 10043,  # a SITL's airframe (sihsim_standard_vtol)
         param_error: bool = True,
+        keep_first_partner: bool = True,
     ) -> None:
         super().__init__(
             system_id=system_id,
@@ -166,6 +167,7 @@ class Fc2Board(Px4Board):
             board_kind=board_kind,
             sitl_airframe=sitl_airframe,
             param_error=param_error,
+            keep_first_partner=keep_first_partner,
         )
         self.vehicle = vehicle
         self.gains = McGains.from_params(params, vehicle)
