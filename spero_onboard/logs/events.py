@@ -1,6 +1,6 @@
 """The structured event log: JSON lines, ``<run_dir>/events-NNN.jsonl``.
 
-The first line of every segment is the head: ``{"kind": "head", "software_version", "config_hash",
+The first line of every segment is the head: ``{"kind": "head", "software_version", "git_commit", "config_hash",
 "run", "segment", "t"}``. Then one line per event the core says (STATUSTEXT-worthy events, refusals,
 warnings; ``"kind": "event"``) and one per flight-state change (``"kind": "state"``), each with ``t``
 (Unix seconds, the same epoch mapping as the tlog), ``t_ns`` (the daemon clock), ``severity``,

@@ -20,6 +20,7 @@ from spero_onboard.logs.events import URGENT, EventLogWriter
 from spero_onboard.logs.files import LogLimits, enforce_cap, new_run_dir
 from spero_onboard.logs.rawlog import RawLogWriter
 from spero_onboard.logs.tlog import TlogWriter
+from spero_onboard.provenance import provenance
 
 if TYPE_CHECKING:
     from spero_onboard.app.daemon import Daemon
@@ -39,10 +40,12 @@ class RunInfo:
     start_ns: int  # DaemonCore.start_ns
     dry_run: bool
     ground: bool  # a ground link is configured
+    git_commit: str | None = None  # the checkout's commit when run from one (spero_onboard.provenance)
 
     def header(self) -> dict[str, Any]:
         return {
             "software_version": self.software_version,
+            "git_commit": self.git_commit,
             "config_hash": self.config_hash,
             "config_text": self.config_text,
             "config_path": self.config_path,
@@ -58,7 +61,9 @@ class RunInfo:
 def run_info(
     cfg: Config, config_path: str | Path, *, version: str, config_hash: str, start_ns: int, dry_run: bool
 ) -> RunInfo:
-    """Read what the header needs (the config file, both parameter files, the state file)."""
+    """Read what the header needs (the config file, both parameter files, the state file) and where the run
+    came from (``spero_onboard.provenance``: the package version, the git commit of a checkout)."""
+    prov = provenance(config_hash)
     state_path = Path(cfg.daemon.state_file) if cfg.daemon.state_file else None
     state_text = state_path.read_text() if state_path is not None and state_path.is_file() else None
     return RunInfo(
@@ -72,6 +77,7 @@ def run_info(
         start_ns=start_ns,
         dry_run=dry_run,
         ground=cfg.ground is not None,
+        git_commit=prov["git_commit"],
     )
 
 
@@ -109,6 +115,7 @@ class FlightLogs:
         )
         head = {
             "software_version": info.software_version,
+            "git_commit": info.git_commit,
             "config_hash": info.config_hash,
             "run": self.run_dir.name,
             "t": wall_now_ns / 1e9,

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from spero_onboard import __version__
 from spero_onboard.app.daemon import Daemon
 from spero_onboard.app.state_file import StateFile
 from spero_onboard.config import config_hash, load_config
@@ -15,6 +16,7 @@ from spero_onboard.core.states import FlightState
 from spero_onboard.logs import attach_logs
 from spero_onboard.logs.files import LogLimits, new_run_dir
 from spero_onboard.logs.rawlog import read_segment, segments
+from spero_onboard.provenance import git_commit
 from tests.unit.test_logs_support import record_session, write_config
 
 pytestmark = pytest.mark.unit
@@ -42,9 +44,18 @@ def test_attach_logs_hooks_the_daemon_and_records_the_run_header(tmp_path: Path)
     assert header["fc1_params_text"] == cfg.px4.param_file(1).read_text()
     assert header["start_ns"] == starts[0]
     assert header["ground"] is False
+    # where the run came from (issue 15): the package version, this checkout's commit, the config hash
+    assert header["software_version"] == __version__
+    assert header["git_commit"] == git_commit()
+    assert header["git_commit"] is not None  # the tests run from a checkout
     assert (runs[0] / "flight-000.tlog").exists()
     events = [json.loads(x) for x in (runs[0] / "events-000.jsonl").read_text().splitlines()]
     assert events[0]["kind"] == "head"
+    assert (events[0]["software_version"], events[0]["git_commit"], events[0]["config_hash"]) == (
+        __version__,
+        git_commit(),
+        config_hash(cfg_path),
+    )
     assert "starting" in events[1]["text"]  # said while the core was built, before the logs opened
 
 
