@@ -75,6 +75,8 @@ KILL_REPEAT_S = 0.2  # force-disarm on kill repeats this often until both boards
 VTOL_RETRY_S = 1.0
 GROUND_KILL_HOLD_S = 1.0  # a ground kill is held this long (the KILL state then needs arm off, command NULL)
 HORIZONTAL_SPEED_MAX_AGE_S = 0.3
+#: --dry-run: the NAMED_VALUE_FLOAT names of actuator sets 1..6 (what would have gone to FC1)
+DRY_RUN_NAMES = ("dry_rotor", "dry_cb_l", "dry_cb_r", "dry_tilt_l", "dry_tilt_r", "dry_rail")
 _ORIGIN_TYPES = frozenset({"HEARTBEAT", "LOCAL_POSITION_NED", "GPS_GLOBAL_ORIGIN"})  # what _origin_on_message reads
 
 
@@ -468,7 +470,7 @@ class DaemonCore:
             self._next_actuator_ns = max(self._next_actuator_ns + period, now_ns + period // 2)
             if not all(math.isnan(v) for v in values):
                 if self.dry_run:
-                    self.counters.dry_run_actuator_values += 1
+                    self._dry_run_actuators(now_ns, values)
                 elif self.fc1.link_up(now_ns):
                     self.fc1.set_actuators(values, now_ns)
                     self.counters.actuator_commands += 1
@@ -510,6 +512,16 @@ class DaemonCore:
                 self.fc2.command(MAV_CMD_DO_VTOL_TRANSITION, (float(int(req)),), now_ns)
                 self._last_vtol_ns = now_ns
                 self.counters.vtol_requests += 1
+
+    def _dry_run_actuators(self, now_ns: int, values: tuple[float, ...]) -> None:
+        """--dry-run: what would have gone to FC1, to the events log (``recorder``) and, as NAMED_VALUE_FLOAT
+        ``DRY_RUN_NAMES`` to FC1 (so in the tlog and FC1's ulog, MAVExplorer: ``NAMED_VALUE_FLOAT[dry_rotor]``)."""
+        self.counters.dry_run_actuator_values += 1
+        self.recorder.record("dry_run_actuators", now_ns, values)
+        if self.fc1.link_up(now_ns):
+            boot_ms = (now_ns - self.start_ns) // 1_000_000
+            for name, v in zip(DRY_RUN_NAMES, values, strict=True):
+                self.fc1.named_value_float(name, v, now_ns, boot_ms)  # NaN (leave unchanged) is not sent
 
     def _lift_feedforward(self, now_ns: int, inputs: ModeInputs, out: ModeOutput) -> None:
         """[control] lift_feedforward: FC2 in offboard through the transitions (spero_onboard/app/lift_ff.py)."""
@@ -683,5 +695,13 @@ class DaemonCore:
             )
             self.fc1.set_actuators(values, now_ns)
             self.counters.actuator_commands += 1
-        self._event(now_ns, Event("notice", "spero-onboard stopping: actuators driven to safe values"))
+        # say what was done, not what was meant (each text fits one 50-character STATUSTEXT)
+        severity, text = "notice", "stopping: actuators driven to safe values"
+        if self.dry_run:
+            text = "stopping (DRY RUN): no actuator command was sent"
+        elif out is None:
+            text = "stopping: no actuator command sent (not resumed)"
+        elif not self.fc1.link_up(now_ns):
+            severity, text = "warning", "stopping: FC1 link down, safe values NOT sent"
+        self._event(now_ns, Event(severity, text))
         self._flush_events(now_ns)

@@ -43,7 +43,8 @@ class InputRecorder(Protocol):
 
     ``kind`` is "tick" (first in every tick: the LoopHealth the tick sees), "mocap" (a MocapSample),
     "fc1"/"fc2" (a decoded MAVLink message), "ground" (a command), "inputs" (the ModeInputs given to the
-    core), "output" (its ModeOutput) or "event" (an Event the core says, also outside ticks)."""
+    core), "output" (its ModeOutput), "event" (an Event the core says, also outside ticks) or, in dry run,
+    "dry_run_actuators" (the six values that would have gone to FC1)."""
 
     def record(self, kind: str, t_ns: int, item: object) -> None: ...
 

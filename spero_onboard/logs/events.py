@@ -4,12 +4,15 @@ The first line of every segment is the head: ``{"kind": "head", "software_versio
 "run", "segment", "t"}``. Then one line per event the core says (STATUSTEXT-worthy events, refusals,
 warnings; ``"kind": "event"``) and one per flight-state change (``"kind": "state"``), each with ``t``
 (Unix seconds, the same epoch mapping as the tlog), ``t_ns`` (the daemon clock), ``severity``,
-``text`` and ``state`` (the flight state at that moment). Critical events are flushed at once.
+``text`` and ``state`` (the flight state at that moment). Critical events are flushed at once. Under
+``--dry-run`` also one ``{"kind": "dry_run_actuators", "t", "t_ns", "values"}`` per actuator cycle: the
+six values (sets 1..6, null = NaN) the daemon would have sent to FC1.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -76,6 +79,19 @@ class EventLogWriter:
             }
         )
         if severity in URGENT or self._timer.due(t_ns):
+            self.flush()
+
+    def dry_run_actuators(self, t_ns: int, values: tuple[float, ...]) -> None:
+        """--dry-run: the six actuator values the daemon would have sent to FC1 (null = NaN, leave unchanged)."""
+        self._line(
+            {
+                "kind": "dry_run_actuators",
+                "t": (t_ns + self.epoch_offset_ns) / 1e9,
+                "t_ns": t_ns,
+                "values": [None if math.isnan(v) else v for v in values],
+            }
+        )
+        if self._timer.due(t_ns):
             self.flush()
 
     def flush(self) -> None:

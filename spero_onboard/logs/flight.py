@@ -180,6 +180,8 @@ class FlightLogs:
             self.events.event(t_ns, item.severity, item.text, self.state)
             if item.severity in URGENT:
                 self.flush()
+        elif kind == "dry_run_actuators" and isinstance(item, tuple):
+            self.events.dry_run_actuators(t_ns, item)
         elif kind == "output" and isinstance(item, ModeOutput):
             name = item.state.name
             if name != self.state:

@@ -315,6 +315,8 @@ class RawLogWriter:
         elif kind == "output":
             assert isinstance(item, ModeOutput)
             self.tick.output = item
+        elif kind == "dry_run_actuators":
+            pass  # an output, not an input (the events log keeps it; replay computes it again)
         else:
             self.counters.unknown_kinds += 1
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field, replace
 
 import pytest
 
-from spero_onboard.app.core import DaemonCore, rotor_angle_rad, wing_flip_deg
+from spero_onboard.app.core import DRY_RUN_NAMES, DaemonCore, rotor_angle_rad, wing_flip_deg
 from spero_onboard.app.preflight import Preflight
 from spero_onboard.app.state_file import StateFile
 from spero_onboard.config import parse_config
@@ -243,6 +243,52 @@ def test_dry_run_sends_no_actuator_and_never_arms() -> None:
     assert r.p1.commands(MAV_CMD_COMPONENT_ARM_DISARM) == []
     assert r.p2.commands(MAV_CMD_COMPONENT_ARM_DISARM) == []
     assert r.core.counters.dry_run_actuator_values >= 99  # computed and logged
+
+
+class KeepRecords:
+    """An InputRecorder (for the flight logs) that keeps what it is given."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[str, int, object]] = []
+
+    def record(self, kind: str, t_ns: int, item: object) -> None:
+        self.items.append((kind, t_ns, item))
+
+
+def test_dry_run_logs_every_actuator_value_it_would_have_sent_and_says_so_on_stop() -> None:
+    sp = ActuatorSetpoint(0.3, -1.0, -0.5, 1.0, 0.75, math.nan)  # set 6 NaN: "leave unchanged", nothing to log
+    r = settled(rig(lambda i: ModeOutput(FlightState.ARMED, "", sp), True))
+    rec = KeepRecords()
+    r.core.recorder = rec
+    r.tick(100)  # 1 s: 50 actuator cycles at actuator_hz 50
+    logged = [(t, v) for kind, t, v in rec.items if kind == "dry_run_actuators"]
+    assert 49 <= len(logged) <= 51
+    assert all(v == pytest.approx(sp.as_params(), nan_ok=True) for _t, v in logged)
+    # the same values as NAMED_VALUE_FLOAT to FC1 (so in the tlog and FC1's ulog), none to FC2, no command
+    nvf = [m for m in r.p1.sent if m.get_type() == "NAMED_VALUE_FLOAT" and m.name.startswith("dry_")]
+    by_name: dict[str, list[float]] = {}
+    for m in nvf:
+        by_name.setdefault(m.name, []).append(m.value)
+    assert sorted(by_name) == sorted(DRY_RUN_NAMES[:5])
+    for name, want in zip(DRY_RUN_NAMES[:5], sp.as_params()[:5], strict=True):
+        assert len(by_name[name]) == len(logged)
+        assert by_name[name] == pytest.approx([want] * len(logged))
+    assert not [m for m in r.p2.sent if m.get_type() == "NAMED_VALUE_FLOAT" and m.name.startswith("dry_")]
+    assert r.p1.commands(MAV_CMD_DO_SET_ACTUATOR) == []
+    r.core.safe_stop(r.clock.monotonic_ns())
+    assert r.p1.commands(MAV_CMD_DO_SET_ACTUATOR) == []
+    said = [m.text for m in r.p1.sent if m.get_type() == "STATUSTEXT"]
+    assert any("DRY RUN" in t and "no actuator command was sent" in t for t in said), said
+    assert not any("driven to safe values" in t for t in said)
+
+
+def test_stop_says_the_safe_values_went_out_only_when_they_did() -> None:
+    r = settled(rig(lambda i: ModeOutput(FlightState.ARMED, "", ActuatorSetpoint(0.0, -1.0, -1.0, 1.0, 1.0, -1.0))))
+    r.tick(5)
+    r.core.safe_stop(r.clock.monotonic_ns())
+    (last,) = r.p1.commands(MAV_CMD_DO_SET_ACTUATOR)[-1:]
+    assert (last.param1, last.param2, last.param3) == (0.0, -1.0, -1.0)
+    assert any("actuators driven to safe values" in m.text for m in r.p1.sent if m.get_type() == "STATUSTEXT")
 
 
 def test_arm_request_without_force_and_repeated_slowly() -> None:

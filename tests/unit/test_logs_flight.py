@@ -4,6 +4,7 @@ directory per start under ``[daemon] log_dir``, the header taken from the config
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -71,3 +72,18 @@ def test_the_disk_cap_holds_across_all_three_logs_and_older_runs_go_first(tmp_pa
     assert all(p.stat().st_size <= limits.max_file_bytes for p in s.run_dir.iterdir())
     assert segments(s.run_dir)[-1].name != "inputs-000.sprl"
     assert (s.run_dir / "events-000.jsonl").exists()  # the open event log (never rotated here) is kept
+
+
+def test_dry_run_actuator_values_go_to_the_events_log_not_the_raw_log(tmp_path: Path) -> None:
+    cfg_path = write_config(tmp_path)
+    cfg = load_config(cfg_path)
+    daemon = Daemon(cfg, config_hash=config_hash(cfg_path), dry_run=True)
+    with attach_logs(daemon, cfg_path) as logs:
+        logs.record("dry_run_actuators", 123_000_000, (0.5, -1.0, -1.0, 1.0, 1.0, math.nan))
+        run_dir = logs.run_dir
+        unknown = logs.raw.counters.unknown_kinds
+    lines = [json.loads(x) for x in (run_dir / "events-000.jsonl").read_text().splitlines()]
+    (dry,) = [x for x in lines if x["kind"] == "dry_run_actuators"]
+    assert dry["t_ns"] == 123_000_000
+    assert dry["values"] == [0.5, -1.0, -1.0, 1.0, 1.0, None]
+    assert unknown == 0  # not an input: the raw log skips it on purpose
