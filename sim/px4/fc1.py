@@ -104,6 +104,8 @@ class Fc1Board(Px4Board):
         self._outputs: Fc1Outputs | None = None  # the last outputs() and what it was computed from
         self._outputs_key: tuple[object, ...] = ()
         self._add_stream(MSG_ID_RAW_RPM, RAW_RPM_DEFAULT_INTERVAL_S, self._msg_raw_rpm, on_at_boot=raw_rpm_on_at_boot)
+        # PX4's onboard-mode default SERVO_OUTPUT_RAW_0 at 10 Hz: the PWM each MAIN output is driving now
+        self._add_stream(mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 0.1, self._msg_servo_output_raw)
 
     # ------------------------------------------------------------------ outputs
     @property
@@ -195,6 +197,13 @@ class Fc1Board(Px4Board):
         cb = sum(0.0 if math.isnan(x) else (x + 1.0) * 0.5 for x in a[1:3]) / 2.0
         rotor = 0.0 if math.isnan(a[0]) else abs(a[0])
         return min(1.0, 0.5 * cb + 0.5 * rotor)
+
+    def _msg_servo_output_raw(self, now_s: float) -> mavlink.MAVLink_message:
+        """SERVO_OUTPUT_RAW port 0: outputs 1..6 (sets 1..6) in us, 0 = no pulse; 7, 8 unused."""
+        o = self.pwm_outputs
+        return mavlink.MAVLink_servo_output_raw_message(
+            (self.time_boot_ms(now_s) * 1000) & 0xFFFFFFFF, 0, o[0], o[1], o[2], o[3], o[4], o[5], 0, 0
+        )
 
     def _msg_raw_rpm(self, now_s: float) -> mavlink.MAVLink_message | bytes | None:
         t = self._truth

@@ -49,7 +49,7 @@ from sim.px4.common import (
     Px4Board,
     mavlink,
 )
-from sim.px4.ekf import quat_to_euler
+from sim.px4.ekf import euler_to_quat, quat_to_euler
 from sim.px4.mc_control import McController, McGains, McSetpoint
 from sim.px4.params import ParamStore
 from spero_onboard.core.params import GRAVITY_M_S2, PAPER, VehicleParams
@@ -191,6 +191,9 @@ class Fc2Board(Px4Board):
         self._setpoint = Fc2Setpoint((math.nan,) * 3, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, "idle")
         self._add_stream(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 0.2, self._msg_ext_sys_state)
         self._add_stream(mavlink.MAVLINK_MSG_ID_RC_CHANNELS, 0.05, self._msg_rc_channels)
+        # PX4's onboard-mode defaults (mavlink_main.cpp, MAVLINK_MODE_ONBOARD): what the controller holds, 10 Hz
+        self._add_stream(mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, 0.1, self._msg_position_target)
+        self._add_stream(mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, 0.1, self._msg_attitude_target)
 
     # ================================================================ public
     @property
@@ -644,6 +647,37 @@ class Fc2Board(Px4Board):
     # ================================================================ streams
     def _msg_ext_sys_state(self, now_s: float) -> mavlink.MAVLink_message:
         return mavlink.MAVLink_extended_sys_state_message(int(self.vtol_state), self.landed_state)
+
+    def _controlling(self) -> bool:
+        """PX4 publishes its setpoints (and so streams them) only while a controller runs: armed, not idle."""
+        return self.armed and not self.rebooting and self._setpoint.mode != "idle"
+
+    def _msg_position_target(self, now_s: float) -> mavlink.MAVLink_message | None:
+        """POSITION_TARGET_LOCAL_NED as PX4 streams vehicle_local_position_setpoint: NaN parts sent as NaN with
+        their IGNORE bits set (x/y in a transition or FW, where PX4 controls no horizontal position)."""
+        if not self._controlling():
+            return None
+        sp = self._setpoint
+        pos = sp.pos_ned_m
+        mask = 0
+        for bit, v in ((1, pos[0]), (2, pos[1]), (4, pos[2])):
+            if not math.isfinite(v):
+                mask |= bit
+        mask |= 0x1C0 | 0x800  # no acceleration, no yaw rate in the setpoint
+        vel = sp.vel_ned_m_s
+        return mavlink.MAVLink_position_target_local_ned_message(
+            self.time_boot_ms(now_s), 1, mask, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2], 0.0, 0.0, 0.0,
+            sp.yaw_rad, 0.0,
+        )  # fmt: skip
+
+    def _msg_attitude_target(self, now_s: float) -> mavlink.MAVLink_message | None:
+        """ATTITUDE_TARGET: the attitude the controller holds (vehicle_attitude_setpoint), body rates ignored."""
+        if not self._controlling():
+            return None
+        sp = self._setpoint
+        q = euler_to_quat(sp.roll_rad, sp.pitch_rad, sp.yaw_rad)
+        thrust = sum(self._quad) / 4.0
+        return mavlink.MAVLink_attitude_target_message(self.time_boot_ms(now_s), 0x07, list(q), 0.0, 0.0, 0.0, thrust)
 
     def _msg_rc_channels(self, now_s: float) -> mavlink.MAVLink_message | None:
         rc = self.rc_channels_us
