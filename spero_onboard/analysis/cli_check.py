@@ -10,7 +10,9 @@ Loops checked:
 
 Each loop gets the continuous Routh–Hurwitz conditions (every inequality with both sides) and the
 sampled closed loop at the configured ``loop_hz``, ``actuator_delay_ticks``, actuator lag
-(``[physics] motor_time_constant_s``) and ``stability_margin``, with its largest root magnitude.
+(``[physics] motor_time_constant_s``) against the margin in continuous-time terms (``stability_min_decay_per_s``,
+``stability_min_damping``: the same at every rate), with the slowest mode's decay, the least damping and the
+largest root magnitude.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from spero_onboard.control.gains import (
     PidGains,
 )
 from spero_onboard.control.stability import (
+    StabilityTarget,
     Verdict,
     discrete_loop,
     routh_cascaded,
@@ -47,7 +50,7 @@ class LoopSettings:
     loop_hz: float
     delay_ticks: int
     lag_s: float
-    margin: float
+    target: StabilityTarget
     actuator_hz: float
     yaw_gains: CascadedGains
     yaw_source: str
@@ -96,7 +99,7 @@ def settings_from_config(path: str | None) -> LoopSettings:
         loop_hz=control.loop_hz,
         delay_ticks=control.actuator_delay_ticks,
         lag_s=params.motor_time_constant_s,
-        margin=control.stability_margin,
+        target=control.stability_target(),
         actuator_hz=control.actuator_hz,
         yaw_gains=yaw,
         yaw_source=source,
@@ -125,12 +128,12 @@ def check(spec: LoopSpec, s: LoopSettings) -> LoopResult:
         cont = routh_cascaded(spec.gains, spec.eta)
     else:
         cont = routh_single(spec.gains, spec.eta)
-    samp = sampled_verdict(discrete_loop(spec.gains, spec.eta, s.loop_hz, s.delay_ticks, s.lag_s), s.margin)
+    samp = sampled_verdict(discrete_loop(spec.gains, spec.eta, s.loop_hz, s.delay_ticks, s.lag_s), s.target)
     at_actuator = None
     if 0.0 < s.actuator_hz < s.loop_hz:
         # The actuator commands are decimated to actuator_hz: the same loop held that much longer.
         loop = discrete_loop(spec.gains, spec.eta, s.actuator_hz, s.delay_ticks, s.lag_s)
-        at_actuator = sampled_verdict(loop, s.margin)
+        at_actuator = sampled_verdict(loop, s.target)
     return LoopResult(spec, cont, samp, at_actuator)
 
 
@@ -156,15 +159,16 @@ def report(result: LoopResult, s: LoopSettings) -> str:
         f"  gains: {_gains_text(spec.gains)}",
         "  continuous, Routh–Hurwitz (the paper's analysis):",
         _indent(result.continuous.describe()),
-        f"  sampled at {s.loop_hz:g} Hz, delay {s.delay_ticks} tick(s), actuator lag {s.lag_s:g} s, "
-        f"margin {s.margin:g}:",
+        f"  sampled at {s.loop_hz:g} Hz, delay {s.delay_ticks} tick(s), actuator lag {s.lag_s:g} s; "
+        f"{s.target.describe()}:",
         _indent(result.sampled.describe()),
     ]
     if result.sampled_actuator_rate is not None:
         v = result.sampled_actuator_rate
         lines.append(
-            f"  note: actuator commands go out at {s.actuator_hz:g} Hz; sampled at that rate the largest |z| "
-            f"is {v.max_root_magnitude:.6g} ({'stable' if v.stable else 'UNSTABLE'}; informational)"
+            f"  note: actuator commands go out at {s.actuator_hz:g} Hz; sampled at that rate the slowest mode "
+            f"decays at {v.decay_per_s:.4g} /s, damping {v.damping:.3g} ({'passes' if v.stable else 'FAILS'}; "
+            "informational)"
         )
     lines.append(f"  verdict: {'STABLE' if result.stable else 'UNSTABLE'}")
     return "\n".join(lines)
@@ -189,7 +193,8 @@ def run(args: argparse.Namespace) -> int:
         role = "configured" if r.spec.configured else "reference "
         print(
             f"  {'STABLE  ' if r.stable else 'UNSTABLE'}  {role}  "
-            f"RH {'ok  ' if r.continuous.stable else 'FAIL'}  max|z| {r.sampled.max_root_magnitude:9.6g}  {r.spec.name}"
+            f"RH {'ok  ' if r.continuous.stable else 'FAIL'}  decay {r.sampled.decay_per_s:8.4g} /s  "
+            f"damping {r.sampled.damping:6.3f}  {r.spec.name}"
         )
     failed = [r for r in results if r.spec.configured and not r.stable]
     if failed:

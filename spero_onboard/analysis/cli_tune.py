@@ -16,7 +16,7 @@ import argparse
 import sys
 
 from spero_onboard.analysis.tune import Problem, format_gains, tune
-from spero_onboard.control.stability import check_loop
+from spero_onboard.control.stability import StabilityTarget, check_loop
 from spero_onboard.errors import ConfigError, StabilityError
 
 DEFAULT_GLOBAL_GENERATIONS_SAMPLED = 30
@@ -32,11 +32,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="sampled",
         help="sampled at the loop rate with delay and lag (what the daemon flies) or continuous (the paper)",
     )
-    parser.add_argument("--config", metavar="PATH", help="take loop_hz, delay, lag, margin and physics from it")
+    parser.add_argument(
+        "--config", metavar="PATH", help="take loop_hz, delay, lag, the stability target and physics from it"
+    )
     parser.add_argument("--rate-hz", type=float, help="loop rate (default: config or 100)")
     parser.add_argument("--delay-ticks", type=int, help="command delay in ticks (default: config or 1)")
     parser.add_argument("--lag-s", type=float, help="actuator time constant (default: config or 0.04)")
-    parser.add_argument("--margin", type=float, help="sampled stability margin (default: config or 0.02)")
+    parser.add_argument(
+        "--min-decay", type=float, metavar="PER_S", help="sampled target: every mode decays >= this (1/s; default 2)"
+    )
+    parser.add_argument("--min-damping", type=float, help="sampled target: every mode's damping >= this (default 0.1)")
     parser.add_argument(
         "--lambda", dest="lam", type=float, help="effort weight (default 0.1 yaw, scaled by (I_body/m)^2 altitude)"
     )
@@ -68,7 +73,10 @@ def problem_from_args(args: argparse.Namespace) -> Problem:
         lag_s=args.lag_s if args.lag_s is not None else s.lag_s,
         lam=args.lam,
         horizon_s=args.horizon_s,
-        margin=args.margin if args.margin is not None else s.margin,
+        target=StabilityTarget(
+            args.min_decay if args.min_decay is not None else s.target.min_decay_per_s,
+            args.min_damping if args.min_damping is not None else s.target.min_damping,
+        ),
         model_error=args.model_error,
         params=s.params,
     )
@@ -114,11 +122,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"iterations {result.iterations}, cost evaluations {result.evaluations}, {result.wall_s:.1f} s")
     try:
         _cont, samp = check_loop(
-            result.gains, p.eta, p.rate_hz, p.delay_ticks, p.lag_s, margin=p.margin, loop_name=p.loop
+            result.gains, p.eta, p.rate_hz, p.delay_ticks, p.lag_s, target=p.target, loop_name=p.loop
         )
         print(
-            f"checks: Routh–Hurwitz stable; sampled at {p.rate_hz:g} Hz largest |z| {samp.max_root_magnitude:.6g} "
-            f"< {1.0 - p.margin:g}: stable"
+            f"checks: Routh–Hurwitz stable; sampled at {p.rate_hz:g} Hz the slowest mode decays at "
+            f"{samp.decay_per_s:.4g} /s, least damping {samp.damping:.3g} ({p.target.describe()}): stable"
         )
     except StabilityError as exc:
         print(f"checks: {exc}")

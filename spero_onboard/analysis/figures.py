@@ -32,7 +32,7 @@ from spero_onboard.control.gains import (
     CascadedGains,
     PidGains,
 )
-from spero_onboard.control.stability import discrete_loop, sampled_verdict
+from spero_onboard.control.stability import UNIT_CIRCLE, discrete_loop, sampled_verdict
 from spero_onboard.core.params import VehicleParams
 
 SINGLE_COLOUR = "tab:blue"
@@ -190,7 +190,7 @@ def instability_figure(out: Path, sampled_grid: int = 45) -> list[str]:
                 for j in range(sampled_grid):
                     g = {**base, **fixed, xname: float(sx[i, j]), yname: float(sy[i, j])}
                     gains = CascadedGains.from_flat(g["kp1"], g["ki1"], g["kp2"], g["ki2"], g["kd2"])
-                    v = sampled_verdict(discrete_loop(gains, eta, 100.0, 1, 0.04), margin=0.0)
+                    v = sampled_verdict(discrete_loop(gains, eta, 100.0, 1, 0.04), UNIT_CIRCLE)
                     s_unstable[i, j] = 0.0 if v.stable else 1.0
             sfrac = float(s_unstable.mean())
             for ax, sampled in ((axes_rh[r, c], False), (axes_s[r, c], True)):
@@ -237,7 +237,7 @@ def sampled_rate_figure(out: Path) -> list[str]:
     ):
         for delay, lag, style in ((0, 0.0, "-"), (1, 0.04, "--")):
             radius = [
-                sampled_verdict(discrete_loop(gains, eta, float(f), delay, lag), margin=0.0).max_root_magnitude
+                sampled_verdict(discrete_loop(gains, eta, float(f), delay, lag), UNIT_CIRCLE).max_root_magnitude
                 for f in rates
             ]
             for a in (ax, zoom):

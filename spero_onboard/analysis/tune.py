@@ -25,7 +25,8 @@ Cases (paper section IV-B):
   ``-err·(I_rotor·alpha + 1/2 rho c_d A r^3 omega^2)``, altitude (up positive) ``+err·1/2 rho c_l A r^2 omega^2``.
 
 Optimiser: L-BFGS-B (box bounds) on log10 of the gains, bounds log10 [1e-6, 100], starting from all
-gains = 1 (log 0). Unstable gains (Routh–Hurwitz for continuous, |z| >= 1 - margin for sampled) get a
+gains = 1 (log 0). Unstable gains (Routh–Hurwitz for continuous; for sampled, short of the stability target in
+continuous-time terms, a minimum decay rate and damping, control/stability.py) get a
 penalty that grows with the distance to the stability boundary, so the search is pushed back into the
 stable region and the result always passes the check. ``global_search`` first runs scipy's
 differential evolution over the same box (a few generations) and hands its best to L-BFGS-B. A
@@ -39,14 +40,16 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal, TextIO
+from typing import Any, Literal, TextIO
 
 import numpy as np
 import numpy.typing as npt
 
 from spero_onboard.control.gains import CascadedGains, PidGains
 from spero_onboard.control.stability import (
-    DEFAULT_MARGIN,
+    DEFAULT_TARGET,
+    StabilityTarget,
+    Verdict,
     discrete_loop,
     expm,
     routh_cascaded,
@@ -73,7 +76,10 @@ GAIN_MAX = 100.0
 J_CAP = 100.0
 PENALTY_LINEAR = 1e4
 PENALTY_QUADRATIC = 1e6
-FEASIBILITY_SLACK = 0.005
+#: the optimiser aims this far inside the sampled target, so its result passes the check with room to spare
+#: (0.5 /s of decay is the old 0.005 on |z| at 100 Hz)
+FEASIBILITY_SLACK_DECAY_PER_S = 0.5
+FEASIBILITY_SLACK_DAMPING = 0.01
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,7 +95,7 @@ class Problem:
     lag_s: float = 0.04
     lam: float | None = None  # None: DEFAULT_LAMBDA for yaw, scaled by (I_body/m)^2 for altitude
     horizon_s: float = 1.0
-    margin: float = DEFAULT_MARGIN
+    target: StabilityTarget = DEFAULT_TARGET
     model_error: float = 0.10
     rotor_alpha_rad_s2: float = 40.0
     params: VehicleParams = field(default_factory=VehicleParams)
@@ -104,6 +110,14 @@ class Problem:
         if self.lam is not None:
             return self.lam
         return default_lambda(self.loop, self.params)
+
+    @property
+    def aim(self) -> StabilityTarget:
+        """The target the optimiser aims at: the check's, plus the slack."""
+        t = self.target
+        return StabilityTarget(
+            t.min_decay_per_s + FEASIBILITY_SLACK_DECAY_PER_S, min(t.min_damping + FEASIBILITY_SLACK_DAMPING, 0.99)
+        )
 
     @property
     def n_gains(self) -> int:
@@ -292,7 +306,7 @@ class Evaluation:
     iae: float
     effort: float
     stable: bool
-    stability_measure: float  # max |z| (sampled) or max Re(s) (continuous)
+    stability_measure: float  # sampled: how far short of the aimed target (0 = inside); continuous: max Re(s)
 
 
 def evaluate(gains: PidGains | CascadedGains, problem: Problem) -> Evaluation:
@@ -304,21 +318,29 @@ def evaluate(gains: PidGains | CascadedGains, problem: Problem) -> Evaluation:
         stable, measure = verdict.stable, verdict.max_root_magnitude
     else:
         loop = discrete_loop(gains, problem.eta, problem.rate_hz, problem.delay_ticks, problem.lag_s)
-        verdict = sampled_verdict(loop, problem.margin)
-        stable, measure = verdict.stable, verdict.max_root_magnitude
+        stable = sampled_verdict(loop, problem.target).stable
+        measure = _excess(sampled_verdict(loop, problem.aim), problem.rate_hz)
     resp = simulate(gains, problem)
     iae, effort = resp.iae(), resp.effort()
     j = iae + problem.effort_weight * effort
     return Evaluation(j if math.isfinite(j) else math.inf, iae, effort, stable, measure)
 
 
+def _excess(verdict: Verdict, rate_hz: float) -> float:
+    """The sampled shortfall in |z|-like units (a decay deficit of Δσ is about Δσ/rate on |z|), so that the
+    penalty below weighs the same at every loop rate."""
+    t = verdict.target
+    scale = max(t.min_decay_per_s, 1.0) if t is not None else 1.0
+    return verdict.shortfall() * scale / rate_hz
+
+
 def penalised_cost(problem: Problem, log_gains: FloatArray) -> float:
     """The optimiser's objective: J (capped) plus an exterior penalty, continuous in the gains, on how
-    far the loop is past the stability target (|z| = 1 - margin - slack sampled, Re(s) = 0 continuous)."""
+    far the loop is past the stability target (sampled: short of ``problem.aim``; continuous: Re(s) = 0)."""
     gains = gains_from_vector(problem, 10.0 ** np.asarray(log_gains))
     ev = evaluate(gains, problem)
     if problem.model == "sampled":
-        excess = max(0.0, ev.stability_measure - (1.0 - problem.margin - FEASIBILITY_SLACK))
+        excess = ev.stability_measure
     else:
         excess = max(0.0, ev.stability_measure)
     j = min(ev.j, J_CAP) if math.isfinite(ev.j) else J_CAP
@@ -326,26 +348,53 @@ def penalised_cost(problem: Problem, log_gains: FloatArray) -> float:
 
 
 class ProgressBar:
-    """Plain-text progress on a stream (stderr): ``[#####-----] 50% label``."""
+    """Progress on a stream (stderr): a live bar (rich) when the stream is a terminal, otherwise plain lines,
+    one each time another ``plain_step`` (10 %) is done, so a log or a pipe gets a few readable lines."""
 
-    def __init__(self, total: int, stream: TextIO | None = None, width: int = 30) -> None:
+    def __init__(self, total: int, stream: TextIO | None = None, *, plain_step: float = 0.1) -> None:
         self.total = max(1, total)
         self.stream = stream
-        self.width = width
         self.done = 0
+        self.plain_step = plain_step
+        self._next_plain = 0.0
+        self._rich: Any = None
+        self._task: Any = None
+        isatty = getattr(stream, "isatty", None)
+        if stream is not None and callable(isatty) and isatty():
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
+
+            self._rich = Progress(
+                TextColumn("gains tune"),
+                BarColumn(),
+                TaskProgressColumn(),
+                TimeElapsedColumn(),
+                TextColumn("{task.description}"),
+                console=Console(file=stream),
+                transient=False,
+            )
+            self._task = self._rich.add_task("", total=self.total)
+            self._rich.start()
 
     def update(self, done: int, label: str) -> None:
         self.done = min(done, self.total)
         if self.stream is None:
             return
+        if self._rich is not None:
+            self._rich.update(self._task, completed=self.done, description=label)
+            return
         frac = self.done / self.total
-        filled = round(frac * self.width)
-        self.stream.write(f"\r[{'#' * filled}{'-' * (self.width - filled)}] {100 * frac:3.0f}% {label}   ")
-        self.stream.flush()
+        if frac + 1e-12 >= self._next_plain:
+            self.stream.write(f"gains tune: {100 * frac:3.0f}% {label}\n")
+            self.stream.flush()
+            while self._next_plain <= frac + 1e-12:
+                self._next_plain += self.plain_step
 
     def close(self) -> None:
-        if self.stream is not None:
-            self.stream.write("\n")
+        if self._rich is not None:
+            self._rich.stop()
+            self._rich = None
+        elif self.stream is not None:
             self.stream.flush()
 
 
@@ -421,13 +470,13 @@ def tune(
             guess = np.asarray(de.x, dtype=float)
 
     if problem.model == "sampled" and not evaluate(gains_from_vector(problem, 10.0**guess), problem).stable:
-        # Feasibility first: from an unstable start, minimise the largest |z| until the loop passes.
-        target = 1.0 - problem.margin - FEASIBILITY_SLACK
+        # Feasibility first: from an unstable start, minimise the shortfall until the loop is on the aim.
+        target = 0.0
 
         def radius(v: FloatArray) -> float:
             g = gains_from_vector(problem, 10.0 ** np.asarray(v))
             loop = discrete_loop(g, problem.eta, problem.rate_hz, problem.delay_ticks, problem.lag_s)
-            return max(sampled_verdict(loop, problem.margin).max_root_magnitude, target)
+            return _excess(sampled_verdict(loop, problem.aim), problem.rate_hz)
 
         for _attempt in range(4):
             feas = minimize(radius, guess, method="Nelder-Mead", options={"maxiter": 600, "xatol": 1e-4, "fatol": 1e-9})

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from spero_onboard.control.stability import StabilityTarget
+
 YAW_GAIN_PRESETS = ("default", "paper")
 
 
@@ -37,7 +39,10 @@ class ControlConfig:
     yaw_modulation_max_n_m: float = 0.1  # yaw torque by rotor-speed modulation (DECELERATION_PREPARATION)
     yaw_modulation_band_rad_s: float = 10.0  # rotor speed may leave hover by at most this while modulating
     yaw_feedforward: bool = True  # d_yaw feedforward (off only for comparison runs)
-    stability_margin: float = 0.02  # sampled roots must have |z| <= 1 - margin
+    # the sampled stability check's margin, in continuous-time terms (the same at every loop rate;
+    # control/stability.py): every mode of the closed loop decays at least this fast and is this well damped
+    stability_min_decay_per_s: float = 2.0  # 1/s: the slowest mode settles (2 %) within ln(50)/2 = 2 s
+    stability_min_damping: float = 0.1
     # --- forward flight: the counterbalances' forward thrust (the pilot's slider, 0..1 of 2 x cb max) ----
     # a speed governor caps it: at most drag(v) + m * gain * (limit - v), so at the limit only the drag is
     # carried and above it nothing. The room default (the paper flew ~1-2 m/s across a mocap room) keeps a
@@ -50,6 +55,10 @@ class ControlConfig:
     @property
     def dt_s(self) -> float:
         return 1.0 / self.loop_hz
+
+    def stability_target(self) -> StabilityTarget:
+        """The sampled check's target (``control/stability.py``); call after ``validate()``."""
+        return StabilityTarget(self.stability_min_decay_per_s, self.stability_min_damping)
 
     def validate(self) -> list[str]:
         problems: list[str] = []
@@ -97,8 +106,14 @@ class ControlConfig:
                 f"control.yaw_gains_explicit: {list(self.yaw_gains_explicit)} must be 5 gains >= 0 "
                 "[kp1, ki1, kp2, ki2, kd2] (or empty to use the preset)"
             )
-        if not 0.0 <= self.stability_margin < 1.0:
-            problems.append(f"control.stability_margin: {self.stability_margin} must be in [0, 1)")
+        if not (math.isfinite(self.stability_min_decay_per_s) and self.stability_min_decay_per_s >= 0.0):
+            problems.append(
+                f"control.stability_min_decay_per_s: {self.stability_min_decay_per_s} must be >= 0 (1/s; default 2.0)"
+            )
+        if not 0.0 <= self.stability_min_damping < 1.0:
+            problems.append(
+                f"control.stability_min_damping: {self.stability_min_damping} must be in [0, 1) (default 0.1)"
+            )
         if self.hover_speed_rad_s > 0 and self.homing_speed_rad_s >= self.hover_speed_rad_s:
             problems.append("control.homing_speed_rad_s: must be below hover_speed_rad_s")
         return problems

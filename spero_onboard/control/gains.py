@@ -62,19 +62,29 @@ PAPER_YAW_SINGLE = PidGains(0.004, 0.010, 0.561)
 PAPER_YAW_CASCADED = CascadedGains(PidGains(13.1, 0.002), PidGains(13.6, 0.036, 1.37e-5))
 
 # --- the defaults the daemon flies ------------------------------------------------------------------
-# Tuned by this project's optimiser for the default loop: 100 Hz, one tick of delay, counterbalance
-# motor lag 0.04 s, margin 0.02 (Case I, unit step, J = IAE + lambda·∫u^2 over 1 s, lambda 0.1 for yaw,
-# 0.1·(I_body/m)^2 for altitude; docs/gains.md). Each result sits on the stability target |z| = 0.975.
-# Produced by (spero-onboard 0.1.0, seed 1):
-#   spero-onboard gains tune                     -> J 0.374167 (IAE 0.26707, ∫u^2 1.07097)
-DEFAULT_YAW_CASCADED = CascadedGains(PidGains(4.173, 7.304), PidGains(0.729, 1.447, 0.002397))
-#   spero-onboard gains tune --arch single       -> J 0.773751 (IAE 0.344272, ∫u^2 4.29479)
-DEFAULT_YAW_SINGLE = PidGains(0.5656, 0.6581, 0.1978)
+# Tuned by this project's optimiser for the default loop: 100 Hz, one tick of delay, counterbalance motor
+# lag 0.04 s, the stability target "every mode decays >= 2 /s, damping >= 0.1" (control/stability.py; the
+# optimiser aims 0.5 /s and 0.01 inside it), Case I, unit step, J = IAE + lambda·∫u^2 over 1 s, lambda 0.1
+# for yaw, 0.1·(I_body/m)^2 for altitude (docs/gains.md). Each set is exactly what the command beside it
+# prints on its "gains:" line (4 significant digits; seeded: --seed 1 is the default, so the same command
+# gives the same gains; tests/unit/test_gains_provenance.py runs all four and compares). J as printed:
+#   spero-onboard gains tune                                -> J 0.37736 (IAE 0.286024, ∫u^2 0.913354)
+DEFAULT_YAW_CASCADED = CascadedGains(PidGains(4.111, 8.487), PidGains(0.6682, 1.634, 0.005417))
+#   spero-onboard gains tune --arch single                  -> J 0.741467 (IAE 0.344021, ∫u^2 3.97446)
+DEFAULT_YAW_SINGLE = PidGains(0.4937, 0.5034, 0.1911)
 # Altitude (eta = m): analysis only; FC2's PX4 controller holds altitude in flight (SPEC section 5).
-#   spero-onboard gains tune --loop altitude     -> J 0.386692 (IAE 0.287605, ∫u^2 6190.79)
-DEFAULT_ALT_CASCADED = CascadedGains(PidGains(3.959, 6.725), PidGains(52.61, 95.21, 1.105))
-#   spero-onboard gains tune --loop altitude --arch single -> J 0.707118 (IAE 0.33302, ∫u^2 23373.1)
-DEFAULT_ALT_SINGLE = PidGains(33.17, 27.04, 14.72)
+#   spero-onboard gains tune --loop altitude                -> J 0.35721 (IAE 0.305041, ∫u^2 3259.5)
+DEFAULT_ALT_CASCADED = CascadedGains(PidGains(3.898, 6.118), PidGains(40.41, 65.58, 0.0005462))
+#   spero-onboard gains tune --loop altitude --arch single  -> J 0.702249 (IAE 0.331429, ∫u^2 23168.4)
+DEFAULT_ALT_SINGLE = PidGains(32.47, 25.61, 14.67)
+
+#: the command each default cites (tests/unit/test_gains_provenance.py reproduces them)
+DEFAULT_COMMANDS: dict[str, tuple[str, ...]] = {
+    "DEFAULT_YAW_CASCADED": (),
+    "DEFAULT_YAW_SINGLE": ("--arch", "single"),
+    "DEFAULT_ALT_CASCADED": ("--loop", "altitude"),
+    "DEFAULT_ALT_SINGLE": ("--loop", "altitude", "--arch", "single"),
+}
 
 PRESETS: dict[str, CascadedGains] = {
     "paper": PAPER_YAW_CASCADED,

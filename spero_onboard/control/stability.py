@@ -34,8 +34,23 @@ Period ``T = 1/rate_hz``. At tick k the controller reads the angle ``theta[k]`` 
   zero-order hold (matrix exponential); the disturbance is held over each period too.
 
 The closed loop is then linear, ``x[k+1] = A x[k] + b_ref·r[k] + b_dist·d[k]``, and its
-characteristic polynomial is ``det(zI - A)``; the roots are the eigenvalues of ``A``. Stable iff every
-``|z| < 1 - margin`` (default margin 0.02, config ``control.stability_margin``).
+characteristic polynomial is ``det(zI - A)``; the roots are the eigenvalues of ``A``.
+
+The margin, in continuous-time terms (rate independent)
+------------------------------------------------------
+A root ``z`` of the sampled loop is the mode ``exp(s·t)`` with ``s = ln(z)·rate_hz`` (principal
+branch; ``z = 0``, a pure delay, is a mode that is gone after one tick). The loop passes when every mode
+
+- decays at least ``min_decay_per_s`` (σ, 1/s): ``-Re(s) >= σ``; the 2 % settling time of the slowest mode
+  is then at most ``ln(50)/σ`` (default σ = 2.0 /s: under 2 s);
+- is damped at least ``min_damping`` (ζ): ``-Re(s)/|s| >= ζ`` (default 0.1; a real mode has ζ = 1, a
+  negative real ``z`` rings at the Nyquist rate and has ``ζ = -ln|z|/sqrt(ln²|z| + π²)``).
+
+Both are properties of the motion, not of the sampling: mapped per rate, σ is the circle
+``|z| < exp(-σ/rate_hz)`` (0.980 at 100 Hz, 0.990 at 200 Hz) and ζ the logarithmic spiral
+``|z| < exp(-ζ/sqrt(1-ζ²)·|arg z|)``. So a faster loop with the same continuous-time behaviour passes at
+every rate (a fixed bound on ``|z|`` would ask a 200 Hz loop to decay twice as fast as a 100 Hz one).
+Config ``control.stability_min_decay_per_s`` and ``control.stability_min_damping``.
 
 At 100 Hz without delay or lag the paper's cascaded set has the inner-loop pole near
 ``z = 1 - kp2·T/I_body = -2.94``: unstable, although Routh–Hurwitz passes.
@@ -55,7 +70,57 @@ from spero_onboard.errors import StabilityError
 
 FloatArray = npt.NDArray[np.float64]
 
-DEFAULT_MARGIN = 0.02
+DEFAULT_MIN_DECAY_PER_S = 2.0
+DEFAULT_MIN_DAMPING = 0.1
+
+
+@dataclass(frozen=True, slots=True)
+class StabilityTarget:
+    """The sampled check's margin in continuous-time terms (module docstring): every mode of the closed loop
+    decays at least ``min_decay_per_s`` (1/s) and is damped at least ``min_damping``."""
+
+    min_decay_per_s: float = DEFAULT_MIN_DECAY_PER_S
+    min_damping: float = DEFAULT_MIN_DAMPING
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.min_decay_per_s) and self.min_decay_per_s >= 0.0):
+            raise ValueError(f"min_decay_per_s = {self.min_decay_per_s}: must be finite and >= 0")
+        if not 0.0 <= self.min_damping < 1.0:
+            raise ValueError(f"min_damping = {self.min_damping}: must be in [0, 1)")
+
+    def radius(self, rate_hz: float) -> float:
+        """The decay target mapped to the z-plane at ``rate_hz``: ``|z| < exp(-σ/rate)``."""
+        return math.exp(-self.min_decay_per_s / rate_hz)
+
+    def settling_s(self) -> float:
+        """The 2 % settling time of the slowest mode allowed (``ln 50 / σ``); inf for σ = 0."""
+        return math.log(50.0) / self.min_decay_per_s if self.min_decay_per_s > 0.0 else math.inf
+
+    def describe(self) -> str:
+        return (
+            f"every mode decays >= {self.min_decay_per_s:g} /s (settles within {self.settling_s():.3g} s), "
+            f"damping >= {self.min_damping:g}"
+        )
+
+
+DEFAULT_TARGET = StabilityTarget()
+UNIT_CIRCLE = StabilityTarget(0.0, 0.0)  # plain stability, |z| < 1 (figures, tests)
+
+
+def continuous_mode(z: complex, rate_hz: float) -> complex | None:
+    """The continuous-time mode ``s = ln(z)·rate`` of a sampled root (None for z = 0: gone after a tick)."""
+    if abs(z) < 1e-300:
+        return None
+    return complex(np.log(complex(z))) * rate_hz
+
+
+def mode_decay_and_damping(z: complex, rate_hz: float) -> tuple[float, float]:
+    """(decay rate -Re(s) in 1/s, damping ratio -Re(s)/|s|) of one sampled root; (inf, 1) for z = 0."""
+    s = continuous_mode(z, rate_hz)
+    if s is None:
+        return math.inf, 1.0
+    mag = abs(s)
+    return -s.real, (-s.real / mag if mag > 0.0 else 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,6 +144,7 @@ class Verdict:
 
     ``coefficients``: the characteristic polynomial, highest power first (in s or in z).
     ``max_root_magnitude``: largest |z| (sampled) or largest real part of s (continuous).
+    Sampled only: ``rate_hz``, the ``target``, the slowest mode's ``decay_per_s`` and the least ``damping``.
     """
 
     kind: str
@@ -87,24 +153,47 @@ class Verdict:
     coefficients: tuple[float, ...]
     roots: tuple[complex, ...]
     max_root_magnitude: float
-    margin: float = 0.0
+    target: StabilityTarget | None = None
+    rate_hz: float = 0.0
+    decay_per_s: float = math.inf
+    damping: float = 1.0
 
     def failures(self) -> tuple[Condition, ...]:
         return tuple(c for c in self.conditions if not c.holds)
 
     def offending_roots(self) -> tuple[complex, ...]:
         if self.kind == "sampled":
-            return tuple(r for r in self.roots if abs(r) >= 1.0 - self.margin)
+            t = self.target or UNIT_CIRCLE
+            out = []
+            for r in self.roots:
+                decay, damping = mode_decay_and_damping(r, self.rate_hz)
+                if decay < t.min_decay_per_s or damping < t.min_damping or abs(r) >= 1.0:
+                    out.append(r)
+            return tuple(out)
         return tuple(r for r in self.roots if r.real >= 0.0)
+
+    def shortfall(self) -> float:
+        """How far the sampled loop is from its target, >= 0 (0 = passes): the decay missing, in units of
+        the target decay (or of 1 /s), plus the damping missing. The optimiser's penalty."""
+        t = self.target or UNIT_CIRCLE
+        scale = max(t.min_decay_per_s, 1.0)
+        decay = self.decay_per_s if math.isfinite(self.decay_per_s) else t.min_decay_per_s
+        return max(0.0, t.min_decay_per_s - decay) / scale + max(0.0, t.min_damping - self.damping)
 
     def describe(self) -> str:
         """One line per condition, then the roots' summary."""
         lines = [str(c) for c in self.conditions]
         if self.kind == "sampled":
-            lines.append(f"largest |z| = {self.max_root_magnitude:.6g} (need < {1.0 - self.margin:.6g})")
+            t = self.target or UNIT_CIRCLE
+            lines.append(
+                f"largest |z| = {self.max_root_magnitude:.6g} (the decay target at {self.rate_hz:g} Hz: "
+                f"|z| < {t.radius(self.rate_hz):.6g})"
+            )
             bad = self.offending_roots()
             if bad:
-                lines.append("offending roots: " + ", ".join(_fmt_complex(r) for r in bad))
+                lines.append(
+                    "offending roots: " + ", ".join(f"{_fmt_complex(r)} [{_fmt_mode(r, self.rate_hz)}]" for r in bad)
+                )
         else:
             lines.append(f"largest Re(s) = {self.max_root_magnitude:.6g}")
         lines.append("STABLE" if self.stable else "UNSTABLE")
@@ -115,6 +204,11 @@ def _fmt_complex(z: complex) -> str:
     if abs(z.imag) < 1e-12:
         return f"{z.real:.6g}"
     return f"{z.real:.6g}{z.imag:+.6g}j (|z|={abs(z):.6g})"
+
+
+def _fmt_mode(z: complex, rate_hz: float) -> str:
+    decay, damping = mode_decay_and_damping(z, rate_hz)
+    return f"decay {decay:.4g} /s, damping {damping:.3g}"
 
 
 def _gt(name: str, lhs: float, rhs: float) -> Condition:
@@ -402,21 +496,34 @@ def discrete_loop(
     return DiscreteLoop(a, b_ref, b_dist, c_angle, c_rate, c_u, u0, c_tau, period, tuple(names))
 
 
-def sampled_verdict(loop: DiscreteLoop, margin: float = DEFAULT_MARGIN) -> Verdict:
-    """Roots of ``det(zI - A)`` and the verdict ``max |z| < 1 - margin``."""
-    if not 0.0 <= margin < 1.0:
-        raise ValueError(f"margin = {margin}: must be in [0, 1)")
+def sampled_verdict(loop: DiscreteLoop, target: StabilityTarget = DEFAULT_TARGET) -> Verdict:
+    """Roots of ``det(zI - A)`` and the verdict: every mode decays at least ``target.min_decay_per_s`` and
+    is damped at least ``target.min_damping`` (module docstring), whatever the loop rate."""
+    rate = 1.0 / loop.period_s
     roots = tuple(complex(z) for z in np.linalg.eigvals(loop.a))
     coeffs = tuple(float(c) for c in np.real(np.poly(loop.a)))
     max_abs = max((abs(z) for z in roots), default=0.0)
-    cond = Condition(
-        f"max |z| < 1 - margin (margin {margin:g}, {1.0 / loop.period_s:g} Hz)",
-        max_abs,
-        1.0 - margin,
-        bool(max_abs < 1.0 - margin),
-        op="<",
+    modes = [mode_decay_and_damping(z, rate) for z in roots]
+    decay = min((d for d, _ in modes), default=math.inf)
+    damping = min((z for _, z in modes), default=1.0)
+    conds = (
+        Condition(
+            f"slowest mode decays >= {target.min_decay_per_s:g} /s (at {rate:g} Hz: |z| < {target.radius(rate):.6g})",
+            decay,
+            target.min_decay_per_s,
+            bool(decay >= target.min_decay_per_s and max_abs < 1.0),
+            op=">=",
+        ),
+        Condition(
+            f"least damped mode's damping >= {target.min_damping:g}",
+            damping,
+            target.min_damping,
+            bool(damping >= target.min_damping),
+            op=">=",
+        ),
     )
-    return Verdict("sampled", cond.holds, (cond,), coeffs, roots, max_abs, margin)
+    stable = all(c.holds for c in conds)
+    return Verdict("sampled", stable, conds, coeffs, roots, max_abs, target, rate, decay, damping)
 
 
 def sampled(
@@ -426,12 +533,12 @@ def sampled(
     delay_ticks: int,
     lag_s: float,
     *,
-    margin: float = DEFAULT_MARGIN,
+    target: StabilityTarget = DEFAULT_TARGET,
     derivative_filter_s: float = 0.0,
 ) -> Verdict:
     """Sampled stability of either architecture at ``rate_hz`` with the delay and actuator lag."""
     loop = discrete_loop(gains, eta, rate_hz, delay_ticks, lag_s, derivative_filter_s=derivative_filter_s)
-    return sampled_verdict(loop, margin)
+    return sampled_verdict(loop, target)
 
 
 # the architecture-named spellings the CLI, docs and tests use
@@ -449,7 +556,7 @@ def check_loop(
     delay_ticks: int,
     lag_s: float,
     *,
-    margin: float = DEFAULT_MARGIN,
+    target: StabilityTarget = DEFAULT_TARGET,
     derivative_filter_s: float = 0.0,
     loop_name: str = "loop",
 ) -> tuple[Verdict, Verdict]:
@@ -463,15 +570,16 @@ def check_loop(
         arch = "single-loop PID"
     cont = routh()
     loop = discrete_loop(gains, eta, rate_hz, delay_ticks, lag_s, derivative_filter_s=derivative_filter_s)
-    samp = sampled_verdict(loop, margin)
+    samp = sampled_verdict(loop, target)
     problems: list[str] = []
     for c in cont.failures():
         problems.append(f"Routh–Hurwitz fails: {c}")
     if not samp.stable:
-        bad = ", ".join(_fmt_complex(z) for z in samp.offending_roots())
+        bad = ", ".join(f"{_fmt_complex(z)} [{_fmt_mode(z, rate_hz)}]" for z in samp.offending_roots())
         problems.append(
-            f"sampled at {rate_hz:g} Hz, delay {delay_ticks} tick(s), lag {lag_s:g} s: "
-            f"largest |z| = {samp.max_root_magnitude:.4g} >= {1.0 - margin:.4g} (roots {bad})"
+            f"sampled at {rate_hz:g} Hz, delay {delay_ticks} tick(s), lag {lag_s:g} s: slowest mode decays at "
+            f"{samp.decay_per_s:.4g} /s, least damping {samp.damping:.3g}; need {target.describe()} "
+            f"(roots {bad})"
         )
     if problems:
         raise StabilityError(f"{loop_name} ({arch}, eta {eta:g}, gains {gains}) unstable: " + "; ".join(problems))
@@ -485,11 +593,11 @@ def check_cascaded(
     delay_ticks: int,
     lag_s: float,
     *,
-    margin: float = DEFAULT_MARGIN,
+    target: StabilityTarget = DEFAULT_TARGET,
     loop_name: str = "yaw",
 ) -> tuple[Verdict, Verdict]:
     """Start-up check of a cascaded loop; raises StabilityError."""
-    return check_loop(gains, eta, rate_hz, delay_ticks, lag_s, margin=margin, loop_name=loop_name)
+    return check_loop(gains, eta, rate_hz, delay_ticks, lag_s, target=target, loop_name=loop_name)
 
 
 def check_single(
@@ -499,8 +607,8 @@ def check_single(
     delay_ticks: int,
     lag_s: float,
     *,
-    margin: float = DEFAULT_MARGIN,
+    target: StabilityTarget = DEFAULT_TARGET,
     loop_name: str = "yaw",
 ) -> tuple[Verdict, Verdict]:
     """Start-up check of a single-loop PID; raises StabilityError."""
-    return check_loop(gains, eta, rate_hz, delay_ticks, lag_s, margin=margin, loop_name=loop_name)
+    return check_loop(gains, eta, rate_hz, delay_ticks, lag_s, target=target, loop_name=loop_name)

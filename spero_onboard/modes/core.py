@@ -146,7 +146,7 @@ class FlightModeCore:
             control.loop_hz,
             control.actuator_delay_ticks,
             params.motor_time_constant_s,
-            margin=control.stability_margin,
+            target=control.stability_target(),
             loop_name="yaw",
         )
         self.rotor = RotorController(control, params)

@@ -73,5 +73,5 @@ def test_tune_prints_gains_and_j(capsys: pytest.CaptureFixture[str]) -> None:
     captured = capsys.readouterr()
     assert "gains: PidGains(" in captured.out
     assert "J " in captured.out
-    assert "sampled at 100 Hz largest |z|" in captured.out
+    assert "sampled at 100 Hz the slowest mode decays at" in captured.out
     assert "%" in captured.err  # the progress bar

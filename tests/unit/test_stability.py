@@ -19,11 +19,15 @@ from spero_onboard.control.gains import (
     PidGains,
 )
 from spero_onboard.control.stability import (
+    DEFAULT_TARGET,
+    UNIT_CIRCLE,
+    StabilityTarget,
     cascaded_polynomial,
     check_cascaded,
     check_single,
     discrete_loop,
     expm,
+    mode_decay_and_damping,
     routh_cascaded,
     routh_first_column,
     routh_single,
@@ -108,14 +112,14 @@ def test_paper_cascaded_set_unstable_sampled_at_100_hz_with_inner_pole_near_minu
     assert abs(nearest.imag) < 1e-9
     assert nearest.real == pytest.approx(predicted, abs=0.2)
     # With the daemon's delay and lag it is still unstable, and the check says which roots.
-    with pytest.raises(StabilityError, match=r"sampled at 100 Hz, delay 1 tick\(s\), lag 0.04 s: largest \|z\|"):
+    with pytest.raises(StabilityError, match=r"sampled at 100 Hz, delay 1 tick\(s\), lag 0.04 s: slowest mode"):
         check_cascaded(PAPER_YAW_CASCADED, I_BODY, 100.0, 1, LAG)
 
 
 def test_paper_cascaded_inner_pole_moves_inside_at_high_rate() -> None:
     # SPEC: unstable below about 500 Hz; the fast pole 1 - kp2 T / I_body is inside the circle above ~200 Hz.
-    slow = sampled_cascaded(PAPER_YAW_CASCADED, I_BODY, 150.0, 0, 0.0, margin=0.0)
-    fast = sampled_cascaded(PAPER_YAW_CASCADED, I_BODY, 2000.0, 0, 0.0, margin=0.0)
+    slow = sampled_cascaded(PAPER_YAW_CASCADED, I_BODY, 150.0, 0, 0.0, target=UNIT_CIRCLE)
+    fast = sampled_cascaded(PAPER_YAW_CASCADED, I_BODY, 2000.0, 0, 0.0, target=UNIT_CIRCLE)
     assert min(z.real for z in slow.roots) < -1.0
     assert min(z.real for z in fast.roots) > -1.0
 
@@ -124,23 +128,88 @@ def test_defaults_pass_both_checks_at_the_daemon_loop() -> None:
     cont, samp = check_cascaded(DEFAULT_YAW_CASCADED, I_BODY, 100.0, 1, LAG)
     assert cont.stable
     assert samp.stable
-    assert samp.max_root_magnitude < 0.98
+    assert samp.max_root_magnitude < DEFAULT_TARGET.radius(100.0)
     check_single(DEFAULT_YAW_SINGLE, I_BODY, 100.0, 1, LAG)
     assert set(PRESETS) == {"paper", "default"}
 
 
 def test_margin_decides_marginal_loops() -> None:
-    v = sampled_cascaded(DEFAULT_YAW_CASCADED, I_BODY, 100.0, 1, LAG, margin=0.0)
+    v = sampled_cascaded(DEFAULT_YAW_CASCADED, I_BODY, 100.0, 1, LAG, target=UNIT_CIRCLE)
     assert v.stable
-    strict = sampled_cascaded(DEFAULT_YAW_CASCADED, I_BODY, 100.0, 1, LAG, margin=1.0 - v.max_root_magnitude + 1e-6)
+    strict = sampled_cascaded(
+        DEFAULT_YAW_CASCADED, I_BODY, 100.0, 1, LAG, target=StabilityTarget(v.decay_per_s + 1e-6, 0.0)
+    )
     assert not strict.stable
+    assert strict.offending_roots()
+    damped = sampled_cascaded(
+        DEFAULT_YAW_CASCADED, I_BODY, 100.0, 1, LAG, target=StabilityTarget(0.0, v.damping + 1e-6)
+    )
+    assert not damped.stable
+
+
+# --- the margin in continuous-time terms: the same at every loop rate (issue 15) --------------------------
+
+
+def test_the_decay_target_maps_to_a_circle_that_widens_with_the_rate() -> None:
+    t = StabilityTarget(2.0, 0.1)
+    assert t.radius(100.0) == pytest.approx(math.exp(-0.02))  # 0.9802: the old 0.02 margin at 100 Hz
+    assert t.radius(200.0) == pytest.approx(math.exp(-0.01))
+    assert t.settling_s() == pytest.approx(math.log(50.0) / 2.0)
+    decay, damping = mode_decay_and_damping(complex(0.98, 0.0), 100.0)
+    assert decay == pytest.approx(-100.0 * math.log(0.98))
+    assert damping == pytest.approx(1.0)
+    decay, damping = mode_decay_and_damping(complex(-0.5, 0.0), 100.0)  # rings at Nyquist
+    assert damping == pytest.approx(math.log(2.0) / math.hypot(math.log(2.0), math.pi))
+
+
+@pytest.mark.parametrize("rate_hz", [60.0, 100.0, 150.0, 200.0, 250.0, 400.0, 500.0, 1000.0, 2000.0])
+def test_a_faster_loop_is_never_refused_for_the_same_continuous_behaviour(rate_hz: float) -> None:
+    # the shipped defaults at the daemon's delay and lag: the old fixed |z| < 0.98 refused 200 Hz (|z| 0.987)
+    cont, samp = check_cascaded(DEFAULT_YAW_CASCADED, I_BODY, rate_hz, 1, LAG)
+    assert cont.stable
+    assert samp.stable
+    assert samp.decay_per_s >= DEFAULT_TARGET.min_decay_per_s
+
+
+def test_the_continuous_time_margin_converges_with_the_rate() -> None:
+    # the slowest mode's decay is a property of the motion: within 1 % from 200 Hz to 2 kHz
+    decays = [sampled_cascaded(DEFAULT_YAW_CASCADED, I_BODY, f, 1, LAG).decay_per_s for f in (200.0, 500.0, 2000.0)]
+    assert max(decays) - min(decays) < 0.01 * min(decays)
+    # while |z| of the same mode moves towards 1 as the rate goes up
+    radii = [sampled_cascaded(DEFAULT_YAW_CASCADED, I_BODY, f, 1, LAG).max_root_magnitude for f in (200.0, 2000.0)]
+    assert radii[1] > radii[0] > 0.98
+
+
+@pytest.mark.parametrize("rate_hz", [100.0, 200.0, 1000.0])
+def test_a_slow_or_ringing_loop_fails_at_every_rate(rate_hz: float) -> None:
+    # integral action far too slow: a mode decaying at ~0.04 /s (settling in ~100 s) fails whatever the rate
+    slow = CascadedGains.from_flat(4.173, 0.04, 0.729, 1.447, 0.002397)
+    with pytest.raises(StabilityError, match=r"slowest mode decays at 0\.0"):
+        check_cascaded(slow, I_BODY, rate_hz, 1, LAG)
+    # a PD that rings (s = -3.2 ± 40j, damping 0.08): decays fast enough, fails the damping target, |z| < 1
+    ringing = sampled_single(PidGains(55.2, 0.0, 0.2208), I_BODY, rate_hz * 5.0, 0, 0.0)
+    assert ringing.max_root_magnitude < 1.0
+    assert ringing.decay_per_s > DEFAULT_TARGET.min_decay_per_s
+    assert ringing.damping < DEFAULT_TARGET.min_damping
+    assert not ringing.stable
+    assert "damping" in ringing.describe()
+
+
+def test_the_daemon_starts_at_200_hz_with_the_defaults() -> None:
+    from spero_onboard.allocation.config import ActuatorConfig
+    from spero_onboard.control.config import ControlConfig
+    from spero_onboard.modes.config import ModesConfig
+    from spero_onboard.modes.core import FlightModeCore
+
+    for hz in (100.0, 200.0, 500.0):
+        FlightModeCore(ModesConfig(), ControlConfig(loop_hz=hz), ActuatorConfig(), P)  # raised at 200 Hz before
 
 
 def test_sampled_loop_converges_to_continuous_at_high_rate() -> None:
     # The discrete closed loop (no delay, no lag) tends to the continuous one: z = exp(sT).
     g = PidGains(2.0, 4.0, 0.3)
     rate = 20000.0
-    v = sampled_single(g, I_BODY, rate, 0, 0.0, margin=0.0)
+    v = sampled_single(g, I_BODY, rate, 0, 0.0, target=UNIT_CIRCLE)
     s_roots = np.roots(single_polynomial(g, I_BODY))
     z_roots = [complex(z) for z in v.roots if abs(z) > 1e-6]  # drop the derivative's state at z ~ 0
     for s in s_roots:
@@ -149,8 +218,8 @@ def test_sampled_loop_converges_to_continuous_at_high_rate() -> None:
 
 def test_delay_and_lag_add_states_and_destabilise() -> None:
     g = PidGains(20.0, 10.0, 2.0)  # fast: fine without delay at 100 Hz, not with a tick and the lag
-    ideal = sampled_single(g, I_BODY, 100.0, 0, 0.0, margin=0.0)
-    real = sampled_single(g, I_BODY, 100.0, 1, LAG, margin=0.0)
+    ideal = sampled_single(g, I_BODY, 100.0, 0, 0.0, target=UNIT_CIRCLE)
+    real = sampled_single(g, I_BODY, 100.0, 1, LAG, target=UNIT_CIRCLE)
     assert len(real.roots) == len(ideal.roots) + 2
     assert real.max_root_magnitude > ideal.max_root_magnitude
 
@@ -158,7 +227,7 @@ def test_delay_and_lag_add_states_and_destabilise() -> None:
 def test_zero_integral_gain_drops_the_integrator() -> None:
     g = CascadedGains.from_flat(2.0, 0.0, 0.3, 0.6, 0.0)
     assert len(cascaded_polynomial(g, I_BODY)) == 4
-    v = sampled_cascaded(g, I_BODY, 100.0, 1, LAG, margin=0.0)
+    v = sampled_cascaded(g, I_BODY, 100.0, 1, LAG, target=UNIT_CIRCLE)
     assert all(abs(z - 1.0) > 1e-6 for z in v.roots)
     assert "outer.I" not in discrete_loop(g, I_BODY, 100.0, 1, LAG).state_names
 

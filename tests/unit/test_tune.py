@@ -20,7 +20,7 @@ from spero_onboard.analysis.tune import (
     tune,
 )
 from spero_onboard.control.gains import DEFAULT_YAW_CASCADED, DEFAULT_YAW_SINGLE, PAPER_YAW_SINGLE, PidGains
-from spero_onboard.control.stability import check_loop, single_polynomial
+from spero_onboard.control.stability import UNIT_CIRCLE, check_loop, single_polynomial
 from spero_onboard.core.params import VehicleParams
 
 pytestmark = pytest.mark.unit
@@ -35,7 +35,7 @@ def test_sampled_tune_lowers_the_cost_and_passes_the_sampled_check() -> None:
     assert not result.initial.stable
     assert result.history[-1] < result.history[0]
     assert result.final.stable
-    check_loop(result.gains, problem.eta, problem.rate_hz, problem.delay_ticks, problem.lag_s, margin=problem.margin)
+    check_loop(result.gains, problem.eta, problem.rate_hz, problem.delay_ticks, problem.lag_s, target=problem.target)
     assert all(0.0 < g <= 100.0 for g in result.gains.as_flat())
 
 
@@ -52,7 +52,7 @@ def test_continuous_tune_from_unity_lowers_j() -> None:
 
 
 def test_penalty_pushes_unstable_gains_above_stable_ones() -> None:
-    problem = Problem(architecture="single", model="sampled", margin=0.0)
+    problem = Problem(architecture="single", model="sampled", target=UNIT_CIRCLE)
     stable = np.log10(np.array(DEFAULT_YAW_SINGLE.as_tuple()))
     unstable = np.log10(np.array([1.0, 1.0, 10.0]))  # kd/T far too large: |z| >> 1
     # inside the target the objective is J itself; outside it is penalised far above
@@ -112,12 +112,33 @@ def test_lambda_defaults_and_effort_weighting() -> None:
     assert high.j == pytest.approx(high.iae + high.effort)
 
 
-def test_progress_bar_is_plain_text() -> None:
-    stream = io.StringIO()
-    bar = ProgressBar(4, stream, width=8)
+def test_progress_bar_is_plain_lines_when_not_a_terminal() -> None:
+    stream = io.StringIO()  # a pipe or a log file: no terminal control codes, one line per 10 %
+    bar = ProgressBar(20, stream)
+    for k in range(1, 21):
+        bar.update(k, f"iter {k}")
+    bar.close()
+    lines = stream.getvalue().splitlines()
+    assert lines[0] == "gains tune:   5% iter 1"
+    assert lines[-1] == "gains tune: 100% iter 20"
+    assert 10 <= len(lines) <= 12
+    assert "\r" not in stream.getvalue()
+    assert "\x1b" not in stream.getvalue()
+
+
+class FakeTerminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_bar_is_a_live_bar_on_a_terminal() -> None:
+    stream = FakeTerminal()
+    bar = ProgressBar(4, stream)
+    assert bar._rich is not None  # rich draws it
     bar.update(2, "half")
     bar.close()
-    assert "[####----]  50% half" in stream.getvalue()
+    assert "gains tune" in stream.getvalue()
+    assert "half" in stream.getvalue()
 
 
 def test_step_metrics_of_a_known_first_order_response() -> None:
