@@ -1,138 +1,138 @@
-"""The plots of a flight (``spero-onboard plot DIR``): trajectory, errors with phase boundaries, timeline.
+"""``spero-onboard plot DIR``: the paper's figures and the per-phase RMSE table of a flight, real or simulated.
 
-Reads ``DIR/trace.json`` (written by ``spero-onboard sim --out DIR``) and writes PNGs beside it:
-``trajectory.png`` (the paper's 3-D trajectory figure: commanded against measured), ``errors.png``
-(the paper's error figure: position and attitude error traces with the phase boundaries) and
-``timeline.png`` (rotor speed, counterbalance configuration, centre of pressure, wing state).
+DIR is any of:
+
+- a run directory of the daemon's own logs (``[daemon] log_dir``/NNNN-..., copied from the Pi): read with
+  ``spero_onboard.logs.flight_data.read_run`` — the measured pose the daemon relayed against FC2's setpoints;
+- a log directory holding run directories: every run, each into its own directory;
+- a directory written by ``spero-onboard sim --out DIR`` (``trace.json``): the sim's truth against FC2's
+  setpoint. Its daemon's logs are in ``DIR/run/logs/`` and plot like a real flight's.
+
+The figures (``spero_onboard.analysis.flight_plots``): ``trajectory.png``, ``errors.png``, ``timeline.png``,
+``transitions.png``, ``rmse.md`` / ``rmse.json``; with ``--fc1-ulog`` / ``--fc2-ulog`` (the boards' PX4 ULog
+files) also ``merged.png``: the boards' own estimate, setpoints and outputs on the daemon's timeline.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
+import numpy as np
+
 from sim.record import SimRecord
-from spero_onboard.core.states import FlightState
-
-_PHASE_COLOURS = {
-    FlightState.VTOL: "#d8f0d8",
-    FlightState.DECELERATION_PREPARATION: "#fde2c8",
-    FlightState.ROTOR_DECELERATION: "#fbd0a8",
-    FlightState.FORWARD_FLIGHT_INITIATION: "#f9bd88",
-    FlightState.FORWARD_FLIGHT: "#fff3b0",
-    FlightState.VTOL_INITIATION: "#cfe3f7",
-    FlightState.ROTOR_ACCELERATION: "#b3d1f0",
-}
+from spero_onboard.logs.flight_data import Flight, FlightLogError, Track, is_run_dir, read_run
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+def flight_from_sim(rec: SimRecord) -> Flight:
+    """The sim's per-tick trace as a ``Flight`` (truth against FC2's setpoint, the true mechanisms)."""
+    col = {name: np.asarray(rec.column(name), dtype=float) for name in _columns()}
+    t = col["t_s"]
+    flight = Flight(
+        source=f"sim trace ({rec.scenario}, seed {rec.seed})",
+        title=f"{rec.scenario} (sim, truth)",
+        t0_ns=0,
+        t_s=t,
+        state=col["state"].astype(np.int64),
+        pos_ned_m=np.column_stack([col["x_m"], col["y_m"], col["z_m"]]),
+        att_rad=np.column_stack([col["roll_rad"], col["pitch_rad"], col["yaw_rad"]]),
+        sp_pos_ned_m=np.column_stack([col["sp_x_m"], col["sp_y_m"], col["sp_z_m"]]),
+        sp_att_rad=np.column_stack([col["sp_roll_rad"], col["sp_pitch_rad"], col["sp_yaw_rad"]]),
+        landed=col["landed"] >= 0.5,
+        climbing=np.abs(col["climb_stick"]) > 1e-6,
+        state_changes=[(a, s, "") for s, a, _b in rec.state_sequence()],
+        events=[(ts, src, text) for ts, src, text in rec.events],
+    )
+    p = flight.panels
+    p["rotor (rad/s)"] = [("rotor speed (truth)", Track(t, col["rotor_speed_rad_s"]))]
+    p["counterbalance tilt (deg)"] = [
+        ("tilt left", Track(t, col["cb_tilt_left_deg"])),
+        ("tilt right", Track(t, col["cb_tilt_right_deg"])),
+    ]
+    p["counterbalance thrust (N)"] = [
+        ("left", Track(t, col["cb_thrust_left_n"])),
+        ("right", Track(t, col["cb_thrust_right_n"])),
+    ]
+    p["CoP rail aft (mm)"] = [("rail", Track(t, 1000.0 * col["cop_rail_m"]))]
+    p["wing flip (deg)"] = [
+        ("flip (0 opposite, 190 same)", Track(t, col["wing_flip_deg"])),
+        ("latched (x 190)", Track(t, 190.0 * col["wing_latched"])),
+    ]
+    p["FC2 VTOL state"] = [("vtol_state", Track(t, col["vtol_state"]))]
+    return flight
 
 
-def _shade_phases(ax: object, rec: SimRecord) -> None:
-    for state, t0, t1 in rec.state_sequence():
-        colour = _PHASE_COLOURS.get(state)
-        if colour is not None:
-            ax.axvspan(t0, t1, color=colour, lw=0)  # type: ignore[attr-defined]
-        ax.axvline(t0, color="0.6", ls="--", lw=0.6)  # type: ignore[attr-defined]
+def _columns() -> tuple[str, ...]:
+    from sim.record import COLUMNS
+
+    return COLUMNS
 
 
 def write_plots(rec: SimRecord, out_dir: Path) -> list[Path]:
-    import matplotlib
+    """The figures of a simulated flight (``spero-onboard sim --out`` calls this)."""
+    from spero_onboard.analysis.flight_plots import write_figures
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = rec.column("t_s")
-    paths: list[Path] = []
-
-    # 1. trajectory: NED shown as x north, y east, height up
-    fig = plt.figure(figsize=(8, 6))
-    ax = fig.add_subplot(projection="3d")
-    ax.plot(
-        rec.column("sp_x_m"),
-        rec.column("sp_y_m"),
-        [-z for z in rec.column("sp_z_m")],
-        "r-",
-        lw=1.2,
-        label="commanded (FC2 setpoint)",
-    )
-    ax.plot(rec.column("x_m"), rec.column("y_m"), [-z for z in rec.column("z_m")], "b-", lw=1.0, label="measured")
-    ax.set_xlabel("x north (m)")
-    ax.set_ylabel("y east (m)")
-    ax.set_zlabel("height (m)")
-    ax.set_title(f"{rec.scenario}: trajectory")
-    ax.legend(loc="upper left")
-    p = out_dir / "trajectory.png"
-    fig.savefig(p, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    paths.append(p)
-
-    # 2. errors with phase boundaries
-    fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
-    for name, label in (("x", "x"), ("y", "y"), ("z", "z")):
-        e = [a - b for a, b in zip(rec.column(f"{name}_m"), rec.column(f"sp_{name}_m"), strict=True)]
-        axes[0].plot(t, e, lw=0.9, label=label)
-    axes[0].set_ylabel("position error (m)")
-    for name in ("roll", "pitch", "yaw"):
-        e = [_wrap(a - b) for a, b in zip(rec.column(f"{name}_rad"), rec.column(f"sp_{name}_rad"), strict=True)]
-        axes[1].plot(t, e, lw=0.9, label=name)
-    axes[1].set_ylabel("attitude error (rad)")
-    axes[1].set_xlabel("time (s)")
-    for ax in axes:
-        _shade_phases(ax, rec)
-        ax.legend(loc="upper right", fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[0].set_title(f"{rec.scenario}: error between commanded and measured (shaded: flight phases)")
-    p = out_dir / "errors.png"
-    fig.savefig(p, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    paths.append(p)
-
-    # 3. timeline of the mechanisms
-    fig, axes = plt.subplots(5, 1, figsize=(11, 10), sharex=True)
-    axes[0].plot(t, rec.column("state"), drawstyle="steps-post", color="k", lw=1)
-    axes[0].set_yticks([int(s) for s in FlightState], [s.name for s in FlightState], fontsize=6)
-    axes[0].set_ylabel("state")
-    axes[1].plot(t, rec.column("rotor_speed_rad_s"), lw=1)
-    axes[1].set_ylabel("rotor (rad/s)")
-    axes[2].plot(t, rec.column("cb_tilt_left_deg"), lw=1, label="tilt left")
-    axes[2].plot(t, rec.column("cb_tilt_right_deg"), lw=1, ls="--", label="tilt right")
-    axes[2].set_yticks([-90, 0, 90], ["+z opp", "forward", "-z opp"])
-    axes[2].set_ylabel("counterbalances")
-    axes[2].legend(fontsize=7, loc="upper right")
-    ax2 = axes[2].twinx()
-    ax2.plot(t, rec.column("cb_thrust_left_n"), lw=0.6, color="tab:red", alpha=0.6)
-    ax2.plot(t, rec.column("cb_thrust_right_n"), lw=0.6, color="tab:purple", alpha=0.6)
-    ax2.set_ylabel("thrust (N)", fontsize=7)
-    axes[3].plot(t, [1000.0 * v for v in rec.column("cop_rail_m")], lw=1)
-    axes[3].set_ylabel("CoP aft (mm)")
-    axes[4].plot(t, rec.column("wing_flip_deg"), lw=1, label="flip angle")
-    axes[4].plot(t, [190.0 * v for v in rec.column("wing_latched")], lw=0.8, ls=":", label="latched")
-    axes[4].set_ylabel("wing (deg)")
-    axes[4].set_xlabel("time (s)")
-    axes[4].legend(fontsize=7, loc="upper right")
-    for ax in axes[1:]:
-        _shade_phases(ax, rec)
-        ax.grid(alpha=0.3)
-    axes[0].set_title(f"{rec.scenario}: rotor, counterbalances, centre of pressure, wing")
-    p = out_dir / "timeline.png"
-    fig.savefig(p, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    paths.append(p)
-    return paths
+    return write_figures(flight_from_sim(rec), out_dir)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dir", type=Path, help="a directory written by `spero-onboard sim --out DIR`")
+    parser.add_argument(
+        "dir", type=Path, help="a run directory of the daemon's logs, a log directory, or a `sim --out` directory"
+    )
+    parser.add_argument("--out", type=Path, help="where to write the figures (default: beside the data)")
+    parser.add_argument("--fc1-ulog", type=Path, help="FC1's PX4 ULog (.ulg) of the same flight")
+    parser.add_argument("--fc2-ulog", type=Path, help="FC2's PX4 ULog (.ulg) of the same flight")
+
+
+def plot_run(run_dir: Path, out: Path, ulogs: dict[str, Path]) -> list[Path]:
+    """The figures of one run of the daemon's logs (and, with the boards' ULogs, the merged timeline)."""
+    from spero_onboard.analysis.flight_plots import write_figures, write_merged_figure
+    from spero_onboard.logs.ulog import merge_ulog
+
+    flight = read_run(run_dir)
+    paths = write_figures(flight, out)
+    if ulogs:
+        boards = [merge_ulog(flight, name, path) for name, path in sorted(ulogs.items())]
+        paths.append(write_merged_figure(flight, boards, out))
+        for b in boards:
+            print(f"{b.name}: {b.path} aligned on {b.offset_source}: offset {b.offset_ns / 1e6:+.3f} ms")
+            for note in b.notes:
+                print(f"WARNING {note}")
+    for note in flight.notes:
+        print(f"note: {note}")
+    return paths
 
 
 def run(args: argparse.Namespace) -> int:
-    trace = args.dir / "trace.json"
-    if not trace.exists():
-        print(f"spero-onboard plot: {trace} not found (run `spero-onboard sim --out {args.dir}` first)")
+    d: Path = args.dir
+    ulogs = {k: v for k, v in (("fc1", args.fc1_ulog), ("fc2", args.fc2_ulog)) if v is not None}
+    for path in ulogs.values():
+        if not path.is_file():
+            print(f"spero-onboard plot: {path} not found")
+            return 2
+    try:
+        if (d / "trace.json").exists() and not ulogs:
+            paths = write_plots(SimRecord.load_trace(d / "trace.json"), args.out or d)
+        elif is_run_dir(d):
+            paths = plot_run(d, args.out or d, ulogs)
+        elif d.is_dir() and any(is_run_dir(r) for r in sorted(d.iterdir())):
+            runs = [r for r in sorted(d.iterdir()) if is_run_dir(r)]
+            if ulogs and len(runs) > 1:
+                print(f"spero-onboard plot: {d} holds {len(runs)} runs: give the one the ULog files belong to")
+                return 2
+            paths = []
+            for r in runs:
+                paths += plot_run(r, (args.out / r.name) if args.out else r, ulogs)
+        else:
+            print(
+                f"spero-onboard plot: {d} holds no flight: want a run directory of the daemon's logs "
+                "(events-*.jsonl, flight-*.tlog, inputs-*.sprl), a log directory of those, or a "
+                "`spero-onboard sim --out` directory (trace.json)"
+            )
+            return 2
+    except FlightLogError as exc:
+        print(f"spero-onboard plot: {exc}")
         return 2
-    for p in write_plots(SimRecord.load_trace(trace), args.dir):
+    for p in paths:
         print(p)
     return 0

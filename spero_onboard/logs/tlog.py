@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from spero_onboard.logs.files import FlushTimer, SegmentedFile
@@ -87,3 +88,49 @@ class TlogWriter:
     @property
     def path(self) -> Path:
         return self.file.path
+
+
+# --- reader -------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class TlogFrame:
+    """One record of a tlog: the stamp (Unix us), the frame's message id, sender and its bytes."""
+
+    t_us: int
+    msg_id: int
+    src_system: int
+    src_component: int
+    raw: bytes
+
+
+def read_frames(path: Path, wanted: frozenset[int] | None = None) -> tuple[list[TlogFrame], str]:
+    """Every record of a tlog (only message ids in ``wanted`` when given), without decoding: the frame's header
+    is read for the id and sender, so a caller decodes only what it needs (pymavlink's ``decode``). Returns
+    (frames, problem): a record that is not one whole MAVLink frame ends the read, named in ``problem``
+    ("" = the file read to its end; a cut-off last record, the writer killed mid-write, is no problem)."""
+    data = path.read_bytes()
+    out: list[TlogFrame] = []
+    off = 0
+    n = len(data)
+    while off + 8 < n:
+        (t_us,) = _STAMP.unpack_from(data, off)
+        p = off + 8
+        magic = data[p]
+        if magic == MAVLINK2_MAGIC and p + 10 <= n:
+            size = 12 + data[p + 1] + (13 if data[p + 2] & 1 else 0)
+            msg_id = data[p + 7] | (data[p + 8] << 8) | (data[p + 9] << 16)
+            src_sys, src_comp = data[p + 5], data[p + 6]
+        elif magic == MAVLINK1_MAGIC and p + 6 <= n:
+            size = 8 + data[p + 1]
+            msg_id, src_sys, src_comp = data[p + 5], data[p + 3], data[p + 4]
+        else:
+            if p + 10 > n:
+                break  # cut off inside the last record
+            return out, f"{path}: byte {p} is not the start of a MAVLink frame (0x{magic:02x}): read stops there"
+        if p + size > n:
+            break
+        if wanted is None or msg_id in wanted:
+            out.append(TlogFrame(int(t_us), msg_id, src_sys, src_comp, data[p : p + size]))
+        off = p + size
+    return out, ""
