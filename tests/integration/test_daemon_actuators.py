@@ -1,5 +1,6 @@
 """``spero-onboard actuators test`` against pymavlink board stand-ins: refused without the props-off
-confirmation or with FC2 armed; otherwise one DO_SET_ACTUATOR to FC1 with only that set, ACKed, exit 0.
+confirmation or with FC2 armed; otherwise one DO_SET_ACTUATOR to FC1 with only that set, ACKed, then the set
+put back (tests/integration/test_actuators_restore.py has the read-back against the emulated boards), exit 0.
 And SIGTERM while a board is armed: the daemon keeps control, says so, and stops on the second SIGTERM
 after driving the actuators to their safe values."""
 
@@ -77,17 +78,23 @@ def test_refused_while_fc2_armed(tmp_path: Path) -> None:
 def test_one_set_sent_and_acknowledged(tmp_path: Path) -> None:
     p1, p2 = Peer(0, 1), Peer(0, 2)
     try:
-        code, out, err = _run_cli(_config(tmp_path, p1, p2, True), "cb_tilt_left", "0.25", peers=(p1, p2))
+        code, out, err = _run_cli(
+            _config(tmp_path, p1, p2, True), "cb_tilt_left", "0.25", "--hold", "0.1", peers=(p1, p2)
+        )
     finally:
         p1.close()
         p2.close()
     assert code == 0, err
     assert "set 4 (cb_tilt_left) = +0.250 accepted" in out
-    (cmd,) = [m for m in p1.received if m.get_type() == "COMMAND_LONG" and m.command == 187]
-    assert cmd.target_system == 1
+    cmd, back = [m for m in p1.received if m.get_type() == "COMMAND_LONG" and m.command == 187]
+    for c in (cmd, back):
+        assert c.target_system == 1
+        assert all(math.isnan(v) for v in (c.param1, c.param2, c.param3, c.param5, c.param6))
+        assert c.param7 == 0.0
     assert cmd.param4 == pytest.approx(0.25)
-    assert all(math.isnan(v) for v in (cmd.param1, cmd.param2, cmd.param3, cmd.param5, cmd.param6))
-    assert cmd.param7 == 0.0
+    # the stand-in reports FC1 disarmed and no outputs: put back to the ARMED configuration (-z opposite)
+    assert back.param4 == pytest.approx(1.0)
+    assert "restored to +1.000" in out
     assert not [m for m in p2.received if m.get_type() == "COMMAND_LONG" and m.command == 187]
 
 
