@@ -32,7 +32,7 @@ from spero_onboard.control.gains import (
     CascadedGains,
     PidGains,
 )
-from spero_onboard.control.stability import UNIT_CIRCLE, discrete_loop, sampled_verdict
+from spero_onboard.control.stability import DEFAULT_TARGET, UNIT_CIRCLE, discrete_loop, sampled_verdict
 from spero_onboard.core.params import VehicleParams
 
 SINGLE_COLOUR = "tab:blue"
@@ -225,43 +225,51 @@ def instability_figure(out: Path, sampled_grid: int = 45) -> list[str]:
 
 
 def sampled_rate_figure(out: Path) -> list[str]:
-    """Largest |z| of the paper's cascaded set and of the defaults against the loop rate."""
+    """The paper's cascaded set and the defaults against the loop rate: the largest |z| (left, with the decay
+    target mapped to each rate) and the same loops in continuous-time terms (right: the slowest mode's decay
+    rate, which the check's target bounds the same way at every rate)."""
     plt = _plt()
     eta = VehicleParams().i_body_z_kg_m2
+    target = DEFAULT_TARGET
     rates = np.logspace(np.log10(20.0), np.log10(5000.0), 120)
-    fig, (ax, zoom) = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig, (ax, decay_ax) = plt.subplots(1, 2, figsize=(12, 4.5))
     lines: list[str] = []
     for gains, name, colour in (
         (PAPER_YAW_CASCADED, "paper cascaded", "tab:red"),
         (DEFAULT_YAW_CASCADED, "default cascaded", CASCADED_COLOUR),
     ):
         for delay, lag, style in ((0, 0.0, "-"), (1, 0.04, "--")):
-            radius = [
-                sampled_verdict(discrete_loop(gains, eta, float(f), delay, lag), UNIT_CIRCLE).max_root_magnitude
-                for f in rates
-            ]
-            for a in (ax, zoom):
-                a.plot(rates, radius, style, color=colour, label=f"{name}, delay {delay}, lag {lag:g} s")
+            verdicts = [sampled_verdict(discrete_loop(gains, eta, float(f), delay, lag), target) for f in rates]
+            radius = [v.max_root_magnitude for v in verdicts]
+            label = f"{name}, delay {delay}, lag {lag:g} s"
+            ax.plot(rates, radius, style, color=colour, label=label)
+            decay_ax.plot(rates, [max(v.decay_per_s, 1e-3) for v in verdicts], style, color=colour, label=label)
             stable_rates = [float(f) for f, rr in zip(rates, radius, strict=True) if rr < 1.0]
-            margin_rates = [float(f) for f, rr in zip(rates, radius, strict=True) if rr < 0.98]
+            passing = [float(f) for f, v in zip(rates, verdicts, strict=True) if v.stable]
             lines.append(
                 f"| {name} | {delay} | {lag:g} | "
                 + (f"{min(stable_rates):.0f} Hz |" if stable_rates else "none up to 5 kHz |")
-                + (f" {min(margin_rates):.0f}–{max(margin_rates):.0f} Hz |" if margin_rates else " none |")
+                + (f" {min(passing):.0f}–{max(passing):.0f} Hz |" if passing else " none |")
             )
-    for a in (ax, zoom):
-        a.axhline(1.0, color="k", lw=0.8)
-        a.axhline(0.98, color="k", lw=0.8, ls=":")
+    ax.plot(rates, [target.radius(float(f)) for f in rates], color="k", lw=0.8, ls=":")
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_ylim(0.9, 1.1)
+    ax.set_title(
+        f"largest |z|; dotted: the decay target mapped per rate, exp(-{target.min_decay_per_s:g}/f)", fontsize=9
+    )
+    decay_ax.axhline(target.min_decay_per_s, color="k", lw=0.8, ls=":")
+    decay_ax.set_yscale("log")
+    decay_ax.set_ylabel("slowest mode's decay rate (1/s)")
+    decay_ax.set_title(
+        f"the same loops in continuous-time terms; dotted: the target {target.min_decay_per_s:g} /s", fontsize=9
+    )
+    for a in (ax, decay_ax):
         a.axvline(100.0, color="grey", lw=0.8, ls=":")
         a.set_xscale("log")
         a.set_xlabel("loop rate (Hz)")
-        a.set_ylabel("largest |z|")
         a.grid(alpha=0.3, which="both")
-    ax.set_yscale("log")
-    ax.set_title("largest root magnitude vs loop rate", fontsize=10)
-    zoom.set_ylim(0.95, 1.02)
-    zoom.set_title("zoom: unit circle (solid) and the 0.98 margin (dotted)", fontsize=10)
-    ax.legend(fontsize=8)
+    ax.set_ylabel("largest |z|")
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "sampled_vs_rate.png", dpi=110)
     plt.close(fig)
@@ -350,7 +358,8 @@ def main(argv: list[str] | None = None) -> int:
     print("\n".join(instability_figure(out)))
     print("\n### Lowest stable loop rate (largest |z| < 1)\n")
     print(
-        "| set | delay (ticks) | lag (s) | lowest stable rate | rates passing the 0.98 margin |\n|---|---|---|---|---|"
+        "| set | delay (ticks) | lag (s) | lowest stable rate | rates passing the target "
+        "(decay >= 2 /s, damping >= 0.1) |\n|---|---|---|---|---|"
     )
     print("\n".join(sampled_rate_figure(out)))
     if not args.quick:

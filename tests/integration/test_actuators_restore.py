@@ -9,17 +9,12 @@ hold, which the old `--hold` could not restore)."""
 from __future__ import annotations
 
 import argparse
-import math
-import os
+import contextlib
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil
 
 from sim.px4.realtime import RealtimeSim
 from spero_onboard.app import cli_actuators
@@ -32,35 +27,31 @@ pytestmark = pytest.mark.integration
 @pytest.fixture
 def boards() -> Iterator[RealtimeSim]:
     sim = RealtimeSim(free_udp_port(), free_udp_port())
+    try:
+        yield sim
+    finally:
+        sim.close()
+
+
+@contextlib.contextmanager
+def running(sim: RealtimeSim) -> Iterator[None]:
+    """The boards on their own real-time thread while the command runs (as for any outside tool)."""
     stop = threading.Event()
     thread = threading.Thread(target=sim.run, kwargs={"stop": stop}, daemon=True)
     thread.start()
     try:
-        yield sim
+        yield
     finally:
         stop.set()
         thread.join(5.0)
-        sim.close()
 
 
 def _as_a_previous_user(sim: RealtimeSim, set_index: int, value: float, arm: bool) -> None:
-    """Latch ``value`` on set ``set_index`` (0-based) as the daemon would have, and arm FC1 if asked."""
-    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{sim.fc1.port}", source_system=1, source_component=191)
-    try:
-        params = [math.nan] * 6
-        params[set_index] = value
-        deadline = time.monotonic() + 20.0
-        while time.monotonic() < deadline:
-            conn.mav.heartbeat_send(18, 8, 0, 0, 0)
-            conn.mav.command_long_send(1, 1, 187, 0, *params, 0.0)
-            if arm and not sim.fc1.armed:
-                conn.mav.command_long_send(1, 1, 400, 0, 1.0, 0, 0, 0, 0, 0, 0)
-            conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
-            if sim.fc1.actuator_values[set_index] == pytest.approx(value) and sim.fc1.armed == arm:
-                return
-        raise AssertionError(f"FC1 did not take the setup: armed {sim.fc1.armed}, {sim.fc1.actuator_values}")
-    finally:
-        conn.close()
+    """What an earlier user (the daemon, a calibration) left on FC1: ``value`` latched on set ``set_index``
+    (0-based), FC1 armed or not. Set on the emulated board itself, before its thread runs: over UDP it would
+    make the test the board's partner, which PX4 keeps for the whole run (and then answers only it)."""
+    sim.fc1.actuator_values[set_index] = value
+    sim.fc1.armed = arm
 
 
 def _args(config: Path, *argv: str) -> argparse.Namespace:
@@ -78,23 +69,23 @@ def test_armed_the_set_goes_back_to_what_fc1_was_outputting(
     boards: RealtimeSim, tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, index: int
 ) -> None:
     _as_a_previous_user(boards, index, 0.4, arm=True)
-    seen: list[float] = []
-    rc = cli_actuators.run(_args(_config(tmp_path, boards), name, "-0.9", "--hold", "0.3"))
-    seen.append(boards.fc1.actuator_values[index])
+    with running(boards):
+        rc = cli_actuators.run(_args(_config(tmp_path, boards), name, "-0.9", "--hold", "0.3"))
     out = capsys.readouterr().out
     assert rc == 0, out
     assert f"found at +0.400: FC1's output MAIN{index + 1} = 1700 us (SERVO_OUTPUT_RAW" in out
     assert "-0.900 accepted by fc1 (armed: the output moves)" in out
     assert "restored to +0.400" in out
     assert boards.fc1.actuator_values[index] == pytest.approx(0.4)  # the board's latched value, as found
-    assert boards.fc1.actuator_commands >= 3  # the setup's, the test's, the restore
+    assert boards.fc1.actuator_commands == 2  # the test's and the restore
 
 
 def test_disarmed_the_set_goes_to_the_value_the_daemon_commands_on_arming(
     boards: RealtimeSim, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     _as_a_previous_user(boards, 4, 0.25, arm=False)
-    rc = cli_actuators.run(_args(_config(tmp_path, boards), "cb_tilt_right", "0.6", "--hold", "0.1"))
+    with running(boards):
+        rc = cli_actuators.run(_args(_config(tmp_path, boards), "cb_tilt_right", "0.6", "--hold", "0.1"))
     out = capsys.readouterr().out
     assert rc == 0, out
     assert "FC1 is disarmed: PX4 outputs the disarmed PWM, the latched value cannot be read" in out
@@ -104,7 +95,8 @@ def test_disarmed_the_set_goes_to_the_value_the_daemon_commands_on_arming(
 def test_leave_keeps_the_test_value_and_says_so(
     boards: RealtimeSim, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    rc = cli_actuators.run(_args(_config(tmp_path, boards), "cop_rail", "0.5", "--leave"))
+    with running(boards):
+        rc = cli_actuators.run(_args(_config(tmp_path, boards), "cop_rail", "0.5", "--leave"))
     out = capsys.readouterr().out
     assert rc == 0, out
     assert "LEFT at +0.500 on FC1 (--leave)" in out
