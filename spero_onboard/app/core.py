@@ -40,7 +40,7 @@ from spero_onboard.app.lift_ff import PX4_CUSTOM_MAIN_MODE_OFFBOARD, TYPE_MASK_P
 from spero_onboard.app.ports import InputRecorder, ModeCorePort, NullRecorder, RelayPort
 from spero_onboard.app.preflight import LoopHealth, Preflight, PreflightResult
 from spero_onboard.app.state_file import PersistedState, StateFile
-from spero_onboard.app.telemetry import hash_number, link_values, named_values, version_number
+from spero_onboard.app.telemetry import DRY_RUN_NAMES, hash_number, link_values, named_values, version_number
 from spero_onboard.config.schema import Config
 from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, VtolMode
@@ -75,8 +75,6 @@ KILL_REPEAT_S = 0.2  # force-disarm on kill repeats this often until both boards
 VTOL_RETRY_S = 1.0
 GROUND_KILL_HOLD_S = 1.0  # a ground kill is held this long (the KILL state then needs arm off, command NULL)
 HORIZONTAL_SPEED_MAX_AGE_S = 0.3
-#: --dry-run: the NAMED_VALUE_FLOAT names of actuator sets 1..6 (what would have gone to FC1)
-DRY_RUN_NAMES = ("dry_rotor", "dry_cb_l", "dry_cb_r", "dry_tilt_l", "dry_tilt_r", "dry_rail")
 _ORIGIN_TYPES = frozenset({"HEARTBEAT", "LOCAL_POSITION_NED", "GPS_GLOBAL_ORIGIN"})  # what _origin_on_message reads
 
 
@@ -513,16 +511,6 @@ class DaemonCore:
                 self._last_vtol_ns = now_ns
                 self.counters.vtol_requests += 1
 
-    def _dry_run_actuators(self, now_ns: int, values: tuple[float, ...]) -> None:
-        """--dry-run: what would have gone to FC1, to the events log (``recorder``) and, as NAMED_VALUE_FLOAT
-        ``DRY_RUN_NAMES`` to FC1 (so in the tlog and FC1's ulog, MAVExplorer: ``NAMED_VALUE_FLOAT[dry_rotor]``)."""
-        self.counters.dry_run_actuator_values += 1
-        self.recorder.record("dry_run_actuators", now_ns, values)
-        if self.fc1.link_up(now_ns):
-            boot_ms = (now_ns - self.start_ns) // 1_000_000
-            for name, v in zip(DRY_RUN_NAMES, values, strict=True):
-                self.fc1.named_value_float(name, v, now_ns, boot_ms)  # NaN (leave unchanged) is not sent
-
     def _lift_feedforward(self, now_ns: int, inputs: ModeInputs, out: ModeOutput) -> None:
         """[control] lift_feedforward: FC2 in offboard through the transitions (spero_onboard/app/lift_ff.py)."""
         assert self.lift_ff is not None
@@ -584,6 +572,16 @@ class DaemonCore:
                 s.send_message(msg, now_ns)
                 mgr.mark_sent(now_s)
                 self.counters.origins_sent += 1
+
+    def _dry_run_actuators(self, now_ns: int, values: tuple[float, ...]) -> None:
+        """--dry-run: what would have gone to FC1, to the events log (``recorder``) and, as NAMED_VALUE_FLOAT
+        ``DRY_RUN_NAMES`` to FC1 (so in the tlog and FC1's ulog, MAVExplorer: ``NAMED_VALUE_FLOAT[dry_rotor]``)."""
+        self.counters.dry_run_actuator_values += 1
+        self.recorder.record("dry_run_actuators", now_ns, values)
+        if self.fc1.link_up(now_ns):
+            boot_ms = (now_ns - self.start_ns) // 1_000_000
+            for name, v in zip(DRY_RUN_NAMES, values, strict=True):
+                self.fc1.named_value_float(name, v, now_ns, boot_ms)  # NaN (leave unchanged) is not sent
 
     def _telemetry(self, now_ns: int, out: ModeOutput, mocap_healthy: bool) -> None:
         if now_ns < self._next_telemetry_ns:

@@ -45,6 +45,8 @@ LINK_KEYS: frozenset[str] = frozenset(
         "cb_thrust_right_n",
     }
 )
+#: --dry-run: the NAMED_VALUE_FLOAT names of actuator sets 1..6, what would have gone to FC1 (app/core.py)
+DRY_RUN_NAMES = ("dry_rotor", "dry_cb_l", "dry_cb_r", "dry_tilt_l", "dry_tilt_r", "dry_rail")
 _UNITS = {"rad", "s", "m", "n", "deg", "s2", "cmd", "model", "target"}
 
 

@@ -9,9 +9,10 @@ from dataclasses import dataclass, field, replace
 
 import pytest
 
-from spero_onboard.app.core import DRY_RUN_NAMES, DaemonCore, rotor_angle_rad, wing_flip_deg
+from spero_onboard.app.core import DaemonCore, rotor_angle_rad, wing_flip_deg
 from spero_onboard.app.preflight import Preflight
 from spero_onboard.app.state_file import StateFile
+from spero_onboard.app.telemetry import DRY_RUN_NAMES
 from spero_onboard.config import parse_config
 from spero_onboard.core.clock import ManualClock
 from spero_onboard.core.messages import ActuatorSetpoint, Event, ModeInputs, ModeOutput
