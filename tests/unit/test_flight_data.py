@@ -3,6 +3,7 @@ board's boot clock against the daemon's from its TIMESYNC requests (spero_onboar
 
 from __future__ import annotations
 
+import math
 import struct
 from pathlib import Path
 
@@ -56,3 +57,53 @@ def test_board_clock_keeps_each_boot_and_follows_drift() -> None:
     assert np.array_equal(clock.to_daemon_ns([5_000_000_000], 0), [7_000_000_000])
     with pytest.raises(FlightLogError, match="no TIMESYNC"):
         BoardClock.from_requests([]).boot_for(0, 1)
+
+
+def test_read_run_puts_the_logs_on_one_timeline_and_takes_a_dry_runs_values(tmp_path: Path) -> None:
+    """A run directory written with the daemon's own writers: the events log (states, the dry run's values) and
+    a tlog holding the ODOMETRY the daemon sent and FC2's setpoint and landed state."""
+    from spero_onboard.logs.events import EventLogWriter
+    from spero_onboard.logs.flight_data import read_run
+    from spero_onboard.logs.tlog import TlogWriter
+
+    epoch = 1_797_000_000_000_000_000
+    t0 = 50_000_000_000  # the daemon clock at start (monotonic, not zero on the Pi)
+    ev = EventLogWriter(tmp_path, {"run": "r"}, epoch_offset_ns=epoch, max_file_bytes=1 << 20, flush_interval_ns=1)
+    tl = TlogWriter(tmp_path, epoch_offset_ns=epoch, max_file_bytes=1 << 20, flush_interval_ns=1)
+    ev.event(t0, "notice", "spero-onboard test starting", "SETTLING")
+    ev.state_change(t0 + 500_000_000, "SETTLING", "DISARMED", "")
+    ev.state_change(t0 + 2_000_000_000, "DISARMED", "ARMED", "arm")
+    daemon1 = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+    fc2 = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    for k in range(150):  # 3 s at 50 Hz
+        t = t0 + k * 20_000_000
+        odo = mavlink.MAVLink_odometry_message(
+            t // 1000, 1, 12, 0.01 * k, 0.0, -1.0, [1.0, 0.0, 0.0, 0.0], *([math.nan] * 6), [math.nan] * 21,
+            [math.nan] * 21, 0, 1, 100,
+        )  # fmt: skip
+        tl.record("out", "fc1", t + 1_000_000, bytes(odo.pack(daemon1)))
+        if k % 5 == 0:
+            sp = mavlink.MAVLink_position_target_local_ned_message(k, 1, 0x9C0, 0.01 * k, 0.0, -1.2, *([0.0] * 8))
+            tl.record("in", "fc2", t, bytes(sp.pack(fc2)))
+            tl.record("in", "fc2", t, bytes(mavlink.MAVLink_extended_sys_state_message(3, 2).pack(fc2)))
+        if k % 25 == 0:
+            ev.dry_run_actuators(t, (0.1 * k / 25, -1.0, -1.0, 1.0, 1.0, math.nan))
+    ev.close()
+    tl.close()
+    f = read_run(tmp_path)
+    assert f.t0_ns == t0
+    assert f.t_s[0] == pytest.approx(0.0)  # the capture stamp (ODOMETRY.time_usec), not the send
+    assert f.t_s[-1] == pytest.approx(149 * 0.02)
+    assert [(round(t, 3), s.name) for t, s, _ in f.state_changes] == [(0.5, "DISARMED"), (2.0, "ARMED")]
+    assert f.state[np.searchsorted(f.t_s, 1.0)] == 0
+    assert f.state[np.searchsorted(f.t_s, 2.5)] == 1
+    assert not f.landed[10]  # landed_state 2: in air
+    err = f.errors()
+    # the setpoint follows x exactly (interpolated between its 10 Hz samples); z is 0.2 m below the command
+    assert np.nanmax(np.abs(err["x_m"][:140])) < 1e-6
+    assert np.nanmean(err["z_m"][:140]) == pytest.approx(0.2, abs=1e-6)
+    (label, track), *_ = f.panels["counterbalances (command)"]
+    assert label == "tilt left (dry run, not sent)"
+    assert track.values.tolist() == [1.0] * 6
+    rail = f.panels["CoP rail (command, -1 fwd .. +1 aft)"][0][1]
+    assert np.isnan(rail.values).all()  # NaN: "leave unchanged", nothing was meant for the rail
