@@ -4,13 +4,18 @@
 run directory copied from the Pi:
 
 - the **events log**: the state changes (daemon clock, exact tick), the events, the dry-run actuator values;
-- the **tlog** (pymavlink): the measured pose (the ODOMETRY the daemon sent, stamped with its capture time),
-  the pilot's commanded pose (FC2's POSITION_TARGET_LOCAL_NED and ATTITUDE_TARGET, which PX4 streams at
-  10 Hz in onboard mode), FC2's landed and VTOL state (EXTENDED_SYS_STATE), rotor and counterbalance speeds
-  (FC1's RAW_RPM), the actuator commands (DO_SET_ACTUATOR to FC1), FC1's outputs (SERVO_OUTPUT_RAW), and
-  each board's TIMESYNC requests (its boot clock against the daemon's: ``timesync``);
-- the **raw input log**: the mocap samples of the rotor and wing bodies (their names from the recorded
-  config), from which the rotor angle and the wing flip are computed exactly as the daemon does.
+- the **tlog** (records read by ``tlog.read_frames``, the frames needed decoded by pymavlink): the measured
+  pose (the ODOMETRY the daemon sent, stamped with its capture time), the pilot's commanded pose (FC2's
+  POSITION_TARGET_LOCAL_NED and ATTITUDE_TARGET, which PX4 streams at 10 Hz in onboard mode), FC2's landed
+  and VTOL state (EXTENDED_SYS_STATE), rotor and counterbalance speeds (FC1's RAW_RPM), the actuator commands
+  (DO_SET_ACTUATOR to FC1), FC1's outputs (SERVO_OUTPUT_RAW), and each board's TIMESYNC requests (its boot
+  clock against the daemon's: ``Flight.clocks``);
+- the **raw input log**: the recorded config (system ids, body names) and the mocap samples of the rotor and
+  wing bodies, from which the wing's flip is computed as the daemon does (``app.core.wing_flip_deg``).
+
+The commanded position is FC2's setpoint in its EKF's local frame, the measured one the mocap's: they agree
+when the EKF navigates on the relayed poses, and an origin sent before vision fusion (SPEC section 3) would
+show here as a constant z error, as it would in the air.
 
 Time is the daemon clock in seconds since the daemon started (its first event, ``t0_ns``). The series are on the
 measured pose's samples (ODOMETRY, ``rate_hz``): the commanded pose is interpolated linearly between FC2's
@@ -53,7 +58,6 @@ _WANTED = {
     "RAW_RPM": 339,
     "COMMAND_LONG": 76,
     "SERVO_OUTPUT_RAW": 36,
-    "LOCAL_POSITION_NED": 32,
     "NAMED_VALUE_FLOAT": 251,
     "TIMESYNC": 111,
 }
@@ -268,7 +272,6 @@ def read_run(run_dir: Path) -> Flight:
     rpm: dict[int, list[tuple[float, float]]] = {0: [], 1: [], 2: []}
     act: list[tuple[float, ...]] = []
     servo: list[tuple[float, ...]] = []
-    lpos: list[tuple[float, ...]] = []
     named: dict[str, list[tuple[float, float]]] = {}
     ts: dict[int, list[tuple[int, int]]] = {fc1_id: [], fc2_id: []}
     wanted = frozenset(_WANTED.values())
@@ -312,8 +315,6 @@ def read_run(run_dir: Path) -> Flight:
                     act.append((t, m.param1, m.param2, m.param3, m.param4, m.param5, m.param6))
             elif kind == "SERVO_OUTPUT_RAW" and src == fc1_id and int(m.port) == 0:
                 servo.append((t, *(float(getattr(m, f"servo{i}_raw")) for i in range(1, 7))))
-            elif kind == "LOCAL_POSITION_NED" and src == fc2_id:
-                lpos.append((t, m.x, m.y, m.z))
             elif kind == "NAMED_VALUE_FLOAT" and daemon and src == fc1_id:
                 named.setdefault(str(m.name), []).append((t, float(m.value)))
             elif kind == "TIMESYNC" and not daemon and src in ts and int(m.tc1) == 0:
