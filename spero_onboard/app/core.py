@@ -40,7 +40,7 @@ from spero_onboard.app.lift_ff import PX4_CUSTOM_MAIN_MODE_OFFBOARD, TYPE_MASK_P
 from spero_onboard.app.ports import InputRecorder, ModeCorePort, NullRecorder, RelayPort
 from spero_onboard.app.preflight import LoopHealth, Preflight, PreflightResult
 from spero_onboard.app.state_file import PersistedState, StateFile
-from spero_onboard.app.telemetry import hash_number, link_values, named_values, version_number
+from spero_onboard.app.telemetry import DRY_RUN_NAMES, hash_number, link_values, named_values, version_number
 from spero_onboard.config.schema import Config
 from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, VtolMode
@@ -471,7 +471,7 @@ class DaemonCore:
             self._next_actuator_ns = max(self._next_actuator_ns + period, now_ns + period // 2)
             if not all(math.isnan(v) for v in values):
                 if self.dry_run:
-                    self.counters.dry_run_actuator_values += 1
+                    self._dry_run_actuators(now_ns, values)
                 elif self.fc1.link_up(now_ns):
                     self.fc1.set_actuators(values, now_ns)
                     self.counters.actuator_commands += 1
@@ -607,6 +607,16 @@ class DaemonCore:
                     f"lon {m.longitude_deg_e7 / 1e7:.7f} alt {m.altitude_mm / 1000:.3f} m, {mgr.figures(now_s)}"
                 )))  # fmt: skip
 
+    def _dry_run_actuators(self, now_ns: int, values: tuple[float, ...]) -> None:
+        """--dry-run: what would have gone to FC1, to the events log (``recorder``) and, as NAMED_VALUE_FLOAT
+        ``DRY_RUN_NAMES`` to FC1 (so in the tlog and FC1's ulog, MAVExplorer: ``NAMED_VALUE_FLOAT[dry_rotor]``)."""
+        self.counters.dry_run_actuator_values += 1
+        self.recorder.record("dry_run_actuators", now_ns, values)
+        if self.fc1.link_up(now_ns):
+            boot_ms = (now_ns - self.start_ns) // 1_000_000
+            for name, v in zip(DRY_RUN_NAMES, values, strict=True):
+                self.fc1.named_value_float(name, v, now_ns, boot_ms)  # NaN (leave unchanged) is not sent
+
     def _telemetry(self, now_ns: int, out: ModeOutput, mocap_healthy: bool) -> None:
         if now_ns < self._next_telemetry_ns:
             return
@@ -717,5 +727,13 @@ class DaemonCore:
             )
             self.fc1.set_actuators(values, now_ns)
             self.counters.actuator_commands += 1
-        self._event(now_ns, Event("notice", "spero-onboard stopping: actuators driven to safe values"))
+        # say what was done, not what was meant (each text fits one 50-character STATUSTEXT)
+        severity, text = "notice", "stopping: actuators driven to safe values"
+        if self.dry_run:
+            text = "stopping (DRY RUN): no actuator command was sent"
+        elif out is None:
+            text = "stopping: no actuator command sent (not resumed)"
+        elif not self.fc1.link_up(now_ns):
+            severity, text = "warning", "stopping: FC1 link down, safe values NOT sent"
+        self._event(now_ns, Event(severity, text))
         self._flush_events(now_ns)
