@@ -227,9 +227,11 @@ class DaemonCore:
                 elif kind in _ORIGIN_TYPES:
                     self._origin_on_message(s, msg, now_s)
         # 3. ground
-        commands = self.ground.poll_commands() if self.ground is not None else []
+        commands = self.ground.poll_commands() if self.ground is not None else []  # kills first, parsed off the tick
         for cmd in commands:
             self.recorder.record("ground", now_ns, cmd)
+        for ev in self.ground.drain_events() if self.ground is not None else []:  # the link's own (replay store, flood)
+            self._event(now_ns, ev)
         # housekeeping that is safe while settling: heartbeats, param reads, RPM rate
         for s in (self.fc1, self.fc2):
             self.preflight.service(s, now_ns)

@@ -23,6 +23,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 from spero_onboard import __version__
@@ -38,7 +39,7 @@ from spero_onboard.core.clock import Clock, ManualClock, SystemClock
 from spero_onboard.core.messages import Event
 from spero_onboard.core.states import FlightState
 from spero_onboard.errors import LinkError
-from spero_onboard.ground.config import load_key
+from spero_onboard.ground.config import load_keys
 from spero_onboard.ground.link import GroundLink
 from spero_onboard.links.mavlink_port import MavlinkPort, load_signing_key
 from spero_onboard.links.port import ClosedPort, FrameLog
@@ -331,9 +332,10 @@ class _NoMocap:
 
 def _open_ground(cfg: Config, config_hash: str) -> GroundLink:
     assert cfg.ground is not None
-    key = load_key(cfg.ground.key_file) if cfg.ground.key_file else None
+    keys = load_keys(cfg.ground)  # checked by the config already; a file changed since is a config error here
     vehicle = cfg.ground.vehicle or cfg.vehicle
-    return GroundLink(cfg.ground, vehicle, key, config_hash=config_hash)
+    replay_file = cfg.ground.replay_file or str(Path(cfg.daemon.state_file).with_name("ground-replay.json"))
+    return GroundLink(cfg.ground, vehicle, keys, replay_file=replay_file, config_hash=config_hash)
 
 
 def build_mocap(cfg: Config) -> MocapSource:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import queue
 import sys
 from typing import Any
@@ -31,7 +32,7 @@ def resolve(args: argparse.Namespace) -> tuple[str, GroundConfig]:
     listen = tuple(args.listen) if args.listen else cfg.listen
     if args.connect and not args.listen:
         listen = ()
-    cfg = GroundConfig(connect, listen, cfg.scouting, cfg.key_file, cfg.reply_timeout_s, cfg.replay_window_s)
+    cfg = dataclasses.replace(cfg, connect=connect, listen=listen)
     problems = cfg.validate()
     if problems:
         raise ConfigError(problems)
@@ -68,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     topics = ("state", "health", "pose", "events") if args.all else ("state", "health", "events")
     seen = 0
     try:
-        with GroundClient(cfg.connect, cfg.listen, vehicle, cfg.scouting) as client, client.telemetry(topics) as q:
+        with GroundClient.from_config(cfg, vehicle) as client, client.telemetry(topics) as q:
             print(f"watching spero/{vehicle}/ via {', '.join(cfg.connect or cfg.listen)}", file=sys.stderr)
             while args.count is None or seen < args.count:
                 try:

@@ -1,14 +1,19 @@
-"""The ground link's wire protocol and decisions (pure: no zenoh, no clocks read; docs/ground.md).
+"""The ground link's wire protocol and decisions (pure: no zenoh, no clocks read, no files; docs/ground.md).
 
 Key space ``spero/<vehicle>/...``: ``state``, ``pose``, ``health``, ``events`` (vehicle -> ground),
-``cmd`` (ground -> vehicle) and ``cmd/reply`` (vehicle -> ground). Payloads are UTF-8 JSON objects with
-``"schema": SCHEMA_VERSION``.
+``cmd`` (ground -> vehicle) and ``cmd/reply`` (vehicle -> ground). Telemetry payloads are UTF-8 JSON
+objects with ``"schema": SCHEMA_VERSION``.
 
-Commands are authenticated: ``mac`` = hex HMAC-SHA256, under the shared key, of the canonical JSON
-(sorted keys, no spaces) of the command object without ``mac``. ``nonce`` is the sender's wall-clock
-time in integer ns: the vehicle accepts it only if it is strictly greater than the last nonce it
-accepted from that ``sender`` and within ``window_s`` of its own clock (so a recorded command cannot
-be replayed, not even after the daemon restarts).
+A command is one flat JSON object in canonical form (sorted keys, no spaces, ASCII), at most
+``MAX_COMMAND_BYTES`` long, with exactly the fields ``schema`` (``COMMAND_SCHEMA``), ``cmd``, ``key`` (the
+id of the sender's key), ``nonce`` (the sender's Unix time in integer ns), ``id`` and ``mac`` = hex
+HMAC-SHA256, under the key named by ``key``, of the canonical JSON of the object without ``mac``. The
+sender IS the key: a command names no other identity. ``parse_command`` checks the form and raises only
+``CommandError``; ``CommandVerifier.verify`` never raises: it answers a ``GroundCommand`` or a counted
+``CommandRejected``. A nonce is accepted only when it is within ``window_s`` of the receiver's clock,
+newer than the receiver's ``floor_ns`` (the daemon's start) and strictly newer than the high-water mark
+of that key (which the link persists, ground/replay_store.py), so a recorded command cannot be replayed,
+not even after the daemon restarts.
 
 ``arbitrate`` is the rule between the pilot's RC switches and a ground command (SPEC section 2).
 """
@@ -19,14 +24,27 @@ import hashlib
 import hmac
 import json
 import math
+import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
 from spero_onboard.core.states import Command
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 1  # telemetry and replies
+COMMAND_SCHEMA = 2  # commands: 2 = signed under a key id (1 named a self-declared sender, now refused)
 KEY_PREFIX = "spero"
+MAX_COMMAND_BYTES = 1024  # a canonical command is about 230 bytes; anything longer is refused unread
+MAX_TELEMETRY_BYTES = 65536  # the operator side's bound on a telemetry or reply payload
+KEY_ID_RE = re.compile(r"[A-Za-z0-9_\-]{1,32}")
+CMD_ID_RE = re.compile(r"[A-Za-z0-9_\-]{1,64}")
+_MAC_RE = re.compile(r"[0-9a-f]{64}")
+_MAX_INT_DIGITS = 19  # nonces are < 2**63 ns (year 2262)
+_FIELDS = frozenset({"schema", "cmd", "key", "nonce", "id", "mac"})
+REJECTION_COUNTERS = (
+    "too_big", "bad_json", "bad_schema", "no_key", "unknown_key", "bad_mac", "unknown_cmd", "stale", "replayed",
+)  # fmt: skip
 
 
 class GroundCommandKind(Enum):
@@ -43,7 +61,7 @@ def key(vehicle: str, topic: str) -> str:
 
 
 def _canonical(obj: dict[str, Any]) -> bytes:
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False).encode("utf-8")
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False).encode("ascii")
 
 
 def to_json(obj: dict[str, Any]) -> bytes:
@@ -62,9 +80,26 @@ def _nan_to_none(value: Any) -> Any:
     return value
 
 
+def decode_telemetry(payload: bytes) -> dict[str, Any]:
+    """A telemetry or reply payload as a JSON object (operator side). Raises only ValueError: too long
+    (over ``MAX_TELEMETRY_BYTES``, refused unread), not UTF-8, not JSON, nested too deep, or not an object."""
+    if len(payload) > MAX_TELEMETRY_BYTES:
+        raise ValueError(f"payload of {len(payload)} bytes (limit {MAX_TELEMETRY_BYTES})")
+    try:
+        obj = json.loads(payload.decode("utf-8"))
+    except (UnicodeDecodeError, RecursionError) as exc:
+        raise ValueError(f"not UTF-8 JSON: {type(exc).__name__}") from exc
+    except ValueError as exc:  # JSONDecodeError, an integer over Python's digit limit
+        raise ValueError(f"not UTF-8 JSON: {exc}") from exc
+    if not isinstance(obj, dict):
+        raise ValueError("not a JSON object")
+    return obj
+
+
 @dataclass(frozen=True, slots=True)
 class GroundCommand:
-    """An authenticated command, as accepted by ``CommandVerifier``."""
+    """An authenticated command, as accepted by ``CommandVerifier``. ``sender`` is the id of the key
+    that signed it (whoever holds that key), never a name the payload claims."""
 
     kind: GroundCommandKind
     sender: str
@@ -77,9 +112,33 @@ class CommandRejected:
     """A command that failed parsing or authentication. ``cmd_id`` is empty when unreadable."""
 
     reason: str
-    counter: str  # which counter it raised: bad_json, bad_schema, unknown_cmd, bad_mac, replayed, stale, no_key
+    counter: str  # which counter it raised: one of REJECTION_COUNTERS
     cmd_id: str = ""
     kind: str = ""
+
+
+class CommandError(ValueError):
+    """``parse_command``'s one error: the payload is not a well-formed command. ``counter`` names the
+    cause (too_big, bad_json, bad_schema); ``cmd_id``/``kind`` are filled when they could be read."""
+
+    def __init__(self, counter: str, reason: str, cmd_id: str = "", kind: str = "") -> None:
+        super().__init__(reason)
+        self.counter = counter
+        self.reason = reason
+        self.cmd_id = cmd_id
+        self.kind = kind
+
+
+@dataclass(frozen=True, slots=True)
+class SignedCommand:
+    """A well-formed command, not yet authenticated: what ``parse_command`` returns."""
+
+    kind: str
+    key_id: str
+    nonce_ns: int
+    cmd_id: str
+    mac: str
+    signed: bytes  # the canonical bytes the MAC covers
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,18 +153,22 @@ class CommandReply:
 
     @staticmethod
     def from_json(payload: bytes) -> CommandReply:
-        obj = json.loads(payload.decode("utf-8"))
-        if not isinstance(obj, dict) or obj.get("schema") != SCHEMA_VERSION:
+        """Raises only ValueError (operator side: the reply comes from the network)."""
+        obj = decode_telemetry(payload)
+        if obj.get("schema") != SCHEMA_VERSION:
             raise ValueError(f"reply is not a schema-{SCHEMA_VERSION} object: {payload[:80]!r}")
-        return CommandReply(str(obj["id"]), str(obj["cmd"]), bool(obj["accepted"]), str(obj["reason"]))
+        cmd_id, kind, accepted, reason = obj.get("id"), obj.get("cmd"), obj.get("accepted"), obj.get("reason")
+        if not (isinstance(cmd_id, str) and isinstance(kind, str) and isinstance(accepted, bool)):
+            raise ValueError(f"reply needs string id and cmd and boolean accepted: {payload[:80]!r}")
+        return CommandReply(cmd_id, kind, accepted, reason if isinstance(reason, str) else "")
 
 
-def sign_command(key_bytes: bytes, kind: GroundCommandKind, sender: str, nonce_ns: int, cmd_id: str) -> bytes:
-    """The bytes ``ground send`` puts on ``spero/<vehicle>/cmd``."""
+def sign_command(key_bytes: bytes, kind: GroundCommandKind, key_id: str, nonce_ns: int, cmd_id: str) -> bytes:
+    """The bytes ``ground send`` puts on ``spero/<vehicle>/cmd``: signed with the key whose id is ``key_id``."""
     body: dict[str, Any] = {
-        "schema": SCHEMA_VERSION,
+        "schema": COMMAND_SCHEMA,
         "cmd": kind.value,
-        "sender": sender,
+        "key": key_id,
         "nonce": int(nonce_ns),
         "id": cmd_id,
     }
@@ -113,20 +176,101 @@ def sign_command(key_bytes: bytes, kind: GroundCommandKind, sender: str, nonce_n
     return _canonical(body)
 
 
+# ---- parsing: bounded in size before decoding, in depth and number length while decoding ----------------
+
+
+def _int(text: str) -> int:
+    if len(text.lstrip("-")) > _MAX_INT_DIGITS:
+        raise CommandError("bad_schema", f"integer of {len(text)} digits (at most {_MAX_INT_DIGITS})")
+    return int(text)
+
+
+def _no_float(text: str) -> float:
+    raise CommandError("bad_schema", f"a command has no fractional numbers, got {text[:24]}")
+
+
+def _no_constant(text: str) -> float:
+    raise CommandError("bad_schema", f"{text} is not a JSON number")
+
+
+def _unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise CommandError("bad_json", f"field {k[:32]!r} appears twice")
+        out[k] = v
+    return out
+
+
+def _text(obj: dict[str, Any], name: str, pattern: re.Pattern[str]) -> str:
+    v = obj.get(name)
+    return v if isinstance(v, str) and pattern.fullmatch(v) else ""
+
+
+_KIND_RE = re.compile("|".join(re.escape(k.value) for k in GroundCommandKind))
+
+
+def parse_command(payload: bytes) -> SignedCommand:
+    """The command in ``payload``, checked for form (not authenticated). Raises only ``CommandError``.
+
+    Over ``MAX_COMMAND_BYTES`` is refused before anything is decoded; a command is ASCII and one flat
+    object (no arrays, no nested objects), so nesting cannot recurse; integers longer than 19 digits,
+    fractions, NaN/Infinity, duplicate fields, missing or extra fields, and a form other than the
+    canonical one are refused."""
+    if len(payload) > MAX_COMMAND_BYTES:
+        raise CommandError("too_big", f"command of {len(payload)} bytes refused unread (limit {MAX_COMMAND_BYTES})")
+    try:
+        text = payload.decode("ascii")
+    except UnicodeDecodeError as exc:
+        raise CommandError("bad_json", f"command is not ASCII (byte {exc.start})") from exc
+    if text.count("{") != 1 or "[" in text:
+        raise CommandError("bad_json", "command is not one flat JSON object")
+    try:
+        obj = json.loads(text, parse_int=_int, parse_float=_no_float, parse_constant=_no_constant,
+                         object_pairs_hook=_unique)  # fmt: skip
+    except CommandError:
+        raise
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
+        raise CommandError("bad_json", f"command is not JSON: {str(exc)[:80]}") from exc
+    if not isinstance(obj, dict):
+        raise CommandError("bad_json", "command is not a JSON object")
+    cmd_id, kind = _text(obj, "id", CMD_ID_RE), _text(obj, "cmd", _KIND_RE)
+    schema = obj.get("schema")
+    if schema != COMMAND_SCHEMA or isinstance(schema, bool):
+        why = f"schema {schema!r}, expected {COMMAND_SCHEMA}"
+        if schema == 1:
+            why += " (a schema-1 command names its own sender; update the sender's spero-onboard)"
+        raise CommandError("bad_schema", why, cmd_id, kind)
+    if set(obj) != _FIELDS:
+        missing, extra = sorted(_FIELDS - set(obj)), sorted(set(obj) - _FIELDS)
+        raise CommandError("bad_schema", f"fields: missing {missing}, unexpected {[e[:32] for e in extra]}",
+                           cmd_id, kind)  # fmt: skip
+    nonce = obj["nonce"]
+    if not isinstance(obj["cmd"], str) or not isinstance(obj["key"], str) or not KEY_ID_RE.fullmatch(obj["key"]):
+        raise CommandError("bad_schema", "cmd must be a string and key a key id ([A-Za-z0-9_-], 1..32)", cmd_id, kind)
+    if not isinstance(nonce, int) or isinstance(nonce, bool) or not 0 < nonce < 2**63:
+        raise CommandError("bad_schema", "nonce must be a positive integer (Unix time in ns)", cmd_id, kind)
+    if not cmd_id or not isinstance(obj["mac"], str) or not _MAC_RE.fullmatch(obj["mac"]):
+        raise CommandError("bad_schema", "id must be [A-Za-z0-9_-] (1..64) and mac 64 lowercase hex", cmd_id, kind)
+    if _canonical(obj) != payload:
+        raise CommandError("bad_json", "command is not in canonical form (sorted keys, no spaces)", cmd_id, kind)
+    unsigned = {k: v for k, v in obj.items() if k != "mac"}
+    return SignedCommand(obj["cmd"], obj["key"], nonce, cmd_id, obj["mac"], _canonical(unsigned))
+
+
 @dataclass(slots=True)
 class CommandVerifier:
-    """Parses and authenticates command payloads; counts every rejection by cause.
+    """Parses and authenticates command payloads; counts every rejection by cause. Never raises.
 
-    ``key`` None = no key configured: every command is refused (``no_key``)."""
+    ``keys``: key id -> key. Empty = no key configured: every command is refused (``no_key``).
+    ``high_water_ns``: the newest nonce accepted per key id (the link loads and persists it);
+    ``floor_ns``: nonces at or below it are refused (the link sets the daemon's start time)."""
 
-    key: bytes | None
+    keys: Mapping[str, bytes]
     window_s: float = 10.0
-    counters: dict[str, int] = field(
-        default_factory=lambda: dict.fromkeys(
-            ("accepted", "bad_json", "bad_schema", "unknown_cmd", "bad_mac", "replayed", "stale", "no_key"), 0
-        )
-    )
-    _last_nonce: dict[str, int] = field(default_factory=dict)
+    floor_ns: int = 0
+    high_water_ns: dict[str, int] = field(default_factory=dict)
+    counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(("accepted", *REJECTION_COUNTERS), 0))
 
     def _reject(self, counter: str, reason: str, cmd_id: str = "", kind: str = "") -> CommandRejected:
         self.counters[counter] += 1
@@ -134,45 +278,34 @@ class CommandVerifier:
 
     def verify(self, payload: bytes, now_unix_ns: int) -> GroundCommand | CommandRejected:
         try:
-            obj = json.loads(payload.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            return self._reject("bad_json", f"command is not UTF-8 JSON: {exc}")
-        if not isinstance(obj, dict):
-            return self._reject("bad_json", "command is not a JSON object")
-        cmd_id = str(obj["id"]) if isinstance(obj.get("id"), str) else ""
-        kind_s = str(obj["cmd"]) if isinstance(obj.get("cmd"), str) else ""
-        if obj.get("schema") != SCHEMA_VERSION:
-            why = f"schema {obj.get('schema')!r}, expected {SCHEMA_VERSION}"
-            return self._reject("bad_schema", why, cmd_id, kind_s)
-        sender, nonce, mac = obj.get("sender"), obj.get("nonce"), obj.get("mac")
-        nonce_ok = isinstance(nonce, int) and not isinstance(nonce, bool)
-        if not isinstance(sender, str) or not nonce_ok or not isinstance(mac, str):
-            return self._reject("bad_schema", "command needs string sender, integer nonce, string mac", cmd_id, kind_s)
-        assert isinstance(nonce, int)
-        if self.key is None:
-            return self._reject("no_key", "ground commands disabled: no key configured", cmd_id, kind_s)
-        unsigned = {k: v for k, v in obj.items() if k != "mac"}
+            sc = parse_command(payload)
+        except CommandError as exc:
+            return self._reject(exc.counter, exc.reason, exc.cmd_id, exc.kind)
+        ids = (sc.cmd_id, sc.kind)
+        if not self.keys:
+            return self._reject("no_key", "ground commands disabled: no key configured", *ids)
+        key_bytes = self.keys.get(sc.key_id)
+        if key_bytes is None:
+            return self._reject("unknown_key", f"no key {sc.key_id!r} on the vehicle", *ids)
+        expected = hmac.new(key_bytes, sc.signed, hashlib.sha256).hexdigest()
+        if not hmac.compare_digest(expected, sc.mac):
+            return self._reject("bad_mac", "authentication failed (bad HMAC)", *ids)
         try:
-            expected = hmac.new(self.key, _canonical(unsigned), hashlib.sha256).hexdigest()
-        except ValueError as exc:  # NaN/inf smuggled into the object
-            return self._reject("bad_json", f"command is not canonical JSON: {exc}", cmd_id, kind_s)
-        if not hmac.compare_digest(expected, mac):
-            return self._reject("bad_mac", "authentication failed (bad HMAC)", cmd_id, kind_s)
-        try:
-            kind = GroundCommandKind(kind_s)
+            kind = GroundCommandKind(sc.kind)
         except ValueError:
-            return self._reject("unknown_cmd", f"unknown command {kind_s!r}", cmd_id, kind_s)
-        if abs(now_unix_ns - nonce) > self.window_s * 1e9:
-            return self._reject(
-                "stale", f"nonce {abs(now_unix_ns - nonce) / 1e9:.1f} s from vehicle clock (window {self.window_s} s)",
-                cmd_id, kind_s,
-            )  # fmt: skip
-        last = self._last_nonce.get(sender)
-        if last is not None and nonce <= last:
-            return self._reject("replayed", "replayed or out-of-order nonce", cmd_id, kind_s)
-        self._last_nonce[sender] = nonce
+            return self._reject("unknown_cmd", f"unknown command {sc.kind[:32]!r}", *ids)
+        skew_s = abs(now_unix_ns - sc.nonce_ns) / 1e9
+        if skew_s > self.window_s:
+            why = f"nonce {skew_s:.1f} s from vehicle clock (window {self.window_s} s)"
+            return self._reject("stale", why, *ids)
+        if sc.nonce_ns <= self.floor_ns:
+            return self._reject("replayed", "nonce older than the daemon's start (a command sent before it)", *ids)
+        last = self.high_water_ns.get(sc.key_id)
+        if last is not None and sc.nonce_ns <= last:
+            return self._reject("replayed", "replayed or out-of-order nonce", *ids)
+        self.high_water_ns[sc.key_id] = sc.nonce_ns
         self.counters["accepted"] += 1
-        return GroundCommand(kind, sender, nonce, cmd_id)
+        return GroundCommand(kind, sc.key_id, sc.nonce_ns, sc.cmd_id)
 
 
 # ---- arbitration ----------------------------------------------------------------------------------
@@ -242,3 +375,22 @@ def arbitrate(rc: RcSwitches, ground: GroundCommand | None) -> Decision:
     if kind is GroundCommandKind.VTOL:
         return Decision(False, None, Command.VTOL, True, "no RC: VTOL accepted")
     return Decision(False, None, None, False, f"no RC: {kind.value} needs the pilot's switches live")
+
+
+# ---- flood limits ---------------------------------------------------------------------------------
+
+
+@dataclass(slots=True)
+class RateLimiter:
+    """Per-sender token buckets: ``rate_per_s`` commands a second, bursts of ``burst``. Time is passed in."""
+
+    rate_per_s: float
+    burst: int
+    _tokens: dict[str, tuple[float, float]] = field(default_factory=dict)  # sender -> (tokens, at_s)
+
+    def allow(self, sender: str, now_s: float) -> bool:
+        tokens, at_s = self._tokens.get(sender, (float(self.burst), now_s))
+        tokens = min(float(self.burst), tokens + max(0.0, now_s - at_s) * self.rate_per_s)
+        ok = tokens >= 1.0
+        self._tokens[sender] = (tokens - 1.0 if ok else tokens, now_s)
+        return ok

@@ -37,7 +37,7 @@ from spero_onboard.app.preflight import LoopHealth
 from spero_onboard.app.state_file import StateFile
 from spero_onboard.config import parse_config
 from spero_onboard.config.schema import Config
-from spero_onboard.core.messages import ModeInputs, ModeOutput
+from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import FlightState
 from spero_onboard.ground.protocol import GroundCommand
 from spero_onboard.logs.files import run_dirs
@@ -236,6 +236,9 @@ class ReplayGround:
     def poll_commands(self) -> list[GroundCommand]:
         return list(self._feed.tick.ground) if self._feed.tick is not None else []
 
+    def drain_events(self) -> list[Event]:
+        return []  # the link's events were recorded as events; replay compares the tick's results
+
     def reply(self, cmd: GroundCommand, accepted: bool, reason: str) -> None:
         return None
 
@@ -268,8 +271,7 @@ def replay_config(header: Mapping[str, Any], scratch: Path) -> Config:
     for section in ("fc1", "fc2"):
         if isinstance(data.get(section), dict) and "signing_key_file" in data[section]:
             data[section]["signing_key_file"] = ""
-    if isinstance(data.get("ground"), dict) and "key_file" in data["ground"]:
-        data["ground"]["key_file"] = ""
+    data.pop("ground", None)  # keys, certificates, replay store: the link's files, which replay does not open
     return parse_config(data, f"{header.get('config_path', 'config')} (recorded in the raw log)")
 
 

@@ -24,6 +24,7 @@ from tests.conftest import free_tcp_port
 pytestmark = pytest.mark.integration
 
 K = b"integration-test-key-0123456789"
+KEYS = {"ground": K}  # GroundClient.send signs as key id "ground" unless told otherwise
 VEHICLE = "spero1"
 WAIT_S = 10.0  # upper bound on any wait; the happy path returns in milliseconds
 
@@ -35,7 +36,7 @@ def endpoint() -> str:
 
 @pytest.fixture
 def vehicle(endpoint: str) -> Iterator[GroundLink]:
-    with GroundLink(GroundConfig(connect=(), listen=(endpoint,)), VEHICLE, K) as link:
+    with GroundLink(GroundConfig(connect=(), listen=(endpoint,)), VEHICLE, KEYS) as link:
         yield link
 
 
@@ -98,13 +99,13 @@ def test_bad_hmac_is_refused_and_counted(vehicle: GroundLink, endpoint: str) -> 
     assert not out[0].accepted
     assert "HMAC" in out[0].reason
     assert vehicle.verifier.counters["bad_mac"] == 1
-    assert vehicle.counters.refused_unauthenticated == 1
+    assert vehicle.counters.refused == 1
 
 
 def test_replayed_command_is_refused(vehicle: GroundLink, endpoint: str) -> None:
     import time
 
-    payload = sign_command(K, GroundCommandKind.ARM, "gcs", time.time_ns(), "replay-me")
+    payload = sign_command(K, GroundCommandKind.ARM, "ground", time.time_ns(), "replay-me")
     t, out = run_in_thread(send(endpoint, GroundCommandKind.ARM, payload=payload))
     first = serve_one(vehicle, RC_ARMED_VTOL)
     t.join(WAIT_S)
@@ -150,6 +151,7 @@ def test_watch_prints_state_and_health(vehicle: GroundLink, endpoint: str, capsy
 def test_send_cli_exit_codes(vehicle: GroundLink, endpoint: str, tmp_path: Path) -> None:
     key_file = tmp_path / "ground.key"
     key_file.write_bytes(K + b"\n")
+    key_file.chmod(0o600)
     base = ["ground", "send", "--connect", endpoint, "--key-file", str(key_file), "--timeout", str(WAIT_S)]
 
     t, out = run_in_thread(lambda: cli_send.run(_args([*base, "arm"])))
@@ -166,6 +168,7 @@ def test_send_cli_exit_codes(vehicle: GroundLink, endpoint: str, tmp_path: Path)
 def test_send_cli_no_answer_is_exit_2(vehicle: GroundLink, endpoint: str, tmp_path: Path) -> None:
     key_file = tmp_path / "ground.key"
     key_file.write_bytes(K)
+    key_file.chmod(0o600)
     # the vehicle's link is up but nobody polls it: no reply comes
     argv = ["ground", "send", "--connect", endpoint, "--key-file", str(key_file), "--timeout", "0.5", "kill"]
     assert cli_send.run(_args(argv)) == 2
@@ -189,7 +192,7 @@ def test_published_payloads_follow_the_schema(vehicle: GroundLink, endpoint: str
 async def test_async_context_manager_round_trip(endpoint: str) -> None:
     import asyncio
 
-    async with GroundLink(GroundConfig(connect=(), listen=(endpoint,)), VEHICLE, K) as link:
+    async with GroundLink(GroundConfig(connect=(), listen=(endpoint,)), VEHICLE, KEYS) as link:
         sender = asyncio.create_task(asyncio.to_thread(send(endpoint, GroundCommandKind.KILL)))
         arrived = await asyncio.to_thread(link.wait_commands, WAIT_S)
         assert arrived

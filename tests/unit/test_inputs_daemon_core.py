@@ -93,6 +93,9 @@ class FakeGround:
         out, self.commands = self.commands, []
         return out
 
+    def drain_events(self) -> list[Event]:
+        return []
+
     def reply(self, cmd: GroundCommand, accepted: bool, reason: str) -> None:
         self.replies.append((cmd.kind.value, accepted, reason))
 
