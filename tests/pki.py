@@ -84,3 +84,33 @@ class Ca:
         cert_path.write_bytes(cert.public_bytes(serialization.Encoding.PEM))
         _write_key(key_path, key)
         return Node(name, cert_path, key_path, self.path)
+
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+KEY_BYTES = b"0123456789abcdef-gcs-laptop-key-for-tests"
+
+
+def rig_examples(tmp: Path) -> tuple[Path, Path]:
+    """``examples/onboard.toml`` and ``examples/gcs-laptop.toml`` with the files the rig set-up makes
+    (docs/ground.md) made in ``tmp`` (a CA, the Pi's and the laptop's certificates, the laptop's key on both
+    sides) and the paths rewritten to them. Returns the two rewritten config files."""
+    pi, laptop = tmp / "etc-spero-onboard", tmp / "laptop-config"
+    ca = Ca(tmp / "ca", "ca")
+    (pi / "tls").mkdir(parents=True)
+    (pi / "ground-keys").mkdir()
+    (laptop / "tls").mkdir(parents=True)
+    pi_node, laptop_node = ca.node("spero1-pi"), ca.node("gcs-laptop")
+    for where in (pi / "tls", laptop / "tls"):
+        (where / "ca.pem").write_bytes(ca.path.read_bytes())
+    for src, dst in ((pi_node, pi / "tls" / "spero1-pi"), (laptop_node, laptop / "tls" / "gcs-laptop")):
+        dst.with_suffix(".pem").write_bytes(src.certificate.read_bytes())
+        dst.with_suffix(".key").write_bytes(src.private_key.read_bytes())
+        dst.with_suffix(".key").chmod(0o600)
+    for key_path in (pi / "ground-keys" / "gcs-laptop.key", laptop / "gcs-laptop.key"):
+        key_path.write_bytes(KEY_BYTES + b"\n")
+        key_path.chmod(0o600)
+    onboard = tmp / "onboard.toml"
+    onboard.write_text((EXAMPLES / "onboard.toml").read_text().replace("/etc/spero-onboard/", f"{pi}/"))
+    gcs = tmp / "gcs-laptop.toml"
+    gcs.write_text((EXAMPLES / "gcs-laptop.toml").read_text().replace("~/.config/spero-onboard/", f"{laptop}/"))
+    return onboard, gcs

@@ -40,7 +40,8 @@ class ZenohTls:
     def enabled(self) -> bool:
         return bool(self.root_ca or self.certificate or self.private_key)
 
-    def validate(self, where: str) -> list[str]:
+    def validate(self) -> list[str]:
+        """Problems named by field (the loader prefixes the table: ``ground.tls.root_ca: ...``)."""
         if not self.enabled:
             return []
         problems: list[str] = []
@@ -48,9 +49,9 @@ class ZenohTls:
         for name, marker in files:
             path = getattr(self, name)
             if not path:
-                problems.append(f"{where}.{name}: missing; TLS needs root_ca, certificate and private_key (PEM files)")
+                problems.append(f"{name}: missing; TLS needs root_ca, certificate and private_key (PEM files)")
                 continue
-            problems.extend(_pem_problem(f"{where}.{name}", path, marker, secret=name == "private_key"))
+            problems.extend(_pem_problem(name, path, marker, secret=name == "private_key"))
         return problems
 
 
@@ -68,30 +69,32 @@ class ZenohUsrPwd:
     def enabled(self) -> bool:
         return bool(self.user or self.password_file or self.dictionary_file)
 
-    def validate(self, where: str) -> list[str]:
+    def validate(self) -> list[str]:
+        """Problems named by field (the loader prefixes the table: ``ground.usrpwd.user: ...``)."""
         problems: list[str] = []
         if bool(self.user) != bool(self.password_file):
-            problems.append(f"{where}: give both user and password_file (or neither)")
+            problems.append("user: give both user and password_file (or neither)")
         if self.user and not _NAME_RE.fullmatch(self.user):
-            problems.append(f"{where}.user: {self.user!r} must be 1..64 of [A-Za-z0-9_.-]")
+            problems.append(f"user: {self.user!r} must be 1..64 of [A-Za-z0-9_.-]")
         for name in ("password_file", "dictionary_file"):
             path = getattr(self, name)
             if path:
-                problems.extend(_secret_file_problem(f"{where}.{name}", Path(path)))
+                problems.extend(_secret_file_problem(name, Path(path)))
         if self.password_file and not problems and not read_password(self.password_file):
-            problems.append(f"{where}.password_file: {self.password_file}: empty; the password is its first line")
+            problems.append(f"password_file: {self.password_file}: empty; the password is its first line")
         return problems
 
 
 def read_password(path: str) -> str:
     """The first line of a password file (stripped); "" when unreadable."""
     try:
-        return Path(path).read_text(encoding="utf-8").splitlines()[0].strip()
+        return Path(path).expanduser().read_text(encoding="utf-8").splitlines()[0].strip()
     except (OSError, UnicodeDecodeError, IndexError):
         return ""
 
 
 def _secret_file_problem(where: str, p: Path) -> list[str]:
+    p = p.expanduser()
     try:
         st = p.stat()
     except OSError as exc:
@@ -104,7 +107,7 @@ def _secret_file_problem(where: str, p: Path) -> list[str]:
 
 
 def _pem_problem(where: str, path: str, marker: str, *, secret: bool) -> list[str]:
-    p = Path(path)
+    p = Path(path).expanduser()
     if secret:
         found = _secret_file_problem(where, p)
         if found:
@@ -204,9 +207,7 @@ class GroundConfig:
         if (self.operators or self.observers) and not (self.tls.enabled or self.usrpwd.enabled):
             problems.append("ground.operators/observers: name certificate common names or user names, so they "
                             "need [ground.tls] or [ground.usrpwd]")  # fmt: skip
-        problems.extend(self.tls.validate("ground.tls"))
-        problems.extend(self.usrpwd.validate("ground.usrpwd"))
-        return problems
+        return problems  # [ground.tls] and [ground.usrpwd] check themselves (the loader runs their validate)
 
     @property
     def access_control(self) -> bool:
@@ -220,8 +221,8 @@ def key_id_of(path: str | Path) -> str:
 
 
 def load_key(path: str | Path) -> bytes:
-    """One HMAC key from a file (whitespace stripped). Raises ValueError naming the problem."""
-    p = Path(path)
+    """One HMAC key from a file (whitespace stripped; ``~`` expanded). Raises ValueError naming the problem."""
+    p = Path(path).expanduser()
     try:
         key = p.read_bytes()[: MAX_KEY_BYTES * 4].strip()
     except OSError as exc:
@@ -237,9 +238,9 @@ def load_keys(cfg: GroundConfig) -> dict[str, bytes]:
     the file and the fix. Files in ``key_dir`` not ending in ``.key`` are ignored."""
     files: list[tuple[str, Path]] = []
     if cfg.key_file:
-        files.append(("ground.key_file", Path(cfg.key_file)))
+        files.append(("ground.key_file", Path(cfg.key_file).expanduser()))
     if cfg.key_dir:
-        d = Path(cfg.key_dir)
+        d = Path(cfg.key_dir).expanduser()
         try:
             found = sorted(p for p in d.iterdir() if p.name.endswith(KEY_SUFFIX) and not p.name.startswith("."))
         except OSError as exc:
@@ -271,14 +272,15 @@ def load_keys(cfg: GroundConfig) -> dict[str, bytes]:
 def check_key_permissions(cfg: GroundConfig) -> list[str]:
     """The vehicle's key files must not be readable by others (``run`` and ``check-config`` check it)."""
     problems: list[str] = []
-    paths = [Path(cfg.key_file)] if cfg.key_file else []
+    if cfg.key_file:
+        problems.extend(_secret_file_problem("ground.key_file", Path(cfg.key_file)))
     if cfg.key_dir:
         try:
-            paths += sorted(p for p in Path(cfg.key_dir).iterdir() if p.name.endswith(KEY_SUFFIX))
+            found = sorted(p for p in Path(cfg.key_dir).expanduser().iterdir() if p.name.endswith(KEY_SUFFIX))
         except OSError:
             return problems  # said by load_keys
-    for p in paths:
-        problems.extend(_secret_file_problem("ground.key_file" if p == Path(cfg.key_file) else "ground.key_dir", p))
+        for p in found:
+            problems.extend(_secret_file_problem("ground.key_dir", p))
     return problems
 
 

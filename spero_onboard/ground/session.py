@@ -18,6 +18,7 @@ Nothing here invents a scheme: these are zenoh's configuration keys (eclipse-zen
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -73,11 +74,15 @@ def session_config(
             auth["user"] = usrpwd.user
             auth["password"] = read_password(usrpwd.password_file)
         if usrpwd.dictionary_file:
-            auth["dictionary_file"] = usrpwd.dictionary_file
+            auth["dictionary_file"] = _path(usrpwd.dictionary_file)
         conf.insert_json5("transport/auth/usrpwd", json.dumps(auth))
     if acl is not None:
         conf.insert_json5("access_control", json.dumps(acl))
     return conf
+
+
+def _path(p: str) -> str:
+    return os.path.expanduser(p) if p else p
 
 
 def ground_session_config(cfg: GroundConfig, vehicle: str | None = None) -> zenoh.Config:

@@ -15,6 +15,7 @@ from spero_onboard.config import load_config, parse_config
 from spero_onboard.config.loader import parse_into
 from spero_onboard.core.states import Command
 from spero_onboard.errors import ConfigError
+from tests.pki import rig_examples
 
 pytestmark = pytest.mark.unit
 
@@ -229,9 +230,14 @@ def test_generic_loader_on_any_dataclass() -> None:
     ]
 
 
+def _example(name: str, tmp: Path) -> Path:
+    """The example, with the rig's files (TLS, ground keys: docs/ground.md) made in ``tmp`` for onboard.toml."""
+    return rig_examples(tmp)[0] if name == "onboard.toml" else ROOT / "examples" / name
+
+
 @pytest.mark.parametrize("name", ["sim.toml", "onboard.toml"])
-def test_examples_load(name: str) -> None:
-    cfg = load_config(ROOT / "examples" / name)
+def test_examples_load(name: str, tmp_path: Path) -> None:
+    cfg = load_config(_example(name, tmp_path))
     assert cfg.mocap.body == "SPERO"
 
 
@@ -269,7 +275,7 @@ def _check_config(path: Path) -> subprocess.CompletedProcess[str]:
 
 def test_check_config_exit_codes(tmp_path: Path) -> None:
     for name in ("sim.toml", "onboard.toml"):
-        done = _check_config(ROOT / "examples" / name)
+        done = _check_config(_example(name, tmp_path / name))
         assert done.returncode == 0, done.stderr
         assert "valid" in done.stdout
     bad = tmp_path / "bad.toml"

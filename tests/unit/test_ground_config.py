@@ -8,7 +8,7 @@ import pytest
 
 from spero_onboard.core.states import FlightState
 from spero_onboard.errors import ConfigError
-from spero_onboard.ground.config import GroundConfig, ZenohTls, ZenohUsrPwd, ground_from_toml, load_key, load_keys
+from spero_onboard.ground.config import GroundConfig, ZenohTls, ground_from_toml, load_key, load_keys
 from spero_onboard.ground.link import GroundPort, MemoryGround, zenoh_config
 from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind
 from spero_onboard.px4.config import Px4Config
@@ -110,12 +110,22 @@ def test_missing_key_dir_is_named(tmp_path: Path) -> None:
         (GroundConfig(operators=("gcs",)), "need [ground.tls] or [ground.usrpwd]"),
         (GroundConfig(operators=("bad name",), tls=ZenohTls(root_ca="x")), "ground.operators"),
         (GroundConfig(listen=("tcp/127.0.0.1:7447",), tls=ZenohTls(root_ca="x")), "use 'tls/HOST:PORT'"),
-        (GroundConfig(tls=ZenohTls(root_ca="/nonexistent/ca.pem")), "ground.tls.certificate: missing"),
-        (GroundConfig(usrpwd=ZenohUsrPwd(user="gcs")), "give both user and password_file"),
     ],
 )
 def test_ranges_and_security_tables_are_checked(cfg: GroundConfig, expected: str) -> None:
     assert any(expected in p for p in cfg.validate()), cfg.validate()
+
+
+def test_security_tables_are_named_with_their_key(tmp_path: Path) -> None:
+    f = tmp_path / "c.toml"
+    f.write_text('[ground]\nlisten = ["tls/127.0.0.1:7447"]\nconnect = []\n'
+                 '[ground.tls]\nroot_ca = "/nonexistent/ca.pem"\n[ground.usrpwd]\nuser = "gcs"\n')  # fmt: skip
+    with pytest.raises(ConfigError) as info:
+        ground_from_toml(f)
+    text = "\n".join(info.value.problems)
+    assert "ground.tls.root_ca: /nonexistent/ca.pem: cannot read it" in text
+    assert "ground.tls.certificate: missing" in text
+    assert "ground.usrpwd.user: give both user and password_file" in text
 
 
 def test_tls_files_must_be_pem_and_the_key_private(tmp_path: Path) -> None:
@@ -125,11 +135,11 @@ def test_tls_files_must_be_pem_and_the_key_private(tmp_path: Path) -> None:
     junk = tmp_path / "junk.pem"
     junk.write_text("hello")
     tls = ZenohTls(root_ca=str(junk), certificate=str(cert), private_key=str(key))
-    problems = tls.validate("ground.tls")
-    assert any("ground.tls.root_ca" in p and "not a PEM certificate" in p for p in problems)
-    assert any("ground.tls.private_key" in p and "chmod 600" in p for p in problems)
+    problems = tls.validate()
+    assert any(p.startswith("root_ca: ") and "not a PEM certificate" in p for p in problems)
+    assert any(p.startswith("private_key: ") and "chmod 600" in p for p in problems)
     key.chmod(0o600)
-    assert ZenohTls(root_ca=str(cert), certificate=str(cert), private_key=str(key)).validate("ground.tls") == []
+    assert ZenohTls(root_ca=str(cert), certificate=str(cert), private_key=str(key)).validate() == []
 
 
 def test_ground_from_toml(tmp_path: Path) -> None:
