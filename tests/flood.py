@@ -57,3 +57,38 @@ def paced(
         if ahead > 0.001:
             sleep(ahead)
     return sent
+
+
+def ground_flood(
+    connect: list[str],
+    vehicle: str,
+    n: int,
+    rate_hz: float = 20_000.0,
+    *,
+    sent: list[int] | None = None,
+    stop: Callable[[], bool] = lambda: False,
+    seed: int = 1,
+) -> int:
+    """``n`` junk payloads (``ground_junk``) on ``spero/<vehicle>/cmd`` at ``rate_hz``, from a zenoh session of
+    its own (plain peer, scouting off, these endpoints); ``sent[0]`` counts as it goes (for a thread that waits
+    for the middle of the flood). zenoh's congestion control blocks instead of dropping, so every payload
+    reaches the vehicle: the worst case for it. Returns the number sent."""
+    import zenoh
+
+    from spero_onboard.ground.session import session_config
+
+    counter = sent if sent is not None else [0]
+    session = zenoh.open(session_config(connect, []))
+    try:
+        pub = session.declare_publisher(f"spero/{vehicle}/cmd", congestion_control=zenoh.CongestionControl.BLOCK)
+        deadline = time.monotonic() + 10.0
+        while not pub.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.01)  # the vehicle's subscriber is matched once the session is up
+
+        def send(p: bytes) -> None:
+            pub.put(p)
+            counter[0] += 1
+
+        return paced(send, ground_junk(n, seed), rate_hz, stop=stop)
+    finally:
+        session.close()  # type: ignore[no-untyped-call]

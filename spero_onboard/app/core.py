@@ -635,6 +635,8 @@ class DaemonCore:
         self.ground.publish_state(out.state, out.reason, now_s)
         health = self.health(now_ns, mocap_healthy)
         health["telemetry"] = {k: float(v) for k, v in out.telemetry.items()}  # every value, not just the link's few
+        m = self.relay.health(now_ns)  # rate and rejections for `ground watch`
+        health["mocap"] = {"healthy": m.healthy, "rate_hz": m.rate_hz, "age_s": m.age_s, "counters": dict(m.counters)}
         self.ground.publish_health(health, now_s)
 
     def health(self, now_ns: int, mocap_healthy: bool) -> dict[str, object]:

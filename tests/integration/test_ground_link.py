@@ -5,6 +5,7 @@ The vehicle side (GroundLink) listens; the operator side (GroundClient, the CLIs
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import threading
 from collections.abc import Callable, Iterator
@@ -12,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from rich.console import Console
 
 from spero_onboard.core.states import Command, FlightState
 from spero_onboard.ground import cli as watch_cli
@@ -129,13 +131,25 @@ def _args(argv: list[str]) -> argparse.Namespace:
     return parser.parse_args(argv[2:])
 
 
-def test_watch_prints_state_and_health(vehicle: GroundLink, endpoint: str, capsys: pytest.CaptureFixture[str]) -> None:
+HEALTH = {
+    "state": "VTOL",
+    "links": {"fc1": {"up": True, "armed": True, "reboots": 0, "command_failures": 0},
+              "fc2": {"up": False, "armed": True, "reboots": 1, "command_failures": 3}},
+    "mocap": {"healthy": True, "rate_hz": 50.0, "age_s": 0.01, "counters": {"accepted": 500, "jump": 2}},
+    "preflight": {"ok": False, "failures": ["fc1 battery voltage unknown"]},
+    "loop": {"ticks": 1200, "overruns": 2, "late_ticks": 1, "recent_overrun_fraction": 0.0},
+}  # fmt: skip
+
+
+def test_watch_plain_lines_when_not_a_terminal(
+    vehicle: GroundLink, endpoint: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     args = _args(["ground", "watch", "--connect", endpoint, "--count", "2", "--timeout", str(WAIT_S)])
-    t, out = run_in_thread(lambda: watch_cli.run(args))
+    t, out = run_in_thread(lambda: watch_cli.run(args))  # pytest's stdout is not a terminal
     assert vehicle.wait_matched("state", WAIT_S)
     assert vehicle.wait_matched("health", WAIT_S)
     vehicle.publish_state(FlightState.VTOL, "rotor at hover speed", 12.5)
-    vehicle.publish_health({"links": {"fc1": "up", "fc2": "up"}, "mocap": {"rate_hz": 50.0}}, 12.5)
+    vehicle.publish_health(HEALTH, 12.5)
     t.join(WAIT_S)
     assert out == [0]
     lines = capsys.readouterr().out.splitlines()
@@ -144,8 +158,33 @@ def test_watch_prints_state_and_health(vehicle: GroundLink, endpoint: str, capsy
     assert "t=12.50 state VTOL(3) rotor at hover speed" in lines
     health = [x for x in lines if x.startswith("t=12.50 health ")]
     assert len(health) == 1
-    assert "links={fc1=up fc2=up}" in health[0]
-    assert "version=" in health[0]
+    assert "links fc1=up,armed fc2=LOST,armed" in health[0]
+    assert "mocap 50.0 Hz rejected 2" in health[0]
+    assert "preflight NO-GO (fc1 battery voltage unknown)" in health[0]
+    assert "loop overruns=2 late=1" in health[0]
+    assert "ground refused=0 kills=0" in health[0]
+    assert "\x1b[" not in lines[0]  # no terminal control codes in plain mode
+
+
+def test_watch_live_table_on_a_terminal(vehicle: GroundLink, endpoint: str) -> None:
+    screen = io.StringIO()
+    console = Console(file=screen, force_terminal=True, width=110, color_system=None)
+    args = _args(["ground", "watch", "--connect", endpoint, "--count", "3", "--timeout", str(WAIT_S)])
+    t, out = run_in_thread(lambda: watch_cli.run(args, console=console))
+    for topic in ("state", "health", "events"):
+        assert vehicle.wait_matched(topic, WAIT_S)
+    vehicle.publish_state(FlightState.VTOL, "rotor at hover speed", 12.5)
+    vehicle.publish_health(HEALTH, 12.5)
+    vehicle.publish_event("warning", "flip wing", 12.6)
+    t.join(WAIT_S)
+    assert out == [0]
+    text = screen.getvalue()
+    assert "\x1b[" in text  # a live display: cursor movement between refreshes
+    final = text.rsplit("spero/spero1", 1)[-1]  # the last frame drawn
+    for expected in ("VTOL", "rotor at hover speed", "link fc1", "up", "link fc2", "LOST", "50.0 Hz",
+                     "rejected: jump 2", "NO-GO", "fc1 battery voltage unknown", "overruns 2", "late 1",
+                     "refused 0", "warning: flip wing"):  # fmt: skip
+        assert expected in final, f"{expected!r} not in the live table:\n{final}"
 
 
 def test_send_cli_exit_codes(vehicle: GroundLink, endpoint: str, tmp_path: Path) -> None:
