@@ -38,7 +38,7 @@ from spero_onboard.config.schema import Config, LinkConfig
 from spero_onboard.core.clock import Clock, ManualClock, SystemClock
 from spero_onboard.core.messages import Event
 from spero_onboard.core.states import FlightState
-from spero_onboard.errors import LinkError
+from spero_onboard.errors import ConfigError, LinkError
 from spero_onboard.ground.config import load_keys
 from spero_onboard.ground.link import GroundLink
 from spero_onboard.links.mavlink_port import MavlinkPort, load_signing_key
@@ -332,7 +332,10 @@ class _NoMocap:
 
 def _open_ground(cfg: Config, config_hash: str) -> GroundLink:
     assert cfg.ground is not None
-    keys = load_keys(cfg.ground)  # checked by the config already; a file changed since is a config error here
+    try:
+        keys = load_keys(cfg.ground)  # checked with the config already: a file changed since is a config error
+    except ValueError as exc:
+        raise ConfigError([str(exc)]) from exc
     vehicle = cfg.ground.vehicle or cfg.vehicle
     replay_file = cfg.ground.replay_file or str(Path(cfg.daemon.state_file).with_name("ground-replay.json"))
     return GroundLink(cfg.ground, vehicle, keys, replay_file=replay_file, config_hash=config_hash)

@@ -10,6 +10,8 @@ operator reads and commands. ``[ground.usrpwd]``: a peer without the password is
 from __future__ import annotations
 
 import dataclasses
+import shutil
+import subprocess
 import threading
 import time
 import uuid
@@ -267,3 +269,55 @@ def test_the_documented_rig_set_up_works_and_the_defaults_are_closed(tmp_path: P
     assert reply is not None
     assert reply.accepted
     assert [getattr(c, "sender", None) for c in out] == ["gcs-laptop"]
+
+
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "ground.md"
+
+
+def _rig_pki_block() -> str:
+    text = DOCS.read_text()
+    after = text.split("<!-- rig-pki", 1)[1]
+    return after.split("```sh\n", 1)[1].split("```", 1)[0]
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None or shutil.which("bash") is None, reason="needs openssl and bash")
+def test_the_documented_openssl_recipe_makes_files_that_work(tmp_path: Path) -> None:
+    """docs/ground.md's rig set-up block, run as written (the Pi's address set to 127.0.0.1): the files it
+    makes, named as the examples name them, give a working mutual-TLS link with access control."""
+    script = _rig_pki_block().replace("ADDR=192.168.50.2", "ADDR=127.0.0.1")
+    assert "ADDR=127.0.0.1" in script
+    done = subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=60, check=False)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    pi, laptop = tmp_path / "pi", tmp_path / "laptop"
+    port = free_tcp_port()
+    ep = f"tls/127.0.0.1:{port}"
+    vehicle_cfg = GroundConfig(connect=(), listen=(ep,), key_dir=str(pi / "ground-keys"), operators=("gcs-laptop",),
+                               tls=ZenohTls(str(pi / "tls/ca.pem"), str(pi / "tls/spero1-pi.pem"),
+                                            str(pi / "tls/spero1-pi.key")))  # fmt: skip
+    laptop_cfg = GroundConfig(connect=(ep,), listen=(), key_file=str(laptop / "gcs-laptop.key"),
+                              tls=ZenohTls(str(laptop / "tls/ca.pem"), str(laptop / "tls/gcs-laptop.pem"),
+                                           str(laptop / "tls/gcs-laptop.key")))  # fmt: skip
+    assert vehicle_cfg.validate() == []
+    assert vehicle_cfg.tls.validate() == []
+    assert laptop_cfg.validate() == []
+    assert laptop_cfg.tls.validate() == []
+    with GroundLink(vehicle_cfg, VEHICLE, load_keys(vehicle_cfg)) as link:
+        out: list[object] = []
+
+        def serve() -> None:
+            assert link.wait_commands(WAIT_S)
+            for c in link.poll_commands():
+                out.append(c.sender)
+                link.reply(c, True, "kill")
+
+        t = threading.Thread(target=serve, daemon=True)
+        t.start()
+        with GroundClient.from_config(laptop_cfg, VEHICLE) as client:
+            reply = client.send(
+                GroundCommandKind.KILL, load_keys(laptop_cfg)["gcs-laptop"], WAIT_S, key_id="gcs-laptop"
+            )
+        t.join(WAIT_S)
+    assert reply is not None
+    assert reply.accepted
+    assert out == ["gcs-laptop"]
