@@ -79,7 +79,7 @@ def test_a_signed_kill_acts_within_one_tick_through_a_20khz_ground_flood(tmp_pat
                     ground = msg.body.get("ground", {}) if msg.topic == "health" else {}
                     if ground:
                         seen["last_ground"] = ground
-                    if ground.get("kills", 0) >= 1 and ground.get("received", 0) >= FLOOD_N:
+                    if ground.get("kills", 0) >= 1:  # the first health after the kill (the flood may go on)
                         seen["health"] = msg.body
                         return
         except BaseException as exc:  # reported by the test below
@@ -101,8 +101,11 @@ def test_a_signed_kill_acts_within_one_tick_through_a_20khz_ground_flood(tmp_pat
     health = seen["health"]
     assert health is not None, f"no health counting the kill; last: {seen.get('last_ground')}"
     ground = health["ground"]
-    assert ground["received"] >= FLOOD_N + 1
-    assert ground["refused"] >= FLOOD_N  # every junk payload refused where it arrived, none queued
+    # the link was deep in the flood when the kill arrived (zenoh may carry the kill, REAL_TIME on its own
+    # session, ahead of junk still queued in the flooder's session: so not all the junk sent before it)
+    assert ground["received"] > FLOOD_N // 10
+    assert ground["refused"] == ground["received"] - 1  # every junk payload refused where it arrived, none queued
+    assert ground["verifier"]["bad_mac"] > 0  # junk that costs a parse and an HMAC, not only cheap garbage
     assert ground["kills"] == 1
     assert ground["kill_wait_polls_max"] == 1  # handed to the first tick after it arrived
     # the daemon's raw input log: the tick that received the kill is the tick that is in KILL
