@@ -210,15 +210,41 @@ def _text(obj: dict[str, Any], name: str, pattern: re.Pattern[str]) -> str:
 _KIND_RE = re.compile("|".join(re.escape(k.value) for k in GroundCommandKind))
 
 
+# The canonical form, whole: fields in sorted order, each in its documented form (no escapes can occur in
+# these character sets, so the bytes are the values). A payload that matches is parsed without json; one
+# that does not goes through json below, only to name what is wrong with it.
+_CANONICAL_RE = re.compile(
+    rb'\{"cmd":"(?P<cmd>[a-z\-]{1,16})","id":"(?P<id>[A-Za-z0-9_\-]{1,64})","key":"(?P<key>[A-Za-z0-9_\-]{1,32})",'
+    rb'(?P<mac_field>"mac":"(?P<mac>[0-9a-f]{64})",)"nonce":(?P<nonce>[1-9][0-9]{0,18}),"schema":'
+    + str(COMMAND_SCHEMA).encode()
+    + rb"\}"
+)
+
+
 def parse_command(payload: bytes) -> SignedCommand:
     """The command in ``payload``, checked for form (not authenticated). Raises only ``CommandError``.
 
-    Over ``MAX_COMMAND_BYTES`` is refused before anything is decoded; a command is ASCII and one flat
-    object (no arrays, no nested objects), so nesting cannot recurse; integers longer than 19 digits,
-    fractions, NaN/Infinity, duplicate fields, missing or extra fields, and a form other than the
+    Over ``MAX_COMMAND_BYTES`` is refused before anything is decoded. A command in its canonical form is
+    matched whole by one regular expression (the common case, and the cheap one under a flood of
+    well-formed forgeries); anything else is refused, after json has named the problem: a command is ASCII
+    and one flat object (no arrays, no nested objects), so nesting cannot recurse; integers longer than 19
+    digits, fractions, NaN/Infinity, duplicate fields, missing or extra fields, and a form other than the
     canonical one are refused."""
     if len(payload) > MAX_COMMAND_BYTES:
         raise CommandError("too_big", f"command of {len(payload)} bytes refused unread (limit {MAX_COMMAND_BYTES})")
+    m = _CANONICAL_RE.fullmatch(payload)
+    if m is not None:
+        nonce = int(m["nonce"])
+        if nonce < 2**63:
+            a, b = m.span("mac_field")
+            cmd_id, kind = m["id"].decode(), m["cmd"].decode()
+            return SignedCommand(kind, m["key"].decode(), nonce, cmd_id, m["mac"].decode(), payload[:a] + payload[b:])
+    return _parse_slowly(payload)
+
+
+def _parse_slowly(payload: bytes) -> SignedCommand:
+    """``parse_command`` for a payload that is not canonical: json names what is wrong (or, for a payload the
+    expression refused that is canonical after all, parses it the same way)."""
     try:
         text = payload.decode("ascii")
     except UnicodeDecodeError as exc:

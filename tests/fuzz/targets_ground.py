@@ -3,7 +3,7 @@
 - ``ground-command``: the vehicle's ``CommandVerifier.verify`` (never raises). An accepted command must be
   exactly one of the seeds' signed commands: anything else accepted is a forged or altered command.
 - ``ground-command-parse``: ``parse_command``, which may raise only ``CommandError`` and returns only fields
-  in their documented form.
+  in their documented form, exactly what its json path (``_parse_slowly``) returns for the same bytes.
 - ``ground-reply`` / ``ground-telemetry``: the operator side's decoders (``CommandReply.from_json``,
   ``decode_telemetry``), which may raise only ValueError.
 - ``ground-replay-store``: the replay store's file (``parse_store``, never raises), whose marks must be in
@@ -25,6 +25,7 @@ from spero_onboard.ground.protocol import (
     GroundCommand,
     GroundCommandKind,
     SignedCommand,
+    _parse_slowly,
     decode_telemetry,
     parse_command,
     sign_command,
@@ -80,7 +81,13 @@ def _check_parse(_data: bytes, result: object) -> str | None:
         KEY_ID_RE.fullmatch(result.key_id) and CMD_ID_RE.fullmatch(result.cmd_id) and 0 < result.nonce_ns < 2**63
         and len(result.mac) == 64 and isinstance(result.kind, str)
     )  # fmt: skip
-    return None if ok else f"a field out of its documented form: {result}"
+    if not ok:
+        return f"a field out of its documented form: {result}"
+    try:  # differential: the fast path (one regular expression) and json must agree on every payload
+        slow = _parse_slowly(_data)
+    except CommandError as exc:
+        return f"parsed by the fast path, refused by json: {exc}"
+    return None if slow == result else f"fast path {result} != json {slow}"
 
 
 def _reply_seeds() -> list[bytes]:
