@@ -1,5 +1,6 @@
 """Settings of the SIL plant that are not vehicle parameters: the room, ground contact, the model's
-own assumptions (wing incidence, aerodynamic damping, latch geometry) and the gust profile.
+own assumptions (wing incidence, aerodynamic damping, latch geometry), the gust profile and the emulated
+boards' IMU (``ImuConfig``).
 
 Vehicle parameters (masses, inertias, aerodynamic coefficients, actuator limits) live in
 ``spero_onboard.core.params.VehicleParams`` and are never repeated here.
@@ -9,6 +10,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+from spero_onboard.core.params import GRAVITY_M_S2
 
 PLANT_FAULTS: tuple[str, ...] = (
     "rotor-fails-to-stop",
@@ -94,3 +97,54 @@ class PlantConfig:
             raise ValueError(f"PlantConfig.table_height_m must be >= 0, got {self.table_height_m!r}")
         if not self.latch_release_deg < self.latch_engage_deg - self.latch_engage_tol_deg:
             raise ValueError("PlantConfig.latch_release_deg must lie below the latch engage window")
+
+
+# --- the boards' IMU (sim/px4/imu.py) ---------------------------------------------------------------------
+_DEG = math.pi / 180.0
+_G = GRAVITY_M_S2  # m/s^2 per g
+
+
+@dataclass(frozen=True, slots=True)
+class ImuConfig:
+    """What one emulated board's IMU adds to the true specific force and body rates (sim/px4/imu.py).
+
+    Defaults: a Pixhawk 6X-class IMU, the TDK ICM-42688-P (the 6X's first IMU; EKF2 uses one IMU at a time).
+    White-noise densities are the datasheet's (TDK DS-000347 rev 1.7, low-noise mode: gyroscope 2.8 mdps/√Hz,
+    accelerometer 70 µg/√Hz). The board's other IMUs are noisier (Bosch BMI088: gyroscope 0.014 °/s/√Hz, its
+    datasheet BST-BMI088-DS001 rev 1.9 table 5), so these defaults are the optimistic end of the class.
+    The datasheet states no in-run bias stability, so the bias figures are assumptions: a turn-on residual left
+    after PX4's calibration (drawn once per seed, per axis) and a random walk sized so that over a 100 s
+    correlation time it reaches an assumed bias instability (gyro 5 °/h, accelerometer 40 µg), i.e.
+    walk = instability / sqrt(100 s). Vibration is not modelled here: whatever force ripple the plant has
+    reaches the IMU through the specific force itself.
+    """
+
+    name: str = "ICM-42688-P"
+    gyro_noise_density_rad_s_rt_hz: float = 2.8e-3 * _DEG  # DS-000347: 2.8 mdps/√Hz
+    accel_noise_density_m_s2_rt_hz: float = 70e-6 * _G  # DS-000347: 70 µg/√Hz
+    gyro_bias_turn_on_std_rad_s: float = 0.1 * _DEG  # assumption: residual after calibration, per axis
+    accel_bias_turn_on_std_m_s2: float = 5e-3 * _G  # assumption: 5 mg residual after PX4's accel calibration
+    gyro_bias_walk_rad_s_rt_s: float = 5.0 * _DEG / 3600.0 / 10.0  # assumption: 5 °/h over a 100 s correlation
+    accel_bias_walk_m_s2_rt_s: float = 40e-6 * _G / 10.0  # assumption: 40 µg over a 100 s correlation
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first figure that cannot work (negative or not finite)."""
+        for name in self.__slots__:
+            value = getattr(self, name)
+            if isinstance(value, float) and not (value >= 0.0 and math.isfinite(value)):
+                raise ValueError(f"ImuConfig.{name} must be >= 0 and finite, got {value!r}")
+
+
+PIXHAWK_6X_IMU = ImuConfig()
+"""The default IMU of both emulated boards."""
+
+IDEAL_IMU = ImuConfig(
+    name="ideal",
+    gyro_noise_density_rad_s_rt_hz=0.0,
+    accel_noise_density_m_s2_rt_hz=0.0,
+    gyro_bias_turn_on_std_rad_s=0.0,
+    accel_bias_turn_on_std_m_s2=0.0,
+    gyro_bias_walk_rad_s_rt_s=0.0,
+    accel_bias_walk_m_s2_rt_s=0.0,
+)
+"""No noise and no bias: the estimator then sees the plant's exact increments (tests that need exact numbers)."""

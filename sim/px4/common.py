@@ -22,8 +22,11 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
 from sim.interfaces import PlantTruth
-from sim.px4.ekf import MAV_ESTIMATOR_TYPE_VISION, MAV_FRAME_LOCAL_NED, EkfStandIn
+from sim.plant_config import PIXHAWK_6X_IMU, ImuConfig
+from sim.px4.ekf import MAV_ESTIMATOR_TYPE_VISION, MAV_FRAME_LOCAL_NED, EkfParams, EkfStandIn
+from sim.px4.imu import Imu, ImuSample
 from sim.px4.params import ParamEntry, ParamStore, decode_bytewise, encode_bytewise
+from spero_onboard.core.params import GRAVITY_M_S2
 from spero_onboard.links.mav2_fast import FastMav2
 from spero_onboard.links.mav2_pack import FastSend
 
@@ -70,6 +73,11 @@ KILL_SWITCH_ENGAGED_US = 1750  # RC_MAP_KILL_SW channel above this = kill (PX4 s
 _DATAGRAM_MAX = 1200  # bytes per bundled UDP datagram
 _RTT_MAX_NS = 10_000_000  # TIMESYNC: only replies with RTT below this count
 _TIMESYNC_CONVERGE_SAMPLES = 500
+IMU_MAX_DT_S = 0.05  # a longer gap between two steps (a paused board) restarts the IMU integration
+# PX4's multicopter land detector (LNDMC_*): still means below these speeds, landed after LNDMC_TRIG_TIME
+LNDMC_Z_VEL_MAX_M_S = 0.25
+LNDMC_XY_VEL_MAX_M_S = 1.5
+LNDMC_TRIG_TIME_S = 1.0
 
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
@@ -243,6 +251,7 @@ class Px4Board:
         battery: BatteryModel | None = None,
         reboot_duration_s: float = 3.0,
         signing_key: bytes | None = None,
+        imu: ImuConfig = PIXHAWK_6X_IMU,
     ) -> None:
         self.system_id = system_id
         self.params = params
@@ -266,9 +275,16 @@ class Px4Board:
         self.rx_bad_signature = 0  # frames dropped for a missing or wrong signature (signing on)
         self._out: list[bytes] = []
         self._inbox: list[tuple[bytes, Any]] = []  # collected datagrams and their senders, not yet handled
-        self.ekf = EkfStandIn(
-            noise_std_m=ekf_noise_std_m, seed=seed, noaid_timeout_s=params.get("EKF2_NOAID_TOUT", 5e6) / 1e6
-        )
+        # the board's own sensors and estimator: the IMU samples the plant's truth, the EKF sees only the IMU
+        # and the relayed vision (sim/px4/imu.py, ekf.py)
+        self.imu = Imu(imu, seed=seed)
+        self.ekf = EkfStandIn(EkfParams.from_params(params), noise_std_m=ekf_noise_std_m, seed=seed)
+        self._ekf_params_version = params.version
+        self._prev_truth: PlantTruth | None = None
+        self._prev_step_s: float | None = None
+        self.last_imu: ImuSample | None = None
+        self._still_since_s: float | None = None  # the land detector's hysteresis (FC1)
+        self._land_detected = True
         self.timesync = TimesyncFilter()
         self.battery = battery or BatteryModel()
         self.reboot_duration_s = reboot_duration_s
@@ -361,6 +377,7 @@ class Px4Board:
         self.terminated = False
         self._kill_since_s = None
         self.ekf.reset()
+        self._prev_truth = None  # the IMU integration restarts with the boot
         self.timesync.reset()
         self._out.clear()
         for st in self._streams.values():  # message intervals are not persistent in PX4
@@ -463,7 +480,7 @@ class Px4Board:
             self._reboot_until_s = None
             for s in self._streams.values():
                 s.next_due_s = now_s
-        self.ekf.step(now_s, truth.vel_ned_m_s, truth.q_frd_to_ned_wxyz, truth.rates_frd_rad_s)
+        self._sense_and_estimate(now_s, truth)
         if self.kill_engaged:
             if self._kill_since_s is None:
                 self._kill_since_s = now_s
@@ -482,6 +499,44 @@ class Px4Board:
                 s.next_due_s = nxt if nxt > now_s else now_s + s.interval_s
         if send:
             self.flush()
+
+    def _sense_and_estimate(self, now_s: float, truth: PlantTruth) -> None:
+        """The IMU integrates the truth since the last step; the EKF gets that sample and nothing else of the
+        truth. EKF2 parameters changed by PARAM_SET take effect here."""
+        if self._ekf_params_version != self.params.version:
+            self.ekf.params = EkfParams.from_params(self.params)
+            self._ekf_params_version = self.params.version
+        prev, prev_s = self._prev_truth, self._prev_step_s
+        self._prev_truth, self._prev_step_s = truth, now_s
+        sample = None
+        if prev is not None and prev_s is not None and 0.0 < now_s - prev_s <= IMU_MAX_DT_S:
+            sample = self.imu.sample(prev, truth, now_s, now_s - prev_s)
+        self.last_imu = sample
+        self.ekf.at_rest = sample is not None and not self.armed and self.landed() and _imu_still(sample)
+        self.ekf.step(now_s, sample)
+        self._update_land_detector(now_s)
+
+    def _update_land_detector(self, now_s: float) -> None:
+        """PX4's multicopter land detector as a board that commands no thrust of its own sees it (FC1: its
+        outputs are actuator sets, so the detector's throttle is always low): landed while disarmed; armed,
+        in the air as soon as its estimate moves (LNDMC_Z_VEL_MAX, LNDMC_XY_VEL_MAX), landed again once it has
+        been still for LNDMC_TRIG_TIME. FC2 overrides ``landed`` with its own detector."""
+        if not self.armed:
+            self._land_detected = True
+            self._still_since_s = None
+            return
+        v = self.ekf.vel_ned_m_s
+        p = self.params
+        still = abs(v[2]) <= p.get("LNDMC_Z_VEL_MAX", LNDMC_Z_VEL_MAX_M_S) and math.hypot(v[0], v[1]) <= p.get(
+            "LNDMC_XY_VEL_MAX", LNDMC_XY_VEL_MAX_M_S
+        )
+        if not still:
+            self._land_detected = False
+            self._still_since_s = None
+        elif self._still_since_s is None:
+            self._still_since_s = now_s
+        elif now_s - self._still_since_s >= p.get("LNDMC_TRIG_TIME", LNDMC_TRIG_TIME_S):
+            self._land_detected = True
 
     def flush(self) -> None:
         """Send the queued messages, bundled into datagrams (dropped while the link is down)."""
@@ -519,8 +574,8 @@ class Px4Board:
         return None
 
     def landed(self) -> bool:
-        """The board's land detector (base: the plant's ground contact)."""
-        return True if self._truth is None else self._truth.landed
+        """The board's land detector (base: ``_update_land_detector``'s, on the estimate)."""
+        return True if not self.armed else self._land_detected  # PX4: "When not armed, consider to be landed"
 
     def _arming_checks(self) -> str | None:
         """The first failing preflight check, as PX4's STATUSTEXT, or None when arming may proceed."""
@@ -653,6 +708,7 @@ class Px4Board:
             d["low_quality"] = d.get("low_quality", 0) + 1
             return
         q = msg.q
+        cov = msg.pose_covariance  # upper triangle of x y z roll pitch yaw: 0, 6, 11 = x, y, z; 20 = yaw
         self.ekf.on_vision(
             now_s,
             self._sample_time_s(msg.time_usec, now_s),
@@ -661,11 +717,14 @@ class Px4Board:
             frame_id=msg.frame_id,
             reset_counter=msg.reset_counter,
             estimator_type=msg.estimator_type,
+            pos_var_m2=None if math.isnan(cov[0]) else (cov[0], cov[6], cov[11]),
+            yaw_var_rad2=None if math.isnan(cov[0]) else cov[20],
         )
 
     def _on_vpe(self, msg: mavlink.MAVLink_vision_position_estimate_message, now_s: float) -> None:
         if not self._ev_enabled():
             return
+        cov = msg.covariance
         self.ekf.on_vision(
             now_s,
             self._sample_time_s(msg.usec, now_s),
@@ -674,6 +733,9 @@ class Px4Board:
             frame_id=MAV_FRAME_LOCAL_NED,
             reset_counter=msg.reset_counter,
             estimator_type=MAV_ESTIMATOR_TYPE_VISION,
+            yaw_rad=msg.yaw,
+            pos_var_m2=None if math.isnan(cov[0]) else (cov[0], cov[6], cov[11]),
+            yaw_var_rad2=None if math.isnan(cov[0]) else cov[20],
         )
 
     def _on_origin(self, msg: mavlink.MAVLink_set_gps_global_origin_message, now_s: float) -> None:
@@ -860,6 +922,16 @@ class Px4Board:
         return mavlink.MAVLink_autopilot_version_message(
             CAPABILITIES, (1 << 24) | (15 << 16), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.system_id
         )
+
+
+def _imu_still(s: ImuSample) -> bool:
+    """The IMU says the vehicle does not move: rates below 0.05 rad/s, specific force within 0.5 m/s^2 of g."""
+    dt = s.dt_s
+    a, v = s.delta_angle_frd_rad, s.delta_velocity_frd_m_s
+    if a[0] * a[0] + a[1] * a[1] + a[2] * a[2] > (0.05 * dt) ** 2:
+        return False
+    f = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) / dt
+    return abs(f - GRAVITY_M_S2) < 0.5
 
 
 def _param_name(raw: str | bytes) -> str:

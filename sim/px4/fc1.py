@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 from sim.interfaces import PlantTruth
+from sim.plant_config import PIXHAWK_6X_IMU, ImuConfig
 from sim.px4.common import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
@@ -81,6 +82,7 @@ class Fc1Board(Px4Board):
         battery: BatteryModel | None = None,
         reboot_duration_s: float = 3.0,
         signing_key: bytes | None = None,
+        imu: ImuConfig = PIXHAWK_6X_IMU,
     ) -> None:
         super().__init__(
             system_id=system_id,
@@ -94,6 +96,7 @@ class Fc1Board(Px4Board):
             battery=battery or BatteryModel(cells=6),
             reboot_duration_s=reboot_duration_s,
             signing_key=signing_key,
+            imu=imu,
         )
         self.actuator_values: list[float] = [math.nan] * 6  # latched, in [-1, 1]; NaN = never set
         # last physical servo command, held while outputs are off (PlantInputs defaults at power-up)

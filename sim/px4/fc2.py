@@ -32,7 +32,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from sim.interfaces import PlantTruth
+from sim.plant_config import PIXHAWK_6X_IMU, ImuConfig
 from sim.px4.common import (
+    LNDMC_XY_VEL_MAX_M_S,
+    LNDMC_Z_VEL_MAX_M_S,
     MAV_CMD_DO_SET_MODE,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MAV_RESULT_ACCEPTED,
@@ -146,6 +149,7 @@ class Fc2Board(Px4Board):
         battery: BatteryModel | None = None,
         reboot_duration_s: float = 3.0,
         signing_key: bytes | None = None,
+        imu: ImuConfig = PIXHAWK_6X_IMU,
     ) -> None:
         super().__init__(
             system_id=system_id,
@@ -159,12 +163,14 @@ class Fc2Board(Px4Board):
             battery=battery or BatteryModel(cells=4),
             reboot_duration_s=reboot_duration_s,
             signing_key=signing_key,
+            imu=imu,
         )
         self.vehicle = vehicle
         self.gains = McGains.from_params(params, vehicle)
         self.controller = McController(self.gains, vehicle)
         self.control_in_step = control_in_step
         self._last_control_s: float | None = None
+        self.airspeed_m_s = 0.0  # the airspeed sensor's last reading
         self.vtol_state = VtolMode.MC
         self._vtol_since_s = now_s
         self.landed_state = MAV_LANDED_STATE_ON_GROUND
@@ -224,59 +230,61 @@ class Fc2Board(Px4Board):
         return (out[0], out[1], out[2], out[3])
 
     def control_step(self, now_s: float, dt_s: float, truth: PlantTruth) -> None:
-        """One controller update (100-500 Hz; tuned and tested at 100 Hz). Uses the EKF position, the IMU's
-        (true) velocity, attitude and rates."""
+        """One controller update (100-500 Hz; tuned and tested at 100 Hz). Everything it acts on is the board's
+        own: the EKF's position, velocity and attitude, the bias-corrected gyro (``self.ekf``), and the airspeed
+        sensor (the only thing read from ``truth``, see ``_sense_airspeed``)."""
         self._truth = truth
+        self.airspeed_m_s = self._sense_airspeed(truth)
         self._last_control_s = now_s
         dt_s = max(0.0, min(dt_s, 0.05))
         if not self.armed or self.kill_engaged or self.rebooting or self.terminated:
             self._quad = (0.0, 0.0, 0.0, 0.0)
             self.controller.reset()
-            self._hold_here(truth)
-            self._setpoint = self._make_sp("idle", truth)
+            self._hold_here()
+            self._setpoint = self._make_sp("idle")
             return
         if self.landed_state == MAV_LANDED_STATE_ON_GROUND:
             self._quad = (IDLE_THROTTLE,) * 4
             self.controller.reset()
-            self._hold_here(truth)
+            self._hold_here()
             if self.sticks()[2] > 0.0 and self.ekf.navigating:
                 self.landed_state = MAV_LANDED_STATE_TAKEOFF
                 self._took_off = True
                 self._takeoff_z = self.ekf.pos_ned_m[2]
                 self._landed_since_s = None
             else:
-                self._setpoint = self._make_sp("idle", truth)
+                self._setpoint = self._make_sp("idle")
                 return
-        self._update_acc_estimate(dt_s, truth)
+        ekf = self.ekf
+        self._update_acc_estimate(dt_s)
         if self.vtol_state == VtolMode.FW:
             self._quad = (0.0, 0.0, 0.0, 0.0)
             self.controller.reset_rate_loop()
-            self._fw_pitch_control(dt_s, truth)
+            self._fw_pitch_control(dt_s)
             self._setpoint = Fc2Setpoint(
                 (math.nan, math.nan, self._fw_alt_sp),
-                truth.vel_ned_m_s,
+                ekf.vel_ned_m_s,
                 self._yaw_sp,
                 0.0,
                 self.fw_pitch_setpoint_rad,
                 "fw",
             )
             return
-        sp, mode = self._mc_setpoint(now_s, dt_s, truth)
-        pos = self.ekf.pos_ned_m
+        sp, mode = self._mc_setpoint(now_s, dt_s)
         out = self.controller.update(
-            dt_s, sp, pos=pos, vel=truth.vel_ned_m_s, q=truth.q_frd_to_ned_wxyz, rates=truth.rates_frd_rad_s
+            dt_s, sp, pos=ekf.pos_ned_m, vel=ekf.vel_ned_m_s, q=ekf.q_wxyz, rates=ekf.rates_frd_rad_s
         )
         self._quad = out.quad_throttle
         r, p, _ = quat_to_euler(out.q_sp)
         if mode == "transition":
             # PX4's transition blend: the quads (thrust and torques) x w, the FW torques x (1 - w), both
             # attitude controllers tracking the same attitude setpoint
-            w = self._mc_weight(now_s, truth)
+            w = self._mc_weight(now_s)
             self._quad = (w * self._quad[0], w * self._quad[1], w * self._quad[2], w * self._quad[3])
             if self.vtol_state == VtolMode.TRANSITION_TO_FW:
                 p = math.radians(self._p("FW_PSP_OFF")) * (1.0 - w)
             self.fw_pitch_setpoint_rad = p
-            self.fw_elevator = (1.0 - w) * self._fw_elevator_for(p, truth)
+            self.fw_elevator = (1.0 - w) * self._fw_elevator_for(p)
             self._fw_alt_integ_rad = 0.0
             pos_report: Vec3 = (math.nan, math.nan, self._trans_z_ref)
         else:
@@ -284,13 +292,21 @@ class Fc2Board(Px4Board):
             self._fw_alt_integ_rad = 0.0
             pos_report = sp.pos_ned_m
         self._setpoint = Fc2Setpoint(pos_report, sp.vel_ff_ned_m_s, sp.yaw_rad, r, p, mode)
-        self._land_detect(now_s, truth, out.thrust_norm)
+        self._land_detect(now_s, out.thrust_norm, sp.vel_ff_ned_m_s[2])
 
     # ================================================================ internals
     def _p(self, name: str) -> float:
         return self.params.get(name, PX4_VTOL_DEFAULTS[name])
 
-    def _mc_weight(self, now_s: float, truth: PlantTruth) -> float:
+    def _sense_airspeed(self, truth: PlantTruth) -> float:
+        """FC2's airspeed sensor (a standard VTOL's differential-pressure sensor, which VT_ARSP_BLEND /
+        VT_ARSP_TRANS act on): the plant's airspeed, without sensor error (a limit, sim/px4/README.md)."""
+        return truth.airspeed_m_s
+
+    def _yaw_est(self) -> float:
+        return quat_to_euler(self.ekf.q_wxyz)[2]
+
+    def _mc_weight(self, now_s: float) -> float:
         """PX4 standard VTOL's MC share (its mc weight: MC thrust and torques x w, FW torques x (1 - w)).
 
         TRANSITION_TO_FW: 1 below VT_ARSP_BLEND or before VT_TRANS_MIN_TM, then falling linearly to 0 at
@@ -305,13 +321,14 @@ class Fc2Board(Px4Board):
         if self.vtol_state != VtolMode.TRANSITION_TO_FW:
             return 1.0
         blend, trans = self._p("VT_ARSP_BLEND"), self._p("VT_ARSP_TRANS")
-        if not 0.0 < blend < trans or since < self._p("VT_TRANS_MIN_TM") or truth.airspeed_m_s < blend:
+        airspeed = self.airspeed_m_s
+        if not 0.0 < blend < trans or since < self._p("VT_TRANS_MIN_TM") or airspeed < blend:
             return 1.0
-        return max(0.0, min(1.0, (trans - truth.airspeed_m_s) / (trans - blend)))
+        return max(0.0, min(1.0, (trans - airspeed) / (trans - blend)))
 
-    def _update_acc_estimate(self, dt_s: float, truth: PlantTruth) -> None:
-        """Horizontal acceleration (PX4's local position ax, ay), low-passed from the velocity."""
-        v = truth.vel_ned_m_s
+    def _update_acc_estimate(self, dt_s: float) -> None:
+        """Horizontal acceleration (PX4's local position ax, ay), low-passed from the estimated velocity."""
+        v = self.ekf.vel_ned_m_s
         last = self._acc_last_vel
         self._acc_last_vel = v
         if last is None or dt_s <= 0.0:
@@ -320,11 +337,11 @@ class Fc2Board(Px4Board):
         for i in range(2):
             self._acc_xy[i] += a * ((v[i] - last[i]) / dt_s - self._acc_xy[i])
 
-    def _back_transition_pitch(self, dt_s: float, truth: PlantTruth) -> float:
+    def _back_transition_pitch(self, dt_s: float) -> float:
         """FlightTaskTransition's back-transition pitch setpoint (position mode: no target point, so the
         deceleration setpoint is VT_B_DEC_MSS): the integral of VT_B_DEC_I x (setpoint - measured
         deceleration along the ground track), limited to 0..0.3 rad."""
-        vx, vy = truth.vel_ned_m_s[0], truth.vel_ned_m_s[1]
+        vx, vy, _ = self.ekf.vel_ned_m_s
         speed = math.hypot(vx, vy)
         ux, uy = (vx / speed, vy / speed) if speed > 1e-6 else (0.0, 0.0)
         decel = -(self._acc_xy[0] * ux + self._acc_xy[1] * uy)
@@ -339,12 +356,12 @@ class Fc2Board(Px4Board):
         self._trans_z_ref = self.ekf.pos_ned_m[2]
         self._decel_int_rad = 0.0
 
-    def _enter_mc_from_transition(self, truth: PlantTruth) -> None:
+    def _enter_mc_from_transition(self) -> None:
         """MC after a transition: position mode's task starts from the current state, the velocity setpoint
         from the current horizontal velocity and the transition's vertical one (PX4's flight tasks activate
         from the last setpoint, NaN parts from the estimate), then ramps to the sticks at MPC_ACC_HOR."""
-        self._hold_here(truth)
-        v = truth.vel_ned_m_s
+        self._hold_here()
+        v = self.ekf.vel_ned_m_s
         self._vel_ff = [v[0], v[1], self._trans_vz_sp]
         self._report_setpoint((self._pos_sp[0], self._pos_sp[1], self._pos_sp[2]), "position")
 
@@ -353,45 +370,46 @@ class Fc2Board(Px4Board):
         controller flies it from the next update)."""
         self._setpoint = dataclasses.replace(self._setpoint, pos_ned_m=pos_ned_m, mode=mode)
 
-    def _fw_elevator_for(self, pitch_sp_rad: float, truth: PlantTruth) -> float:
-        _, pitch, _ = quat_to_euler(truth.q_frd_to_ned_wxyz)
+    def _fw_elevator_for(self, pitch_sp_rad: float) -> float:
+        _, pitch, _ = self.ekf.euler_rad()
         return fw_elevator_law(
             pitch_sp_rad,
             pitch_rad=pitch,
-            pitch_rate_rad_s=truth.rates_frd_rad_s[1],
-            airspeed_m_s=truth.airspeed_m_s,
+            pitch_rate_rad_s=self.ekf.rates_frd_rad_s[1],
+            airspeed_m_s=self.airspeed_m_s,
             trim_airspeed_m_s=self._p("VT_ARSP_TRANS"),
         )
 
-    def _fw_pitch_control(self, dt_s: float, truth: PlantTruth) -> None:
+    def _fw_pitch_control(self, dt_s: float) -> None:
         """FW altitude hold, TECS in its simplest form: altitude error (PI) and sink rate -> pitch setpoint ->
         a PD on pitch and pitch rate -> the elevator, scaled by (VT_ARSP_TRANS / airspeed)^2 as the elevator's
         authority grows with dynamic pressure (PX4's airspeed scaling). The pusher is the daemon's."""
-        _, pitch, _ = quat_to_euler(truth.q_frd_to_ned_wxyz)
+        ekf = self.ekf
+        _, pitch, _ = ekf.euler_rad()
         self.fw_pitch_setpoint_rad, self.fw_elevator, self._fw_alt_integ_rad = fw_pitch_law(
             dt_s,
-            z_ned_m=self.ekf.pos_ned_m[2],
+            z_ned_m=ekf.pos_ned_m[2],
             z_sp_ned_m=self._fw_alt_sp,
-            vz_ned_m_s=truth.vel_ned_m_s[2],
+            vz_ned_m_s=ekf.vel_ned_m_s[2],
             pitch_rad=pitch,
-            pitch_rate_rad_s=truth.rates_frd_rad_s[1],
-            airspeed_m_s=truth.airspeed_m_s,
+            pitch_rate_rad_s=ekf.rates_frd_rad_s[1],
+            airspeed_m_s=self.airspeed_m_s,
             trim_airspeed_m_s=self._p("VT_ARSP_TRANS"),
             integ_rad=self._fw_alt_integ_rad,
         )
 
-    def _make_sp(self, mode: str, truth: PlantTruth) -> Fc2Setpoint:
+    def _make_sp(self, mode: str) -> Fc2Setpoint:
         return Fc2Setpoint(
             (self._pos_sp[0], self._pos_sp[1], self._pos_sp[2]), (0.0, 0.0, 0.0), self._yaw_sp, 0.0, 0.0, mode
         )
 
-    def _hold_here(self, truth: PlantTruth) -> None:
+    def _hold_here(self) -> None:
         p = self.ekf.pos_ned_m
         self._pos_sp = [p[0], p[1], p[2]]
         self._vel_ff = [0.0, 0.0, 0.0]
-        self._yaw_sp = quat_to_euler(truth.q_frd_to_ned_wxyz)[2]
+        self._yaw_sp = self._yaw_est()
 
-    def _mc_setpoint(self, now_s: float, dt_s: float, truth: PlantTruth) -> tuple[McSetpoint, str]:
+    def _mc_setpoint(self, now_s: float, dt_s: float) -> tuple[McSetpoint, str]:
         g = self.gains
         if not self.ekf.navigating:
             if not self.failsafe:
@@ -405,10 +423,10 @@ class Fc2Board(Px4Board):
             return McSetpoint((nan, nan, nan), (0.0, 0.0, g.land_speed_m_s), yaw_rad=self._yaw_sp), "failsafe_descend"
         transitioning = self.vtol_state in (VtolMode.TRANSITION_TO_FW, VtolMode.TRANSITION_TO_MC)
         if self.offboard and self._offboard is not None and not transitioning:
-            return self._offboard_setpoint(truth), "offboard"
+            return self._offboard_setpoint(), "offboard"
         # position mode: sticks -> smoothed velocity -> integrated position setpoint (PX4's smooth-vel task)
         sx, sy, sz, syaw = self.sticks()
-        yaw = quat_to_euler(truth.q_frd_to_ned_wxyz)[2]
+        yaw = self._yaw_est()
         c, s = math.cos(yaw), math.sin(yaw)
         vmax = g.vel_manual_m_s
         target = [
@@ -417,7 +435,7 @@ class Fc2Board(Px4Board):
             -sz * g.vel_max_up_m_s if sz > 0.0 else -sz * g.vel_max_dn_m_s,
         ]
         if transitioning:
-            return self._transition_setpoint(dt_s, truth), "transition"
+            return self._transition_setpoint(dt_s), "transition"
         acc = [0.0, 0.0, 0.0]
         for i in range(3):
             lim = g.acc_hor_m_s2 if i < 2 else (g.acc_up_m_s2 if target[2] < self._vel_ff[2] else g.acc_down_m_s2)
@@ -439,7 +457,7 @@ class Fc2Board(Px4Board):
             "position",
         )
 
-    def _transition_setpoint(self, dt_s: float, truth: PlantTruth) -> McSetpoint:
+    def _transition_setpoint(self, dt_s: float) -> McSetpoint:
         """PX4's FlightTaskTransition (both directions; the sticks are not read): no position setpoint; the
         vertical velocity setpoint decays to 0 with a 2 s time constant; horizontally only an acceleration,
         the one that tilts the thrust by the pitch setpoint (FW_PSP_OFF forwards, the deceleration
@@ -447,10 +465,10 @@ class Fc2Board(Px4Board):
         a = dt_s / (TRANSITION_VZ_TIME_CONSTANT_S + dt_s)
         self._trans_vz_sp += a * (0.0 - self._trans_vz_sp)
         if self.vtol_state == VtolMode.TRANSITION_TO_MC:
-            pitch_sp = self._back_transition_pitch(dt_s, truth)
+            pitch_sp = self._back_transition_pitch(dt_s)
         else:
             pitch_sp = math.radians(self._p("FW_PSP_OFF"))
-        heading = quat_to_euler(truth.q_frd_to_ned_wxyz)[2]
+        heading = self._yaw_est()
         acc = -math.tan(pitch_sp) * GRAVITY_M_S2  # along the heading: nose up = decelerate
         p = self.ekf.pos_ned_m
         self._pos_sp = [p[0], p[1], p[2]]
@@ -462,7 +480,7 @@ class Fc2Board(Px4Board):
             level_xy=True,
         )
 
-    def _offboard_setpoint(self, truth: PlantTruth) -> McSetpoint:
+    def _offboard_setpoint(self) -> McSetpoint:
         o = self._offboard
         assert o is not None
         m = o.type_mask
@@ -480,7 +498,20 @@ class Fc2Board(Px4Board):
         self._vel_ff = [0.0, 0.0, 0.0]
         return McSetpoint(pos, vel, acc, yaw, yaw_rate)
 
-    def _land_detect(self, now_s: float, truth: PlantTruth, thrust_norm: float) -> None:
+    def _ground_contact(self, thrust_norm: float, vz_sp_ned_m_s: float) -> bool:
+        """PX4's MulticopterLandDetector ground contact, on the estimate: low thrust (below MPC_THR_MIN + 0.3 x
+        (hover - min)) or a commanded descent (>= 1.1 LNDMC_Z_VEL_MAX) that does not move ("hit ground"), and
+        neither vertical (LNDMC_Z_VEL_MAX) nor horizontal (LNDMC_XY_VEL_MAX) movement."""
+        v = self.ekf.vel_ned_m_s
+        p, g = self.params, self.gains
+        z_max = p.get("LNDMC_Z_VEL_MAX", LNDMC_Z_VEL_MAX_M_S)
+        vertical = abs(v[2]) > z_max
+        horizontal = math.hypot(v[0], v[1]) > p.get("LNDMC_XY_VEL_MAX", LNDMC_XY_VEL_MAX_M_S)
+        low_thrust = thrust_norm <= g.thr_min + (g.hover_thrust - g.thr_min) * 0.3
+        hit_ground = vz_sp_ned_m_s >= 1.1 * z_max and not vertical
+        return (low_thrust or hit_ground) and not horizontal and not vertical
+
+    def _land_detect(self, now_s: float, thrust_norm: float, vz_sp_ned_m_s: float) -> None:
         height = self._takeoff_z - self.ekf.pos_ned_m[2]
         if self.landed_state == MAV_LANDED_STATE_TAKEOFF and height > TAKEOFF_HEIGHT_M:
             self.landed_state = MAV_LANDED_STATE_IN_AIR
@@ -489,8 +520,7 @@ class Fc2Board(Px4Board):
             self.landed_state = MAV_LANDED_STATE_LANDING
         if self.landed_state == MAV_LANDED_STATE_LANDING and not descending and height > TAKEOFF_HEIGHT_M:
             self.landed_state = MAV_LANDED_STATE_IN_AIR
-        low_demand = thrust_norm < 0.9 * self.gains.hover_thrust or descending
-        if truth.landed and low_demand and self.landed_state != MAV_LANDED_STATE_TAKEOFF:
+        if self._ground_contact(thrust_norm, vz_sp_ned_m_s) and self.landed_state != MAV_LANDED_STATE_TAKEOFF:
             if self._contact_since_s is None:
                 self._contact_since_s = now_s
             elif now_s - self._contact_since_s >= LAND_CONFIRM_S:
@@ -503,11 +533,12 @@ class Fc2Board(Px4Board):
 
     # ================================================================ board hooks
     def _step_board(self, now_s: float, truth: PlantTruth) -> None:
+        self.airspeed_m_s = self._sense_airspeed(truth)
         if self.control_in_step:
             last = self._last_control_s
             self.control_step(now_s, 0.01 if last is None else now_s - last, truth)
         if not self.armed:
-            self.landed_state = MAV_LANDED_STATE_ON_GROUND if truth.landed else MAV_LANDED_STATE_IN_AIR
+            self.landed_state = MAV_LANDED_STATE_ON_GROUND  # PX4: "When not armed, consider to be landed"
             self.failsafe = False
             self._took_off = False
         elif self.landed_state == MAV_LANDED_STATE_ON_GROUND:
@@ -520,28 +551,29 @@ class Fc2Board(Px4Board):
                 pre = self.params.get("COM_DISARM_PRFLT", 10.0)
                 if pre > 0.0 and now_s - self._armed_s >= pre:
                     self._disarm_now("Disarmed: no takeoff")
-        self._step_vtol(now_s, truth)
+        self._step_vtol(now_s)
         self._step_offboard(now_s)
 
-    def _step_vtol(self, now_s: float, truth: PlantTruth) -> None:
+    def _step_vtol(self, now_s: float) -> None:
         since = now_s - self._vtol_since_s
         if self.vtol_state == VtolMode.TRANSITION_TO_FW:
-            if truth.airspeed_m_s >= self._p("VT_ARSP_TRANS") and since >= self._p("VT_TRANS_MIN_TM"):
+            if self.airspeed_m_s >= self._p("VT_ARSP_TRANS") and since >= self._p("VT_TRANS_MIN_TM"):
                 self._set_vtol(VtolMode.FW, now_s)
                 self._fw_alt_sp = self.ekf.pos_ned_m[2]
                 self._report_setpoint((math.nan, math.nan, self._fw_alt_sp), "fw")
                 self._say(MAV_SEVERITY_INFO, "Transition to fixed-wing complete")
             elif since >= self._p("VT_TRANS_TIMEOUT"):
                 self._set_vtol(VtolMode.MC, now_s)
-                self._enter_mc_from_transition(truth)
+                self._enter_mc_from_transition()
                 self._say(MAV_SEVERITY_CRITICAL, "Transition timeout: aborted to MC")
         elif self.vtol_state == VtolMode.TRANSITION_TO_MC and (
             # PX4: over when the ground speed along the body's x axis falls below MPC_XY_CRUISE, or after
             # VT_B_TRANS_DUR
-            _body_x_speed(truth) < self._p("MPC_XY_CRUISE") or since >= self._p("VT_B_TRANS_DUR")
+            _body_x_speed(self.ekf.q_wxyz, self.ekf.vel_ned_m_s) < self._p("MPC_XY_CRUISE")
+            or since >= self._p("VT_B_TRANS_DUR")
         ):
             self._set_vtol(VtolMode.MC, now_s)
-            self._enter_mc_from_transition(truth)
+            self._enter_mc_from_transition()
             self._say(MAV_SEVERITY_INFO, "Transition to multicopter complete")
         if not self.armed and self.vtol_state != VtolMode.MC:
             self._set_vtol(VtolMode.MC, now_s)
@@ -556,8 +588,7 @@ class Fc2Board(Px4Board):
             if o is None or now_s - o.t_s > self.params.get("COM_OF_LOSS_T", 1.0):
                 self.custom_main_mode = PX4_CUSTOM_MAIN_MODE_POSCTL
                 self._say(MAV_SEVERITY_WARNING, "Offboard lost: position mode")
-                if self._truth is not None:
-                    self._hold_here(self._truth)
+                self._hold_here()
 
     def _on_armed(self, now_s: float) -> None:
         self._armed_s = now_s
@@ -613,8 +644,7 @@ class Fc2Board(Px4Board):
                 return MAV_RESULT_ACCEPTED
             if main == PX4_CUSTOM_MAIN_MODE_POSCTL:
                 self.custom_main_mode = main
-                if self._truth is not None:
-                    self._hold_here(self._truth)
+                self._hold_here()
                 return MAV_RESULT_ACCEPTED
             return MAV_RESULT_UNSUPPORTED
         return None
@@ -633,10 +663,9 @@ class Fc2Board(Px4Board):
                 return MAV_RESULT_ACCEPTED
             if self.vtol_state == VtolMode.TRANSITION_TO_FW:  # abort: straight back to MC, as PX4 does
                 self._set_vtol(VtolMode.MC, now_s)
-                if self._truth is not None:
-                    self._enter_mc_from_transition(self._truth)
+                self._enter_mc_from_transition()
                 return MAV_RESULT_ACCEPTED
-            vz = self._truth.vel_ned_m_s[2] if self._truth is not None else 0.0  # no MC setpoint in FW
+            vz = self.ekf.vel_ned_m_s[2]  # no MC setpoint in FW: from the estimate
             self._start_transition(VtolMode.TRANSITION_TO_MC, now_s, vz)
             return MAV_RESULT_ACCEPTED
         return MAV_RESULT_DENIED
@@ -657,11 +686,10 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _body_x_speed(truth: PlantTruth) -> float:
-    """The velocity's component along the body's x (forward) axis, m/s."""
-    w, x, y, z = truth.q_frd_to_ned_wxyz
+def _body_x_speed(q: tuple[float, float, float, float], v: Vec3) -> float:
+    """The velocity ``v`` (NED)'s component along the body's x (forward) axis of attitude ``q``, m/s."""
+    w, x, y, z = q
     bx = (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y))  # body x in NED
-    v = truth.vel_ned_m_s
     return bx[0] * v[0] + bx[1] * v[1] + bx[2] * v[2]
 
 

@@ -192,11 +192,11 @@ def test_timesync_converges_after_500_replies_then_time_usec_is_used() -> None:
 
 
 def test_time_usec_ignored_before_convergence(rig: Rig) -> None:
-    fused = rig.board.ekf.fused_count
-    for _ in range(5):  # the same stamp every time: would be "too fast" if the stamp were used
+    for _ in range(20):  # the same stamp every time: would be "too fast" if the stamp were used
         rig.gcs.odometry((0.0, 0.0, -1.0), time_usec=1_000_000)
         rig.tick(2)
-    assert rig.board.ekf.fused_count == fused + 5
+    assert rig.board.ekf.drops["too_fast"] == 0
+    assert rig.board.ekf.navigating  # fused on their arrival times (EKF2 starts ~0.25 s after the first)
 
 
 def test_board_answers_timesync_requests(rig: Rig) -> None:
@@ -278,7 +278,8 @@ def test_local_position_at_50hz_only_while_valid(rig: Rig) -> None:
     rig.tick(100)
     n1 = len(rig.gcs.of("LOCAL_POSITION_NED"))
     assert n1 - n0 == 50
-    assert abs(rig.gcs.of("LOCAL_POSITION_NED")[-1].z - (-1.0)) < 1e-6  # origin came after fusion: no offset
+    # origin came after fusion: no offset (within the estimate's own error: IMU noise and bias, filter)
+    assert abs(rig.gcs.of("LOCAL_POSITION_NED")[-1].z - (-1.0)) < 0.01
     rig.vision = False
     rig.tick(100)  # 1 s: fusion stopped after 400 ms, EKF2 dead-reckons and still publishes
     assert not rig.board.ekf.fusing
@@ -288,7 +289,7 @@ def test_local_position_at_50hz_only_while_valid(rig: Rig) -> None:
     n3 = len(rig.gcs.of("LOCAL_POSITION_NED"))
     rig.tick(100)
     assert len(rig.gcs.of("LOCAL_POSITION_NED")) == n3
-    assert n3 - n1 <= 251
+    assert n3 - n1 <= 260  # 5 s after the last fusion on EKF2's horizon, which runs 0.19 s behind
 
 
 def test_origin_before_fusion_offsets_local_z_by_altitude(rig: Rig) -> None:
@@ -296,7 +297,7 @@ def test_origin_before_fusion_offsets_local_z_by_altitude(rig: Rig) -> None:
     rig.tick()
     rig.navigate(with_origin=False)
     z = rig.gcs.of("LOCAL_POSITION_NED")[-1].z
-    assert abs(z - (-1.0 + 10.0)) < 1e-6  # believes it is 10 m lower: down position larger by 10
+    assert abs(z - (-1.0 + 10.0)) < 0.01  # believes it is 10 m lower: down position larger by 10
 
 
 def test_disarm_refused_in_flight_unless_forced(rig: Rig) -> None:
@@ -304,14 +305,21 @@ def test_disarm_refused_in_flight_unless_forced(rig: Rig) -> None:
     rig.gcs.command(ARM, 1)
     rig.tick()
     assert rig.board.armed
-    # in the air now
+    # in the air now: climbing at 1 m/s (the IMU feels the kick, the vision follows)
     from sim.px4.quad_plant import static_truth
 
-    rig.truth_fn = lambda t: static_truth(t, (0.0, 0.0, -3.0), landed=False)
+    t0 = rig.t
+
+    def climbing(t: float) -> PlantTruth:
+        return static_truth(t, (0.0, 0.0, -1.0 - (t - t0)), landed=False, vel_ned_m_s=(0.0, 0.0, -1.0))
+
+    rig.truth_fn = climbing
     if rig.board.system_id == 2:
         rig.board.landed_state = 2  # type: ignore[attr-defined]  # FC2's land detector: IN_AIR
         rig.board._took_off = True  # type: ignore[attr-defined]
-    rig.tick()
+    for _ in range(20):
+        rig.vision_pos = climbing(rig.t).pos_ned_m
+        rig.tick()
     rig.gcs.command(ARM, 0)
     rig.tick()
     assert rig.gcs.acks(ARM)[-1] == DENIED
@@ -346,7 +354,7 @@ def test_vision_ignored_when_ekf2_ev_ctrl_has_no_position_bits() -> None:
         assert not r.board.ekf.navigating
         assert r.board.ekf.drops["ev_ctrl_off"] > 0
         r.board.params.set("EKF2_EV_CTRL", 11)  # as a PARAM_SET would
-        r.tick(10)
+        r.tick(30)
         assert r.board.ekf.navigating
     finally:
         r.close()
@@ -390,9 +398,10 @@ def test_failed_quality_samples_are_not_fused(rig: Rig) -> None:
         rig.tick(2)
     assert rig.board.ekf.fused_count == 0
     assert rig.board.ekf.drops["low_quality"] == 10
-    rig.gcs.odometry((0.0, 0.0, -1.0), quality=0)
-    rig.tick(2)
-    assert rig.board.ekf.fused_count == 1
+    for _ in range(15):
+        rig.gcs.odometry((0.0, 0.0, -1.0), quality=0)
+        rig.tick(2)
+    assert rig.board.ekf.fused_count > 0
 
 
 def test_flight_termination_latches_until_reboot(rig: Rig) -> None:
@@ -413,7 +422,7 @@ def test_flight_termination_latches_until_reboot(rig: Rig) -> None:
     rig.tick()
     assert rig.gcs.acks(ARM)[-1] == DENIED  # still terminated
     rig.board.reboot(rig.t, 0.1)
-    rig.tick(30)
+    rig.tick(40)  # 0.1 s rebooting, then the EKF navigates again (~0.25 s)
     rig.gcs.origin()
     rig.tick()
     rig.gcs.command(ARM, 1)

@@ -3,23 +3,20 @@ RC_CHANNELS, kill switch, failsafe descend on position loss."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import math
+from collections.abc import Callable, Iterator
 
 import pytest
 
-from sim.interfaces import PlantTruth
 from sim.px4.fc2 import Fc2Board
-from sim.px4.quad_plant import static_truth
 from spero_onboard.core.states import VtolMode
-from tests.integration.test_px4_emulator_support import RC_IDLE, Rig, fc2_rig, mavlink
+from tests.integration.test_px4_emulator_support import RC_IDLE, Kinematic, Rig, fc2_rig, mavlink
 
 pytestmark = pytest.mark.integration
 
 ARM, VTOL, SET_MODE = 400, 3000, 176
 ACCEPTED, TEMP_REJECTED, DENIED = 0, 1, 2
 ON_GROUND, IN_AIR = 1, 2
-
-FLYING = static_truth(0.0, (0.0, 0.0, -3.0), landed=False)
 
 
 @pytest.fixture
@@ -37,32 +34,54 @@ def _board(rig: Rig) -> Fc2Board:
 
 
 def _fly(rig: Rig) -> Fc2Board:
-    """Armed and in the air (the land detector says IN_AIR)."""
+    """Armed and in the air at z = -3 m, still (the land detector says IN_AIR). The truth is ``Kinematic``
+    (``rig.truth_fn``) and the vision follows it: the test moves the vehicle by setting its velocity."""
     b = _board(rig)
     rig.gcs.command(ARM, 1)
     rig.tick()
     assert b.armed
-    rig.truth_fn = lambda t: FLYING
-    rig.vision_pos = (0.0, 0.0, -3.0)
+    k = Kinematic((0.0, 0.0, -1.0))  # where the rig's vision has been
+    rig.truth_fn = k
+    rig.vision_follows_truth = True
     rc = list(RC_IDLE)
     rc[2] = 1900  # throttle up: take off
     b.set_rc(rc)
+    k.vel = (0.0, 0.0, -2.0)  # climbs 2 m in 1 s
     rig.tick(100)
+    k.vel = (0.0, 0.0, 0.0)
     rc[2] = 1500
     b.set_rc(rc)
-    rig.tick(10)
+    rig.tick(50)
     assert b.landed_state == IN_AIR
     return b
 
 
-def test_arming_requires_landed(rig: Rig) -> None:
-    rig.truth_fn = lambda t: FLYING
-    rig.tick()
-    assert _board(rig).landed_state == IN_AIR
-    rig.gcs.command(ARM, 1, 21196)
-    rig.tick()
-    assert rig.gcs.acks(ARM) == [DENIED]
-    assert any("not landed" in t for t in rig.gcs.texts())
+def _kin(rig: Rig) -> Kinematic:
+    assert isinstance(rig.truth_fn, Kinematic)
+    return rig.truth_fn
+
+
+def _move(rig: Rig, speed_m_s: float, *, accel_m_s2: float = 5.0, until: Callable[[], bool] | None = None) -> None:
+    """Level, flying north (the body's x axis) through still air: from its speed to ``speed_m_s`` at
+    ``accel_m_s2`` (ticking; stops early once ``until()`` holds), then at that speed."""
+    k = _kin(rig)
+    while abs(k.vel[0] - speed_m_s) > 1e-9 and not (until is not None and until()):
+        step = accel_m_s2 * 0.01
+        v = speed_m_s if abs(speed_m_s - k.vel[0]) <= step else k.vel[0] + math.copysign(step, speed_m_s - k.vel[0])
+        k.vel = (v, 0.0, 0.0)
+        k.airspeed_m_s = v
+        rig.tick()
+
+
+def test_disarmed_is_landed_whatever_the_vehicle_does(rig: Rig) -> None:
+    """PX4's land detector: "When not armed, consider to be landed" (it cannot know better)."""
+    k = Kinematic((0.0, 0.0, -1.0))
+    rig.truth_fn = k
+    rig.vision_follows_truth = True
+    k.vel = (0.0, 0.0, -2.0)
+    rig.tick(50)
+    assert _board(rig).landed_state == ON_GROUND
+    assert rig.gcs.of("EXTENDED_SYS_STATE")[-1].landed_state == ON_GROUND
 
 
 def test_extended_sys_state_at_5hz_with_landed_and_vtol_state(rig: Rig) -> None:
@@ -97,15 +116,9 @@ def test_vtol_transition_fw_denied_on_ground(rig: Rig) -> None:
     assert _board(rig).vtol_state == VtolMode.MC
 
 
-def _moving(speed_m_s: float, z_m: float = -3.0) -> PlantTruth:
-    """In the air, level, flying north (the body's x axis) at ``speed_m_s`` through still air."""
-    return static_truth(0.0, (0.0, 0.0, z_m), landed=False, airspeed_m_s=speed_m_s, vel_ned_m_s=(speed_m_s, 0.0, 0.0))
-
-
 def _to_fw(rig: Rig, b: Fc2Board) -> None:
     rig.gcs.command(VTOL, 4)
-    fast = _moving(b.params.get("VT_ARSP_TRANS", 10.0) + 0.5)
-    rig.truth_fn = lambda t: fast
+    _move(rig, b.params.get("VT_ARSP_TRANS", 10.0) + 0.5)
     rig.tick(int(b.params.get("VT_TRANS_MIN_TM", 2.0) * 100) + 5)
     assert b.vtol_state == VtolMode.FW
 
@@ -119,9 +132,7 @@ def test_vtol_transition_waits_for_airspeed_then_quads_stop(rig: Rig) -> None:
     assert rig.gcs.of("EXTENDED_SYS_STATE")[-1].vtol_state == int(VtolMode.TRANSITION_TO_FW)
     assert max(b.outputs().quad_throttle) > 0.3  # quads still carry it
     carry = sum(b.outputs().quad_throttle)
-    fast = _moving(b.params.get("VT_ARSP_TRANS", 10.0) + 0.5)
-    rig.truth_fn = lambda t: fast
-    rig.tick(30)
+    _move(rig, b.params.get("VT_ARSP_TRANS", 10.0) + 0.5)  # accelerates for 4 s
     assert b.vtol_state == VtolMode.FW
     assert b.outputs().quad_throttle == (0.0, 0.0, 0.0, 0.0)  # stock PX4 stops the lift motors in FW
     rig.gcs.command(VTOL, 3)
@@ -134,19 +145,10 @@ def test_vtol_transition_waits_for_airspeed_then_quads_stop(rig: Rig) -> None:
     rig.tick(int(ramp_s * 100))
     assert max(b.outputs().quad_throttle) > 0.3
     assert b.vtol_state == VtolMode.TRANSITION_TO_MC  # still faster than MPC_XY_CRUISE
-    slow = _moving(b.params.get("MPC_XY_CRUISE", 5.0) - 1.0)
-    rig.truth_fn = lambda t: slow
-    rig.tick(2)
+    cruise = b.params.get("MPC_XY_CRUISE", 5.0)
+    _move(rig, cruise - 1.0, until=lambda: b.vtol_state == VtolMode.MC)
     assert b.vtol_state == VtolMode.MC
-
-
-def _tick_until_state_changes(rig: Rig, b: Fc2Board, limit: int = 2000) -> None:
-    before = b.vtol_state
-    for _ in range(limit):
-        rig.tick()
-        if b.vtol_state != before:
-            return
-    raise AssertionError(f"FC2 stayed {before.name} for {limit} ticks")
+    assert _kin(rig).vel[0] == pytest.approx(cruise, abs=0.3)  # over as the estimate passes MPC_XY_CRUISE
 
 
 def test_the_setpoint_of_a_mode_entered_is_reported_from_the_tick_it_is_entered(rig: Rig) -> None:
@@ -156,18 +158,14 @@ def test_the_setpoint_of_a_mode_entered_is_reported_from_the_tick_it_is_entered(
     rig.gcs.command(VTOL, 4)
     rig.tick()
     assert b.vtol_state == VtolMode.TRANSITION_TO_FW
-    fast = _moving(b.params.get("VT_ARSP_TRANS", 10.0) + 0.5)
-    rig.truth_fn = lambda t: fast
-    _tick_until_state_changes(rig, b)
+    _move(rig, b.params.get("VT_ARSP_TRANS", 10.0) + 0.5, until=lambda: b.vtol_state != VtolMode.TRANSITION_TO_FW)
     assert b.vtol_state == VtolMode.FW
     assert b.setpoint.mode == "fw"
     assert b.setpoint.pos_ned_m[2] == pytest.approx(b.ekf.pos_ned_m[2])
     rig.gcs.command(VTOL, 3)
     rig.tick()
     assert b.vtol_state == VtolMode.TRANSITION_TO_MC
-    slow = _moving(b.params.get("MPC_XY_CRUISE", 5.0) - 1.0)
-    rig.truth_fn = lambda t: slow
-    _tick_until_state_changes(rig, b)
+    _move(rig, b.params.get("MPC_XY_CRUISE", 5.0) - 1.0, until=lambda: b.vtol_state != VtolMode.TRANSITION_TO_MC)
     assert b.vtol_state == VtolMode.MC
     assert b.setpoint.mode == "position"
     assert b.setpoint.pos_ned_m == pytest.approx(b.ekf.pos_ned_m)
@@ -215,18 +213,22 @@ def test_transitions_control_vertical_velocity_only_and_report_the_start_altitud
     z0 = b.setpoint.pos_ned_m[2]
     assert z0 == pytest.approx(-3.0, abs=0.05)
     at_start = sum(b.outputs().quad_throttle)
-    rig.vision_pos = (0.0, 0.0, -2.0)  # 1 m below the start altitude, not moving
-    rig.truth_fn = lambda t: static_truth(0.0, (0.0, 0.0, -2.0), landed=False)
+    # the pose says 1 m below the start altitude, not moving: a re-definition the relay announces (reset_counter),
+    # so EKF2 takes the new position without a velocity
+    rig.vision_follows_truth = False
+    rig.vision_pos = (0.0, 0.0, -2.0)
+    rig.reset_counter += 1
     rig.tick(100)
     assert b.ekf.pos_ned_m[2] == pytest.approx(-2.0, abs=0.05)
-    assert sum(b.outputs().quad_throttle) == pytest.approx(at_start, rel=1e-3)  # no altitude correction
+    # no altitude correction (position mode would add ~40 % for 1 m); what moves is the estimate's own noise
+    assert sum(b.outputs().quad_throttle) == pytest.approx(at_start, rel=0.02)
     assert b.setpoint.pos_ned_m[2] == z0  # the excursion stays measurable
     rig.gcs.command(VTOL, 3)  # abort: straight back to MC, position mode from here
     rig.tick()
     assert b.vtol_state == VtolMode.MC
     here = sum(b.outputs().quad_throttle)
     rig.vision_pos = (0.0, 0.0, -1.0)  # 1 m below the new hold altitude
-    rig.truth_fn = lambda t: static_truth(0.0, (0.0, 0.0, -1.0), landed=False)
+    rig.reset_counter += 1
     rig.tick(100)
     assert sum(b.outputs().quad_throttle) > here + 0.1  # position mode climbs back
 
@@ -236,16 +238,16 @@ def test_back_transition_pitches_up_to_track_vt_b_dec_mss(rig: Rig) -> None:
     _to_fw(rig, b)
     dec = b.params.get("VT_B_DEC_MSS", 2.0)
     gain = b.params.get("VT_B_DEC_I", 0.1)
-    t0 = rig.t
-    # decelerating faster than VT_B_DEC_MSS: no pitch up
-    rig.truth_fn = lambda t: _moving(18.0 - 2.0 * dec * (t - t0))
-    rig.gcs.command(VTOL, 3)
-    rig.tick(50)
+    # decelerating faster than VT_B_DEC_MSS (from before the command on): no pitch up
+    speed = _kin(rig).vel[0]
+    for i in range(60):
+        if i == 10:
+            rig.gcs.command(VTOL, 3)
+        speed -= 2.0 * dec * 0.01
+        _move(rig, speed)
     assert b.vtol_state == VtolMode.TRANSITION_TO_MC
     assert b.setpoint.pitch_rad == pytest.approx(0.0, abs=1e-6)
     # not decelerating: the pitch setpoint integrates VT_B_DEC_I x VT_B_DEC_MSS, up to 0.3 rad
-    still = _moving(rig.truth_fn(rig.t).vel_ned_m_s[0])  # no step in speed
-    rig.truth_fn = lambda t: still
     rig.tick(50)
     assert b.setpoint.pitch_rad == pytest.approx(gain * dec * 0.5, abs=0.02)
     rig.tick(400)
@@ -257,11 +259,10 @@ def test_position_mode_after_the_back_transition_starts_from_the_current_velocit
     _to_fw(rig, b)
     rig.gcs.command(VTOL, 3)
     rig.tick(20)
-    exit_speed = b.params.get("MPC_XY_CRUISE", 5.0) - 0.5
-    slow = _moving(exit_speed)
-    rig.truth_fn = lambda t: slow
-    rig.tick(2)
+    _move(rig, b.params.get("MPC_XY_CRUISE", 5.0) - 0.5, until=lambda: b.vtol_state == VtolMode.MC)
     assert b.vtol_state == VtolMode.MC
+    exit_speed = b.ekf.vel_ned_m_s[0]  # FC2's own velocity at the switch
+    rig.tick()  # position mode's first control step
     assert b.setpoint.mode == "position"
     # the velocity setpoint ramps down from the speed at the switch (MPC_ACC_HOR), not a step to zero
     assert b.setpoint.vel_ned_m_s[0] == pytest.approx(exit_speed, abs=0.1)
@@ -351,8 +352,7 @@ def test_lands_and_auto_disarms(rig: Rig) -> None:
     rc = list(RC_IDLE)
     rc[2] = 1000  # full down
     b.set_rc(rc)
-    rig.truth_fn = lambda t: static_truth(t, (0.0, 0.0, 0.0), landed=True)
-    rig.vision_pos = (0.0, 0.0, 0.0)
+    _kin(rig).vel = (0.0, 0.0, 1.5)  # down to the floor in 2 s, where it stops
     rig.tick(300)  # the descent demand slews from the climb (acceleration limits), then contact confirms
     assert b.landed_state == ON_GROUND
     rig.tick(int(b.params.get("COM_DISARM_LAND", 2.0) * 100) + 10)
@@ -387,7 +387,7 @@ def test_closed_loop_over_udp_takeoff_and_hover_with_the_quad_plant() -> None:
                 plant.advance(r.t, b.outputs().quad_throttle)
 
         r.vision = True
-        tick(20)
+        tick(30)  # EKF2 navigates ~0.25 s after the first sample
         r.gcs.origin()
         r.gcs.command(ARM, 1)
         tick(5)

@@ -113,6 +113,8 @@ class Rig:
         self.truth_fn: Callable[[float], PlantTruth] = static_truth if truth is None else (lambda t: truth)
         self.vision = False
         self.vision_pos = (0.0, 0.0, -1.0)
+        self.vision_follows_truth = False  # True: the vision is the truth's position (a moving vehicle)
+        self.reset_counter = 0  # the ODOMETRY's reset_counter: raise it to say the pose may jump
         self.gcs.heartbeat()
         self.tick()
 
@@ -122,19 +124,57 @@ class Rig:
 
     def tick(self, n: int = 1, dt: float = 0.01) -> None:
         for _ in range(n):
+            truth = self.truth_fn(self.t)
+            if self.vision_follows_truth:
+                self.vision_pos = truth.pos_ned_m
             if self.vision and round(self.t / dt) % 2 == 0:  # 50 Hz vision like the relay
-                self.gcs.odometry(self.vision_pos)
+                self.gcs.odometry(self.vision_pos, reset_counter=self.reset_counter)
             self.board.receive(self.t)
-            self.board.step(self.t, self.truth_fn(self.t))
+            self.board.step(self.t, truth)
             self.gcs.poll()
             self.t = round(self.t + dt, 9)
 
     def navigate(self, with_origin: bool = True) -> None:
+        """Vision on until the EKF navigates: EKF2 fuses on a horizon 190 ms behind and starts on the second
+        sample, so about 0.25 s after the first one (sim/px4/ekf.py)."""
         self.vision = True
-        self.tick(20)
+        self.tick(30)
         if with_origin:
             self.gcs.origin()
             self.tick(2)
+
+
+class Kinematic:
+    """A truth that moves as told: its position integrates ``vel`` (NED, set it any time; a step in velocity is
+    a kick the IMU feels), with ``airspeed_m_s`` as given, never below the floor (z = 0). The boards' IMU and EKF
+    then see a consistent vehicle, where a teleported ``static_truth`` would be invisible to the IMU and
+    rejected by EKF2's innovation gate."""
+
+    def __init__(self, pos_ned_m: tuple[float, float, float] = (0.0, 0.0, -1.0)) -> None:
+        self.pos = list(pos_ned_m)
+        self.vel = (0.0, 0.0, 0.0)
+        self.airspeed_m_s = 0.0
+        self._t: float | None = None
+        self._last_vel = self.vel
+
+    def __call__(self, t: float) -> PlantTruth:
+        if self._t is not None:
+            h = t - self._t
+            for i in range(3):  # a velocity step is a constant acceleration over the step: what the IMU integrates
+                self.pos[i] += 0.5 * (self._last_vel[i] + self.vel[i]) * h
+        self._t = t
+        landed = self.pos[2] >= 0.0
+        if landed:
+            self.pos[2] = 0.0
+            self.vel = (self.vel[0], self.vel[1], min(0.0, self.vel[2]))
+        self._last_vel = self.vel
+        return static_truth(
+            t,
+            (self.pos[0], self.pos[1], self.pos[2]),
+            landed=landed,
+            airspeed_m_s=self.airspeed_m_s,
+            vel_ned_m_s=self.vel,
+        )
 
 
 def fc1_rig(**overrides: float) -> Rig:

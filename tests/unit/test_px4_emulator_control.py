@@ -188,7 +188,7 @@ def test_same_inputs_give_identical_boards() -> None:
         rows: list[tuple[float, ...]] = []
         for i in range(400):
             t = i * 0.01
-            if i == 20:
+            if i == 40:  # EKF2 navigates ~0.25 s after the first vision sample (its 190 ms fusion horizon)
                 b.ekf.set_origin(42.0, -71.0, 10.0)
                 b._on_arm_disarm(1.0, 0.0, t)
                 b.set_rc([1500, 1700, 1800, 1600, 1000, 1000, 1000, 1000])
