@@ -39,6 +39,19 @@ COLUMNS: tuple[str, ...] = (
     "landed",
     "vtol_state",
     "climb_stick",  # the pilot's throttle stick (0 = hold altitude): marks the takeoff and landing phases
+    "vx_m_s",
+    "vy_m_s",
+    "vz_m_s",  # true velocity, NED
+    "est_x_m",
+    "est_y_m",
+    "est_z_m",  # FC2's estimate (LOCAL_POSITION_NED) in the world frame: its origin-before-fusion z offset taken out
+    "est_vx_m_s",
+    "est_vy_m_s",
+    "est_vz_m_s",
+    "est_roll_rad",
+    "est_pitch_rad",
+    "est_yaw_rad",  # FC2's estimated attitude (ATTITUDE)
+    "est_xy_valid",  # 1.0 while FC2's local position is valid (fusing or dead-reckoning within EKF2_NOAID_TOUT)
 )
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -338,6 +338,78 @@ def _breakdown(rec: SimRecord, key: str) -> str:
     return "time per state: " + (", ".join(parts) if parts else "none")
 
 
+#: FC2's estimate against the truth, per state of the estimate (sim/px4/ekf.py): what FC2's controllers act on.
+ESTIMATOR_ERROR_KEYS: tuple[tuple[str, str, str], ...] = (
+    ("x_m", "est_x_m", "x_m"),
+    ("y_m", "est_y_m", "y_m"),
+    ("z_m", "est_z_m", "z_m"),
+    ("vx_m_s", "est_vx_m_s", "vx_m_s"),
+    ("vy_m_s", "est_vy_m_s", "vy_m_s"),
+    ("vz_m_s", "est_vz_m_s", "vz_m_s"),
+    ("roll_rad", "est_roll_rad", "roll_rad"),
+    ("pitch_rad", "est_pitch_rad", "pitch_rad"),
+    ("yaw_rad", "est_yaw_rad", "yaw_rad"),
+)
+
+
+def estimator_errors(rec: SimRecord) -> dict[str, list[float]]:
+    """Per tick, FC2's estimate minus the truth (angles wrapped), per key of ``ESTIMATOR_ERROR_KEYS``."""
+    out: dict[str, list[float]] = {}
+    for key, est, true in ESTIMATOR_ERROR_KEYS:
+        pairs = zip(rec.column(est), rec.column(true), strict=True)
+        out[key] = [_wrap(a - b) for a, b in pairs] if key.endswith("_rad") else [a - b for a, b in pairs]
+    return out
+
+
+def estimator_error(rec: SimRecord, phases: Mapping[str, Sequence[int]] | None = None) -> dict[str, dict[str, Any]]:
+    """The estimator's error per phase: RMSE and largest |error| of each estimated state, the share of ticks with
+    a valid local position, the phase's duration. ``phases`` maps a name to row indices; by default each flight
+    state the daemon entered, plus "airborne" (every tick off the ground). Rows before FC2 first navigated are
+    left out (there is no estimate to judge yet)."""
+    errs = estimator_errors(rec)
+    valid = rec.column("est_xy_valid")
+    started = next((i for i, v in enumerate(valid) if v >= 0.5), len(valid))
+    if phases is None:
+        states = rec.column("state")
+        landed = rec.column("landed")
+        by: dict[str, list[int]] = {}
+        for i in range(started, len(states)):
+            if states[i] >= 0:
+                by.setdefault(FlightState(int(states[i])).name, []).append(i)
+        by["airborne"] = [i for i in range(started, len(landed)) if landed[i] < 0.5]
+        phases = by
+    dt = rec.rows[1][0] - rec.rows[0][0] if len(rec.rows) > 1 else 0.0
+    out: dict[str, dict[str, Any]] = {}
+    for name, idx in phases.items():
+        idx = [i for i in idx if i >= started]
+        if not idx:
+            continue
+        out[name] = {
+            "rmse": {k: round(_rmse([v[i] for i in idx]), 5) for k, v in errs.items()},
+            "max_abs": {k: round(max(abs(v[i]) for i in idx), 5) for k, v in errs.items()},
+            "valid_fraction": round(sum(1 for i in idx if valid[i] >= 0.5) / len(idx), 4),
+            "duration_s": round(len(idx) * dt, 2),
+        }
+    return out
+
+
+def format_estimator_error(est: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """The report table's section on the estimator: RMSE per phase (position, velocity, tilt, yaw)."""
+    lines = ["", "estimator error (FC2's estimate - truth), RMSE"]
+    head = f"{'xy m':>8s} {'z m':>8s} {'v m/s':>8s} {'tilt rad':>9s} {'yaw rad':>8s} {'valid':>6s}"
+    lines.append(f"{'  phase':28s} {head}")
+    for name, e in est.items():
+        r = e["rmse"]
+        xy = math.hypot(r["x_m"], r["y_m"])
+        v = math.sqrt(r["vx_m_s"] ** 2 + r["vy_m_s"] ** 2 + r["vz_m_s"] ** 2)
+        tilt = math.hypot(r["roll_rad"], r["pitch_rad"])
+        lines.append(
+            f"{'  ' + name:28s} {xy:>8.4f} {r['z_m']:>8.4f} {v:>8.4f} {tilt:>9.4f} {r['yaw_rad']:>8.4f} "
+            f"{e['valid_fraction']:>6.0%}"
+        )
+    return lines
+
+
 def build_report(
     rec: SimRecord, scenario: Scenario, *, sim_time_s: float, no_ff: SimRecord | None, versions: dict[str, str]
 ) -> dict[str, Any]:
@@ -365,6 +437,7 @@ def build_report(
         "max_altitude_error_m": alt,
         "max_yaw_error_rad": yaw,
         "fc2_vtol_transitions": fc2_transitions,
+        "estimator_error": estimator_error(rec),
         "faults": rec.faults,
         "sim_time_s": round(sim_time_s, 3),
         "wall_time_s": round(rec.wall_time_s, 3),
@@ -413,6 +486,8 @@ def format_table(report: dict[str, Any]) -> str:
                 f"{'  ' + tr['kind'] + ' at ' + format(tr['t_start_s'], '.1f') + ' s':34s} "
                 f"{tr['max_altitude_drift_m']:>10.3f} {rates:>16s} {tr['duration_s']:>6.1f}"
             )
+    if report.get("estimator_error"):
+        lines.extend(format_estimator_error(report["estimator_error"]))
     lines.append("")
     for e in report["expectations"]:
         lines.append(f"  [{'ok' if e['passed'] else 'FAIL'}] {e['name']}: {e['detail']}")

@@ -585,8 +585,17 @@ class World:
                 1.0 if truth.landed else 0.0,
                 float(int(fc2.vtol_state)),
                 self._pilot_cmd.climb_stick,
+                *truth.vel_ned_m_s,
+                *self._fc2_estimate(),
             )
         )
+
+    def _fc2_estimate(self) -> tuple[float, ...]:
+        """FC2's estimate for the record: position (world frame), velocity, attitude, validity."""
+        ekf = self.fc2.ekf
+        x, y, z = ekf.pos_ned_m
+        r, p, yw = ekf.euler_rad()
+        return (x, y, z - ekf.local_z_offset_m, *ekf.vel_ned_m_s, r, p, yw, 1.0 if ekf.navigating else 0.0)
 
     def companion_state(self) -> int:
         """The daemon's state, from its companion HEARTBEAT's custom_mode as FC2 saw it (-1: none yet)."""
