@@ -47,7 +47,8 @@ class Daemon:
             out.extend(self.mav.parse_buffer(data) or [])
 
 
-def run(seconds: float) -> dict[str, float]:
+def run(seconds: float, clock: str = "wall") -> dict[str, float]:
+    now = time.process_time if clock == "cpu" else time.perf_counter
     fc1 = Fc1Board(port=0, params=ParamStore(load_params_file(default_params_path("fc1"))))
     # COM_DISARM_PRFLT -1: the bench never takes off, and PX4 would auto-disarm after 10 s
     fc2 = Fc2Board(port=0, params=ParamStore(load_params_file(default_params_path("fc2")), {"COM_DISARM_PRFLT": -1}))
@@ -83,10 +84,10 @@ def run(seconds: float) -> dict[str, float]:
             fc1.set_rc(rc)
             fc2.set_rc(rc)
         for name, b in (("fc1", fc1), ("fc2", fc2)):
-            t0 = time.perf_counter()
+            t0 = now()
             b.receive(t)
             b.step(t, truth_ground)
-            cost[name] += time.perf_counter() - t0
+            cost[name] += now() - t0
         for d in (d1, d2):  # the daemon answers TIMESYNC in the same tick
             for m in d.drain():
                 if m.get_type() == "TIMESYNC" and m.tc1 == 0:
@@ -102,16 +103,23 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per repeat")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument(
+        "--clock",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="cpu: this process's CPU time (a loaded machine inflates it far less than the wall clock)",
+    )
     args = ap.parse_args()
     best: dict[str, float] = {}
     for _ in range(args.repeats):
-        r = run(args.seconds)
+        r = run(args.seconds, args.clock)
         for k, v in r.items():
             best[k] = min(best.get(k, math.inf), v)
     cpu = platform.processor() or platform.machine()
     print(f"machine: nproc {os.cpu_count()}, {cpu}, Python {platform.python_version()}")
     for k, v in best.items():
-        print(f"{k}: {v:.1f} us per tick (receive + step), best of {args.repeats} x {args.seconds:.0f} s")
+        what = f"receive + step, {args.clock} clock"
+        print(f"{k}: {v:.1f} us per tick ({what}), best of {args.repeats} x {args.seconds:.0f} s")
     return 0
 
 

@@ -877,8 +877,8 @@ class Px4Board:
         return mavlink.MAVLink_timesync_message(0, ts1)
 
     def _msg_attitude(self, now_s: float) -> mavlink.MAVLink_message | bytes | None:
-        if self._truth is None:
-            return None
+        if not self.ekf.attitude_valid:
+            return None  # PX4 publishes an attitude once EKF2 has aligned its tilt
         r, p, y = self.ekf.euler_rad()
         w = self.ekf.rates_frd_rad_s
         if self._fast_tx:

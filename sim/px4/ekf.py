@@ -201,6 +201,20 @@ def _qnorm(q: Quat) -> Quat:
     return (w * n, x * n, y * n, z * n)
 
 
+def _integrate(q: Quat, ax: float, ay: float, az: float) -> Quat:
+    """``q`` turned by the body-frame rotation vector (ax, ay, az), normalised: q * dq (PX4's order)."""
+    n2 = ax * ax + ay * ay + az * az
+    k = 0.5 - n2 / 48.0
+    dw, dx, dy, dz = 1.0 - n2 / 8.0, k * ax, k * ay, k * az
+    aw, bx, by, bz = q
+    w = aw * dw - bx * dx - by * dy - bz * dz
+    x = aw * dx + bx * dw + by * dz - bz * dy
+    y = aw * dy - bx * dz + by * dw + bz * dx
+    z = aw * dz + bx * dy - by * dx + bz * dw
+    n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return (w * n, x * n, y * n, z * n)
+
+
 def _yaw(q: Quat) -> float:
     w, x, y, z = q
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
@@ -232,13 +246,24 @@ class _Output:
 
     def shift(self, dv: Vec3 | None, dp: Vec3 | None) -> None:
         """Add ``dv`` / ``dp`` to the whole history and the newest state (a correction or a core reset)."""
-        for i in range(3):
-            if dv is not None:
-                self.cv[i] += dv[i]
-                self.v[i] += dv[i]
-            if dp is not None:
-                self.cp[i] += dp[i]
-                self.p[i] += dp[i]
+        if dv is not None:
+            cv, v = self.cv, self.v
+            a, b, c = dv
+            cv[0] += a
+            cv[1] += b
+            cv[2] += c
+            v[0] += a
+            v[1] += b
+            v[2] += c
+        if dp is not None:
+            cp, p = self.cp, self.p
+            a, b, c = dp
+            cp[0] += a
+            cp[1] += b
+            cp[2] += c
+            p[0] += a
+            p[1] += b
+            p[2] += c
 
     def rotate(self, dq: Quat) -> None:
         """A core attitude reset (nav-frame ``dq`` on the left) applied to the history and the newest state."""
@@ -303,6 +328,8 @@ class EkfStandIn:
         self._rates: Vec3 = (0.0, 0.0, 0.0)
         self._dt_avg = prm.predict_s
         self._zg = [0.0, 0.0, 0.0, 0.0]  # zero-gyro update: summed delta angles (3) and time
+        self._phi = [0.0, 0.0, 0.0]  # this step's attitude error estimate (nav frame), applied once at its end
+        self._dbias = [0.0, 0.0, 0.0]  # and its gyro-bias error estimate (nav frame)
         self.at_rest = False  # the board's say: on the ground, disarmed, still (EKF2's vehicle_at_rest)
         self.heading_ok = False  # last fused sample was in a frame with a known heading (LOCAL_NED)
         self.origin_set = False
@@ -322,6 +349,11 @@ class EkfStandIn:
     @property
     def fusion_started(self) -> bool:
         return self._fusion_started
+
+    @property
+    def attitude_valid(self) -> bool:
+        """Tilt aligned (EKF2's tilt_align): from then on the attitude is an estimate."""
+        return self._tilt_align
 
     @property
     def last_sample_time_s(self) -> float:
@@ -458,6 +490,7 @@ class EkfStandIn:
             self._zero_gyro_update(s)
         else:
             self._zg = [0.0, 0.0, 0.0, 0.0]
+        self._apply_attitude_corrections()
         # the output history at the core's time, after any reset of this step was applied to it
         q_d, v_d, p_d = out.hist.popleft()
         self._correct_output(q_d, v_d, p_d, dt)
@@ -486,7 +519,7 @@ class EkfStandIn:
         bg = self._bg
         da = s.delta_angle_frd_rad
         dvb = s.delta_velocity_frd_m_s
-        w, x, y, z = _qnorm(_qmul(self._q, _rotvec_quat(da[0] - bg[0] * dt, da[1] - bg[1] * dt, da[2] - bg[2] * dt)))
+        w, x, y, z = _integrate(self._q, da[0] - bg[0] * dt, da[1] - bg[1] * dt, da[2] - bg[2] * dt)
         self._q = (w, x, y, z)
         xx, yy, zz = x * x, y * y, z * z
         bx, by, bz = dvb[0], dvb[1], dvb[2] - self._baz * dt
@@ -708,7 +741,8 @@ class EkfStandIn:
         yw[0] = y0 - k0 * y0
         yw[1] = y1 - k0 * y1
         yw[2] = y2 - k1 * y1
-        self._correct_attitude((0.0, 0.0, k0 * e), (0.0, 0.0, k1 * e))
+        self._phi[2] += k0 * e
+        self._dbias[2] += k1 * e
         return True
 
     def _reset_yaw(self, s: _EvSample) -> None:
@@ -750,14 +784,23 @@ class EkfStandIn:
             v[0] += k1 * yn
             v[1] += k1 * ye
         # error states: north axis (tilt -phi_E, bias -b_E), east axis (tilt phi_N, bias b_N), nav frame
-        self._correct_attitude((k2 * ye, -k2 * yn, 0.0), (k3 * ye, -k3 * yn, 0.0))
+        phi, bias = self._phi, self._dbias
+        phi[0] += k2 * ye
+        phi[1] -= k2 * yn
+        bias[0] += k3 * ye
+        bias[1] -= k3 * yn
 
-    def _correct_attitude(self, phi_ned_rad: Vec3, bias_ned_rad_s: Vec3) -> None:
-        """Rotate the core attitude by the nav-frame error ``phi_ned_rad`` and add the nav-frame gyro-bias error
-        ``bias_ned_rad_s``, rotated into the body, to the bias estimate."""
+    def _apply_attitude_corrections(self) -> None:
+        """Rotate the core attitude by this step's nav-frame attitude error estimates (``_phi``, summed over its
+        updates: the blocks are independent) and add the nav-frame gyro-bias errors (``_dbias``), rotated into
+        the body, to the bias estimate."""
+        phi, bias = self._phi, self._dbias
+        pn, pe, pd = phi
+        bn, be, bd = bias
+        phi[0] = phi[1] = phi[2] = bias[0] = bias[1] = bias[2] = 0.0
         w, x, y, z = self._q
-        self._q = _qnorm(_qmul(_rotvec_quat(*phi_ned_rad), (w, x, y, z)))
-        bn, be, bd = bias_ned_rad_s
+        if pn or pe or pd:
+            self._q = _qnorm(_qmul(_rotvec_quat(pn, pe, pd), (w, x, y, z)))
         if bn or be or bd:
             xx, yy, zz = x * x, y * y, z * z
             b = self._bg
@@ -800,7 +843,8 @@ class EkfStandIn:
         yw[0] = y0 - k0 * y1
         yw[1] = y1 - k0 * y2
         yw[2] = y2 - k1 * y2
-        self._correct_attitude((0.0, 0.0, k0 * bd), (0.0, 0.0, k1 * bd))
+        self._phi[2] += k0 * bd
+        self._dbias[2] += k1 * bd
 
     def _fuse_gravity(self) -> None:
         """Without horizontal aiding: the accelerometer as a gravity direction levels the tilt (EKF2_IMU_CTRL
@@ -827,18 +871,25 @@ class EkfStandIn:
         prm = self.params
         vg = dt / min(max(prm.tau_vel_s, dt), 10.0)
         pg = dt / min(max(prm.tau_pos_s, dt), 10.0)
+        vg2, pg2 = vg * vg * 0.1, pg * pg * 0.1
         cv, cp, vi, pi = out.cv, out.cp, out.vel_int, out.pos_int
         v, p = self._v, self._p
-        dv = [0.0, 0.0, 0.0]
-        dp = [0.0, 0.0, 0.0]
-        for i in range(3):
-            ev = v[i] - (v_raw[i] + cv[i])
-            ep = p[i] - (p_raw[i] + cp[i])
-            vi[i] += ev
-            pi[i] += ep
-            dv[i] = ev * vg + vi[i] * vg * vg * 0.1
-            dp[i] = ep * pg + pi[i] * pg * pg * 0.1
-        out.shift((dv[0], dv[1], dv[2]), (dp[0], dp[1], dp[2]))
+        e0 = v[0] - (v_raw[0] + cv[0])
+        e1 = v[1] - (v_raw[1] + cv[1])
+        e2 = v[2] - (v_raw[2] + cv[2])
+        f0 = p[0] - (p_raw[0] + cp[0])
+        f1 = p[1] - (p_raw[1] + cp[1])
+        f2 = p[2] - (p_raw[2] + cp[2])
+        vi[0] += e0
+        vi[1] += e1
+        vi[2] += e2
+        pi[0] += f0
+        pi[1] += f1
+        pi[2] += f2
+        out.shift(
+            (e0 * vg + vi[0] * vg2, e1 * vg + vi[1] * vg2, e2 * vg + vi[2] * vg2),
+            (f0 * pg + pi[0] * pg2, f1 * pg + pi[1] * pg2, f2 * pg + pi[2] * pg2),
+        )
 
     def _output_predict(self, s: ImuSample) -> None:
         out = self._out
@@ -846,8 +897,9 @@ class EkfStandIn:
         bg = self._bg
         da = s.delta_angle_frd_rad
         dc = out.dang_corr
-        dq = _rotvec_quat(da[0] - bg[0] * dt + dc[0], da[1] - bg[1] * dt + dc[1], da[2] - bg[2] * dt + dc[2])
-        w, x, y, z = _qnorm(_qmul(out.q, dq))
+        w, x, y, z = _integrate(
+            out.q, da[0] - bg[0] * dt + dc[0], da[1] - bg[1] * dt + dc[1], da[2] - bg[2] * dt + dc[2]
+        )
         out.q = (w, x, y, z)
         dvb = s.delta_velocity_frd_m_s
         bx, by, bz = dvb[0], dvb[1], dvb[2] - self._baz * dt

@@ -233,7 +233,6 @@ class Fc2Board(Px4Board):
         """One controller update (100-500 Hz; tuned and tested at 100 Hz). Everything it acts on is the board's
         own: the EKF's position, velocity and attitude, the bias-corrected gyro (``self.ekf``), and the airspeed
         sensor (the only thing read from ``truth``, see ``_sense_airspeed``)."""
-        self._truth = truth
         self.airspeed_m_s = self._sense_airspeed(truth)
         self._last_control_s = now_s
         dt_s = max(0.0, min(dt_s, 0.05))

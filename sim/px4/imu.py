@@ -6,14 +6,16 @@ senses: the delta angle is the body's rotation from one attitude to the next (FR
 integral of the specific force, a - g, in FRD (at rest it reads 1 g upwards: -9.81 m/s^2 on body z). Only
 the rotation within the interval is approximated (the NED velocity change is rotated into the body at the
 interval's middle attitude). On top: white noise and a bias (turn-on residual plus random walk) per axis,
-figures in ``sim.plant_config.ImuConfig``. Randomness from ``random.Random(seed)``.
+figures in ``sim.plant_config.ImuConfig``. Randomness from ``numpy.random.default_rng(seed)``, drawn in batches
+(one batch of normals serves many samples: a Python ``random.gauss`` per axis cost more than the rest).
 """
 
 from __future__ import annotations
 
 import math
-import random
 from dataclasses import dataclass
+
+import numpy as np
 
 from sim.interfaces import PlantTruth
 from sim.plant_config import PIXHAWK_6X_IMU, ImuConfig
@@ -77,18 +79,32 @@ def true_increments(prev: PlantTruth, cur: PlantTruth, dt_s: float) -> tuple[Vec
     return value
 
 
+_BATCH = 6000  # normals drawn at a time: 500 samples' noise and bias walk
+
+
 class Imu:
     """One board's IMU: ``sample(prev_truth, truth, t_s, dt_s)`` -> the measured increments."""
 
     def __init__(self, cfg: ImuConfig = PIXHAWK_6X_IMU, seed: int = 0) -> None:
         cfg.validate()
         self.cfg = cfg
-        self._rng = random.Random(seed)
-        g = self._rng.gauss
-        self.gyro_bias_rad_s = [g(0.0, cfg.gyro_bias_turn_on_std_rad_s) for _ in range(3)]
-        self.accel_bias_m_s2 = [g(0.0, cfg.accel_bias_turn_on_std_m_s2) for _ in range(3)]
+        self._rng = np.random.default_rng(seed)
+        g = self._rng.standard_normal(6).tolist()
+        self.gyro_bias_rad_s = [cfg.gyro_bias_turn_on_std_rad_s * x for x in g[:3]]
+        self.accel_bias_m_s2 = [cfg.accel_bias_turn_on_std_m_s2 * x for x in g[3:]]
         self._noisy = cfg.gyro_noise_density_rad_s_rt_hz > 0.0 or cfg.accel_noise_density_m_s2_rt_hz > 0.0
         self._walks = cfg.gyro_bias_walk_rad_s_rt_s > 0.0 or cfg.accel_bias_walk_m_s2_rt_s > 0.0
+        self._normals: list[float] = []
+        self._next = 0
+
+    def _draw(self, n: int) -> int:
+        """Index of ``n`` fresh standard normals in ``self._normals``."""
+        i = self._next
+        if i + n > len(self._normals):
+            self._normals = self._rng.standard_normal(_BATCH).tolist()
+            i = 0
+        self._next = i + n
+        return i
 
     def sample(self, prev: PlantTruth, cur: PlantTruth, t_s: float, dt_s: float) -> ImuSample:
         (ax, ay, az), (vx, vy, vz) = true_increments(prev, cur, dt_s)
@@ -99,22 +115,28 @@ class Imu:
         vx += ba[0] * dt_s
         vy += ba[1] * dt_s
         vz += ba[2] * dt_s
-        g = self._rng.gauss
         if self._noisy:
+            i = self._draw(6)
+            n = self._normals
             rt = math.sqrt(dt_s)
             sg = self.cfg.gyro_noise_density_rad_s_rt_hz * rt
             sa = self.cfg.accel_noise_density_m_s2_rt_hz * rt
-            ax += sg * g(0.0, 1.0)
-            ay += sg * g(0.0, 1.0)
-            az += sg * g(0.0, 1.0)
-            vx += sa * g(0.0, 1.0)
-            vy += sa * g(0.0, 1.0)
-            vz += sa * g(0.0, 1.0)
+            ax += sg * n[i]
+            ay += sg * n[i + 1]
+            az += sg * n[i + 2]
+            vx += sa * n[i + 3]
+            vy += sa * n[i + 4]
+            vz += sa * n[i + 5]
         if self._walks:
+            i = self._draw(6)
+            n = self._normals
             rt = math.sqrt(dt_s)
             wg = self.cfg.gyro_bias_walk_rad_s_rt_s * rt
             wa = self.cfg.accel_bias_walk_m_s2_rt_s * rt
-            for i in range(3):
-                bg[i] += wg * g(0.0, 1.0)
-                ba[i] += wa * g(0.0, 1.0)
+            bg[0] += wg * n[i]
+            bg[1] += wg * n[i + 1]
+            bg[2] += wg * n[i + 2]
+            ba[0] += wa * n[i + 3]
+            ba[1] += wa * n[i + 4]
+            ba[2] += wa * n[i + 5]
         return ImuSample(t_s, dt_s, (ax, ay, az), (vx, vy, vz))

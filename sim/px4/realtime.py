@@ -78,7 +78,7 @@ class RealtimeSim:
                 b.ekf.on_vision(
                     now_s, now_s, pos_ned_m=tr.pos_ned_m, q_wxyz=tr.q_frd_to_ned_wxyz, frame_id=1, reset_counter=0
                 )
-                if not b.ekf.origin_set:
+                if b.ekf.navigating and not b.ekf.origin_set:  # as the daemon does: once the EKF fuses
                     b.ekf.set_origin(*self.origin_lla)
             b.step(now_s, tr)
         self._n += 1

@@ -220,7 +220,8 @@ def test_reboot_command_gap_fresh_boot_params_kept_origin_lost(rig: Rig) -> None
     assert len(rig.gcs.of("HEARTBEAT")) == n_hb
     rig.tick(20)
     assert len(rig.gcs.of("HEARTBEAT")) == n_hb + 1
-    assert rig.gcs.of("ATTITUDE")[-1].time_boot_ms < 200
+    rig.tick(30)  # ATTITUDE again once the fresh EKF has aligned its tilt (0.19 s after boot)
+    assert rig.gcs.of("ATTITUDE")[-1].time_boot_ms < 500
     assert not rig.board.ekf.origin_set
     assert not rig.board.armed
     rig.tick(20)  # vision still streaming: navigating again, but no origin
@@ -389,7 +390,7 @@ def test_origin_z_offset_is_exposed_for_the_runner(rig: Rig) -> None:
     rig.tick()
     rig.navigate(with_origin=False)
     assert rig.board.ekf_origin_z_offset_m == 7.5
-    assert rig.gcs.of("LOCAL_POSITION_NED")[-1].z == pytest.approx(-1.0 + 7.5)
+    assert rig.gcs.of("LOCAL_POSITION_NED")[-1].z == pytest.approx(-1.0 + 7.5, abs=0.01)
 
 
 def test_failed_quality_samples_are_not_fused(rig: Rig) -> None:
@@ -447,8 +448,9 @@ def test_signing_drops_unsigned_frames_and_signs_replies() -> None:
         gcs.mav.signing.sign_outgoing = True
         gcs.mav.signing.timestamp = 123_456_789
         gcs.heartbeat()
-        board.receive(0.02)
-        board.step(0.02, static_truth_now())  # ATTITUDE is due again at 0.02 s
+        board.receive(0.01)
+        for k in range(1, 26):  # ATTITUDE (50 Hz) once the EKF has aligned its tilt, 0.19 s after boot
+            board.step(k * 0.01, static_truth_now())
         got = gcs.poll()  # the Gcs parser checks every signature with the same key
         assert "ATTITUDE" in {m.get_type() for m in got}
         assert board.rx_bad_signature == 1
