@@ -90,6 +90,7 @@ PX4_VTOL_DEFAULTS: dict[str, float] = {
 TRANSITION_VZ_TIME_CONSTANT_S = 2.0  # FlightTaskTransition: the vertical velocity setpoint decays to 0
 BACK_TRANSITION_PITCH_MAX_RAD = 0.3  # FlightTaskTransition: the deceleration integrator's limit
 ACC_ESTIMATE_TIME_CONSTANT_S = 0.05  # the local position's horizontal acceleration (IMU-based in PX4)
+DESCEND_NO_VZ_ACC_M_S2 = 0.15  # FlightTaskDescend without a vertical velocity estimate: this acceleration down
 _MASK_POS = 0b111
 _MASK_VEL = 0b111000
 _MASK_ACC = 0b111000000
@@ -415,11 +416,8 @@ class Fc2Board(Px4Board):
                 self.failsafe = True
                 self._say(MAV_SEVERITY_CRITICAL, "Failsafe: no local position, descending")
             self.landed_state = MAV_LANDED_STATE_LANDING
-            nan = math.nan
-            return McSetpoint((nan, nan, nan), (0.0, 0.0, g.land_speed_m_s), yaw_rad=self._yaw_sp), "failsafe_descend"
         if self.failsafe:
-            nan = math.nan
-            return McSetpoint((nan, nan, nan), (0.0, 0.0, g.land_speed_m_s), yaw_rad=self._yaw_sp), "failsafe_descend"
+            return self._descend_setpoint(), "failsafe_descend"
         transitioning = self.vtol_state in (VtolMode.TRANSITION_TO_FW, VtolMode.TRANSITION_TO_MC)
         if self.offboard and self._offboard is not None and not transitioning:
             return self._offboard_setpoint(), "offboard"
@@ -455,6 +453,17 @@ class Fc2Board(Px4Board):
             ),
             "position",
         )
+
+    def _descend_setpoint(self) -> McSetpoint:
+        """PX4's FlightTaskDescend: level, to minimise drift; down at MPC_LAND_SPEED while the vertical velocity
+        estimate is valid, else at a constant thrust for 0.15 m/s^2 downwards (a crash landing: PX4's land
+        detector then sees neither low thrust nor a commanded descent, so it never declares the landing)."""
+        nan = math.nan
+        if self.ekf.status().v_z_valid:
+            vel = (0.0, 0.0, self.gains.land_speed_m_s)
+            return McSetpoint((nan, nan, nan), vel, yaw_rad=self._yaw_sp, level_xy=True)
+        acc = (0.0, 0.0, DESCEND_NO_VZ_ACC_M_S2)
+        return McSetpoint((nan, nan, nan), (0.0, 0.0, nan), acc, self._yaw_sp, level_xy=True, accel_z=True)
 
     def _transition_setpoint(self, dt_s: float) -> McSetpoint:
         """PX4's FlightTaskTransition (both directions; the sticks are not read): no position setpoint; the

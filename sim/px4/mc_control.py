@@ -125,6 +125,9 @@ class McSetpoint:
     # xy by acceleration only: no position or velocity loop in xy, the tilt follows ``acc_ff_ned_m_s2``'s xy
     # (PX4's FlightTaskTransition: level, or a pitch expressed as a horizontal acceleration)
     level_xy: bool = False
+    # z by acceleration only (``acc_ff_ned_m_s2``'s z): no velocity loop, a constant thrust (PX4's
+    # FlightTaskDescend when the vertical velocity estimate is invalid)
+    accel_z: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -280,12 +283,16 @@ class McController:
         if tilt > g.tilt_max_rad:
             s = math.sin(g.tilt_max_rad) / max(1e-9, math.hypot(bz[0], bz[1]))
             bz = [bz[0] * s, bz[1] * s, math.cos(g.tilt_max_rad)]
+        if sp.accel_z:
+            acc[2] = sp.acc_ff_ned_m_s2[2]
         hover = g.hover_thrust
         coll = (acc[2] * (hover / GRAVITY_M_S2) - hover) / max(0.1, bz[2])
         # PX4's vertical anti-windup: no integration while the thrust is saturated in the error's direction;
         # the integral is limited to g (PositionControl::_velocityControl)
         ez = vsp[2] - vel[2]
-        if not ((coll >= -g.thr_min and ez >= 0.0) or (coll <= -g.thr_max and ez <= 0.0)):
+        if sp.accel_z:
+            pass
+        elif not ((coll >= -g.thr_min and ez >= 0.0) or (coll <= -g.thr_max and ez <= 0.0)):
             self._vel_int[2] = _clamp(self._vel_int[2] + g.z_vel_i * ez * dt_s, -GRAVITY_M_S2, GRAVITY_M_S2)
         coll = _clamp(coll, -g.thr_max, -g.thr_min)  # negative: up in NED
         thrust_norm = -coll

@@ -343,8 +343,12 @@ def test_position_loss_in_air_triggers_failsafe_descend(rig: Rig) -> None:
     assert not b.ekf.navigating
     assert b.failsafe
     assert b.setpoint.mode == "failsafe_descend"
-    assert b.setpoint.vel_ned_m_s[2] == pytest.approx(b.gains.land_speed_m_s)
     assert any("Failsafe" in t for t in rig.gcs.texts())
+    # no vertical velocity either: PX4's Descend flies level at a constant thrust, a little under hover
+    assert not b.ekf.status().v_z_valid
+    assert math.isnan(b.setpoint.vel_ned_m_s[2])
+    thrust = sum(b.outputs().quad_throttle) / 4.0
+    assert 0.95 * b.gains.hover_thrust < thrust < b.gains.hover_thrust
 
 
 def test_lands_and_auto_disarms(rig: Rig) -> None:

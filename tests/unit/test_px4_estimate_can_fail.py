@@ -71,9 +71,11 @@ def test_hover_at_the_relays_50hz_holds_within_the_papers_figures() -> None:
 
 def test_a_relay_forwarding_one_pose_a_second_ruins_the_hold() -> None:
     """At 1 Hz EKF2 stops fusing 400 ms after a sample and never starts again (it needs two samples less than
-    200 ms apart): FC2 dead-reckons on its IMU, its local position expires after EKF2_NOAID_TOUT and it fails safe
-    and descends. The hold is gone, far beyond the paper's hover figures."""
+    200 ms apart): FC2 dead-reckons on its IMU, its local position expires after EKF2_NOAID_TOUT and it fails safe:
+    level, at a constant thrust, without position or velocity. The hold is gone, far beyond the paper's hover
+    figures. (On the old stand-in: x 0, y 0, z 6 um.)"""
     r = _hover_then_relay_at(1.0)
     assert r["navigating"] == 0.0
     assert r["failsafe"] == 1.0
-    assert r["z_m"] > 20 * PAPER_RMSE["z_m"], r
+    assert r["z_m"] > 20 * PAPER_RMSE["z_m"], r  # it comes down (PX4's Descend: level, constant thrust)
+    assert math.hypot(r["x_m"], r["y_m"]) > 2 * math.hypot(PAPER_RMSE["x_m"], PAPER_RMSE["y_m"]), r  # and drifts
