@@ -38,7 +38,7 @@ from typing import IO
 from sim.interfaces import PlantTruth
 from sim.pilot import PilotCommand, RcMap, ScriptedPilot
 from sim.plant import Plant
-from sim.plant_config import PLANT_FAULTS, PlantConfig
+from sim.plant_config import PIXHAWK_6X_IMU, PLANT_FAULTS, ImuConfig, PlantConfig
 from sim.px4.fc1 import Fc1Board
 from sim.px4.fc2 import Fc2Board
 from sim.px4.inputs import merge_inputs
@@ -218,6 +218,7 @@ class World:
         lift_feedforward: bool,
         realtime: bool = False,
         command_delay_ticks: int = 1,
+        imu: ImuConfig = PIXHAWK_6X_IMU,
     ) -> None:
         if command_delay_ticks not in (0, 1):
             raise ValueError(f"command_delay_ticks is 0 or 1, got {command_delay_ticks}")
@@ -255,13 +256,17 @@ class World:
         self.plant = Plant(self.config.physics, PlantConfig(), seed=seed)
         self.vicon = ViconEmulator(ViconEmulatorConfig(rotor_name="SPERO_rotor", wing_name="SPERO_wing"), seed=seed + 1)
         self.fc1 = Fc1Board(
-            port=ports["fc1_port"], params=ParamStore(load_params_file(default_param_file(1))), seed=seed + 2
+            port=ports["fc1_port"],
+            params=ParamStore(load_params_file(default_param_file(1))),
+            seed=seed + 2,
+            imu=imu,  # each board's own IMU (seeded apart); IDEAL_IMU: no noise, no bias
         )
         self.fc2 = Fc2Board(
             port=ports["fc2_port"],
             params=ParamStore(load_params_file(default_param_file(2))),
             vehicle=self.config.physics,
             seed=seed + 3,
+            imu=imu,
         )
         self.pilot = ScriptedPilot(scenario.actions, obeys_flip=scenario.pilot_obeys_flip)
         self.vicon_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
