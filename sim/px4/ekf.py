@@ -30,10 +30,13 @@ small-angle, near-level linearisation, so one 4 x 4 covariance serves both) over
 about the other horizontal axis (coupled by the measured vertical specific force) and the gyro bias about it;
 down over position, velocity and accelerometer bias; yaw and its gyro bias. Process noise from EKF2_GYR_NOISE,
 EKF2_ACC_NOISE, EKF2_GYR_B_NOISE, EKF2_ACC_B_NOISE (PX4's defaults: the filter's assumptions, not the sensor's).
-Left out: the horizontal accelerometer biases (in hover they are indistinguishable from tilt, so they show up
-as a tilt estimate error of bias / g, as they do in EKF2 until the vehicle manoeuvres), the cross-covariance
-between the axes, magnetometer, GNSS, baro, and PX4's fake-position / zero-velocity fusion, which here is a
-core that holds position and velocity still until vision fusion first starts.
+Kept besides vision: gravity fusion (the accelerometer as the vertical, without horizontal aiding) and the
+at-rest zero-gyro update (``at_rest``, set by the board). Left out: the horizontal accelerometer biases (in
+hover they are indistinguishable from tilt, so they show up as a tilt estimate error of bias / g, as they do
+in EKF2 until the vehicle manoeuvres), the cross-covariance between the blocks (so under strong horizontal
+acceleration tilt and yaw errors are corrected more slowly than in EKF2), magnetometer, GNSS, baro, and PX4's
+fake-position / zero-velocity fusion, which here is a core that holds position and velocity still until vision
+fusion first starts.
 """
 
 from __future__ import annotations
