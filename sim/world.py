@@ -38,7 +38,7 @@ from typing import IO
 from sim.interfaces import PlantTruth
 from sim.pilot import PilotCommand, RcMap, ScriptedPilot
 from sim.plant import Plant
-from sim.plant_config import PLANT_FAULTS, PlantConfig
+from sim.plant_config import PIXHAWK_6X_IMU, PLANT_FAULTS, ImuConfig, PlantConfig
 from sim.px4.fc1 import Fc1Board
 from sim.px4.fc2 import Fc2Board
 from sim.px4.inputs import merge_inputs
@@ -218,6 +218,7 @@ class World:
         lift_feedforward: bool,
         realtime: bool = False,
         command_delay_ticks: int = 1,
+        imu: ImuConfig = PIXHAWK_6X_IMU,
     ) -> None:
         if command_delay_ticks not in (0, 1):
             raise ValueError(f"command_delay_ticks is 0 or 1, got {command_delay_ticks}")
@@ -258,15 +259,19 @@ class World:
         # real PX4 would keep answering the dead one; until the sim's daemon listens on the boards' "-o" port
         # (udpin, the same address every run), the sim's boards answer the last sender
         self.fc1 = Fc1Board(
-            port=ports["fc1_port"], params=ParamStore(load_params_file(default_param_file(1))), seed=seed + 2,
+            port=ports["fc1_port"],
+            params=ParamStore(load_params_file(default_param_file(1))),
+            seed=seed + 2,
+            imu=imu,  # each board's own IMU (seeded apart); IDEAL_IMU: no noise, no bias
             keep_first_partner=False,
-        )  # fmt: skip
+        )
         self.fc2 = Fc2Board(
             port=ports["fc2_port"],
             params=ParamStore(load_params_file(default_param_file(2))),
             vehicle=self.config.physics,
             seed=seed + 3,
             keep_first_partner=False,
+            imu=imu,
         )
         self.pilot = ScriptedPilot(scenario.actions, obeys_flip=scenario.pilot_obeys_flip)
         self.vicon_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -590,8 +595,17 @@ class World:
                 1.0 if truth.landed else 0.0,
                 float(int(fc2.vtol_state)),
                 self._pilot_cmd.climb_stick,
+                *truth.vel_ned_m_s,
+                *self._fc2_estimate(),
             )
         )
+
+    def _fc2_estimate(self) -> tuple[float, ...]:
+        """FC2's estimate for the record: position (world frame), velocity, attitude, validity."""
+        ekf = self.fc2.ekf
+        x, y, z = ekf.pos_ned_m
+        r, p, yw = ekf.euler_rad()
+        return (x, y, z - ekf.local_z_offset_m, *ekf.vel_ned_m_s, r, p, yw, 1.0 if ekf.navigating else 0.0)
 
     def companion_state(self) -> int:
         """The daemon's state, from its companion HEARTBEAT's custom_mode as FC2 saw it (-1: none yet)."""

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 from sim.interfaces import PlantTruth
+from sim.plant_config import PIXHAWK_6X_IMU, ImuConfig
 from sim.px4.common import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
@@ -86,6 +87,7 @@ class Fc1Board(Px4Board):
         sitl_airframe: int = 10040,  # a SITL's airframe (sihsim_quadx)
         param_error: bool = True,
         keep_first_partner: bool = True,
+        imu: ImuConfig = PIXHAWK_6X_IMU,
     ) -> None:
         super().__init__(
             system_id=system_id,
@@ -103,6 +105,7 @@ class Fc1Board(Px4Board):
             sitl_airframe=sitl_airframe,
             param_error=param_error,
             keep_first_partner=keep_first_partner,
+            imu=imu,
         )
         self.actuator_values: list[float] = [math.nan] * 6  # latched, in [-1, 1]; NaN = never set
         # last physical servo command, held while outputs are off (PlantInputs defaults at power-up)
