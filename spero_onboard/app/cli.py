@@ -9,7 +9,7 @@ import logging
 import sys
 
 from spero_onboard import __version__
-from spero_onboard.config import config_hash, load_config
+from spero_onboard.config import config_hash
 from spero_onboard.errors import ConfigError, LinkError, StabilityError
 
 EXIT_OK = 0
@@ -33,13 +33,15 @@ def run(args: argparse.Namespace) -> int:
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
-    try:
-        cfg = load_config(args.config)
-    except ConfigError as exc:
-        print(f"{args.config}: invalid configuration, {len(exc.problems)} problem(s):", file=sys.stderr)
-        for problem in exc.problems:
+    from spero_onboard.app.startup import startup_check
+
+    check = startup_check(args.config)  # exactly what check-config runs (app/startup.py)
+    if check.config is None:
+        print(f"{args.config}: invalid configuration, {len(check.problems)} problem(s):", file=sys.stderr)
+        for problem in check.problems:
             print(f"  - {problem}", file=sys.stderr)
         return EXIT_INVALID_CONFIG
+    cfg = check.config
     digest = config_hash(args.config)
     logging.getLogger("spero_onboard.daemon").info(
         "spero-onboard %s, config %s sha256 %s%s",

@@ -1,12 +1,14 @@
-"""``spero-onboard check-config PATH``: every problem with its key; exit 0 valid, 2 invalid."""
+"""``spero-onboard check-config PATH``: every problem with its key; exit 0 valid, 2 invalid.
+
+It runs ``app/startup.py``'s ``startup_check``, the same function ``spero-onboard run`` runs before it opens
+any connection (the file's values, the gains' stability, the parameter and key files)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from spero_onboard.config import config_hash, load_config
-from spero_onboard.errors import ConfigError
+from spero_onboard.config import config_hash
 
 EXIT_OK = 0
 EXIT_INVALID = 2
@@ -17,11 +19,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        config = load_config(args.path)
-    except ConfigError as exc:
-        print(f"{args.path}: {len(exc.problems)} problem(s):", file=sys.stderr)
-        for problem in exc.problems:
+    from spero_onboard.app.startup import startup_check  # what `run` checks before it opens a connection
+
+    check = startup_check(args.path)
+    config = check.config
+    if config is None:
+        print(f"{args.path}: invalid configuration, {len(check.problems)} problem(s):", file=sys.stderr)
+        for problem in check.problems:
             print(f"  - {problem}", file=sys.stderr)
         return EXIT_INVALID
     print(

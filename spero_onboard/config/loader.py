@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import enum
+import re
 import types
 import typing
 from collections.abc import Mapping
@@ -72,20 +73,24 @@ def _enum_text(member: enum.Enum) -> str:
 def _got(value: Any) -> str:
     if isinstance(value, dict):
         return "a table"
+    text = repr(value)
+    if len(text) > 80:
+        text = text[:77] + "..."
     if isinstance(value, list):
-        return f"an array {value!r}"
-    return repr(value)
+        return f"an array {text}"
+    return text
 
 
-def _convert(tp: Any, value: Any, key: str, problems: list[str], base: Any = None) -> Any:
-    """``value`` (from TOML) as type ``tp``, or ``_MISSING`` after appending a problem."""
+def _convert(tp: Any, value: Any, key: str, problems: list[str], base: Any = None, *, best: _Best | None = None) -> Any:
+    """``value`` (from TOML) as type ``tp``, or ``_MISSING`` after appending a problem. With ``best`` (best
+    effort) a sub-table with problems still gives an instance (see ``_parse_dataclass``)."""
     origin = get_origin(tp)
     expected = _describe(tp)
     bad = f"{key}: expected {expected}, got {_got(value)}"
     if origin in (Union, types.UnionType):
         options = [a for a in get_args(tp) if a is not type(None)]
         if len(options) == 1:
-            return _convert(options[0], value, key, problems)
+            return _convert(options[0], value, key, problems, base, best=best)
         for option in options:
             trial: list[str] = []
             converted = _convert(option, value, key, trial)
@@ -166,7 +171,7 @@ def _convert(tp: Any, value: Any, key: str, problems: list[str], base: Any = Non
         if not isinstance(value, dict):
             problems.append(f"{key}: expected a table [{key}], got {_got(value)}")
             return _MISSING
-        return _parse_dataclass(tp, value, key, problems, base)
+        return _parse_dataclass(tp, value, key, problems, base, best=best)
     problems.append(f"{key}: the loader cannot read a field of type {tp!r} (a bug in the schema)")
     return _MISSING
 
@@ -179,8 +184,51 @@ def _default_of(f: dataclasses.Field[Any]) -> Any:
     return None
 
 
-def _parse_dataclass(cls: type[T], data: Mapping[str, Any], prefix: str, problems: list[str], base: Any = None) -> Any:
-    """``base`` (the field's default instance) supplies the keys a partial sub-table leaves out."""
+@dataclasses.dataclass(slots=True)
+class _Best:
+    """Best-effort parsing: the full keys whose value was replaced by its default (or a placeholder for a
+    required key) because it was missing or wrong; their sections' checks still run on the rest."""
+
+    substituted: list[str] = dataclasses.field(default_factory=list)
+
+
+def _placeholder(tp: Any, key: str, best: _Best) -> Any:
+    """A stand-in for a required value that is missing or wrong (never used for flying: the file has problems)."""
+    origin = get_origin(tp)
+    if origin in (Union, types.UnionType):
+        return None
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        return _parse_dataclass(tp, {}, key, [], None, best=best)
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        return next(iter(tp))
+    if origin is typing.Literal:
+        return get_args(tp)[0]
+    return {bool: False, int: 0, float: 0.0, str: ""}.get(tp, () if origin is tuple else {} if origin is dict else None)
+
+
+def _names_substituted(text: str, prefix: str, best: _Best) -> bool:
+    """A section's problem that is about a value the loader substituted (the real problem is reported)."""
+    for key in best.substituted:
+        if key in text:
+            return True
+        section, _, name = key.rpartition(".")
+        if section == prefix and re.search(rf"(?<![\w.]){re.escape(name)}(?!\w)", text):
+            return True
+    return False
+
+
+def _parse_dataclass(
+    cls: type[T],
+    data: Mapping[str, Any],
+    prefix: str,
+    problems: list[str],
+    base: Any = None,
+    *,
+    best: _Best | None = None,
+) -> Any:
+    """``base`` (the field's default instance) supplies the keys a partial sub-table leaves out. With ``best``,
+    a missing or wrong value is replaced by its default (or a placeholder) so the instance is still built and
+    its ``validate()`` still runs on the other fields (its problems about a replaced value are dropped)."""
     hints = typing.get_type_hints(cls)
     fields = [f for f in dataclasses.fields(cls) if f.init]  # type: ignore[arg-type]
     names = [f.name for f in fields]
@@ -195,22 +243,33 @@ def _parse_dataclass(cls: type[T], data: Mapping[str, Any], prefix: str, problem
     for f in fields:
         tp = hints[f.name]
         key = f"{where}{f.name}"
+        required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         if f.name not in data:
             if base is not None:
                 kwargs[f.name] = getattr(base, f.name)
                 continue
-            required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
             if required:
                 if dataclasses.is_dataclass(tp):
                     problems.append(f"{key}: required table missing; add a [{key}] table")
                 else:
                     problems.append(f"{key}: required key missing; add {f.name} = <{_describe(tp)}>")
+                if best is not None:
+                    best.substituted.append(key)
+                    kwargs[f.name] = _placeholder(tp, key, best)
             continue
         nested_base = _default_of(f) if dataclasses.is_dataclass(tp) else None
-        converted = _convert(tp, data[f.name], key, problems, nested_base)
+        converted = _convert(tp, data[f.name], key, problems, nested_base, best=best)
         if converted is not _MISSING:
             kwargs[f.name] = converted
-    if len(problems) != before:
+        elif best is not None:
+            best.substituted.append(key)
+            if base is not None:
+                kwargs[f.name] = getattr(base, f.name)
+            elif not required:
+                kwargs[f.name] = _default_of(f)
+            else:
+                kwargs[f.name] = _placeholder(tp, key, best)
+    if len(problems) != before and best is None:
         return _MISSING
     try:
         instance = cls(**kwargs)
@@ -220,7 +279,9 @@ def _parse_dataclass(cls: type[T], data: Mapping[str, Any], prefix: str, problem
     validate = getattr(instance, "validate", None)
     if callable(validate):
         for problem in validate():
-            problems.append(_qualify(str(problem), prefix, names))
+            text = _qualify(str(problem), prefix, names)
+            if best is None or not _names_substituted(text, prefix, best):
+                problems.append(text)
     return instance
 
 
@@ -241,3 +302,12 @@ def parse_into(cls: type[T], data: Mapping[str, Any], prefix: str, problems: lis
     if result is _MISSING or len(problems) != before:
         return None
     return typing.cast(T, result)
+
+
+def parse_best_effort(cls: type[T], data: Mapping[str, Any], prefix: str, problems: list[str]) -> T | None:
+    """Every problem of ``data`` at once: a section with a wrong or missing value still runs its own checks
+    on its other values (and the cross-section checks still run), with the wrong value replaced by its
+    default. Returns that best-effort instance (None when not even that could be built): use it only to
+    run further checks, never to fly, when ``problems`` grew."""
+    result = _parse_dataclass(cls, data, prefix, problems, None, best=_Best())
+    return None if result is _MISSING else typing.cast(T, result)

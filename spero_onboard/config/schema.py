@@ -10,10 +10,12 @@ The loader (loader.py) reads any of them generically; a field without a default 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
 from spero_onboard.allocation.config import ActuatorConfig
+from spero_onboard.config.ranges import Range, check_ranges
 from spero_onboard.control.config import ControlConfig
 from spero_onboard.core.params import VehicleParams
 from spero_onboard.core.states import Command
@@ -47,6 +49,8 @@ class LinkConfig:
                 f"url: {self.url!r} is not a pymavlink connection string; use e.g. '/dev/ttyAMA0,921600', "
                 "'udpout:127.0.0.1:14561', 'udpin:0.0.0.0:14550' or 'tcp:127.0.0.1:5760'"
             )
+        else:
+            problems += _url_problems(self.url)
         if not 1 <= self.system_id <= 255:
             problems.append(f"system_id: {self.system_id} must be 1..255 (0 would broadcast to both boards)")
         if not 1 <= self.target_component <= 255:
@@ -63,7 +67,31 @@ class LinkConfig:
             problems.append(f"command_timeout_s: {self.command_timeout_s} must be > 0")
         if self.reconnect_s <= 0:
             problems.append(f"reconnect_s: {self.reconnect_s} must be > 0")
-        return problems
+        return problems + check_ranges(self, "", _LINK_RANGES, problems)
+
+
+_LINK_RANGES = {
+    "baud": Range(1200, 12_000_000, "baud", why="PX4's TELEM ports: 57600..3000000; the rig: 921600"),
+    "heartbeat_timeout_s": Range(0.5, 10.0, "s", why="PX4 sends its HEARTBEAT at 1 Hz; SPEC: lost after 1.5 s"),
+    "heartbeat_hz": Range(1.0, 50.0, "Hz"),
+    "command_retries": Range(0, 20),
+    "command_timeout_s": Range(0.01, 10.0, "s"),
+    "reconnect_s": Range(0.05, 60.0, "s"),
+}
+
+
+def _url_problems(url: str) -> list[str]:
+    """A network url's host and port, a serial url's baud rate (what pymavlink would fail on at open)."""
+    if url.startswith(("/dev/", "COM")):
+        _, sep, baud = url.partition(",")
+        if sep and not (baud.isdigit() and 1200 <= int(baud) <= 12_000_000):
+            return [f"url: {url!r}: the baud rate after ',' must be 1200..12000000, e.g. '/dev/ttyAMA0,921600'"]
+        return []
+    _, _, address = url.partition(":")
+    host, sep, port = address.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        return [f"url: {url!r} needs HOST:PORT with a port 1..65535 after the scheme, e.g. 'udpout:127.0.0.1:14561'"]
+    return []
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,7 +145,34 @@ class RcConfig:
             problems.append(f"rc.loss_timeout_s: {self.loss_timeout_s} must be > 0")
         if not self.valid_min_us < self.valid_max_us:
             problems.append("rc.valid_min_us must be below rc.valid_max_us")
-        return problems
+        lo, hi = self.valid_min_us, self.valid_max_us
+        for name in ("kill_above_us", "arm_above_us", "mode_low_below_us", "mode_high_above_us", "yaw_center_us",
+                     "thrust_min_us", "thrust_max_us"):  # fmt: skip
+            v = getattr(self, name)
+            if lo < hi and not lo < v < hi:
+                problems.append(
+                    f"rc.{name}: {v} must lie between rc.valid_min_us ({lo}) and rc.valid_max_us ({hi}): a threshold "
+                    "outside the pulses the receiver sends never (or always) triggers"
+                )
+        return problems + check_ranges(self, "rc", _RC_RANGES, problems)
+
+
+_PULSE = Range(500, 2500, "us", why="RC pulses are 1000..2000 us")
+_RC_RANGES = {
+    "thrust_min_us": _PULSE,
+    "thrust_max_us": _PULSE,
+    "kill_above_us": _PULSE,
+    "arm_above_us": _PULSE,
+    "mode_low_below_us": _PULSE,
+    "mode_high_above_us": _PULSE,
+    "yaw_center_us": _PULSE,
+    "yaw_deadband_us": Range(0, 200, "us"),
+    "yaw_span_us": Range(50, 1000, "us"),
+    "yaw_rate_max_rad_s": Range(0.0, 10.0, "rad/s", lo_open=True),
+    "valid_min_us": Range(500, 1500, "us"),
+    "valid_max_us": Range(1500, 2500, "us"),
+    "loss_timeout_s": Range(0.0, 5.0, "s", lo_open=True, why="RC loss must be noticed within seconds"),
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,11 +188,15 @@ class GeofenceConfig:
     def validate(self) -> list[str]:
         problems = []
         for axis, lo, hi in zip("xyz", self.min_ned_m, self.max_ned_m, strict=True):
-            if not lo < hi:
+            if math.isfinite(lo) and math.isfinite(hi) and not lo < hi:
                 problems.append(f"geofence: min_ned_m {axis} ({lo}) must be below max_ned_m {axis} ({hi})")
         if self.kill_margin_m < 0:
             problems.append(f"geofence.kill_margin_m: {self.kill_margin_m} must be >= 0")
-        return problems
+        return problems + check_ranges(self, "geofence", _GEOFENCE_RANGES, problems)
+
+
+_ROOM = Range(-100.0, 100.0, "m", why="a box in the mocap room's NED frame")
+_GEOFENCE_RANGES = {"min_ned_m": _ROOM, "max_ned_m": _ROOM, "kill_margin_m": Range(0.0, 20.0, "m")}
 
 
 @dataclass(frozen=True, slots=True)
@@ -165,7 +224,19 @@ class PreflightConfig:
             problems.append(f"preflight.max_overrun_fraction: {self.max_overrun_fraction} must be in [0, 1]")
         if self.param_timeout_s <= 0:
             problems.append(f"preflight.param_timeout_s: {self.param_timeout_s} must be > 0")
-        return problems
+        return problems + check_ranges(self, "preflight", _PREFLIGHT_RANGES, problems)
+
+
+_BATTERY = Range(0.0, 60.0, "V", why="a 12S pack is 50 V")
+_PREFLIGHT_RANGES = {
+    "fc1_min_battery_v": _BATTERY,
+    "fc2_min_battery_v": _BATTERY,
+    "mocap_min_rate_hz": Range(0.0, 1000.0, "Hz", lo_open=True),
+    "mocap_max_latency_s": Range(0.0, 1.0, "s", lo_open=True),
+    "rpm_max_age_s": Range(0.0, 5.0, "s", lo_open=True),
+    "max_overrun_fraction": Range(0.0, 1.0),
+    "param_timeout_s": Range(0.0, 300.0, "s", lo_open=True),
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -188,7 +259,14 @@ class DaemonConfig:
             problems.append(f"daemon.telemetry_hz: {self.telemetry_hz} must be > 0")
         if not 0 < self.rpm_hz <= 500:
             problems.append(f"daemon.rpm_hz: {self.rpm_hz} must be in (0, 500]")
-        return problems
+        return problems + check_ranges(self, "daemon", _DAEMON_RANGES, problems)
+
+
+_DAEMON_RANGES = {
+    "settle_s": Range(0.0, 10.0, "s", why="a restarted daemon listens this long before it commands"),
+    "telemetry_hz": Range(0.0, 100.0, "Hz", lo_open=True),
+    "rpm_hz": Range(0.0, 500.0, "Hz", lo_open=True),
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -243,6 +321,30 @@ class Config:
             )
         if self.fc1.url == self.fc2.url:
             problems.append(f"fc1.url and fc2.url are both {self.fc1.url!r}: each board has its own link")
+        loop_hz = self.control.loop_hz
+        if 10.0 <= loop_hz <= 1000.0 and self.daemon.telemetry_hz > loop_hz:  # (a bad loop_hz is named already)
+            problems.append(
+                f"daemon.telemetry_hz: {self.daemon.telemetry_hz:g} is above control.loop_hz ({loop_hz:g}): telemetry "
+                "goes out from the tick; set it at or below the loop rate"
+            )
+        rpm_period_s = 1.0 / self.daemon.rpm_hz if 0 < self.daemon.rpm_hz <= 500 else math.nan
+        if self.preflight.rpm_max_age_s < 2.0 * rpm_period_s:
+            problems.append(
+                f"preflight.rpm_max_age_s: {self.preflight.rpm_max_age_s:g} s is shorter than two RAW_RPM periods "
+                f"at daemon.rpm_hz {self.daemon.rpm_hz:g} ({2.0 * rpm_period_s:g} s): the rotor speed would read as "
+                "stale; raise it or raise daemon.rpm_hz"
+            )
+        p = self.physics
+        try:
+            drag_decel = p.rotor_drag_torque_n_m(self.control.hover_speed_rad_s) / p.i_rotor_z_kg_m2
+        except (ArithmeticError, ValueError):  # values out of range: their own checks name them
+            drag_decel = math.nan
+        if math.isfinite(drag_decel) and self.control.rotor_decel_rad_s2 <= drag_decel:
+            problems.append(
+                f"control.rotor_decel_rad_s2: {self.control.rotor_decel_rad_s2:g} must exceed the rotor drag's own "
+                f"deceleration at hover speed ({drag_decel:.2f} rad/s^2, SPEC section 1), or the braking torque has "
+                "the wrong sign"
+            )
         return problems
 
     def replace(self, **changes: object) -> Config:

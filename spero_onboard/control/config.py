@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from spero_onboard.config.ranges import Range, check_ranges
+
 YAW_GAIN_PRESETS = ("default", "paper")
 
 
@@ -101,4 +103,34 @@ class ControlConfig:
             problems.append(f"control.stability_margin: {self.stability_margin} must be in [0, 1)")
         if self.hover_speed_rad_s > 0 and self.homing_speed_rad_s >= self.hover_speed_rad_s:
             problems.append("control.homing_speed_rad_s: must be below hover_speed_rad_s")
-        return problems
+        return problems + check_ranges(self, "control", _RANGES, problems)
+
+
+_GAIN = Range(0.0, 100.0, why="gains tune searches (0, 100]")
+_TORQUE = Range(0.0, 2.0, "N m", why="the main rotor motor's limit is 0.2 N m")
+_RANGES = {
+    "loop_hz": Range(10.0, 1000.0, "Hz", why="the daemon ticks at 100 Hz; the stability check assumes one tick"),
+    "actuator_hz": Range(0.0, 1000.0, "Hz", lo_open=True),
+    "actuator_delay_ticks": Range(0, 10, "ticks"),
+    "hover_speed_rad_s": Range(0.0, 200.0, "rad/s", lo_open=True, why="the paper hovers at 80 rad/s"),
+    "rotor_alpha_rad_s2": Range(0.0, 200.0, "rad/s^2", lo_open=True),
+    "rotor_decel_rad_s2": Range(0.0, 200.0, "rad/s^2", lo_open=True),
+    "rotor_kp_n_m_per_rad_s": _GAIN,
+    "rotor_ki_n_m_per_rad": _GAIN,
+    "rotor_i_limit_n_m": _TORQUE,
+    "homing_speed_rad_s": Range(0.0, 50.0, "rad/s", lo_open=True),
+    "homing_decel_rad_s2": Range(0.0, 200.0, "rad/s^2", lo_open=True),
+    "homing_kp_n_m_per_rad": _GAIN,
+    "homing_kd_n_m_per_rad_s": _GAIN,
+    "homing_max_n_m": _TORQUE,
+    "stop_plan_margin_rad": Range(0.0, 2.0 * math.pi, "rad"),
+    "yaw_gains_explicit": _GAIN,
+    "yaw_rate_max_rad_s": Range(0.0, 10.0, "rad/s", lo_open=True),
+    "yaw_leash_rad": Range(0.0, math.pi, "rad", lo_open=True),
+    "yaw_rate_integrator_limit": Range(0.0, 10.0),
+    "yaw_modulation_max_n_m": _TORQUE,
+    "yaw_modulation_band_rad_s": Range(0.0, 80.0, "rad/s"),
+    "stability_margin": Range(0.0, 1.0, hi_open=True),
+    "forward_speed_limit_m_s": Range(0.0, 40.0, "m/s", lo_open=True),
+    "forward_speed_gain_per_s": Range(0.0, 20.0, "1/s", lo_open=True),
+}

@@ -8,6 +8,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from spero_onboard.config.ranges import Range
 
 GRAVITY_M_S2 = 9.80665
 
@@ -53,6 +57,12 @@ class VehicleParams:
     cd_induced_k: float = 0.05  # CD = cd0 + k * CL^2
     body_cda_m2: float = 0.05
 
+    def validate(self) -> list[str]:
+        """``[physics]``: every value positive and within a range a 1-10 kg VTOL can have (the key and the fix)."""
+        from spero_onboard.config.ranges import check_ranges  # lazy: config imports this module
+
+        return check_ranges(self, "physics", _physics_ranges())
+
     # --- the paper's model, section IV ---------------------------------------------------------
     def rotor_drag_torque_n_m(self, omega_rad_s: float) -> float:
         """1/2 rho c_d A_ref r^3 omega^2, signed with omega (the drag opposes the spin)."""
@@ -78,6 +88,52 @@ class VehicleParams:
     def wing_trim_speed_m_s(self) -> float:
         """Airspeed at which the fixed wing at CL_max carries the full weight (about 20 m/s)."""
         return math.sqrt(2.0 * self.weight_n / (self.air_density_kg_m3 * self.wing_area_ff_m2 * self.cl_max))
+
+
+def _physics_ranges() -> dict[str, Range]:
+    from spero_onboard.config.ranges import Range
+
+    def pos(hi: float, unit: str) -> Range:
+        return Range(0.0, hi, unit, lo_open=True)
+
+    return {
+        "mass_kg": pos(50.0, "kg"),
+        "i_body_z_kg_m2": pos(10.0, "kg m^2"),
+        "i_rotor_z_kg_m2": pos(10.0, "kg m^2"),
+        "air_density_kg_m3": Range(0.5, 1.5, "kg/m^3", why="sea level 1.225"),
+        "wing_cd": pos(5.0, ""),
+        "wing_cl": pos(5.0, ""),
+        "a_ref_m2": pos(10.0, "m^2"),
+        "r_cop_m": pos(5.0, "m"),
+        "wing_mass_kg": pos(50.0, "kg"),
+        "rail_mass_kg": pos(50.0, "kg"),
+        "hover_rotor_speed_rad_s": pos(200.0, "rad/s"),
+        "rail_stroke_m": pos(1.0, "m"),
+        "wing_flip_deg": pos(360.0, "deg"),
+        "max_cop_cg_ff_m": pos(1.0, "m"),
+        "forward_transition_measured_s": pos(600.0, "s"),
+        "backward_transition_measured_s": pos(600.0, "s"),
+        "rotor_diameter_m": pos(10.0, "m"),
+        "cb_arm_m": pos(5.0, "m"),
+        "cb_max_thrust_n": pos(500.0, "N"),
+        "motor_time_constant_s": pos(5.0, "s"),
+        "quad_max_thrust_n": pos(500.0, "N"),
+        "quad_arm_m": pos(5.0, "m"),
+        "quad_yaw_moment_m": pos(1.0, "m"),
+        "rotor_torque_limit_n_m": pos(50.0, "N m"),
+        "rotor_accel_profile_rad_s2": pos(1000.0, "rad/s^2"),
+        "i_xx_kg_m2": pos(10.0, "kg m^2"),
+        "i_yy_kg_m2": pos(10.0, "kg m^2"),
+        "cb_tilt_slew_deg_s": pos(10000.0, "deg/s"),
+        "cop_rail_slew_m_s": pos(10.0, "m/s"),
+        "wing_flip_slew_deg_s": pos(10000.0, "deg/s"),
+        "wing_area_ff_m2": pos(20.0, "m^2"),
+        "lift_slope_per_rad": pos(20.0, "/rad"),
+        "cl_max": pos(5.0, ""),
+        "cd0": pos(5.0, ""),
+        "cd_induced_k": Range(0.0, 5.0),
+        "body_cda_m2": Range(0.0, 10.0, "m^2"),
+    }
 
 
 PAPER = VehicleParams()

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+from spero_onboard.config.ranges import Range, check_ranges
+
 
 @dataclass(frozen=True, slots=True)
 class StateTiming:
@@ -170,4 +172,38 @@ class ModesConfig:
             problems.append(
                 "modes.flip_tol_deg: must be less than half the distance between flip_same_deg and flip_opposite_deg"
             )
-        return problems
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, StateTiming):
+                problems += check_ranges(value, f"modes.{f.name}", _TIMING_RANGES, problems)
+        return problems + check_ranges(self, "modes", _RANGES, problems)
+
+
+_TIMING_RANGES = {
+    "min_s": Range(0.0, 60.0, "s"),
+    "timeout_s": Range(0.0, 600.0, "s", lo_open=True),
+    "progress_window_s": Range(0.0, 60.0, "s", why="0 = off"),
+    "progress_min": Range(0.0, 1000.0),
+}
+_SPEED = Range(0.0, 60.0, "m/s", lo_open=True)
+_RANGES = {
+    "settle_s": Range(0.0, 5.0, "s", lo_open=True),
+    "hover_speed_tol_rad_s": Range(0.0, 50.0, "rad/s", lo_open=True),
+    "rotor_stopped_rad_s": Range(0.0, 20.0, "rad/s", lo_open=True),
+    "cb_stopped_rad_s": Range(0.0, 500.0, "rad/s", lo_open=True),
+    "home_angle_tol_rad": Range(0.0, math.pi, "rad", lo_open=True),
+    "yaw_runaway_rad_s": Range(0.0, 20.0, "rad/s", lo_open=True),
+    "yaw_runaway_settle_s": Range(0.0, 5.0, "s", lo_open=True),
+    "min_forward_height_m": Range(0.0, 100.0, "m"),
+    "back_transition_speed_m_s": _SPEED,
+    "fw_trim_speed_m_s": _SPEED,
+    "fw_request_speed_m_s": _SPEED,
+    "fw_trim_hysteresis_m_s": Range(0.0, 20.0, "m/s"),
+    "tilt_slew_per_s": Range(0.0, 1000.0, "/s", lo_open=True),
+    "rail_slew_per_s": Range(0.0, 1000.0, "/s", lo_open=True),
+    "servo_margin_s": Range(0.0, 10.0, "s"),
+    "servo_reached_tol": Range(0.0, 1.0, lo_open=True),
+    "flip_same_deg": Range(-360.0, 360.0, "deg"),
+    "flip_opposite_deg": Range(-360.0, 360.0, "deg"),
+    "flip_tol_deg": Range(0.0, 90.0, "deg", lo_open=True),
+}

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from spero_onboard.config.ranges import Range, check_ranges
 from spero_onboard.px4.params import default_param_file
 
 
@@ -52,4 +53,16 @@ class Px4Config:
             problems.append(f"px4.param_retries: must be >= 1, got {self.param_retries}")
         if self.origin_max_sends < 1:
             problems.append(f"px4.origin_max_sends: must be >= 1, got {self.origin_max_sends}")
-        return problems
+        return problems + check_ranges(self, "px4", _RANGES, problems)
+
+
+_RANGES = {
+    "param_request_interval_s": Range(0.0, 10.0, "s", lo_open=True),
+    "param_retries": Range(1, 50),
+    "param_fetch_timeout_s": Range(0.0, 300.0, "s", lo_open=True),
+    "origin_track_tol_m": Range(0.0, 5.0, "m", lo_open=True),
+    "origin_track_hold_s": Range(0.0, 60.0, "s", lo_open=True),
+    "origin_resend_interval_s": Range(0.0, 60.0, "s", lo_open=True),
+    "origin_max_sends": Range(1, 1000),
+    "heartbeat_loss_s": Range(0.0, 10.0, "s", lo_open=True, why="SPEC: an FC silent 1.5 s is lost"),
+}
