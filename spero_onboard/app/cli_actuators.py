@@ -68,7 +68,7 @@ def vehicle_refusal(fc1: FcSession, fc2: FcSession, now_ns: int) -> str:
 def _session(name: str, cfg: Config) -> FcSession:
     lc = cfg.fc1 if name == "fc1" else cfg.fc2
     key = load_signing_key(lc.signing_key_file) if lc.signing_key_file else None
-    port = MavlinkPort(name, lc.url, lc.system_id, baud=lc.baud, signing_key=key)
+    port = MavlinkPort(name, lc.url, lc.system_id, baud=lc.baud, signing_key=key, peer=lc.peer or None)
     return FcSession(
         name, port, lc.system_id, target_component=lc.target_component, rpm_hz=10.0 if name == "fc1" else 0
     )

@@ -219,6 +219,8 @@ class DaemonCore:
             for msg in s.poll(now_ns):
                 self.recorder.record(s.name, now_ns, msg)
                 kind = msg.get_type()
+                if not s.telemetry.accepts(msg):
+                    continue  # another system or component: recorded, never acted on
                 if kind == "PARAM_VALUE":  # the only type the preflight reads
                     self.preflight.on_message(s.name, msg)
                 elif kind in _ORIGIN_TYPES:

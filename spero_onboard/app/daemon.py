@@ -193,7 +193,7 @@ class Daemon:
             while True:
                 try:
                     async with MavlinkPort(session.name, lc.url, lc.system_id, baud=lc.baud, signing_key=key,
-                                           frame_log=self.frame_log) as port:  # fmt: skip
+                                           frame_log=self.frame_log, peer=lc.peer or None) as port:  # fmt: skip
                         session.port = port
                         session.failure = None
                         await failed.wait()

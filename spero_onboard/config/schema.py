@@ -41,6 +41,9 @@ class LinkConfig:
     command_retries: int = 5  # COMMAND_LONG resends before a command is reported failed
     command_timeout_s: float = 0.25  # wait for COMMAND_ACK before resending
     reconnect_s: float = 1.0  # wait before reopening a link that failed
+    # udpin only: the board's (or its MAVLink router's) address, "HOST:PORT" or "HOST" (any port): datagrams
+    # from anyone else are dropped unread (udpout's peer is its url; serial and tcp have one peer by nature)
+    peer: str = ""
 
     def validate(self) -> list[str]:
         problems = []
@@ -51,6 +54,13 @@ class LinkConfig:
             )
         else:
             problems += _url_problems(self.url)
+        if self.url.startswith(("udpin:", "udp:")) and not self.peer:
+            problems.append(
+                f'peer: {self.url!r} listens for anyone; set peer = "HOST:PORT" (or "HOST") of the board or its '
+                "MAVLink router: only its datagrams are read"
+            )
+        elif self.peer and not _valid_peer(self.peer):
+            problems.append(f'peer: {self.peer!r} must be "HOST:PORT" or "HOST" (an IPv4 address or a name)')
         if not 1 <= self.system_id <= 255:
             problems.append(f"system_id: {self.system_id} must be 1..255 (0 would broadcast to both boards)")
         if not 1 <= self.target_component <= 255:
@@ -78,6 +88,13 @@ _LINK_RANGES = {
     "command_timeout_s": Range(0.01, 10.0, "s"),
     "reconnect_s": Range(0.05, 60.0, "s"),
 }
+
+
+def _valid_peer(text: str) -> bool:
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        host, port = text, "1"
+    return bool(host) and ":" not in host and port.isdigit() and 1 <= int(port) <= 65535
 
 
 def _url_problems(url: str) -> list[str]:

@@ -6,6 +6,12 @@ parser (serial and TCP: loops ``recv_match(blocking=False)`` until None); BAD_DA
 missing signature) is counted by reason and dropped. With a signing key, outgoing frames are signed and
 unsigned or badly signed incoming frames are rejected and counted. Every frame in and out goes to the
 ``FrameLog`` hook with its raw bytes.
+
+Trust (docs/security.md): on UDP a datagram is read only from the configured peer: with ``udpout:HOST:PORT``
+the board the daemon sends to (its source address must be HOST:PORT), with ``udpin:`` the ``peer`` given
+(``"HOST:PORT"``, or ``"HOST"`` for any port of that host), else the first sender heard; anything else is
+counted as ``foreign_sender`` and dropped unread, and our frames go to that peer only. With signing, the
+signature of a frame is checked before pymavlink's stream-timestamp state changes (``_verify_first``).
 """
 
 from __future__ import annotations
@@ -15,8 +21,10 @@ import os
 os.environ["MAVLINK20"] = "1"
 
 import contextlib
+import errno
 import select
-from collections.abc import Mapping
+import socket
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +36,37 @@ from spero_onboard.links.mav2_pack import FastSend
 from spero_onboard.links.port import FrameLog, NullFrameLog
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
+UDP_MAX_DATAGRAM = 65535
+
+
+def _verify_first(mav: Any, key: bytes) -> Callable[[bytearray, int, int], bool]:
+    """``mav.check_signature`` that compares the signature BEFORE any timestamp state changes.
+
+    pymavlink's ``MAVLink.check_signature`` stores a frame's timestamp as its stream's newest before it
+    compares the signature: one forged frame with a future timestamp then makes every genuine frame of
+    that stream "old" and rejected. This runs pymavlink's own check first on a scratch parser of the same
+    dialect (no streams, timestamp 0: only the signature decides), then, only for a correctly signed frame,
+    the link's own check (replay protection by timestamp, the outgoing timestamp bump)."""
+    original = mav.check_signature
+    scratch = type(mav)(None)
+    scratch.signing.secret_key = key
+
+    def check(msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        scratch.signing.stream_timestamps.clear()
+        scratch.signing.timestamp = 0
+        if not scratch.check_signature(msgbuf, src_system, src_component):
+            return False  # forged or damaged: the link's stream timestamps are untouched
+        return bool(original(msgbuf, src_system, src_component))
+
+    return check
+
+
+def _peer_address(text: str) -> tuple[str, int | None]:
+    """``"HOST:PORT"`` or ``"HOST"`` -> (IPv4 address, port or None for any port)."""
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        host, port = text, ""
+    return socket.gethostbyname(host), (int(port) if port else None)
 
 
 def load_signing_key(path: str) -> bytes:
@@ -56,6 +95,7 @@ class MavlinkPort:
         baud: int = 921600,
         signing_key: bytes | None = None,
         frame_log: FrameLog | None = None,
+        peer: str | None = None,
     ) -> None:
         self.name = name
         self.url = url
@@ -68,6 +108,7 @@ class MavlinkPort:
             "unsigned": 0,
             "bad_data": 0,
             "send_errors": 0,
+            "foreign_sender": 0,  # UDP datagrams from anyone but the configured peer (dropped unread)
         }
         try:
             self._conn: Any = mavutil.mavlink_connection(
@@ -94,9 +135,20 @@ class MavlinkPort:
         if hasattr(self._conn, "handle_eof"):  # tcp: a closed or reset connection is a lost link, not a print
             self._conn.handle_eof = self._closed_by_peer
             self._conn.handle_disconnect = self._closed_by_peer
+        self._peer: tuple[str, int | None] | None = None  # UDP: whom datagrams are read from
+        try:
+            if self._udp and not self._conn.udp_server:
+                host, port = self._conn.destination_addr
+                self._peer = (socket.gethostbyname(host), int(port))
+            elif self._udp and peer:
+                self._peer = _peer_address(peer)
+        except (OSError, ValueError) as exc:
+            self._conn.close()
+            raise LinkError(f"{name}: cannot resolve the peer of {url!r}: {exc}") from exc
         self._signed = signing_key is not None
         if signing_key is not None:
             self._conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None)
+            self._conn.mav.check_signature = _verify_first(self._conn.mav, signing_key)
 
     def _closed_by_peer(self) -> None:
         raise LinkError(f"{self.name}: {self.url!r} closed by the peer")
@@ -127,12 +179,13 @@ class MavlinkPort:
         return out
 
     def _drain_udp(self, now_ns: int) -> list[Any]:
-        """UDP: one ``recvfrom`` per datagram (mavutil's ``recv`` keeps its udpin client list), then its
+        """UDP: one ``recvfrom`` per datagram, only the configured peer's read (``_from_peer``), then its
         frames (links/mav2_fast.py: whole unsigned v2 frames decoded directly, the rest by pymavlink's
         parser); the same frames, in the same order, as the ``recv_match`` loop, without its per-message
         bookkeeping that nothing here reads."""
         out: list[Any] = []
         conn = self._conn
+        sock = conn.port
         mav = conn.mav
         fast = self._fast
         first = True
@@ -141,11 +194,16 @@ class MavlinkPort:
                 return out  # nothing queued and no socket error: recv would end the drain with EAGAIN
             first = False
             try:
-                data = conn.recv()
+                data, addr = sock.recvfrom(UDP_MAX_DATAGRAM)
             except OSError as exc:
+                if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                    return out  # as mavutil's recv: nothing waiting (or the peer's port is closed for now)
                 raise LinkError(f"{self.name}: read from {self.url!r} failed: {exc}") from exc
             if not data:
                 return out
+            if not self._from_peer(addr):
+                self._counters["foreign_sender"] += 1
+                continue
             if conn.first_byte:
                 conn.auto_mavlink_version(data)
             for msg, badsig_before in parse_datagram(mav, data, fast):
@@ -153,6 +211,20 @@ class MavlinkPort:
                     self._counters["bad_data"] += 1
                 else:
                     self._accept(msg, badsig_before, now_ns, out)
+
+    def _from_peer(self, addr: tuple[str, int]) -> bool:
+        """The configured peer's datagram? ``udpin`` without a configured peer takes the first sender as its
+        peer (and mavutil then writes to it alone)."""
+        conn = self._conn
+        if self._peer is None:
+            self._peer = (addr[0], addr[1])
+        host, port = self._peer
+        if addr[0] != host or (port is not None and addr[1] != port):
+            return False
+        if conn.udp_server and addr not in conn.clients:  # mavutil's udpin writes to its clients: this one
+            conn.clients.add(addr)
+            conn.clients_last_alive[addr] = 0.0
+        return True
 
     def _accept(self, msg: Any, badsig_before: int, now_ns: int, out: list[Any]) -> None:
         if msg.get_type() == "BAD_DATA":

@@ -83,7 +83,7 @@ class FcSession:
     def __post_init__(self) -> None:
         if self.system_id == 0:
             raise ValueError(f"{self.name}: target system 0 would broadcast to both boards")
-        self.telemetry = FcTelemetry(self.system_id)
+        self.telemetry = FcTelemetry(self.system_id, self.target_component)
         self._tracker = CommandTracker(self.command_retries, self.command_timeout_s)
 
     # --- in -------------------------------------------------------------------------------------
@@ -107,7 +107,7 @@ class FcSession:
             except (AttributeError, TypeError, ValueError):
                 self.counters.decode_errors += 1
                 continue
-            if kind == "TIMESYNC":
+            if kind == "TIMESYNC" and self.telemetry.accepts(msg):
                 reply = timesync_reply(int(msg.tc1), int(msg.ts1), now_ns)
                 if reply is not None:
                     self.port.send(self.port.mav.timesync_encode(reply[0], reply[1]), now_ns)

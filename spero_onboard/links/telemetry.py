@@ -90,6 +90,7 @@ class FcTelemetry:
     """The latest state of one FC as its messages say. Mutable (it is the link's memory), fed by ``update``."""
 
     system_id: int
+    component_id: int = 1  # the FC's autopilot component: only its messages count (RC, arm state, kill...)
     heartbeat: FcHeartbeat | None = None
     time_boot_ms: int | None = None
     reboots: int = 0  # time_boot_ms went backwards
@@ -105,14 +106,25 @@ class FcTelemetry:
     acks: list[CommandAck] = field(default_factory=list)  # unclaimed COMMAND_ACKs (the link consumes them)
     statustexts: list[str] = field(default_factory=list)  # recent text from the board (bounded)
     ignored_other_system: int = 0  # messages from a system id other than this FC's
+    ignored_other_component: int = 0  # from this FC's system id but not its autopilot component
     messages: int = 0
 
-    def update(self, msg: Any, now_ns: int) -> str:
-        """Fold ``msg`` into the state; returns its type name. Messages from other systems are counted only."""
-        kind = str(msg.get_type())
+    def accepts(self, msg: Any) -> bool:
+        """From this FC's system and autopilot component (anything without those methods counts as its own)."""
         src = msg.get_srcSystem() if hasattr(msg, "get_srcSystem") else self.system_id
-        if src != self.system_id:
-            self.ignored_other_system += 1
+        comp = msg.get_srcComponent() if hasattr(msg, "get_srcComponent") else self.component_id
+        return bool(src == self.system_id and comp == self.component_id)
+
+    def update(self, msg: Any, now_ns: int) -> str:
+        """Fold ``msg`` into the state; returns its type name. Messages from other systems or components are
+        counted only."""
+        kind = str(msg.get_type())
+        if not self.accepts(msg):
+            src = msg.get_srcSystem() if hasattr(msg, "get_srcSystem") else self.system_id
+            if src != self.system_id:
+                self.ignored_other_system += 1
+            else:
+                self.ignored_other_component += 1
             return kind
         self.messages += 1
         if kind == "HEARTBEAT":

@@ -83,7 +83,7 @@ def test_identity_and_frame_log_both_ways() -> None:
 
 def test_bad_crc_counted_and_dropped() -> None:
     port = free_udp_port()
-    with MavlinkPort("fc1", f"udpin:127.0.0.1:{port}", 1) as p:
+    with MavlinkPort("fc1", f"udpin:127.0.0.1:{port}", 1, peer="127.0.0.1") as p:  # any port of that host
         sender = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
         good = sender.mav.heartbeat_encode(22, 12, 0, 0, 3).pack(sender.mav)
         bad = bytearray(good)
@@ -100,7 +100,7 @@ def test_bad_crc_counted_and_dropped() -> None:
 def test_signing_drops_and_counts_unsigned_and_badly_signed() -> None:
     port = free_udp_port()
     log = Recorder()
-    with MavlinkPort("fc1", f"udpin:127.0.0.1:{port}", 1, signing_key=KEY, frame_log=log) as p:
+    with MavlinkPort("fc1", f"udpin:127.0.0.1:{port}", 1, signing_key=KEY, frame_log=log, peer="127.0.0.1") as p:
         unsigned = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
         unsigned.mav.heartbeat_send(22, 12, 0, 0, 3)
         wrong = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)

@@ -296,3 +296,13 @@ def test_check_config_and_run_agree_on_a_corpus(tmp_path: Path, capsys: pytest.C
     for example in ("sim.toml", "onboard.toml"):
         assert main(["check-config", str(ROOT / "examples" / example)]) == 0
         assert startup_check(ROOT / "examples" / example).ok  # what run checks first
+
+
+def test_a_udpin_link_needs_its_peer(tmp_path: Path) -> None:
+    """udpin listens for anyone: the config names the board (or router) whose datagrams are read."""
+    listening = _with("fc1", 'url = "udpin:0.0.0.0:14550"')
+    assert any("fc1.peer: 'udpin:0.0.0.0:14550' listens for anyone" in p for p in _check_text(tmp_path, listening))
+    assert _check_text(tmp_path, _with("fc1", 'url = "udpin:0.0.0.0:14550"\npeer = "192.168.1.21:14550"')) == ()
+    assert _check_text(tmp_path, _with("fc1", 'url = "udpin:0.0.0.0:14550"\npeer = "192.168.1.21"')) == ()
+    bad = _check_text(tmp_path, _with("fc1", 'url = "udpin:0.0.0.0:14550"\npeer = "192.168.1.21:99999"'))
+    assert any("fc1.peer: '192.168.1.21:99999' must be" in p for p in bad)
