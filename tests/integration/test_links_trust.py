@@ -201,7 +201,7 @@ def test_signed_link_is_not_locked_out_by_a_forged_future_timestamp(transport: s
     board = _udp()
     listen = free_udp_port()
     url = f"udpin:127.0.0.1:{listen}" if transport == "udpin" else f"udpout:127.0.0.1:{board.getsockname()[1]}"
-    with MavlinkPort("fc1", url, 1, signing_key=KEY, peer="127.0.0.1") as p:
+    with MavlinkPort("fc1", url, 1, signing_key=KEY) as p:  # the board is the only sender here
         if transport == "udpout":
             p.send(p.mav.heartbeat_encode(18, 8, 0, 0, 3), 0)
             _, addr = board.recvfrom(1024)
