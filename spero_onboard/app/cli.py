@@ -70,3 +70,9 @@ def run(args: argparse.Namespace) -> int:
     except LinkError as exc:
         print(f"spero-onboard: {exc}", file=sys.stderr)
         return EXIT_FAILED
+    except Exception as exc:  # a bug (the daemon drove the actuators to their safe values first): exit 1
+        while isinstance(exc, ExceptionGroup) and exc.exceptions:  # the TaskGroup's: name the error itself
+            exc = exc.exceptions[0]
+        print(f"spero-onboard: internal error, stopped after the safe values: {type(exc).__name__}: {exc}",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_FAILED

@@ -17,7 +17,8 @@ Fixed order each tick (SPEC section 2, ARCHITECTURE "Lockstep"):
 Restart without harm: for the first ``[daemon] settle_s`` (and until both links are heard, at most
 ``SETTLE_MAX_WAIT_S`` more) the core only listens — heartbeats, ODOMETRY, TIMESYNC replies, the RAW_RPM
 rate request and parameter reads go out, but no actuator, arm, VTOL or origin command — then hands the
-boards' real state and the persisted last state to the flight-mode core's ``resume``.
+boards' real state and the persisted last state to the flight-mode core's ``resume``. A kill (RC, ground,
+geofence) ends the settle at once: resume with what is known, and the same tick enters KILL.
 
 Geometry (the sim's Vicon convention, sim/vicon.py and H1: all in NED / body FRD):
 ``q_rotor = q_vehicle ⊗ Rz(rotor_angle)`` (about body FRD z, the spin direction), and
@@ -30,20 +31,23 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import struct
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from spero_onboard.app.geofence import FenceStatus, check_geofence
 from spero_onboard.app.inputs import RcInput, RcMapper
 from spero_onboard.app.lift_ff import PX4_CUSTOM_MAIN_MODE_OFFBOARD, TYPE_MASK_POS_VEL_ACC_YAW, LiftFeedforward
-from spero_onboard.app.ports import InputRecorder, ModeCorePort, NullRecorder, RelayPort
+from spero_onboard.app.ports import InputRecorder, ModeCorePort, NullRecorder, RelayPort, StorageHealth
 from spero_onboard.app.preflight import LoopHealth, Preflight, PreflightResult
 from spero_onboard.app.state_file import PersistedState, StateFile
 from spero_onboard.app.telemetry import hash_number, link_values, named_values, version_number
 from spero_onboard.config.schema import Config
 from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, VtolMode
+from spero_onboard.errors import ProtocolError
 from spero_onboard.frames.rotations import quat_conj, quat_mul, yaw_rad
 from spero_onboard.ground.link import GroundPort
 from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind, RcSwitches, arbitrate
@@ -75,7 +79,13 @@ KILL_REPEAT_S = 0.2  # force-disarm on kill repeats this often until both boards
 VTOL_RETRY_S = 1.0
 GROUND_KILL_HOLD_S = 1.0  # a ground kill is held this long (the KILL state then needs arm off, command NULL)
 HORIZONTAL_SPEED_MAX_AGE_S = 0.3
+STATE_RETRY_S = 1.0  # a state file write that failed is tried again this often
 _ORIGIN_TYPES = frozenset({"HEARTBEAT", "LOCAL_POSITION_NED", "GPS_GLOBAL_ORIGIN"})  # what _origin_on_message reads
+#: what handling one bad input raises (a value out of range, a field of the wrong type, float32 overflow,
+#: a short buffer): contained to that input. MemoryError, RecursionError, AssertionError and the like are not.
+INPUT_ERRORS: tuple[type[Exception], ...] = (ProtocolError, ValueError, TypeError, ArithmeticError, LookupError,
+                                             AttributeError, struct.error)  # fmt: skip
+_T = TypeVar("_T")
 
 
 def _rotation_about(q: tuple[float, float, float, float], axis: int) -> float:
@@ -115,6 +125,7 @@ class TickCounters:
     ground_commands: int = 0
     ground_refused: int = 0
     settle_ticks: int = 0
+    input_errors: int = 0  # inputs dropped because handling them failed (``DaemonCore._contained``)
 
 
 @dataclass(slots=True)
@@ -163,6 +174,10 @@ class DaemonCore:
     _last_fence_key: tuple[bool, bool, bool, bool] | None = None
     _pending_events: list[Event] = field(default_factory=list)
     _telemetry_cycles: int = 0
+    _state_retry_ns: int = 0
+    _storage_ok: dict[str, bool] = field(default_factory=dict)
+    input_errors: dict[str, int] = field(default_factory=dict)  # bad inputs dropped, by source
+    _input_error_said_ns: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.rc_mapper = RcMapper(self.cfg.rc)
@@ -205,28 +220,25 @@ class DaemonCore:
         now_s = now_ns / 1e9
         self.counters.ticks += 1
         self.recorder.record("tick", now_ns, self.loop)  # raw log: tick start + the loop health it sees
-        # 1. mocap -> relay -> ODOMETRY to both FCs, immediately
-        samples = self.mocap.poll(now_ns)
+        # 1. mocap -> relay -> ODOMETRY to both FCs, immediately (a bad input is dropped, counted and said:
+        # ``_contained``; what goes wrong outside an input's own handling is a bug: app/daemon.py stops safely)
+        samples = self._contained("mocap", now_ns, self.mocap.poll, now_ns) or []
         for sample in samples:
             self.recorder.record("mocap", now_ns, sample)
-        for odo in self.relay.ingest(samples, now_ns):
+        for odo in self._contained("mocap", now_ns, self.relay.ingest, samples, now_ns) or []:
             for s in (self.fc1, self.fc2):
-                s.send_message(odometry_message(s.port.mav, odo), now_ns)
+                self._contained("odometry", now_ns, self._send_odometry, s, odo, now_ns)
             self.counters.odometry_sent += 1
         vehicle = self.relay.vehicle()
         # 2. FC1, FC2
         for s in (self.fc1, self.fc2):
             for msg in s.poll(now_ns):
                 self.recorder.record(s.name, now_ns, msg)
-                kind = msg.get_type()
-                if not s.telemetry.accepts(msg):
-                    continue  # another system or component: recorded, never acted on
-                if kind == "PARAM_VALUE":  # the only type the preflight reads
-                    self.preflight.on_message(s.name, msg)
-                elif kind in _ORIGIN_TYPES:
-                    self._origin_on_message(s, msg, now_s)
+                if s.telemetry.accepts(msg):  # another system or component: recorded, never acted on
+                    self._contained(s.name, now_ns, self._on_fc_message, s, msg, now_s)
         # 3. ground
-        commands = self.ground.poll_commands() if self.ground is not None else []
+        ground = self.ground
+        commands = (self._contained("ground", now_ns, ground.poll_commands) or []) if ground is not None else []
         for cmd in commands:
             self.recorder.record("ground", now_ns, cmd)
         # housekeeping that is safe while settling: heartbeats, param reads, RPM rate
@@ -243,10 +255,18 @@ class DaemonCore:
             now_ns, fc1=self.fc1, fc2=self.fc2, mocap=mocap_health, loop=self.loop
         )
         rc = self.rc_mapper.map(self.fc2.telemetry.rc, now_ns)
-        # while settling, ground commands are refused below and must not act (a kill hold, an override)
+        # while settling, ground commands are refused below and must not act (an override), but a kill acts
+        # in any phase of a restart: the RC's or a ground kill ends the settle at once
         settling = not self.resumed and not self._settled(now_ns)
-        kill, arm, command, replies = self._arbitrate(rc, [] if settling else commands, now_ns)
+        heard = [c for c in commands if c.kind is GroundCommandKind.KILL] if settling else commands
+        kill, arm, command, replies = self._arbitrate(rc, heard, now_ns)
         inputs = self._build_inputs(now_ns, rc, (kill, arm, command), mocap_health.healthy)
+        if settling and inputs.kill:
+            settling = False
+            self._event(now_ns, Event("critical", "kill while starting: acting on it before the boards' state settled"))
+            for cmd in commands:
+                if not any(cmd is h for h in heard):
+                    self._refuse(cmd, "daemon starting: reading the boards' state", now_ns)
         self.last_inputs = inputs
         if not self.resumed:
             if not self._asked_heartbeat:
@@ -281,14 +301,77 @@ class DaemonCore:
         self._send_origins(now_ns)
         self._telemetry(now_ns, out, mocap_health.healthy)
         self._flush_events(now_ns)
-        if out.state != self._last_state:
-            self._last_state = out.state
-            if self.state_file is not None:
+        sf = self.state_file
+        if out.state != self._last_state or (sf is not None and sf.failing and now_ns >= self._state_retry_ns):
+            changed, self._last_state = out.state != self._last_state, out.state
+            if sf is not None:  # after a failed write: again every STATE_RETRY_S until the disk takes it
                 wall = float(self.wall_clock_s()) if self.wall_clock_s is not None else 0.0
-                self.state_file.write(out.state, wall, self.version)
-            if self.ground is not None:
+                if not sf.write(out.state, wall, self.version):
+                    self._state_retry_ns = now_ns + round(STATE_RETRY_S * 1e9)
+            if changed and self.ground is not None:
                 self.ground.publish_state(out.state, out.reason, now_s)
+        if self._storage_changed(now_ns):
+            self._flush_events(now_ns)
         return out
+
+    # --- storage (a full disk is said, never silent) --------------------------------------------------
+    def storage(self) -> dict[str, dict[str, object]]:
+        """The state file's and the flight logs' write health (the health record's ``storage``)."""
+        out: dict[str, dict[str, object]] = {}
+        sf = self.state_file
+        if sf is not None and sf.path is not None:
+            out["state_file"] = {"ok": not sf.failing, "write_errors": sf.write_errors, "last_error": sf.last_error}
+        if isinstance(self.recorder, StorageHealth):
+            st = self.recorder.storage_status()
+            out["logs"] = {"ok": st.ok, "write_errors": st.write_errors, "lost_records": st.lost_records,
+                           "last_error": st.last_error}  # fmt: skip
+        return out
+
+    def _storage_changed(self, now_ns: int) -> bool:
+        """An event when writing the state file or the logs starts failing, and when it works again."""
+        said = False
+        for name, st in self.storage().items():
+            ok = bool(st["ok"])
+            if ok == self._storage_ok.get(name, True):
+                continue
+            self._storage_ok[name] = ok
+            what = "state file" if name == "state_file" else "flight logs"
+            if ok:
+                self._event(now_ns, Event("notice", f"{what} written again"))
+            elif name == "state_file":
+                text = f"state file NOT written ({st['last_error']}): a restart would not know the state; disk full?"
+                self._event(now_ns, Event("critical", text))
+            else:
+                self._event(now_ns, Event("critical", f"flight logs NOT written ({st['last_error']}); disk full?"))
+            said = True
+        return said
+
+    # --- inputs that go wrong -------------------------------------------------------------------------
+    def _contained(self, source: str, now_ns: int, fn: Callable[..., _T], *args: Any) -> _T | None:
+        """``fn(*args)``, one input's handling: an error of the input's kind (``INPUT_ERRORS``) drops that
+        input, is counted by source and said (the first, then at most once a second with the count); the
+        tick goes on. Anything else is not the input's fault and propagates (a bug: app/daemon.py drives the
+        actuators to their safe values and stops)."""
+        try:
+            return fn(*args)
+        except INPUT_ERRORS as exc:
+            n = self.input_errors[source] = self.input_errors.get(source, 0) + 1
+            self.counters.input_errors += 1
+            if now_ns >= self._input_error_said_ns.get(source, -(10**18)) + 1_000_000_000:
+                self._input_error_said_ns[source] = now_ns
+                text = f"{source}: bad input dropped ({type(exc).__name__}: {str(exc)[:80]}); {n} so far"
+                self._event(now_ns, Event("warning", text))
+            return None
+
+    def _send_odometry(self, s: FcSession, odo: Any, now_ns: int) -> None:
+        s.send_message(odometry_message(s.port.mav, odo), now_ns)
+
+    def _on_fc_message(self, s: FcSession, msg: Any, now_s: float) -> None:
+        kind = msg.get_type()
+        if kind == "PARAM_VALUE":  # the only type the preflight reads
+            self.preflight.on_message(s.name, msg)
+        elif kind in _ORIGIN_TYPES:
+            self._origin_on_message(s, msg, now_s)
 
     # --- settle / resume ----------------------------------------------------------------------
     def _settled(self, now_ns: int) -> bool:
@@ -431,6 +514,7 @@ class DaemonCore:
                 self._event(now_ns, Event("critical" if self.fence.kill else "warning", self.fence.reason))
         fence_kill = self.fence.kill and self._any_armed()
         ext = t2.ext_state
+        landed = t2.landed(now_ns, cfg.preflight.ext_state_max_age_s)  # None: unknown (never came, or stale)
         return ModeInputs(
             kill=kill or fence_kill,
             arm=arm,
@@ -446,7 +530,7 @@ class DaemonCore:
             yaw_rate_rad_s=yaw_rate,
             height_m=height,
             horizontal_speed_m_s=hspeed,
-            landed=ext.landed if ext is not None else True,
+            landed=bool(landed),  # unknown is airborne for every decision that could stop a rotor
             vtol_state=ext.vtol_state if ext is not None else VtolMode.UNDEFINED,
             mocap_healthy=mocap_healthy,
             fc1_link_up=self.fc1.link_up(now_ns),
@@ -633,6 +717,8 @@ class DaemonCore:
                 "recent_overrun_fraction": self.loop.recent_overrun_fraction,
             },
             "counters": dataclasses.asdict(self.counters),
+            "input_errors": dict(self.input_errors),
+            "storage": self.storage(),
         }
 
     # --- events ---------------------------------------------------------------------------------

@@ -265,7 +265,11 @@ class Daemon:
         core = self.core
         recent = sum(self._durations) / len(self._durations) if self._durations else 0.0
         core.loop = LoopHealth(core.counters.ticks, self._overruns, self._late, recent)
-        core.tick(now_ns)
+        try:
+            core.tick(now_ns)  # a bad input is contained inside the tick (DaemonCore._contained)
+        except Exception as exc:  # anything else is a bug: safe values while the links are open, then exit
+            self._fail_safe(now_ns, exc)
+            raise
         if core.resumed and not self._ready_sent:
             self._ready_sent = True
             self.notifier.ready(f"in control: {core.state.name}")
@@ -296,6 +300,20 @@ class Daemon:
 
     def _event(self, ev: Event) -> None:
         self.core.announce(self.clock.monotonic_ns(), ev)
+
+    def _fail_safe(self, now_ns: int, exc: Exception) -> None:
+        """An unexpected exception in the tick: say it, drive every actuator to its safe value (the links are
+        still open), and let the exception end the process (exit 1: systemd restarts it, and the restarted
+        daemon resumes from the boards' real state). Nothing here may raise over the original error."""
+        log.critical("internal error in the tick: %s: %s", type(exc).__name__, exc, exc_info=exc)
+        try:
+            self.core.announce(now_ns, Event("emergency", f"internal error {type(exc).__name__}: {exc}"[:200]))
+        except Exception:  # saying it failed too: the safe values matter more
+            log.exception("could not announce the internal error")
+        try:
+            self.core.safe_stop(now_ns)
+        except Exception:
+            log.exception("could not drive the actuators to their safe values")
 
     def _shutdown(self) -> None:
         now = self.clock.monotonic_ns()

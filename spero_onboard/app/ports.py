@@ -4,7 +4,8 @@ stand-in in tests): the relay, the flight-mode core, the input recorder and the 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import FlightState
@@ -51,3 +52,20 @@ class InputRecorder(Protocol):
 class NullRecorder:
     def record(self, kind: str, t_ns: int, item: object) -> None:
         return None
+
+
+@dataclass(frozen=True, slots=True)
+class StorageStatus:
+    """How writing to disk goes (the flight logs; a full disk, a file size limit)."""
+
+    ok: bool  # the last write succeeded
+    write_errors: int = 0
+    lost_records: int = 0  # records dropped whole (a file never holds part of one)
+    last_error: str = ""
+
+
+@runtime_checkable
+class StorageHealth(Protocol):
+    """A recorder that reports its write failures (logs/ ``FlightLogs``); the core says them as events."""
+
+    def storage_status(self) -> StorageStatus: ...

@@ -3,7 +3,8 @@
 Checks, in order, each failure named: both links up; the essential PX4 parameters right on both boards
 (read with PARAM_REQUEST_READ over the daemon's link through px4's ``ParamFetch`` — never a second
 MAVLink stack on the link — and compared with ``check_params``); mocap healthy with its rate and
-latency; fresh RAW_RPM from FC1; both batteries above their limits; loop timing healthy. The result is
+latency; fresh RAW_RPM from FC1; fresh EXTENDED_SYS_STATE from FC2 (landed known); both batteries above
+their limits; loop timing healthy. The result is
 ``ModeInputs.preflight_ok`` / ``preflight_reason`` (all failures joined with "; ").
 """
 
@@ -143,6 +144,9 @@ class Preflight:
                 )
         if fc1.telemetry.rpm_rad_s(0, now_ns, cfg.rpm_max_age_s) is None:
             failures.append(f"RAW_RPM from fc1 stale (older than {cfg.rpm_max_age_s} s)")
+        if fc2.telemetry.landed(now_ns, cfg.ext_state_max_age_s) is None:
+            age = cfg.ext_state_max_age_s
+            failures.append(f"EXTENDED_SYS_STATE from fc2 stale (older than {age} s): landed unknown")
         for s, limit in ((fc1, cfg.fc1_min_battery_v), (fc2, cfg.fc2_min_battery_v)):
             b = s.telemetry.battery
             if b is None or math.isnan(b.voltage_v):

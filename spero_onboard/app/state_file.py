@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from dataclasses import dataclass
@@ -18,12 +19,16 @@ class PersistedState:
 
 
 class StateFile:
-    """Read/write ``[daemon] state_file``. Problems (unwritable directory, corrupt file) are counted, never raised."""
+    """Read/write ``[daemon] state_file``. Problems (unwritable directory, corrupt file, disk full) are counted
+    and named (``failing``, ``last_error``), never raised. A write that fails removes the previous file (and
+    its half-written temporary): a restart then finds no state rather than a stale one that lies."""
 
     def __init__(self, path: str) -> None:
         self.path = Path(path) if path else None
         self.write_errors = 0
         self.read_error = ""
+        self.failing = False  # the last write failed
+        self.last_error = ""
 
     def read(self) -> PersistedState | None:
         if self.path is None or not self.path.exists():
@@ -35,13 +40,22 @@ class StateFile:
             self.read_error = f"{self.path}: unreadable state file ({exc}); starting as if fresh"
             return None
 
-    def write(self, state: FlightState, t_unix_s: float, version: str) -> None:
+    def write(self, state: FlightState, t_unix_s: float, version: str) -> bool:
+        """Persist ``state`` atomically; False (counted, named, the stale file removed) when it cannot."""
         if self.path is None:
-            return
+            return True
+        tmp = self.path.with_suffix(self.path.suffix + ".tmp")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = self.path.with_suffix(self.path.suffix + ".tmp")
             tmp.write_text(json.dumps({"state": state.name, "t_unix_s": t_unix_s, "version": version}))
             os.replace(tmp, self.path)
-        except OSError:
+        except OSError as exc:
             self.write_errors += 1
+            self.failing = True
+            self.last_error = f"{self.path}: cannot write {state.name}: {exc.strerror or exc}"
+            for stale in (tmp, self.path):
+                with contextlib.suppress(OSError):
+                    stale.unlink()
+            return False
+        self.failing = False
+        return True

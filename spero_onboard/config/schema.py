@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from spero_onboard.allocation.config import ActuatorConfig
-from spero_onboard.config.ranges import Range, check_ranges
 from spero_onboard.control.config import ControlConfig
 from spero_onboard.core.params import VehicleParams
+from spero_onboard.core.ranges import Range, check_ranges
 from spero_onboard.core.states import Command
 from spero_onboard.ground.config import GroundConfig
 from spero_onboard.mocap.config import MocapConfig
@@ -225,6 +225,9 @@ class PreflightConfig:
     mocap_min_rate_hz: float = 40.0
     mocap_max_latency_s: float = 0.05  # capture to now, of the newest sample
     rpm_max_age_s: float = 0.5  # RAW_RPM older than this is stale (a no-go)
+    # FC2's EXTENDED_SYS_STATE (landed, VTOL state) older than this is stale: a no-go, and "landed" unknown
+    # (= airborne for every decision that could stop a rotor). PX4 streams it at 1 Hz (5 Hz in onboard mode)
+    ext_state_max_age_s: float = 2.0
     max_overrun_fraction: float = 0.05  # share of recent ticks that overran
     require_params: bool = True  # essential PX4 parameters must match the shipped files
     param_timeout_s: float = 5.0  # reading the parameters over the link
@@ -251,6 +254,7 @@ _PREFLIGHT_RANGES = {
     "mocap_min_rate_hz": Range(0.0, 1000.0, "Hz", lo_open=True),
     "mocap_max_latency_s": Range(0.0, 1.0, "s", lo_open=True),
     "rpm_max_age_s": Range(0.0, 5.0, "s", lo_open=True),
+    "ext_state_max_age_s": Range(0.0, 10.0, "s", lo_open=True, why="PX4 sends EXTENDED_SYS_STATE at 1 Hz or more"),
     "max_overrun_fraction": Range(0.0, 1.0),
     "param_timeout_s": Range(0.0, 300.0, "s", lo_open=True),
 }

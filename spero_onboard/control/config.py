@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from spero_onboard.config.ranges import Range, check_ranges
+from spero_onboard.core.ranges import Range, check_ranges
 
 YAW_GAIN_PRESETS = ("default", "paper")
 

@@ -34,7 +34,7 @@ class ModeInputs:
     height_m: float | None = None
     horizontal_speed_m_s: float | None = None
     # FC2 EXTENDED_SYS_STATE
-    landed: bool = True
+    landed: bool = False  # unknown (no fresh EXTENDED_SYS_STATE) is airborne: never the value that stops a rotor
     vtol_state: VtolMode = VtolMode.UNDEFINED
     # health
     mocap_healthy: bool = False

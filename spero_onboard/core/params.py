@@ -8,10 +8,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from spero_onboard.config.ranges import Range
+from spero_onboard.core.ranges import Range, check_ranges
 
 GRAVITY_M_S2 = 9.80665
 
@@ -59,8 +57,6 @@ class VehicleParams:
 
     def validate(self) -> list[str]:
         """``[physics]``: every value positive and within a range a 1-10 kg VTOL can have (the key and the fix)."""
-        from spero_onboard.config.ranges import check_ranges  # lazy: config imports this module
-
         return check_ranges(self, "physics", _physics_ranges())
 
     # --- the paper's model, section IV ---------------------------------------------------------
@@ -91,8 +87,6 @@ class VehicleParams:
 
 
 def _physics_ranges() -> dict[str, Range]:
-    from spero_onboard.config.ranges import Range
-
     def pos(hi: float, unit: str) -> Range:
         return Range(0.0, hi, unit, lo_open=True)
 

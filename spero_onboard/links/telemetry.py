@@ -213,6 +213,13 @@ class FcTelemetry:
             return None
         return sample.speed_rad_s
 
+    def landed(self, now_ns: int, max_age_s: float) -> bool | None:
+        """EXTENDED_SYS_STATE's landed state, None when it never came or is older than ``max_age_s``."""
+        ext = self.ext_state
+        if ext is None or (now_ns - ext.t_ns) > max_age_s * 1e9:
+            return None
+        return ext.landed
+
     def take_acks(self) -> list[CommandAck]:
         acks, self.acks = self.acks, []
         return acks
@@ -238,7 +245,7 @@ def fc_status(t: FcTelemetry, now_ns: int, timeout_s: float) -> FcStatus:
         system_id=t.system_id,
         link_up=t.link_up(now_ns, timeout_s),
         armed=t.armed,
-        landed=t.ext_state.landed if t.ext_state is not None else True,
+        landed=bool(t.landed(now_ns, timeout_s)),  # unknown or stale: airborne
         vtol_state=t.ext_state.vtol_state if t.ext_state is not None else VtolMode.UNDEFINED,
         battery_v=t.battery.voltage_v if t.battery is not None else math.nan,
         heartbeat_age_s=hb_age,

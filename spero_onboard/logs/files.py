@@ -6,18 +6,19 @@ the next one opened when it would grow past ``max_file_bytes``; after every rota
 opens) :func:`enforce_cap` deletes the oldest closed files under the log directory until they, plus a
 full segment for each open file, fit ``max_total_bytes``: the total never exceeds the cap, and an open
 file is never deleted. Writes are buffered; ``flush`` hands them to the OS
-(so they survive the process being killed), ``close`` also fsyncs (so they survive a power cut).
+(so they survive the process being killed), ``close`` also fsyncs (so they survive a power cut). A write
+the disk cannot take (full) never leaves part of a record in a file: ``SegmentedFile``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
 
 RUN_DIR_RE = re.compile(r"^(\d{4,})-\S+$")
 BUFFER_BYTES = 1 << 16
@@ -108,6 +109,11 @@ class SegmentedFile:
 
     ``head(segment)`` is written at the start of every segment (each segment describes itself); ``on_rotate``
     is called after each new segment opens (the disk cap). Write errors are counted, never raised.
+
+    A file never holds part of a record: records are buffered whole (``BUFFER_BYTES``) and handed to the OS
+    with ``os.write``; when a write fails part-way (disk full, a file size limit), the file is cut back to the
+    end of the last whole record the OS took, the records that did not fit are dropped and counted
+    (``lost_records``), and ``failing``/``last_error`` say so until a later write succeeds.
     """
 
     def __init__(
@@ -130,9 +136,15 @@ class SegmentedFile:
         self.size = 0
         self.bytes_written = 0
         self.write_errors = 0
+        self.lost_records = 0
+        self.failing = False  # the last write to the OS failed (cleared by the next one that succeeds)
+        self.last_error = ""
         self.closed = False
         self._head_len = 0
-        self._fh: BinaryIO | None = None
+        self._fd: int | None = None
+        self._buf = bytearray()
+        self._buf_records = 0
+        self._committed = 0  # file offset of the end of the last whole record the OS took
         self._open_next()
 
     @property
@@ -143,11 +155,12 @@ class SegmentedFile:
         self._close_fh(sync=False)
         self.segment += 1
         try:
-            self._fh = self.path.open("wb", buffering=BUFFER_BYTES)
-        except OSError:
-            self.write_errors += 1
-            self._fh = None
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_CLOEXEC", 0), 0o644)
+        except OSError as exc:
+            self._failed(exc)
+            self._fd = None
         self.size = 0
+        self._committed = 0
         head = self._head(self.segment)
         self._head_len = len(head)
         if head:
@@ -155,21 +168,57 @@ class SegmentedFile:
         if self._on_rotate is not None and self.segment > 0:
             self._on_rotate()
 
+    def _failed(self, exc: OSError | str) -> None:
+        self.write_errors += 1
+        self.failing = True
+        self.last_error = f"{self.path}: {exc.strerror or exc}" if isinstance(exc, OSError) else f"{self.path}: {exc}"
+
     def _raw_write(self, data: bytes) -> None:
-        fh = self._fh
-        if fh is None:
-            self.write_errors += 1
+        if self._fd is None:
+            self.lost_records += 1
+            self._failed("not open")
             return
-        try:
-            fh.write(data)
-        except (OSError, ValueError):
-            self.write_errors += 1
-            return
+        self._buf += data
+        self._buf_records += 1
         self.size += len(data)
         self.bytes_written += len(data)
+        if len(self._buf) >= BUFFER_BYTES:
+            self._drain()
+
+    def _drain(self) -> None:
+        """Hand the buffer to the OS; on a failure cut the file back to the last whole record."""
+        fd = self._fd
+        if fd is None or not self._buf:
+            return
+        view = memoryview(self._buf)
+        done = 0
+        try:
+            while done < len(view):
+                n = os.write(fd, view[done:])
+                if n <= 0:
+                    raise OSError(errno.ENOSPC, "no space left on device (short write)")
+                done += n
+        except OSError as exc:
+            view.release()
+            self._failed(exc)
+            self.lost_records += self._buf_records
+            self.size = self._committed
+            self._buf.clear()
+            self._buf_records = 0
+            try:  # never leave part of a record: the next record starts where the last whole one ended
+                os.ftruncate(fd, self._committed)
+                os.lseek(fd, self._committed, os.SEEK_SET)
+            except OSError as again:
+                self._failed(again)
+            return
+        view.release()
+        self._committed += len(self._buf)
+        self._buf.clear()
+        self._buf_records = 0
+        self.failing = False
 
     def write(self, data: bytes) -> None:
-        """Append one record (never split across segments)."""
+        """Append one record (never split across segments, never half written)."""
         if self.closed:
             self.write_errors += 1
             return
@@ -178,26 +227,22 @@ class SegmentedFile:
         self._raw_write(data)
 
     def flush(self) -> None:
-        fh = self._fh
-        if fh is None:
-            return
-        try:
-            fh.flush()
-        except (OSError, ValueError):
-            self.write_errors += 1
+        self._drain()
 
     def _close_fh(self, sync: bool) -> None:
-        fh = self._fh
-        if fh is None:
+        fd = self._fd
+        if fd is None:
             return
+        self._drain()
         try:
-            fh.flush()
             if sync:
-                os.fsync(fh.fileno())
-            fh.close()
-        except (OSError, ValueError):
-            self.write_errors += 1
-        self._fh = None
+                os.fsync(fd)
+        except OSError as exc:
+            self._failed(exc)
+        finally:
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        self._fd = None
 
     def close(self) -> None:
         if not self.closed:

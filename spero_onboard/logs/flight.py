@@ -14,6 +14,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, Self
 
+from spero_onboard.app.ports import StorageStatus
 from spero_onboard.config.schema import Config
 from spero_onboard.core.messages import Event, ModeOutput
 from spero_onboard.logs.events import URGENT, EventLogWriter
@@ -180,6 +181,17 @@ class FlightLogs:
                 self.state = name
                 if name == "KILL":
                     self.flush()
+
+    def storage_status(self) -> StorageStatus:
+        """Whether the three logs are being written (app/ports.py ``StorageHealth``): a full disk shows here."""
+        files = [w.file for w in self._writers()]
+        failing = [f for f in files if f.failing]
+        return StorageStatus(
+            ok=not failing,
+            write_errors=sum(f.write_errors for f in files),
+            lost_records=sum(f.lost_records for f in files),
+            last_error=(failing[0] if failing else max(files, key=lambda f: f.write_errors)).last_error,
+        )
 
     def flush(self) -> None:
         if self._pending:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-from spero_onboard.config.ranges import Range, check_ranges
+from spero_onboard.core.ranges import Range, check_ranges
 
 
 @dataclass(frozen=True, slots=True)

@@ -46,7 +46,7 @@ class ResumeObservation:
     fc1_armed: bool
     fc2_armed: bool
     vtol_state: VtolMode = VtolMode.UNDEFINED
-    landed: bool = True
+    landed: bool = False  # unknown (no fresh EXTENDED_SYS_STATE) is airborne: never the value that stops a rotor
     rotor_speed_rad_s: float | None = None
     cb_speed_left_rad_s: float | None = None
     cb_speed_right_rad_s: float | None = None

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from spero_onboard.config.ranges import Range, check_ranges
+from spero_onboard.core.ranges import Range, check_ranges
 from spero_onboard.px4.params import default_param_file
 
 
