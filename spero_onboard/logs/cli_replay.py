@@ -3,7 +3,8 @@
 DIR is one run directory (it holds ``inputs-*.sprl``) or a log directory holding run directories (every
 run is replayed, oldest first). Prints each run's state sequence and "reproduced exactly (N ticks)", or
 where it diverged: tick, time, expected vs got. Exit 0 when every run reproduced, 1 when one diverged or
-its log is unreadable (corrupt, missing its start), 2 when DIR holds no raw input log.
+its log is unreadable (corrupt, with the byte offset; missing its start; a record whose payload is not
+its kind's), 2 when DIR holds no raw input log. It never ends in a traceback.
 """
 
 from __future__ import annotations
@@ -40,8 +41,14 @@ def run(args: argparse.Namespace) -> int:
         try:
             recorded = load_run(run_dir)
             report = replay_run(recorded)
-        except (RawLogError, ConfigError, KeyError, ValueError) as exc:
-            print(f"{run_dir.name}: cannot replay: {exc}")
+        except (RawLogError, ConfigError, KeyError, ValueError, TypeError) as exc:  # the log: named, exit 1
+            print(
+                f"{run_dir.name}: cannot replay: {type(exc).__name__ + ': ' if isinstance(exc, KeyError) else ''}{exc}"
+            )
+            failed += 1
+            continue
+        except Exception as exc:  # never a traceback: say what broke, and that it is ours to fix
+            print(f"{run_dir.name}: cannot replay: internal error {type(exc).__name__}: {exc} (a bug; keep this log)")
             failed += 1
             continue
         if not args.quiet:

@@ -354,40 +354,97 @@ class SegmentScan:
     header: dict[str, Any]
     records: list[RawRecord] = field(default_factory=list)
     truncated: str = ""  # non-empty: the file ends inside a record (the writer was killed mid-write)
+    truncated_at: int = -1  # that record's byte offset (-1: the file ends at a record boundary)
 
 
-def read_segment(path: Path) -> SegmentScan:
-    """Every record of one segment. A corrupt record raises RawLogError; a cut-off last record is noted."""
-    data = path.read_bytes()
+#: how far past a record whose length runs beyond the file's end the reader looks for a whole record
+#: (the largest record is the header: the config and both parameter files' text, well under this)
+RESYNC_WINDOW = 2 << 20
+
+
+def _whole_record_at(data: bytes, p: int) -> bool:
+    """A complete record with a valid CRC starts at ``p`` (its length field checked against the file first)."""
+    if p + _REC.size + _CRC.size > len(data):
+        return False
+    n = int.from_bytes(data[p + 9 : p + 13], "little")
+    end = p + _REC.size + n + _CRC.size
+    if n > MAX_PAYLOAD or end > len(data):
+        return False
+    return zlib.crc32(data[p : end - _CRC.size]) == int.from_bytes(data[end - _CRC.size : end], "little")
+
+
+def _cut_or_corrupt(data: bytes, off: int, n: int) -> str:
+    """The record at ``off`` claims ``n`` payload bytes, more than the file holds: a writer killed mid-record
+    leaves only a prefix of its last record, so it is corruption (a damaged length field, the reason named)
+    if the record is whole with another length, or if any whole record follows it; "" for a real cut tail."""
+    rest = len(data) - off - _REC.size - _CRC.size
+    if rest >= 0:  # whole up to the file's end with the length it would need?
+        head = bytearray(data[off : off + _REC.size])
+        head[9:13] = rest.to_bytes(4, "little")
+        body = bytes(head) + data[off + _REC.size : len(data) - _CRC.size]
+        if zlib.crc32(body) == int.from_bytes(data[-_CRC.size :], "little"):
+            return f"its length field says {n} bytes but the record is whole with {rest}: the length is corrupt"
+    for p in range(off + 1, min(len(data) - _REC.size - _CRC.size, off + RESYNC_WINDOW) + 1):
+        if _whole_record_at(data, p):
+            return f"its length field ({n} bytes) runs past a whole record at byte {p}: the length is corrupt"
+    return ""
+
+
+def scan_segment(data: bytes, name: str = "<segment>") -> SegmentScan:
+    """Every record of one segment's bytes (pure). Any damaged byte raises RawLogError naming the byte offset
+    of the record it is in; only a file that ends inside its last record, with nothing whole after it, is a
+    cut-off tail (``truncated``): the records before it are all read."""
     if not data.startswith(MAGIC):
-        raise RawLogError(f"{path}: not a spero raw input log (magic {data[:4]!r})")
+        raise RawLogError(f"{name}: not a spero raw input log (magic {data[:4]!r})")
     if len(data) < len(FILE_HEAD) or data[len(MAGIC)] != VERSION:
         got = data[len(MAGIC)] if len(data) > len(MAGIC) else None
-        raise RawLogError(f"{path}: raw log format version {got}, this reader reads {VERSION}")
+        raise RawLogError(f"{name}: raw log format version {got}, this reader reads {VERSION}")
+    if not data.startswith(FILE_HEAD):
+        at = len(FILE_HEAD) - 1
+        raise RawLogError(f"{name}: byte {at} of the file head is {data[at]:#04x}, not a newline: corrupt")
     off = len(FILE_HEAD)
     records: list[RawRecord] = []
     truncated = ""
+    truncated_at = -1
     while off < len(data):
         if off + _REC.size > len(data):
-            truncated = f"{path}: ends inside a record header at byte {off}"
+            truncated = f"{name}: ends inside a record header at byte {off}"
+            truncated_at = off
+            if any(_whole_record_at(data, p) for p in range(off + 1, len(data))):
+                raise RawLogError(f"{name}: record at byte {off}: damaged (a whole record follows it)")
             break
         kind, t_ns, n = _REC.unpack_from(data, off)
         if n > MAX_PAYLOAD:
-            raise RawLogError(f"{path}: record at byte {off} claims {n} payload bytes (corrupt)")
+            raise RawLogError(f"{name}: record at byte {off} claims {n} payload bytes (corrupt)")
         end = off + _REC.size + n + _CRC.size
         if end > len(data):
-            truncated = f"{path}: ends inside the record at byte {off} ({len(data) - off} of {end - off} bytes)"
+            why = _cut_or_corrupt(data, off, n)
+            if why:
+                raise RawLogError(f"{name}: record at byte {off} (kind {kind}): {why}")
+            truncated = f"{name}: ends inside the record at byte {off} ({len(data) - off} of {end - off} bytes)"
+            truncated_at = off
             break
         body = data[off : off + _REC.size + n]
         (crc,) = _CRC.unpack_from(data, off + _REC.size + n)
         if zlib.crc32(body) != crc:
-            raise RawLogError(f"{path}: record at byte {off} (kind {kind}, t_ns {t_ns}) fails its CRC: corrupt")
+            raise RawLogError(f"{name}: record at byte {off} (kind {kind}, t_ns {t_ns}) fails its CRC: corrupt")
         records.append(RawRecord(int(kind), int(t_ns), bytes(body[_REC.size :]), off))
         off = end
     if not records or records[0].kind != KIND_HEADER:
-        raise RawLogError(f"{path}: no header record")
-    header = json.loads(records[0].payload)
-    return SegmentScan(header, records[1:], truncated)
+        raise RawLogError(f"{name}: no header record")
+    try:
+        header = json.loads(records[0].payload)
+    except ValueError as exc:  # a CRC-valid header that is not JSON (UnicodeDecodeError is a ValueError)
+        raise RawLogError(f"{name}: header record at byte {records[0].offset} is not JSON: {exc}") from exc
+    if not isinstance(header, dict):
+        raise RawLogError(f"{name}: header record at byte {records[0].offset} is not a JSON object")
+    return SegmentScan(header, records[1:], truncated, truncated_at)
+
+
+def read_segment(path: Path) -> SegmentScan:
+    """Every record of one segment file (``scan_segment``). A corrupt record raises RawLogError naming the file
+    and the byte offset; a cut-off last record is noted."""
+    return scan_segment(path.read_bytes(), str(path))
 
 
 def segments(run_dir: Path) -> list[Path]:

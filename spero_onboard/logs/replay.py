@@ -21,9 +21,10 @@ os.environ["MAVLINK20"] = "1"
 
 import json
 import logging
+import struct
 import tempfile
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,8 @@ from spero_onboard.logs.rawlog import (
     KIND_RESULT,
     KIND_TICK,
     RawLogError,
+    RawRecord,
+    SegmentScan,
     TickResult,
     TickTracker,
     decode_ground,
@@ -92,52 +95,77 @@ def load_run(run_dir: Path) -> RecordedRun:
     segs = segments(run_dir)
     if not segs:
         raise RawLogError(f"{run_dir}: no raw input log (inputs-*.sprl)")
+    return run_from_scans(run_dir, ((seg, read_segment(seg)) for seg in segs), len(segs))
+
+
+def run_from_scans(run_dir: Path, scans: Iterable[tuple[Path, SegmentScan]], count: int) -> RecordedRun:
+    """The recorded run from its ``count`` segments' scans, in order (pure). Raises only RawLogError: a
+    segment missing, a cut-off tail anywhere but at the end of the last segment, a record whose payload is
+    not what its kind holds (each named by file and byte offset)."""
     header: dict[str, Any] | None = None
     ticks: list[RecordedTick] = []
     notes: list[str] = []
     unknown = 0
-    for n, seg in enumerate(segs):
-        scan = read_segment(seg)
+    for n, (seg, scan) in enumerate(scans):
+        number = scan.header.get("segment", 0 if header is None else -1)
+        if not isinstance(number, int) or isinstance(number, bool):
+            raise RawLogError(f"{seg}: the header's segment number is {number!r}, not an integer")
         if header is None:
             header = scan.header
-            if int(scan.header.get("segment", 0)) != 0:
+            if number != 0:
                 raise RawLogError(
                     f"{seg}: the run's first segments were deleted (disk cap): replay needs the run from its start"
                 )
-        elif int(scan.header.get("segment", -1)) != n:
-            raise RawLogError(f"{seg}: segment {scan.header.get('segment')} where {n} was expected (one missing)")
+        elif number != n:
+            raise RawLogError(f"{seg}: segment {number} where {n} was expected (one missing)")
         if scan.truncated:
-            if n != len(segs) - 1:
+            if n != count - 1:
                 raise RawLogError(scan.truncated + " (not the last segment: corrupt)")
             notes.append(scan.truncated + "; the last tick is replayed without a recorded result")
         for rec in scan.records:
-            cur = ticks[-1] if ticks else None
-            if rec.kind == KIND_TICK:
-                ticks.append(RecordedTick(len(ticks), rec.t_ns, decode_loop(rec.payload)))
-            elif rec.kind == KIND_HEADER:
-                raise RawLogError(f"{seg}: a second header record at byte {rec.offset}")
-            elif rec.kind == KIND_EVENT:
-                continue
-            elif cur is None:
-                raise RawLogError(f"{seg}: an input record (kind {rec.kind}) at byte {rec.offset} before any tick")
-            elif rec.kind == KIND_MOCAP:
-                cur.mocap.append(decode_mocap(rec.payload))
-            elif rec.kind == KIND_FC1:
-                cur.fc1.append(rec.payload)
-            elif rec.kind == KIND_FC2:
-                cur.fc2.append(rec.payload)
-            elif rec.kind == KIND_GROUND:
-                cur.ground.append(decode_ground(rec.payload))
-            elif rec.kind == KIND_RESULT:
-                if rec.t_ns != cur.t_ns or cur.result is not None:
-                    raise RawLogError(f"{seg}: a result at byte {rec.offset} that belongs to no open tick")
-                cur.result = decode_result(rec.payload)
-            else:
-                unknown += 1
-    assert header is not None
+            try:
+                unknown += _add_record(ticks, rec, seg)
+            except _PAYLOAD_ERRORS as exc:  # CRC-valid but not what its kind holds: a writer bug or a forgery
+                raise RawLogError(
+                    f"{seg}: record at byte {rec.offset} (kind {rec.kind}, t_ns {rec.t_ns}): bad payload: {exc}"
+                ) from exc
+    if header is None:
+        raise RawLogError(f"{run_dir}: no raw input log segment")
     if unknown:
         notes.append(f"{unknown} records of kinds this version does not know were skipped")
     return RecordedRun(run_dir, header, ticks, notes)
+
+
+#: what decoding a CRC-valid record whose payload is not what its kind holds raises
+_PAYLOAD_ERRORS = (struct.error, ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError)
+
+
+def _add_record(ticks: list[RecordedTick], rec: RawRecord, seg: Path) -> int:
+    """Fold one record into the run's ticks; returns 1 for a kind this version does not know, else 0."""
+    cur = ticks[-1] if ticks else None
+    if rec.kind == KIND_TICK:
+        ticks.append(RecordedTick(len(ticks), rec.t_ns, decode_loop(rec.payload)))
+    elif rec.kind == KIND_HEADER:
+        raise RawLogError(f"{seg}: a second header record at byte {rec.offset}")
+    elif rec.kind == KIND_EVENT:
+        return 0
+    elif cur is None:
+        raise RawLogError(f"{seg}: an input record (kind {rec.kind}) at byte {rec.offset} before any tick")
+    elif rec.kind == KIND_MOCAP:
+        cur.mocap.append(decode_mocap(rec.payload))
+    elif rec.kind == KIND_FC1:
+        cur.fc1.append(rec.payload)
+    elif rec.kind == KIND_FC2:
+        cur.fc2.append(rec.payload)
+    elif rec.kind == KIND_GROUND:
+        cur.ground.append(decode_ground(rec.payload))
+    elif rec.kind == KIND_RESULT:
+        if rec.t_ns != cur.t_ns or cur.result is not None:
+            raise RawLogError(f"{seg}: a result at byte {rec.offset} that belongs to no open tick")
+        cur.result = decode_result(rec.payload)
+    else:
+        return 1
+    return 0
 
 
 # --- replay ports -------------------------------------------------------------------------------------

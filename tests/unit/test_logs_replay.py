@@ -15,8 +15,11 @@ from spero_onboard.logs.files import LogLimits
 from spero_onboard.logs.rawlog import (
     FILE_HEAD,
     KIND_FC2,
+    KIND_GROUND,
     KIND_HEADER,
     KIND_MOCAP,
+    KIND_RESULT,
+    KIND_TICK,
     RawLogError,
     RawRecord,
     decode_mocap,
@@ -140,18 +143,109 @@ def test_a_changed_mocap_sample_shows_as_different_inputs_in_its_own_tick(flown:
     assert "inputs differ" in report.summary()
 
 
-def test_a_corrupted_byte_is_reported_with_its_offset_and_exit_1(
-    flown: Session, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+FIELDS = {"kind": 0, "t_ns": 3, "length": 9, "length_high": 12, "payload": 14, "crc": -2}  # byte in each field
+
+
+def _record_bytes(seg: Path, index: int) -> tuple[int, int]:
+    """(offset, length) of the ``index``-th record after the header, found by reading (not by file size)."""
+    scan = read_segment(seg)
+    rec = scan.records[index]
+    return rec.offset, 13 + len(rec.payload) + 4
+
+
+@pytest.mark.parametrize("field", list(FIELDS))
+@pytest.mark.parametrize("where", ["first", "middle", "last"])
+def test_a_corrupted_byte_anywhere_is_reported_with_its_offset_and_exit_1(
+    flown: Session, tmp_path: Path, capsys: pytest.CaptureFixture[str], field: str, where: str
 ) -> None:
+    """One flipped byte in any field of a record, wherever the record is in the file, is corruption named
+    with the record's byte offset, never a cut-off tail (before: a flipped length byte in the middle made
+    `replay` print "reproduced exactly" for half the flight). The record is chosen by reading the log, so
+    the test does not depend on how long the temp path in the recorded config is."""
     run_dir = _copy_run(flown.run_dir, tmp_path / "0001-corrupt")
     seg = segments(run_dir)[0]
+    n = len(read_segment(seg).records)
+    index = {"first": 0, "middle": n // 2, "last": n - 1}[where]
+    off, size = _record_bytes(seg, index)
+    pos = off + (FIELDS[field] if FIELDS[field] >= 0 else size + FIELDS[field])
     data = bytearray(seg.read_bytes())
-    data[len(data) // 2] ^= 0x10
+    data[pos] ^= 0x10 if field != "length_high" else 0x01
     seg.write_bytes(bytes(data))
-    with pytest.raises(RawLogError, match="fails its CRC"):
+    with pytest.raises(RawLogError, match=f"record at byte {off}\\b") as info:
+        load_run(run_dir)
+    assert "ends inside" not in str(info.value)
+    assert main(["replay", str(run_dir)]) == 1
+    out = capsys.readouterr().out
+    assert "cannot replay" in out
+    assert f"byte {off}" in out
+    assert "reproduced exactly" not in out
+
+
+def test_a_flipped_length_byte_mid_file_is_corruption_not_a_cut_tail(flown: Session, tmp_path: Path) -> None:
+    """The issue's row, exactly: a length byte raised so the record seems to run past the end of the file."""
+    run_dir = _copy_run(flown.run_dir, tmp_path / "0001-length")
+    seg = segments(run_dir)[0]
+    off, _ = _record_bytes(seg, len(read_segment(seg).records) // 2)
+    data = bytearray(seg.read_bytes())
+    data[off + 11] = 0xFF  # length now ~16.7 MB: more than the file holds, under MAX_PAYLOAD
+    seg.write_bytes(bytes(data))
+    with pytest.raises(RawLogError, match="length is corrupt"):
+        load_run(run_dir)
+
+
+@pytest.mark.parametrize(
+    ("kind", "payload", "why"),
+    [
+        (KIND_MOCAP, b"\x01\x02", "bad payload"),
+        (KIND_GROUND, b"{not json", "bad payload"),
+        (KIND_GROUND, b'{"kind": "explode", "sender": "x", "nonce_ns": 1, "id": "a"}', "bad payload"),
+        (KIND_RESULT, bytes([99]) + bytes(16), "bad payload"),
+        (KIND_TICK, b"short", "bad payload"),
+    ],
+)
+def test_a_crc_valid_bad_payload_is_an_error_not_a_traceback(
+    flown: Session, tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: int, payload: bytes, why: str
+) -> None:
+    run_dir = _copy_run(flown.run_dir, tmp_path / "0001-payload")
+    seg = segments(run_dir)[0]
+    scan = read_segment(seg)
+    out = bytearray(FILE_HEAD) + encode_record(KIND_HEADER, 0, json.dumps(scan.header, sort_keys=True).encode())
+    ticks, bad = 0, 0
+    for rec in scan.records:
+        ticks += rec.kind == KIND_TICK
+        if ticks >= 10 and not bad and rec.kind == kind:  # that kind's record in the tenth tick: bad, CRC valid
+            out += encode_record(rec.kind, rec.t_ns, payload)
+            bad += 1
+            continue
+        out += encode_record(rec.kind, rec.t_ns, rec.payload)
+        if ticks == 10 and not bad and rec.kind == KIND_TICK and kind == KIND_GROUND:  # no ground in the flight
+            out += encode_record(KIND_GROUND, rec.t_ns, payload)
+            bad += 1
+    seg.write_bytes(bytes(out))
+    assert bad == 1
+    with pytest.raises(RawLogError, match=why):
         load_run(run_dir)
     assert main(["replay", str(run_dir)]) == 1
-    assert "cannot replay" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "cannot replay" in captured.out
+    assert "Traceback" not in captured.out + captured.err
+
+
+def test_a_header_that_is_not_an_object_or_names_no_segment_is_an_error(
+    flown: Session, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for name, header in (("list", b"[1, 2]"), ("segment", b'{"segment": "zero"}'), ("empty", b"{}")):
+        run_dir = _copy_run(flown.run_dir, tmp_path / f"0001-{name}")
+        seg = segments(run_dir)[0]
+        scan = read_segment(seg)
+        out = bytearray(FILE_HEAD) + encode_record(KIND_HEADER, 0, header)
+        for rec in scan.records:
+            out += encode_record(rec.kind, rec.t_ns, rec.payload)
+        seg.write_bytes(bytes(out))
+        assert main(["replay", str(run_dir)]) == 1, name
+        captured = capsys.readouterr()
+        assert "cannot replay" in captured.out, name
+        assert "Traceback" not in captured.out + captured.err
 
 
 def test_a_cut_off_tail_is_replayed_up_to_the_last_whole_record(flown: Session, tmp_path: Path) -> None:
