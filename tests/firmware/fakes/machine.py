@@ -1,5 +1,6 @@
 # Fake `machine` for the MicroPython unix port: Pin (levels, hard/soft edge IRQs), PWM (records every
-# duty_ns), WDT (expires in virtual time by raising WatchdogReset), disable_irq/enable_irq.
+# duty_ns), WDT (expires in virtual time by raising WatchdogReset), disable_irq/enable_irq, and mem32 for
+# the watchdog's CTRL register only (clearing ENABLE pauses it, as on the RP2040).
 # A hard IRQ handler is called between micropython.heap_lock() and heap_unlock(), as on the board it
 # must not allocate: if it does, the MemoryError propagates to the test.
 import micropython
@@ -113,6 +114,8 @@ class PWM:
         self._freq = 0
         self._duty_ns = 0
         self.history = []  # [abs_us, duty_ns] for every change
+        self.created_us = time.now()
+        self.stopped_at_us = -1  # deinit: no pulse any more
         _pwm[gpio] = self
         if freq:
             self.freq(freq)
@@ -141,6 +144,8 @@ class PWM:
     def deinit(self):
         self._freq = 0
         self._duty_ns = 0
+        self.history.append([time.now(), 0])
+        self.stopped_at_us = time.now()
 
 
 def pwm(gpio):
@@ -159,6 +164,8 @@ class WDT:
         self.feeds = 0
         self.max_gap_us = 0
         self.expired_at_us = -1
+        self.enabled = True  # the RP2040's CTRL.ENABLE (mem32 below can clear it, as the hardware allows)
+        self.disabled_at_us = -1
         _wdt.append(self)
         time.add_device(self)
 
@@ -172,7 +179,7 @@ class WDT:
 
     def _run_until(self, abs_us):
         deadline = self.last_feed_us + self.timeout_us
-        if abs_us > deadline:
+        if self.enabled and abs_us > deadline:
             self.expired_at_us = deadline
             time.set_now(deadline)
             raise WatchdogReset("watchdog expired at %d us (last feed %d us)" % (deadline, self.last_feed_us))
@@ -180,6 +187,41 @@ class WDT:
 
 def wdt():
     return _wdt[0] if _wdt else None
+
+
+WATCHDOG_CTRL = 0x40058000  # RP2040 datasheet 4.7.6: CTRL, bit 30 ENABLE (the timer pauses when clear)
+_ALIASES = {0x0000: "write", 0x1000: "xor", 0x2000: "set", 0x3000: "clear"}  # datasheet 2.1.2
+_CTRL_ENABLE = 1 << 30
+
+
+class _Mem32:
+    """``machine.mem32`` for the one register the firmware touches, the watchdog's CTRL (through any of its
+    atomic aliases). Any other address is an AssertionError: the fake does not guess at hardware."""
+
+    def _ctrl(self):
+        w = wdt()
+        return _CTRL_ENABLE if (w is not None and w.enabled) else 0
+
+    def __getitem__(self, addr):
+        if addr == WATCHDOG_CTRL:
+            return self._ctrl()
+        raise AssertionError("fake mem32: read of unmodelled address %#x" % addr)
+
+    def __setitem__(self, addr, value):
+        op = _ALIASES.get(addr - WATCHDOG_CTRL)
+        if op is None:
+            raise AssertionError("fake mem32: write to unmodelled address %#x" % addr)
+        old = self._ctrl()
+        new = {"write": value, "xor": old ^ value, "set": old | value, "clear": old & ~value}[op]
+        w = wdt()
+        if w is not None and w.enabled and not new & _CTRL_ENABLE:
+            w.enabled = False
+            w.disabled_at_us = time.now()
+        elif w is not None and new & _CTRL_ENABLE:
+            w.enabled = True
+
+
+mem32 = _Mem32()
 
 
 def freq(hz=None):

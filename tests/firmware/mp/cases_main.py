@@ -1,6 +1,7 @@
 # Cases for main.py: the whole loop on fake hardware in virtual time. Exact servo pulses end to end,
-# failsafe through the loop, the ticks wrap during a loss, the watchdog (fed during signal loss, not
-# fed when the loop stalls or fails), the development-mode escape and the LEDs.
+# failsafe through the loop, the ticks wrap during a loss, the watchdog (from boot, before the servo is
+# driven; fed during signal loss, not fed when the loop stalls or fails), the development-mode escape
+# (servo stopped, then the watchdog) and the LEDs.
 import time
 
 import machine
@@ -189,22 +190,73 @@ def case_one_failed_pass_does_not_stop_the_loop():
     expect_equal(wdt.expired_at_us, -1, "watchdog kept")
 
 
-def case_dev_flag_never_starts_watchdog():
-    app = _app(PULSE_BACKEND="irq", DEV=True)
-    main.loop(app, 5000)
+def case_dev_flag_never_starts_watchdog_nor_drives_the_servo():
+    cfg = make_cfg(PULSE_BACKEND="irq", DEV=True)
+    rxsim.PulseTrain(RX, 1500, first_at_us=2000)
+    expect_equal(main.run(cfg, passes=5000), None, "no App in development mode")
+    time.sleep_us(20 * 1000 * 1000)  # 20 s at the REPL: nothing resets the board
     expect_equal(machine.wdt(), None, "no watchdog in development mode")
+    expect_equal(machine.pwm(SERVO), None, "the servo is not driven in development mode")
     expect_equal(machine.level(BLUE), 0, "blue LED on (active low)")
 
 
-def case_bootsel_in_window_keeps_development_mode():
+def _watchdog_before_the_servo(failsafe):
+    app = _app(PULSE_BACKEND="irq", DEV=False, DEV_WINDOW_MS=3000, FAILSAFE=failsafe)
+    wdt = machine.wdt()
+    if wdt is None:
+        raise AssertionError("no watchdog at boot")
+    pwm = machine.pwm(SERVO)
+    expect_equal(wdt.started_us <= pwm.created_us, True, "watchdog started before the servo PWM")
+    if failsafe == "safe":
+        expect_equal(pwm.duty_ns(), 1500000, "SAFE_US from power-up, under the watchdog")
+    main.loop(app, 100)
+    expect_equal(wdt.feeds, 100, "fed from the first pass")
+
+
+def case_watchdog_runs_from_boot_before_the_servo_is_driven_hold():
+    _watchdog_before_the_servo("hold")
+
+
+def case_watchdog_runs_from_boot_before_the_servo_is_driven_safe():
+    _watchdog_before_the_servo("safe")  # SAFE_US is sent from power-up
+
+
+def case_a_hang_in_the_first_pass_is_reset():
+    """Before: the watchdog started DEV_WINDOW_MS (3 s) after boot, so a hang in the first seconds was
+    never reset and the servo kept its last pulse."""
+    app = _app(PULSE_BACKEND="irq", DEV=False, DEV_WINDOW_MS=3000, WDT_TIMEOUT_MS=500)
+
+    def hung_read():
+        for _ in range(100000):  # 10 s of virtual time at most: long enough to tell
+            time.sleep_us(100)
+        raise AssertionError("a hang in the first pass was never reset")
+
+    app.reader.read = hung_read
+    try:
+        main.loop(app, 1)
+    except machine.WatchdogReset:
+        pass
+    expect_equal(machine.wdt().expired_at_us, machine.wdt().started_us + 500000, "reset one timeout after boot")
+
+
+def case_bootsel_in_window_stops_the_servo_then_the_watchdog():
     app = _app(PULSE_BACKEND="irq", DEV=False, DEV_WINDOW_MS=1000)
+    rxsim.PulseTrain(RX, 1500, first_at_us=2000)
     main.loop(app, 300)
+    pwm, wdt = machine.pwm(SERVO), machine.wdt()
+    expect_equal(pwm.duty_ns(), 1500000, "driven before BOOT")
     rp2.set_bootsel(True)
     main.loop(app, 100)
     rp2.set_bootsel(False)
-    main.loop(app, 3000)
-    expect_equal(machine.wdt(), None, "BOOT pressed in the window: no watchdog")
     expect_equal(app.dev, True, "development mode")
+    expect_equal(pwm.stopped_at_us >= 0, True, "servo PWM stopped")
+    expect_equal(0 <= pwm.stopped_at_us <= wdt.disabled_at_us, True, "the servo stops before the watchdog")
+    expect_equal(wdt.enabled, False, "watchdog off")
+    returned = main.loop(app, 3000)  # the loop has ended: main.py returns to the REPL
+    expect_equal(returned is app, True, "loop returns the app")
+    time.sleep_us(20 * 1000 * 1000)  # 20 s at the REPL (mpremote): no reset
+    expect_equal(wdt.expired_at_us, -1, "never expired")
+    expect_equal(machine.level(BLUE), 0, "blue LED on")
 
 
 def case_bootsel_after_window_is_ignored():
@@ -212,8 +264,8 @@ def case_bootsel_after_window_is_ignored():
     main.loop(app, 400)
     rp2.set_bootsel(True)
     main.loop(app, 100)
-    if machine.wdt() is None:
-        raise AssertionError("watchdog not started after the window")
+    if machine.wdt() is None or not machine.wdt().enabled:
+        raise AssertionError("watchdog not running after the window")
     expect_equal(app.dev, False, "pressing BOOT later changes nothing")
 
 
@@ -270,10 +322,12 @@ def case_bad_config_is_reported_and_does_not_drive_the_servo():
         main.config_error(cfg, "again", passes=5)
         blues.add(machine.level(BLUE))
     expect_equal(blues, {0, 1}, "blue blinks with red")
-    cfg = make_cfg(FAILSAFE="drop")
-    expect_equal(main.run(cfg, passes=1), None, "bad FAILSAFE rejected")
-    cfg = make_cfg(PULSE_BACKEND="adc")
-    expect_equal(main.run(cfg, passes=1), None, "bad PULSE_BACKEND rejected")
+    for bad in ({"FAILSAFE": "drop"}, {"PULSE_BACKEND": "adc"}, {"WDT_TIMEOUT_MS": 9000}, {"SERVO_PIN": 31},
+                {"SERVO_FREQ_HZ": 5000}):  # fmt: skip
+        cfg = make_cfg(**bad)
+        expect_equal(main.run(cfg, passes=1), None, f"bad {bad} rejected")
+        expect_equal(machine.pwm(SERVO), None, f"{bad}: servo PWM never started")
+        expect_equal(machine.wdt(), None, f"{bad}: no watchdog (mpremote can fix config.py)")
 
 
 def _steady_passes_do_not_allocate(backend):
