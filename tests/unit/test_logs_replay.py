@@ -194,17 +194,17 @@ def test_a_flipped_length_byte_mid_file_is_corruption_not_a_cut_tail(flown: Sess
 
 
 @pytest.mark.parametrize(
-    ("kind", "payload", "why"),
+    ("kind", "payload"),
     [
-        (KIND_MOCAP, b"\x01\x02", "bad payload"),
-        (KIND_GROUND, b"{not json", "bad payload"),
-        (KIND_GROUND, b'{"kind": "explode", "sender": "x", "nonce_ns": 1, "id": "a"}', "bad payload"),
-        (KIND_RESULT, bytes([99]) + bytes(16), "bad payload"),
-        (KIND_TICK, b"short", "bad payload"),
+        (KIND_MOCAP, b"\x01\x02"),
+        (KIND_GROUND, b"{not json"),
+        (KIND_GROUND, b'{"kind": "explode", "sender": "x", "nonce_ns": 1, "id": "a"}'),
+        (KIND_RESULT, bytes([99]) + bytes(16)),
+        (KIND_TICK, b"short"),
     ],
 )
 def test_a_crc_valid_bad_payload_is_an_error_not_a_traceback(
-    flown: Session, tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: int, payload: bytes, why: str
+    flown: Session, tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: int, payload: bytes
 ) -> None:
     run_dir = _copy_run(flown.run_dir, tmp_path / "0001-payload")
     seg = segments(run_dir)[0]
@@ -223,7 +223,7 @@ def test_a_crc_valid_bad_payload_is_an_error_not_a_traceback(
             bad += 1
     seg.write_bytes(bytes(out))
     assert bad == 1
-    with pytest.raises(RawLogError, match=why):
+    with pytest.raises(RawLogError, match="bad payload"):
         load_run(run_dir)
     assert main(["replay", str(run_dir)]) == 1
     captured = capsys.readouterr()

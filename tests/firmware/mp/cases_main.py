@@ -236,6 +236,8 @@ def case_a_hang_in_the_first_pass_is_reset():
         main.loop(app, 1)
     except machine.WatchdogReset:
         pass
+    else:
+        raise AssertionError("the loop returned")
     expect_equal(machine.wdt().expired_at_us, machine.wdt().started_us + 500000, "reset one timeout after boot")
 
 
