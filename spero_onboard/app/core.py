@@ -80,6 +80,7 @@ VTOL_RETRY_S = 1.0
 GROUND_KILL_HOLD_S = 1.0  # a ground kill is held this long (the KILL state then needs arm off, command NULL)
 HORIZONTAL_SPEED_MAX_AGE_S = 0.3
 STATE_RETRY_S = 1.0  # a state file write that failed is tried again this often
+STORAGE_CHECK_S = 0.1  # how often the flight logs' write health is looked at
 _ORIGIN_TYPES = frozenset({"HEARTBEAT", "LOCAL_POSITION_NED", "GPS_GLOBAL_ORIGIN"})  # what _origin_on_message reads
 #: what handling one bad input raises (a value out of range, a field of the wrong type, float32 overflow,
 #: a short buffer): contained to that input. MemoryError, RecursionError, AssertionError and the like are not.
@@ -175,6 +176,7 @@ class DaemonCore:
     _pending_events: list[Event] = field(default_factory=list)
     _telemetry_cycles: int = 0
     _state_retry_ns: int = 0
+    _next_storage_check_ns: int = 0
     _storage_ok: dict[str, bool] = field(default_factory=dict)
     input_errors: dict[str, int] = field(default_factory=dict)  # bad inputs dropped, by source
     _input_error_said_ns: dict[str, int] = field(default_factory=dict)
@@ -328,7 +330,13 @@ class DaemonCore:
         return out
 
     def _storage_changed(self, now_ns: int) -> bool:
-        """An event when writing the state file or the logs starts failing, and when it works again."""
+        """An event when writing the state file or the logs starts failing, and when it works again (looked
+        at every ``STORAGE_CHECK_S``, and at once after a state file write)."""
+        sf = self.state_file
+        sf_changed = sf is not None and sf.failing == self._storage_ok.get("state_file", True)
+        if now_ns < self._next_storage_check_ns and not sf_changed:
+            return False
+        self._next_storage_check_ns = now_ns + round(STORAGE_CHECK_S * 1e9)
         said = False
         for name, st in self.storage().items():
             ok = bool(st["ok"])

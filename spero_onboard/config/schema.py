@@ -308,6 +308,11 @@ class SimConfig:
         host, sep, port = self.lockstep.rpartition(":")
         if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
             return [f"sim.lockstep: {self.lockstep!r} must be 'HOST:PORT', e.g. '127.0.0.1:45000'"]
+        if not (host == "localhost" or host.startswith("127.")):
+            return [
+                f"sim.lockstep: {self.lockstep!r}: the daemon takes its clock from whoever sends to this port, so it "
+                "listens on loopback only (e.g. '127.0.0.1:45000'); a rig's config has no [sim] table"
+            ]
         return []
 
 

@@ -306,3 +306,10 @@ def test_a_udpin_link_needs_its_peer(tmp_path: Path) -> None:
     assert _check_text(tmp_path, _with("fc1", 'url = "udpin:0.0.0.0:14550"\npeer = "192.168.1.21"')) == ()
     bad = _check_text(tmp_path, _with("fc1", 'url = "udpin:0.0.0.0:14550"\npeer = "192.168.1.21:99999"'))
     assert any("fc1.peer: '192.168.1.21:99999' must be" in p for p in bad)
+
+
+def test_the_lockstep_clock_listens_on_loopback_only(tmp_path: Path) -> None:
+    """Whoever sends to the lockstep port sets the daemon's clock: only the sim, on the same machine."""
+    problems = _check_text(tmp_path, BASE + '\n[sim]\nlockstep = "0.0.0.0:45000"\n')
+    assert any("sim.lockstep: '0.0.0.0:45000'" in p and "loopback only" in p for p in problems)
+    assert _check_text(tmp_path, BASE + '\n[sim]\nlockstep = "127.0.0.1:45000"\n') == ()
