@@ -4,7 +4,9 @@ before it opens any connection (issue 15): the two commands agree on a corpus of
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import math
 import tomllib
 import typing
@@ -13,10 +15,10 @@ from typing import Any
 
 import pytest
 
-from spero_onboard.app.startup import startup_check
 from spero_onboard.cli import main
-from spero_onboard.config import parse_config_all
+from spero_onboard.config import parse_config
 from spero_onboard.config.schema import Config
+from spero_onboard.errors import ConfigError
 
 pytestmark = pytest.mark.unit
 
@@ -110,14 +112,27 @@ def _with(section: str, assignment: str, base: str = BASE) -> str:
 
 
 def _check_text(tmp_path: Path, text: str, name: str = "c.toml") -> tuple[str, ...]:
+    """The problems `spero-onboard check-config` prints for ``text`` (what the operator sees)."""
     path = tmp_path / name
     path.write_text(text)
-    return startup_check(path).problems
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(["check-config", str(path)])
+    problems = tuple(x[4:] for x in err.getvalue().splitlines() if x.startswith("  - "))
+    assert (code == 0) == (not problems), (code, err.getvalue())
+    return problems
+
+
+def _parse_problems(text: str) -> list[str]:
+    try:
+        parse_config(tomllib.loads(text), "t")
+    except ConfigError as exc:
+        return exc.problems
+    return []
 
 
 def _still_accepted(section: str, assignment: str) -> bool:
-    cfg, problems = parse_config_all(tomllib.loads(_with(section, assignment)), "t")
-    return cfg is not None and not problems
+    return not _parse_problems(_with(section, assignment))
 
 
 def _cases() -> list[Any]:
@@ -211,7 +226,7 @@ def test_every_number_has_a_finite_bounded_range(key: str, tp: Any, default: Any
         v = tuple(value for _ in default) if isinstance(default, tuple) and default else value
         if isinstance(default, tuple) and not default:
             v = (value,) * 5  # yaw_gains_explicit: five gains
-        _cfg, problems = parse_config_all(tomllib.loads(_set(key, v)), "t")
+        problems = _parse_problems(_set(key, v))
         assert problems, f"{key} = {_toml(v)} was accepted"
         assert any(key in p or key.rsplit(".", 1)[0] + ":" in p for p in problems), (key, v, problems)
 
@@ -295,7 +310,6 @@ def test_check_config_and_run_agree_on_a_corpus(tmp_path: Path, capsys: pytest.C
         assert lines == [x for x in ran.splitlines() if x.startswith("  - ")], name
     for example in ("sim.toml", "onboard.toml"):
         assert main(["check-config", str(ROOT / "examples" / example)]) == 0
-        assert startup_check(ROOT / "examples" / example).ok  # what run checks first
 
 
 def test_a_udpin_link_needs_its_peer(tmp_path: Path) -> None:
