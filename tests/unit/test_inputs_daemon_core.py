@@ -448,11 +448,13 @@ def test_heartbeat_while_settling_says_booting_with_the_persisted_state(tmp_path
     assert (hb2.system_status, hb2.custom_mode) == (1, 0)
 
 
-def test_a_ground_kill_refused_while_settling_does_not_act_after_it() -> None:
+def test_a_ground_kill_while_settling_is_accepted_and_acts_at_once() -> None:
+    """A kill acts in any phase of a restart (issue 14): while settling it is not refused (before: refused
+    and, since 40eb71d, not applied); it ends the settle and is in the same tick's inputs. A command that
+    is answered is always the command that acted."""
     r = rig(idle())
     r.ground.commands.append(GroundCommand(GroundCommandKind.KILL, "op", 1, "k1"))
     r.tick()
-    assert r.ground.replies == [("kill", False, "daemon starting: reading the boards' state")]
-    settled(r)  # 0.6 s later, inside the 1 s a ground kill is held for
-    r.tick()
-    assert not r.modes.inputs[-1].kill  # answered "refused", so it must not have been applied
+    assert r.ground.replies == [("kill", True, "kill")]
+    assert r.core.resumed
+    assert r.modes.inputs[-1].kill
