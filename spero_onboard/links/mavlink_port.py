@@ -200,7 +200,7 @@ class MavlinkPort:
                     return out  # as mavutil's recv: nothing waiting (or the peer's port is closed for now)
                 raise LinkError(f"{self.name}: read from {self.url!r} failed: {exc}") from exc
             if not data:
-                return out
+                continue  # an empty datagram (only recvfrom's EAGAIN ends the drain, not a sender)
             if not self._from_peer(addr):
                 self._counters["foreign_sender"] += 1
                 continue
