@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from sim.profiles import DEFAULT_PROFILE, PROFILES
 from sim.scenarios import SCENARIOS, FaultSpec, Scenario
 
 
@@ -37,6 +38,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="skip the second run without the lift feedforward (faster; its report fields are null)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress line")
+    parser.add_argument(
+        "--profile",
+        default=DEFAULT_PROFILE,
+        choices=sorted(PROFILES),
+        help="the world flown: room (default: the rig's turbulence, CG offset, motor mismatch, rotor ripple, "
+        "battery sag, mocap over WiFi) or ideal (none of them); see sim/profiles.py",
+    )
     parser.add_argument(
         "--command-delay-ticks",
         type=int,
@@ -98,6 +106,7 @@ def _run(args: argparse.Namespace) -> int:
         realtime=args.realtime,
         progress=progress,
         command_delay_ticks=args.command_delay_ticks,
+        profile=args.profile,
     )
     rec, info = fly(out_dir=out, lift_feedforward=True)
     no_ff = None

@@ -142,6 +142,10 @@ class Plant:
         self.bad_inputs = 0  # steps whose inputs had non-finite fields (held at the last good value)
         self.last_bad_input = ""
         self._wind_base: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        # the rig's disturbances (PlantConfig, sim/profiles.py); their own random stream, so the gust fault's
+        # draws (and so every flight of the ideal world) are unchanged
+        self._disturbed = cfg.disturbed
+        self._drng = random.Random(f"plant-disturbances-{seed}")
         self.reset_pose()
 
     # ------------------------------------------------------------------------------------------------
@@ -202,6 +206,11 @@ class Plant:
         self._quad = [0.0, 0.0, 0.0, 0.0]
         self._gust_t0 = 0.0
         self._turb = [0.0, 0.0, 0.0]
+        self._room_turb = [0.0, 0.0, 0.0]  # the room's turbulence (NED, m/s)
+        self._load_integral_s = 0.0  # integral of the battery's load (1 = full quad thrust)
+        self.supply_fraction = 1.0  # the battery's voltage over its full-charge value
+        self._xf = (0.0, 0.0, 0.0)  # the disturbances' force (NED, N) and moment (body FRD, N m), held per step
+        self._xm = (0.0, 0.0, 0.0)
         self._last_normal_n = 0.0
         self._diag: tuple[float, ...] = ()
         self._update_step_constants(PlantInputs())
@@ -320,11 +329,13 @@ class Plant:
         b = 1.0 - a
         tg = self._targets if u is self._targets_for else self._actuator_targets(u)
         tau_cmd, tl, tr, c0, c1, c2, c3, tilt_l, tilt_r, rail, flip = tg
+        qmax = p.quad_max_thrust_n
+        if self._disturbed:
+            tau_cmd, tl, tr, c0, c1, c2, c3 = self._disturb_targets(dt, tg, qmax)
         # main rotor motor torque (bidirectional ESC), counterbalance thrusts, quads: first-order lags
         self._tau_motor = a * self._tau_motor + b * tau_cmd
         self._cb_thrust_l = a * self._cb_thrust_l + b * tl
         self._cb_thrust_r = a * self._cb_thrust_r + b * tr
-        qmax = p.quad_max_thrust_n
         q = self._quad
         q[0] = a * q[0] + b * c0 * qmax
         q[1] = a * q[1] + b * c1 * qmax
@@ -354,8 +365,86 @@ class Plant:
             for i in range(3):
                 tb[i] = ta * tb[i] + sig * g(0.0, 1.0)
 
+    def _disturb_targets(
+        self, dt: float, targets: tuple[float, ...], qmax: float
+    ) -> tuple[float, float, float, float, float, float, float]:
+        """The rig's motors: battery sag and motor mismatch on the actuator targets; the room's turbulence
+        advanced by one step (a first-order Dryden-type filter per axis)."""
+        cfg = self.cfg
+        tau, tl, tr, c0, c1, c2, c3 = targets[:7]
+        q = self._quad
+        load = (q[0] + q[1] + q[2] + q[3]) / (4.0 * qmax)
+        self._load_integral_s += load * dt
+        v = 1.0 - cfg.battery_sag_per_s * self._load_integral_s - cfg.battery_load_sag * load
+        v = 0.5 if v < 0.5 else v
+        self.supply_fraction = v
+        v2 = v * v
+        qs, cs = cfg.quad_thrust_scale, cfg.cb_thrust_scale
+        sig = cfg.turbulence_sigma_ned_m_s
+        if sig[0] > 0.0 or sig[1] > 0.0 or sig[2] > 0.0:
+            st = self._s
+            speed = math.sqrt(st[3] * st[3] + st[4] * st[4] + st[5] * st[5])
+            vmin = cfg.turbulence_min_speed_m_s
+            ta = math.exp(-dt * (speed if speed > vmin else vmin) / cfg.turbulence_length_m)
+            k = math.sqrt(1.0 - ta * ta)
+            g = self._drng.gauss
+            tb = self._room_turb
+            tb[0] = ta * tb[0] + sig[0] * k * g(0.0, 1.0)
+            tb[1] = ta * tb[1] + sig[1] * k * g(0.0, 1.0)
+            tb[2] = ta * tb[2] + sig[2] * k * g(0.0, 1.0)
+        return (
+            tau * cfg.rotor_torque_scale * v,
+            tl * cs[0] * v2,
+            tr * cs[1] * v2,
+            c0 * qs[0] * v2,
+            c1 * qs[1] * v2,
+            c2 * qs[2] * v2,
+            c3 * qs[3] * v2,
+        )
+
+    def _disturbance_loads(self) -> None:
+        """The disturbances' force (NED) and moment (body) over the next step, from the state at its start:
+        the CG offset's lever on the lift and the counterbalances' forward force, rotor drag in the air, the
+        rotor's once-per-revolution imbalance force and lift asymmetry. Quad yaw mismatch is in the mixer."""
+        cfg = self.cfg
+        s = self._s
+        omega = s[12] + s[14]
+        lift = self._k_rotor_lift * omega * omega
+        thrust = self._quad_total + lift
+        cgx, cgy, cgz = cfg.cg_offset_frd_m
+        # lift acts at the thrust centre, (-cgx, -cgy) from the CG; the forward force at (.., -cgy, -cgz)
+        mx = cgy * thrust
+        my = -cgx * thrust - cgz * self._cb_fwd
+        mz = cgy * self._cb_fwd
+        qw, qx, qy, qz = s[6], s[7], s[8], s[9]
+        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+        r01 = 2.0 * (qx * qy - qw * qz)
+        r10 = 2.0 * (qx * qy + qw * qz)
+        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+        r20 = 2.0 * (qx * qz - qw * qy)
+        r21 = 2.0 * (qy * qz + qw * qx)
+        wn, we, wd = self._wind_now
+        an, ae, ad = s[3] - wn, s[4] - we, s[5] - wd
+        kd = cfg.rotor_drag_s_per_m * thrust
+        fx = -kd * (r00 * an + r10 * ae + r20 * ad)
+        fy = -kd * (r01 * an + r11 * ae + r21 * ad)
+        if cfg.rotor_imbalance_kg_m > 0.0 or cfg.rotor_lift_1p_fraction > 0.0:
+            c, sn = math.cos(s[13]), math.sin(s[13])
+            f1 = cfg.rotor_imbalance_kg_m * omega * omega
+            fx += f1 * c
+            fy += f1 * sn
+            h = cfg.rotor_hub_above_cg_m
+            m1 = cfg.rotor_lift_1p_fraction * lift * self.params.r_cop_m
+            mx += h * f1 * sn + m1 * c
+            my += -h * f1 * c + m1 * sn
+        self._xf = (r00 * fx + r01 * fy, r10 * fx + r11 * fy, r20 * fx + r21 * fy)
+        self._xm = (mx, my, mz)
+
     def _wind(self) -> tuple[float, float, float]:
         wx, wy, wz = self._wind_base
+        if self._disturbed:
+            tb = self._room_turb
+            wx, wy, wz = wx + tb[0], wy + tb[1], wz + tb[2]
         if "gust" in self._faults:
             cfg = self.cfg
             shape = 0.5 * (1.0 - math.cos(_TWO_PI * (self._t - self._gust_t0) / cfg.gust_period_s))
@@ -375,7 +464,11 @@ class Plant:
         self._quad_roll = d * (-q0 + q1 + q2 - q3)
         self._quad_pitch = d * (q0 - q1 + q2 - q3)
         # 0, 1 spin CCW seen from above: their reaction turns the body CW = +yaw (FRD z); 2, 3 the opposite
-        self._quad_yaw = p.quad_yaw_moment_m * (q0 + q1 - q2 - q3)
+        if self._disturbed:
+            ks = cfg.quad_torque_scale
+            self._quad_yaw = p.quad_yaw_moment_m * (q0 * ks[0] + q1 * ks[1] - q2 * ks[2] - q3 * ks[3])
+        else:
+            self._quad_yaw = p.quad_yaw_moment_m * (q0 + q1 - q2 - q3)
         tilts = (self._cb_tilt_l, self._cb_tilt_r)
         if tilts != self._tilt_trig_for:  # the servos rest most of the time: their sines and cosines with them
             self._tilt_trig_for = tilts
@@ -402,6 +495,8 @@ class Plant:
         fw = u.fw_elevator
         elev = cfg.elevator_moment_n_m_per_pa * (-1.0 if fw < -1.0 else 1.0 if fw > 1.0 else fw)
         self._elev_per_qs = elev / p.wing_area_ff_m2
+        if self._disturbed:
+            self._disturbance_loads()
 
     def _deriv(self, s: _State, k: _State | None = None, c: float = 0.0, record: bool = False) -> _State:
         """The state's time derivative at ``s`` (with ``k``: at the RK4 stage state ``s + c k``)."""
@@ -473,6 +568,11 @@ class Plant:
         fn = r00 * fbx + r02 * fbz - kd * an
         fe = r10 * fbx + r12 * fbz - kd * ae
         fd = r20 * fbx + r22 * fbz - kd * ad + self._weight
+        if self._disturbed:
+            xf = self._xf
+            fn += xf[0]
+            fe += xf[1]
+            fd += xf[2]
         # ground contact at the gear, below the CG
         zc = pz + cfg.cg_height_m
         zt = self._table_z
@@ -516,6 +616,11 @@ class Plant:
         ixx, iyy, izz = self._ixx, self._iyy, self._izz
         i_yz, i_zx, i_xy = self._i_diffs  # (iyy - izz), (izz - ixx), (ixx - iyy)
         tau_m = self._tau_eff
+        if self._disturbed:
+            xm = self._xm
+            tx += xm[0]
+            ty += xm[1]
+            tz += xm[2]
         dp = (self._quad_roll + tx - damp * wp + i_yz * wq * wr - wq * h_rotor) / ixx
         dq = (self._quad_pitch + m_pitch + ty - damp * wq + i_zx * wp * wr + wp * h_rotor) / iyy
         dr = (self._quad_yaw + self._cb_yaw + tz - damp_yaw * wr - tau_m + i_xy * wp * wq) / izz

@@ -72,6 +72,52 @@ class PlantConfig:
     gust_turbulence_time_constant_s: float = 0.5
     # --- initial state ----------------------------------------------------------------------------
     initial_yaw_rad: float = 0.0
+    # --- the rig's disturbances: all off here (the ``ideal`` world); sim/profiles.py's ``room`` profile sets
+    # them, each with its source or assumption. Evaluated once per step (held over it), never in _deriv's
+    # branches, so the ideal world's arithmetic is unchanged bit for bit.
+    # Indoor turbulence, Dryden-type: each NED component a first-order Gauss-Markov process of this std-dev
+    # with the Dryden time constant L / V (V = the vehicle's airspeed, at least turbulence_min_speed_m_s: the
+    # room air's own drift stands in for the airspeed when hovering).
+    turbulence_sigma_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    turbulence_length_m: float = 2.0
+    turbulence_min_speed_m_s: float = 0.5
+    # Rotor drag (blade flapping / induced drag of the lifting rotors): a horizontal body force
+    # -k * (quad thrust + rotor lift) * v_air (body x and y), k in s/m (N per N of thrust per m/s).
+    rotor_drag_s_per_m: float = 0.0
+    # The CG relative to the thrust centre (the rotor axis with the rail forward, the counterbalances' torque
+    # centre and the quads' centre, which the design aligns; the mocap body's origin sits there too): the
+    # quads' and rotor's lift then pitch/roll the body and the counterbalances' forward force yaws it.
+    cg_offset_frd_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # Motor-to-motor mismatch: each motor's thrust (and the quads' yaw moment per thrust) times this.
+    quad_thrust_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    quad_torque_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    cb_thrust_scale: tuple[float, float] = (1.0, 1.0)
+    rotor_torque_scale: float = 1.0
+    # The main rotor's once-per-revolution ripple: a mass imbalance (kg m: an in-plane force m e omega^2
+    # turning with the rotor, at the hub rotor_hub_above_cg_m above the CG) and a lift asymmetry between the
+    # two wings (a roll/pitch moment fraction * lift * r_cop turning with the rotor).
+    rotor_imbalance_kg_m: float = 0.0
+    rotor_hub_above_cg_m: float = 0.05
+    rotor_lift_1p_fraction: float = 0.0
+    # Thrust falls with the battery's voltage: v = 1 - battery_sag_per_s * (integral of the load) -
+    # battery_load_sag * load (load = quad thrust / their maximum), thrust x v^2, the rotor motor's torque x v.
+    battery_sag_per_s: float = 0.0
+    battery_load_sag: float = 0.0
+
+    @property
+    def disturbed(self) -> bool:
+        """Whether any of the rig's disturbances is on (False: the plant runs the ideal world's code path)."""
+        return (
+            any(x != 0.0 for x in self.turbulence_sigma_ned_m_s)
+            or self.rotor_drag_s_per_m != 0.0
+            or any(x != 0.0 for x in self.cg_offset_frd_m)
+            or any(x != 1.0 for x in (*self.quad_thrust_scale, *self.quad_torque_scale, *self.cb_thrust_scale))
+            or self.rotor_torque_scale != 1.0
+            or self.rotor_imbalance_kg_m != 0.0
+            or self.rotor_lift_1p_fraction != 0.0
+            or self.battery_sag_per_s != 0.0
+            or self.battery_load_sag != 0.0
+        )
 
     def incidence_rad(self, lift_slope_per_rad: float, cl_max: float) -> float:
         if self.wing_incidence_rad is not None:
@@ -86,10 +132,35 @@ class PlantConfig:
             "cb_speed_at_max_thrust_rad_s": self.cb_speed_at_max_thrust_rad_s,
             "gust_period_s": self.gust_period_s,
             "gust_turbulence_time_constant_s": self.gust_turbulence_time_constant_s,
+            "turbulence_length_m": self.turbulence_length_m,
+            "turbulence_min_speed_m_s": self.turbulence_min_speed_m_s,
+            "rotor_torque_scale": self.rotor_torque_scale,
         }
+        for name, values in (
+            ("quad_thrust_scale", self.quad_thrust_scale),
+            ("quad_torque_scale", self.quad_torque_scale),
+            ("cb_thrust_scale", self.cb_thrust_scale),
+        ):
+            for i, v in enumerate(values):
+                positive[f"{name}[{i}]"] = v
         for name, value in positive.items():
             if not (value > 0.0 and math.isfinite(value)):
                 raise ValueError(f"PlantConfig.{name} must be positive and finite, got {value!r}")
+        non_negative = {
+            "rotor_drag_s_per_m": self.rotor_drag_s_per_m,
+            "rotor_imbalance_kg_m": self.rotor_imbalance_kg_m,
+            "rotor_lift_1p_fraction": self.rotor_lift_1p_fraction,
+            "battery_sag_per_s": self.battery_sag_per_s,
+            "battery_load_sag": self.battery_load_sag,
+            **{f"turbulence_sigma_ned_m_s[{i}]": v for i, v in enumerate(self.turbulence_sigma_ned_m_s)},
+        }
+        for name, value in non_negative.items():
+            if not (value >= 0.0 and math.isfinite(value)):
+                raise ValueError(f"PlantConfig.{name} must be >= 0 and finite, got {value!r}")
+        if not all(math.isfinite(v) for v in (*self.cg_offset_frd_m, self.rotor_hub_above_cg_m)):
+            raise ValueError("PlantConfig.cg_offset_frd_m and rotor_hub_above_cg_m must be finite")
+        if self.battery_load_sag >= 0.5:
+            raise ValueError(f"PlantConfig.battery_load_sag must be below 0.5, got {self.battery_load_sag!r}")
         if self.table_height_m < 0.0:
             raise ValueError(f"PlantConfig.table_height_m must be >= 0, got {self.table_height_m!r}")
         if not self.latch_release_deg < self.latch_engage_deg - self.latch_engage_tol_deg:

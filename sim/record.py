@@ -39,6 +39,16 @@ COLUMNS: tuple[str, ...] = (
     "landed",
     "vtol_state",
     "climb_stick",  # the pilot's throttle stick (0 = hold altitude): marks the takeoff and landing phases
+    # the pose as the mocap captured it (the body object, noise and marker lever arm included; NaN when occluded):
+    # what the paper's error figure measures against the pilot's command
+    "mocap_x_m",
+    "mocap_y_m",
+    "mocap_z_m",
+    "mocap_roll_rad",
+    "mocap_pitch_rad",
+    "mocap_yaw_rad",
+    "fc1_actuator_updates",  # DO_SET_ACTUATOR commands FC1 has applied so far: the daemon's control reaching it
+    "kill_switch",  # the pilot's kill switch (1 = engaged)
 )
 
 
@@ -53,6 +63,11 @@ class SimRecord:
     daemon_restarts: int = 0
     realtime_paced_s: float = 0.0
     command_delay_ticks: int = 1  # lockstep: ticks between a daemon command's computation and its effect
+    profile: dict[str, object] = field(default_factory=dict)  # the world flown (sim/profiles.py summary)
+    supervisor: dict[str, object] = field(default_factory=dict)  # systemd's view (sim/supervisor.py summary)
+    mocap_link: dict[str, int] = field(default_factory=dict)  # the mocap link's counters
+    outage: str = "paced"  # how a daemon outage was timed: "paced" (real time) or "charged" (restart budget)
+    restart_budget: dict[str, float] = field(default_factory=dict)  # outage="charged": the budget per phase
 
     def column(self, name: str) -> list[float]:
         i = COLUMNS.index(name)
@@ -84,6 +99,8 @@ class SimRecord:
             "seed": self.seed,
             "faults": self.faults,
             "command_delay_ticks": self.command_delay_ticks,
+            "profile": self.profile,
+            "supervisor": self.supervisor,
         }
         path.write_text(json.dumps(data, separators=(",", ":")))
 
@@ -97,6 +114,8 @@ class SimRecord:
         rec.events = [(float(t), str(s), str(x)) for t, s, x in data["events"]]
         rec.faults = list(data.get("faults", []))
         rec.command_delay_ticks = int(data.get("command_delay_ticks", 0))  # traces before it existed: 0
+        rec.profile = dict(data.get("profile", {}))
+        rec.supervisor = dict(data.get("supervisor", {}))
         return rec
 
 

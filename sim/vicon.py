@@ -201,6 +201,9 @@ class ViconEmulator:
         self._jump: Vec3 | None = None
         self.frames_sent = 0
         self._decoys = [_item_or_object(d) for d in cfg.decoys]
+        # the body object as last captured (room frame, mm and XYZ Euler rad, noise included), None when occluded:
+        # what the rig's Vicon records, for the report's error against the pilot's command
+        self.last_body: tuple[float, float, float, float, float, float] | None = None
 
     def set_dropout(self, active: bool) -> None:
         """Occlude the vehicle's objects (sent as all zeros) until cleared."""
@@ -247,6 +250,7 @@ class ViconEmulator:
         p_drop = cfg.dropout_probability
         sp, sa = cfg.pos_noise_mm, cfg.angle_noise_rad
         names, pack = _NAMES, ITEM.pack
+        body_name = cfg.body_name
 
         def make(name: str, p_ned: Vec3, q_ned: Quat) -> bytes | ViconObject:
             # random draws happen in the same order whatever the outcome, so runs stay comparable
@@ -268,6 +272,8 @@ class ViconEmulator:
                 e = euler_xyz_from_quat((q_ned[0], q_ned[1], -q_ned[2], -q_ned[3]))
                 pos_mm = (px * 1000.0 + sp * n0, py * 1000.0 + sp * n1, pz * 1000.0 + sp * n2)
                 euler = (e[0] + sa * n3, e[1] + sa * n4, e[2] + sa * n5)
+            if name == body_name:
+                self.last_body = None if (occluded_all or drop) else (*pos_mm, *euler)
             name_b = names.get(name)
             if name_b is not None:  # a name already checked: pack the item straight away
                 return pack(0, ITEM_DATA_SIZE, name_b, *pos_mm, *euler)
@@ -288,6 +294,24 @@ class ViconEmulator:
                 vehicle.append(make(cfg.wing_name, p_rotor, q_wing))
         decoys = self._decoys
         return decoys + vehicle if cfg.decoys_first else vehicle + decoys
+
+
+_NAN6 = (math.nan,) * 6
+
+
+def measured_pose_ned(body: tuple[float, float, float, float, float, float] | None) -> tuple[float, ...]:
+    """A captured body pose (``ViconEmulator.last_body``) as (x, y, z) NED in m and (roll, pitch, yaw) ZYX Euler
+    of the FRD body in NED, rad; six NaN when the body was occluded."""
+    if body is None:
+        return _NAN6
+    x_mm, y_mm, z_mm, a, b, c = body
+    # R = Rx(a) Ry(b) Rz(c) of the FLU body in the room, as a quaternion, then (w, x, -y, -z) for FRD in NED
+    w, x, y, z = quat_mul(quat_mul(_axis_quat(0, a), _axis_quat(1, b)), _axis_quat(2, c))
+    y, z = -y, -z
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return (x_mm * 1e-3, -y_mm * 1e-3, -z_mm * 1e-3, roll, pitch, yaw)
 
 
 def _item_or_object(obj: ViconObject) -> bytes | ViconObject:

@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import json
 import math
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -30,22 +32,25 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Literal
 
 from sim.interfaces import PlantTruth
+from sim.mocap_link import MocapLink
 from sim.pilot import PilotCommand, RcMap, ScriptedPilot
 from sim.plant import Plant
-from sim.plant_config import PLANT_FAULTS, PlantConfig
+from sim.plant_config import PLANT_FAULTS
+from sim.profiles import DEFAULT_PROFILE, Profile, Realisation, profile_named
 from sim.px4.fc1 import Fc1Board
 from sim.px4.fc2 import Fc2Board
 from sim.px4.inputs import merge_inputs
 from sim.px4.params import ParamStore, load_params_file
 from sim.record import SimRecord
 from sim.scenarios import FaultSpec, Scenario
-from sim.vicon import ViconEmulator, ViconEmulatorConfig
+from sim.supervisor import UNIT_FILE, RestartBudget, Supervisor, UnitState, read_unit
+from sim.vicon import ViconEmulator, ViconEmulatorConfig, measured_pose_ned
 from spero_onboard import __version__
 from spero_onboard.config import load_config
 from spero_onboard.control.config import ControlConfig
@@ -56,8 +61,11 @@ TICK = b"SPTK"
 DONE = b"SPDN"
 PLANT_HZ = 500
 SPIN_S = 0.005  # lockstep: poll for SPDN this long before blocking (the runner has its own core)
-WATCHDOG_S = 2.0  # systemd/spero-onboard.service WatchdogSec
 FLIP_RANGE_DEG = 190.0
+# outage="charged": how long (wall) a live daemon may take to answer a tick before the runner treats it as hung;
+# only a guard against a stuck run, never what decides the flight (a daemon the sim hung is known at once)
+CHARGED_ANSWER_TIMEOUT_S = 30.0
+Outage = Literal["paced", "charged"]
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 DAEMON_FAULTS = frozenset({"daemon-crash", "daemon-hang"})
 
@@ -97,6 +105,9 @@ euler = "XYZ"
 origin_lla = [42.3601, -71.0942, 10.0]
 rotor_body = "SPERO_rotor"
 wing_body = "SPERO_wing"
+# the room's WiFi outages last up to 0.2 s (sim/wifi_link.py), plus up to 20 ms of latency: the default 0.2 s
+# would call the mocap lost in the longest of them; PX4 fuses for 0.4 s without a sample
+timeout_s = 0.3
 
 [fc1]
 url = "udpout:127.0.0.1:{fc1_port}"
@@ -146,13 +157,61 @@ def _die_with_parent(parent_pid: int) -> Callable[[], None]:
     return set_death_signal
 
 
+class NotifySocket:
+    """The sim's ``$NOTIFY_SOCKET`` (sd_notify, spoken by spero_onboard/app/notify.py): an abstract AF_UNIX
+    datagram socket (no path, so no path-length limit) that receives the sender's credentials, so only the
+    main process's notifications count (``NotifyAccess=main``). Datagrams are untrusted: at most 4 KiB each,
+    decoded leniently, lines without ``=`` ignored."""
+
+    MAX_DATAGRAM = 4096
+
+    def __init__(self) -> None:
+        self.name = f"spero-sim-{os.getpid()}-{secrets.token_hex(6)}"
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_PASSCRED, 1)
+        self.sock.bind("\0" + self.name)
+        self.sock.setblocking(False)
+        self.rejected = 0  # notifications from a process other than the main one
+
+    @property
+    def env_value(self) -> str:
+        return "@" + self.name  # notify.py's spelling of an abstract address
+
+    def drain(self, main_pid: int | None) -> list[dict[str, str]]:
+        out: list[dict[str, str]] = []
+        cred_size = socket.CMSG_SPACE(struct.calcsize("iII"))
+        while True:
+            try:
+                data, ancillary, _flags, _addr = self.sock.recvmsg(self.MAX_DATAGRAM, cred_size)
+            except (BlockingIOError, InterruptedError):
+                return out
+            pid = None
+            for level, kind, cdata in ancillary:
+                if level == socket.SOL_SOCKET and kind == socket.SCM_CREDENTIALS and len(cdata) >= 12:
+                    pid = struct.unpack_from("iII", cdata)[0]
+            if main_pid is None or pid != main_pid:
+                self.rejected += 1
+                continue
+            fields: dict[str, str] = {}
+            for line in data.decode("utf-8", errors="replace").splitlines():
+                key, sep, value = line.partition("=")
+                if sep:
+                    fields[key.strip()] = value.strip()
+            out.append(fields)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
 class DaemonProcess:
     """``spero-onboard run`` as a child process; kill/restart/stop for the daemon faults."""
 
-    def __init__(self, config_path: Path, log: IO[bytes] | None) -> None:
+    def __init__(self, config_path: Path, log: IO[bytes] | None, env: Mapping[str, str] | None = None) -> None:
         self.config_path = config_path
         self.log = log
+        self.env = dict(env or {})  # what systemd puts in the environment (NOTIFY_SOCKET, WATCHDOG_USEC)
         self.proc: subprocess.Popen[bytes] | None = None
+        self.stopped = False  # the sim stopped it (SIGSTOP, the daemon-hang fault)
         self.starts = 0
         # In lockstep the daemon gets a core of its own and the sim keeps the others: the tick ping-pong
         # then never waits for the other process to be scheduled (on one core every wake-up preempts).
@@ -160,7 +219,10 @@ class DaemonProcess:
 
     def start(self) -> None:
         env = dict(os.environ)
-        env.pop("NOTIFY_SOCKET", None)
+        for key in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID"):
+            env.pop(key, None)
+        env.update(self.env)
+        self.stopped = False
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "spero_onboard", "run", "--config", str(self.config_path)],
             stdin=subprocess.DEVNULL,
@@ -178,16 +240,26 @@ class DaemonProcess:
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
 
+    @property
+    def pid(self) -> int | None:
+        return None if self.proc is None else self.proc.pid
+
+    def exit_status(self) -> int | None:
+        """The ended process's status (exit code, or -signal), None while it runs (or was never started)."""
+        return None if self.proc is None else self.proc.poll()
+
     def kill(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
             with contextlib.suppress(ProcessLookupError):
                 self.proc.send_signal(signal.SIGCONT)
             self.proc.kill()
             self.proc.wait(timeout=10)
+        self.stopped = False
 
     def hang(self) -> None:
         if self.proc is not None:
             self.proc.send_signal(signal.SIGSTOP)
+            self.stopped = True
 
     def stop(self) -> int | None:
         """SIGTERM (twice if it stays up: the daemon keeps control while armed) and wait."""
@@ -218,9 +290,30 @@ class World:
         lift_feedforward: bool,
         realtime: bool = False,
         command_delay_ticks: int = 1,
+        profile: Profile | str = DEFAULT_PROFILE,
+        mocap_link: MocapLink | None = None,
+        outage: Outage = "paced",
+        restart_budget: RestartBudget | None = None,
+        unit_file: Path = UNIT_FILE,
+        daemon_overrides: Mapping[str, Mapping[str, object]] | None = None,
+        board_params: Mapping[int, Mapping[str, float]] | None = None,
+        transmitter: RcMap | None = None,
     ) -> None:
+        """``profile``: the world flown (sim/profiles.py; the mocap link is the profile's unless ``mocap_link``
+        is given). ``outage``: while no daemon answers, "paced" runs simulated time at real-time pace (SPEC
+        section 6, the default of ``spero-onboard sim``); "charged" charges each restart ``restart_budget`` in
+        simulated time and waits for the new daemon without pacing (deterministic: the suite).
+        ``daemon_overrides``: ``{section: {key: value}}`` over the daemon's config (broken systems in tests);
+        ``board_params``: parameter overrides per board system id; ``transmitter``: the pilot's channel map
+        (default: the daemon's own ``[rc]``)."""
         if command_delay_ticks not in (0, 1):
             raise ValueError(f"command_delay_ticks is 0 or 1, got {command_delay_ticks}")
+        if outage not in ("paced", "charged"):
+            raise ValueError(f"outage is 'paced' or 'charged', got {outage!r}")
+        self.outage: Outage = outage
+        self.restart_budget = restart_budget or RestartBudget()
+        self.profile = profile_named(profile) if isinstance(profile, str) else profile
+        self.realisation: Realisation = self.profile.realise(seed)
         self.scenario = scenario
         self.command_delay_ticks = command_delay_ticks
         self.seed = seed
@@ -234,32 +327,37 @@ class World:
         }
         (work_dir / "logs").mkdir(parents=True, exist_ok=True)
         self.config_path = work_dir / "daemon.toml"
-        self.config_path.write_text(
-            DAEMON_TOML.format(
-                **ports,
-                lift_feedforward="true" if lift_feedforward else "false",
-                geofence="false" if scenario.open_air else "true",
-                forward_limit=25.0 if scenario.open_air else ControlConfig().forward_speed_limit_m_s,
-                state_dir=work_dir,
-                log_dir=work_dir / "logs",
-            )
+        text = DAEMON_TOML.format(
+            **ports,
+            lift_feedforward="true" if lift_feedforward else "false",
+            geofence="false" if scenario.open_air else "true",
+            forward_limit=25.0 if scenario.open_air else ControlConfig().forward_speed_limit_m_s,
+            state_dir=work_dir,
+            log_dir=work_dir / "logs",
         )
+        self.config_path.write_text(_override_toml(text, daemon_overrides or {}))
         self.config = load_config(self.config_path)
         rc = self.config.rc
-        self.rcmap = RcMap(
+        self.rcmap = transmitter or RcMap(
             kill=rc.kill_channel, arm=rc.arm_channel, mode=rc.mode_channel, yaw=rc.yaw_channel, thrust=rc.thrust_channel
         )
         self.loop_hz = self.config.control.loop_hz
         self.dt_s = 1.0 / self.loop_hz
         self.substeps = max(1, round(PLANT_HZ * self.dt_s))
-        self.plant = Plant(self.config.physics, PlantConfig(), seed=seed)
-        self.vicon = ViconEmulator(ViconEmulatorConfig(rotor_name="SPERO_rotor", wing_name="SPERO_wing"), seed=seed + 1)
+        real = self.realisation
+        self.plant = Plant(self.config.physics, real.plant, seed=seed)
+        vicon_cfg = real.vicon_config(ViconEmulatorConfig(rotor_name="SPERO_rotor", wing_name="SPERO_wing"))
+        self.vicon = ViconEmulator(vicon_cfg, seed=seed + 1)
+        self.mocap_link: MocapLink = mocap_link if mocap_link is not None else real.mocap_link()
+        overrides = board_params or {}
         self.fc1 = Fc1Board(
-            port=ports["fc1_port"], params=ParamStore(load_params_file(default_param_file(1))), seed=seed + 2
+            port=ports["fc1_port"],
+            params=ParamStore(load_params_file(default_param_file(1)), overrides.get(1)),
+            seed=seed + 2,
         )
         self.fc2 = Fc2Board(
             port=ports["fc2_port"],
-            params=ParamStore(load_params_file(default_param_file(2))),
+            params=ParamStore(load_params_file(default_param_file(2)), overrides.get(2)),
             vehicle=self.config.physics,
             seed=seed + 3,
         )
@@ -270,7 +368,14 @@ class World:
         self.tick_sock.bind(("127.0.0.1", 0))
         self.tick_addr = ("127.0.0.1", ports["lockstep_port"])
         self.daemon_log = (work_dir / "daemon.log").open("ab")
-        self.daemon = DaemonProcess(self.config_path, self.daemon_log)
+        # systemd, as the shipped unit configures it: its notify socket, its watchdog, its restarts
+        self.unit = read_unit(unit_file)
+        self.supervisor = Supervisor(self.unit)
+        self.notify = NotifySocket()
+        env = {"NOTIFY_SOCKET": self.notify.env_value}
+        if self.unit.watchdog_s:
+            env["WATCHDOG_USEC"] = str(round(self.unit.watchdog_s * 1e6))
+        self.daemon = DaemonProcess(self.config_path, self.daemon_log, env)
         self.record = SimRecord(scenario=scenario.name, seed=seed, command_delay_ticks=command_delay_ticks)
         self._statustexts_seen = [0, 0]
         # the daemon's faults act between two of its ticks (after SPDN), the others where the sensors are built
@@ -283,8 +388,10 @@ class World:
                 events.append((f.t_s + f.duration_s, f, False))
         self._fault_events.sort(key=lambda e: e[0])
         self._daemon_fault_events.sort(key=lambda e: e[0])
-        self._paced_until_actuator: int | None = None  # FC1 actuator-command count to wait past
-        self._hung_since_wall: float | None = None
+        self._outage_since: tuple[float, int] | None = None  # (t, FC1 actuator commands) when control was lost
+        self._down = False  # no daemon to tick (outage="charged": dead, hung, restarting, or systemd gave up)
+        self._resume_at: float | None = None  # outage="charged": when the restarted daemon's budget is spent
+        self._sensor_t = 0.0  # the time of the sensors _build_sensors queued
         self._spin = False  # set when the runner and the daemon have a core each (lockstep, >= 2 cores)
         self._vicon_out: list[bytes] = []  # the Vicon datagrams of the next sensor time, not sent yet
 
@@ -297,13 +404,20 @@ class World:
             self.daemon.cpu = cpus[-1]
             os.sched_setaffinity(0, set(cpus[:-1]))
             self._spin = True
+        self.supervisor.request_start(0.0)
         self.daemon.start()
         try:
             self._wait_first_answer()
             self._loop(progress, wall0)
         finally:
             self.record.wall_time_s = time.perf_counter() - wall0
-            self.record.daemon_restarts = self.daemon.starts - 1
+            self.record.daemon_restarts = self.supervisor.restarts
+            self.record.supervisor = self.supervisor.summary()
+            self.record.supervisor["notifications_rejected"] = self.notify.rejected
+            self.record.profile = self.realisation.summary()
+            self.record.mocap_link = dict(self.mocap_link.counters())
+            self.record.outage = self.outage
+            self.record.restart_budget = self.restart_budget.phases() if self.outage == "charged" else {}
             self.daemon.stop()
             self.close()
             if affinity is not None:
@@ -315,6 +429,7 @@ class World:
             s.close()
         self.fc1.close()
         self.fc2.close()
+        self.notify.close()
         self.daemon_log.close()
 
     def _wait_first_answer(self) -> None:
@@ -343,7 +458,13 @@ class World:
         handles tick k - 1's commands, steps the plant from t to t + dt and builds the sensors of t + dt,
         so both processes work at the same time; a command computed from the sensors of t acts over
         [t + dt, t + 2 dt], one tick of computation and transport delay as on the rig. 0 (sequential):
-        the runner waits for tick k's commands before it steps, and they act over [t, t + dt]."""
+        the runner waits for tick k's commands before it steps, and they act over [t, t + dt].
+
+        After each tick the supervisor (systemd, ``_supervise``) sees the daemon's notifications and exits
+        and acts. While no daemon is in control, ``outage="paced"`` runs simulated time at real-time pace
+        (the ticks still go out, a restarted daemon picks them up); ``outage="charged"`` sends nothing to a
+        daemon that is dead, hung or still within its restart budget, and retries the restarted daemon's
+        first tick on the wall clock without advancing simulated time."""
         n_ticks = round(self.scenario.duration_s * self.loop_hz)
         dt = self.dt_s
         pipelined = self.command_delay_ticks == 1
@@ -359,8 +480,16 @@ class World:
             if not pipelined:
                 self._handle_commands((k - 1) * dt)
                 self._advance_to(t)
-            self._send_sensors()
-            self._send_tick(t_ns, k)
+            ticking = not self._down
+            first_after_restart = ticking and self._resume_at is not None
+            if ticking:
+                if first_after_restart:
+                    self._discard_sensors()  # the new daemon's sockets may not be bound yet: nothing it might miss
+                else:
+                    self._send_sensors()
+                self._send_tick(t_ns, k)
+            else:
+                self._discard_sensors()
             # while the daemon computes tick k: the row for t, then (pipelined) the step to t + dt
             self._record(t)
             if progress is not None and (t - last_progress >= 2.0 or k == n_ticks):
@@ -370,34 +499,101 @@ class World:
                 self._handle_commands(t)
                 if k < n_ticks:
                     self._advance_to(t + dt)
-            pacing = self.realtime or self._paced_until_actuator is not None
-            answered = self._wait_done(k, 0.0 if pacing else 1.0)
-            if not answered and not pacing:
-                # crashed or hung: real-time pacing from here until its first actuator command
-                self._paced_until_actuator = self.fc1.actuator_commands
-                self._hung_since_wall = time.monotonic()
-            self.fc1.collect()
-            self.fc2.collect()
+            pacing = self.realtime or (self.outage == "paced" and self._outage_since is not None)
+            if ticking:
+                if first_after_restart:
+                    answered = self._retry_tick(t_ns, k)
+                    self._resume_at = None
+                elif self.outage == "charged" and not self.realtime:
+                    answered = self._wait_done_charged(k)
+                else:
+                    answered = self._wait_done(k, 0.0 if pacing else 1.0)
+                if not answered and self._outage_since is None and not self.realtime:
+                    why = "no answer within 1 s (wall)" if self.outage == "paced" else "no answer"
+                    self._mark_down(t, f"daemon silent ({why})")
+                if answered or self.outage == "paced":
+                    self.fc1.collect()
+                    self.fc2.collect()
             self._apply_daemon_faults(t + dt)  # between two ticks, so a kill never lands mid-tick
-            if self._paced_until_actuator is not None or self.realtime:
+            self._supervise(t)
+            if self._outage_since is not None and self.fc1.actuator_commands > self._outage_since[1]:
+                self.record.events.append((t, "sim", "daemon back in control" + (": lockstep resumed" * pacing)))
+                self._outage_since = None
+                paced_wall0 = None
+            if pacing:
                 if paced_wall0 is None:
                     paced_wall0, paced_sim0 = time.monotonic(), t
                 delay = (t - paced_sim0) - (time.monotonic() - paced_wall0)
                 if delay > 0:
                     time.sleep(delay)
                 self.record.realtime_paced_s += dt
-                self._supervise_daemon(t)
-                if (
-                    not self.realtime
-                    and self._paced_until_actuator is not None
-                    and self.fc1.actuator_commands > self._paced_until_actuator
-                ):
-                    self._paced_until_actuator = None
-                    self._hung_since_wall = None
-                    paced_wall0 = None
-                    self.record.events.append((t, "sim", "daemon back in control: lockstep resumed"))
         if progress is not None:
             progress.write("\n")
+
+    def _mark_down(self, t: float, why: str) -> None:
+        """No daemon in control from ``t``: charged, nothing more goes to it; paced, real-time pacing starts."""
+        if self._outage_since is None:
+            self._outage_since = (t, self.fc1.actuator_commands)
+            self.record.events.append((t, "sim", why + ("" if self.outage == "charged" else ": real-time pacing")))
+        if self.outage == "charged":
+            self._down = True
+
+    def _wait_done_charged(self, seq: int) -> bool:
+        """outage="charged": wait for SPDN(seq) as long as the daemon lives (at most CHARGED_ANSWER_TIMEOUT_S)."""
+        deadline = time.monotonic() + CHARGED_ANSWER_TIMEOUT_S
+        while time.monotonic() < deadline:
+            if self._wait_done(seq, 0.2):
+                return True
+            if not self.daemon.alive():
+                return False
+        return False
+
+    def _retry_tick(self, t_ns: int, seq: int) -> bool:
+        """The restarted daemon's first tick (outage="charged"): resent on the wall clock until it answers, as at
+        start-up; simulated time waits. False if it exits first or stays silent CHARGED_ANSWER_TIMEOUT_S."""
+        deadline = time.monotonic() + CHARGED_ANSWER_TIMEOUT_S
+        while time.monotonic() < deadline:
+            if self._wait_done(seq, 0.2):
+                return True
+            if not self.daemon.alive():
+                return False
+            self._send_tick(t_ns, seq)
+        return False
+
+    def _discard_sensors(self) -> None:
+        """No daemon to receive them: this tick's mocap arrivals and the boards' telemetry are lost."""
+        self._vicon_out = []
+        self.fc1.discard_queued()
+        self.fc2.discard_queued()
+
+    def _supervise(self, t: float) -> None:
+        """systemd: the daemon's notifications (READY=1, WATCHDOG=1), its exit, then what the unit says to do
+        (sim/supervisor.py). A watchdog timeout kills the daemon; a due restart starts a new one."""
+        sup = self.supervisor
+        daemon = self.daemon
+        for fields in self.notify.drain(daemon.pid):
+            sup.on_notify(t, fields)
+        status = daemon.exit_status()
+        if status is not None and sup.state in (UnitState.STARTING, UnitState.RUNNING):
+            sup.on_exit(t, status)
+            self._mark_down(t, f"daemon exited ({'signal ' + str(-status) if status < 0 else 'status ' + str(status)})")
+        action = sup.due(t)
+        if action in ("kill-watchdog", "kill-start-timeout"):
+            daemon.kill()
+            self.record.events.append((t, "sim", f"systemd: {sup.events[-1][1]}"))
+            sup.on_exit(t, -int(signal.SIGABRT) if action == "kill-watchdog" else -int(signal.SIGTERM))
+            self._mark_down(t, "daemon killed by systemd")
+            action = sup.due(t)
+        if action == "start":
+            if sup.request_start(t):
+                daemon.start()
+                self.record.events.append((t, "sim", f"systemd restarts the daemon (restart {sup.restarts})"))
+                if self.outage == "charged":
+                    self._resume_at = t + self.restart_budget.total_s
+            else:
+                self.record.events.append((t, "sim", f"systemd: {sup.gave_up}"))
+        if self._down and self._resume_at is not None and t + 1e-9 >= self._resume_at:
+            self._down = False  # the next tick is the new daemon's first (retried until it answers)
 
     def _handle_commands(self, t: float) -> None:
         """The boards handle the daemon's collected frames at ``t``."""
@@ -435,10 +631,14 @@ class World:
         truth = self._truth = self.plant.truth()  # the plant stands still until the next step: read it once
         self.fc1.step(t, truth, send=False)
         self.fc2.step(t, truth, send=False)
-        self._vicon_out = self.vicon.frame(t, truth)
+        # the frame leaves the Vicon PC at its capture time; the link says when it reaches the Pi
+        self.mocap_link.send(t, self.vicon.frame(t, truth))
+        self._sensor_t = t
+        self._vicon_out = [d for _t_arrival, d in self.mocap_link.arrivals_until(t)]
 
     def _send_sensors(self) -> None:
-        """Send what ``_build_sensors`` queued: FC1's and FC2's telemetry, then the Vicon datagrams."""
+        """Send what ``_build_sensors`` queued: FC1's and FC2's telemetry, then the mocap datagrams that have
+        reached the Pi by then (at tick granularity: each before the first tick at or after its arrival)."""
         self.fc1.flush()
         self.fc2.flush()
         sock, addr = self.vicon_sock, self.vicon_addr
@@ -488,18 +688,6 @@ class World:
                 if got >= seq:
                     return True
 
-    def _supervise_daemon(self, t: float) -> None:
-        """What systemd does: restart a dead daemon; kill and restart a hung one after WatchdogSec."""
-        if not self.daemon.alive():
-            self.record.events.append((t, "sim", "daemon exited: restarting it (Restart=always)"))
-            self.daemon.start()
-            self._hung_since_wall = time.monotonic()
-        elif self._hung_since_wall is not None and time.monotonic() - self._hung_since_wall > WATCHDOG_S:
-            self.record.events.append((t, "sim", f"daemon silent for {WATCHDOG_S} s: watchdog kill and restart"))
-            self.daemon.kill()
-            self.daemon.start()
-            self._hung_since_wall = time.monotonic()
-
     def _apply_faults(self, t: float) -> None:
         self._apply_due(self._fault_events, t)
 
@@ -531,6 +719,8 @@ class World:
         elif name == "daemon-hang":
             if active:
                 self.daemon.hang()
+                if self.outage == "charged":  # the runner knows it stopped it: it waits for no answer
+                    self._mark_down(t, "daemon hung (SIGSTOP)")
         else:
             raise ValueError(f"fault {name!r} has no handler in sim/world.py")
         if active:
@@ -555,6 +745,7 @@ class World:
         spx, spy, spz = sp.pos_ned_m
         qt = truth.quad_thrust_n
         isfinite = math.isfinite
+        mocap = measured_pose_ned(self.vicon.last_body)
         self.record.rows.append(
             (
                 t,
@@ -585,6 +776,9 @@ class World:
                 1.0 if truth.landed else 0.0,
                 float(int(fc2.vtol_state)),
                 self._pilot_cmd.climb_stick,
+                *mocap,
+                float(self.fc1.actuator_commands),
+                1.0 if self._pilot_cmd.kill else 0.0,
             )
         )
 
@@ -607,6 +801,39 @@ class World:
         out.flush()
 
 
+def _toml_value(v: object) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"daemon config override: {v!r} is not a TOML scalar or list")
+
+
+def _override_toml(text: str, overrides: Mapping[str, Mapping[str, object]]) -> str:
+    """``text`` (the daemon's config as written above) with ``{section: {key: value}}`` set: a key already
+    in its section is replaced, a new one added after the section's header, a new section appended."""
+    lines = text.splitlines()
+    for section, values in overrides.items():
+        header = f"[{section}]"
+        if header not in lines:
+            lines += ["", header]
+        start = lines.index(header) + 1
+        end = next((i for i in range(start, len(lines)) if lines[i].startswith("[")), len(lines))
+        for key, value in values.items():
+            line = f"{key} = {_toml_value(value)}"
+            at = next((i for i in range(start, end) if lines[i].split("=")[0].strip() == key), None)
+            if at is None:
+                lines.insert(start, line)
+                end += 1
+            else:
+                lines[at] = line
+    return "\n".join(lines) + "\n"
+
+
 def run_scenario(
     scenario: Scenario,
     *,
@@ -616,8 +843,10 @@ def run_scenario(
     lift_feedforward: bool,
     progress: IO[str] | None,
     command_delay_ticks: int = 1,
+    **world_options: object,
 ) -> tuple[SimRecord, RunInfo]:
-    """Fly one scenario; returns the record and what was written."""
+    """Fly one scenario; returns the record and what was written. ``world_options`` go to ``World`` (profile,
+    outage, restart_budget, daemon_overrides, board_params, transmitter, mocap_link, unit_file)."""
     if out_dir is not None:
         work = out_dir / ("run" if lift_feedforward else "run-no-feedforward")
         if work.exists():
@@ -630,6 +859,7 @@ def run_scenario(
             lift_feedforward=lift_feedforward,
             realtime=realtime,
             command_delay_ticks=command_delay_ticks,
+            **world_options,  # type: ignore[arg-type]
         )
         rec = world.run(progress)
         files = [world.config_path, work / "daemon.log"]
@@ -644,6 +874,7 @@ def run_scenario(
                 lift_feedforward=lift_feedforward,
                 realtime=realtime,
                 command_delay_ticks=command_delay_ticks,
+                **world_options,  # type: ignore[arg-type]
             )
             rec = world.run(progress)
             files = []

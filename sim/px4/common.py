@@ -483,6 +483,10 @@ class Px4Board:
         if send:
             self.flush()
 
+    def discard_queued(self) -> None:
+        """Drop what was queued for the next ``flush`` (the sim's daemon is down: nobody would read it)."""
+        self._out.clear()
+
     def flush(self) -> None:
         """Send the queued messages, bundled into datagrams (dropped while the link is down)."""
         out = self._out

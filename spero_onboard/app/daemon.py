@@ -271,8 +271,8 @@ class Daemon:
             self.notifier.ready(f"in control: {core.state.name}")
             log.info("in control: %s", core.state.name)
         healthy = core.resumed and recent <= self.cfg.preflight.max_overrun_fraction
-        if healthy:
-            self.notifier.tick_healthy(time.monotonic())
+        if healthy:  # on the daemon's clock: the wall's on the rig, the sim's simulated time in lockstep
+            self.notifier.tick_healthy(self.clock.monotonic_ns() / 1e9)
         if self.stop.requests and not self.stop.forced and self._armed() and not self.stop.announced:
             self.stop.announced = True
             text = "SIGTERM while ARMED: still in control; stop when disarmed or on a 2nd SIGTERM"
