@@ -68,6 +68,7 @@ class SimRecord:
     mocap_link: dict[str, int] = field(default_factory=dict)  # the mocap link's counters
     outage: str = "paced"  # how a daemon outage was timed: "paced" (real time) or "charged" (restart budget)
     restart_budget: dict[str, float] = field(default_factory=dict)  # outage="charged": the budget per phase
+    config_hash: str = ""  # sha256 of the daemon's config file as the sim wrote it for this flight
 
     def column(self, name: str) -> list[float]:
         i = COLUMNS.index(name)

@@ -9,7 +9,8 @@ from typing import Any
 
 from sim.record import COLUMNS, SimRecord
 from sim.scenarios import Scenario
-from spero_onboard.core.states import FlightState
+from spero_onboard.core.states import FlightState, VtolMode
+from spero_onboard.provenance import provenance
 
 S = FlightState
 
@@ -45,6 +46,7 @@ def _wrap(a: float) -> float:
 
 
 def _errors(rec: SimRecord) -> dict[str, list[float]]:
+    """True pose against FC2's setpoint, per tick: what "loss of control" and the transitions' maxima judge."""
     col = {n: rec.column(n) for n in COLUMNS}
     return {
         "x_m": [a - b for a, b in zip(col["x_m"], col["sp_x_m"], strict=True)],
@@ -54,6 +56,120 @@ def _errors(rec: SimRecord) -> dict[str, list[float]]:
         "pitch_rad": [_wrap(a - b) for a, b in zip(col["pitch_rad"], col["sp_pitch_rad"], strict=True)],
         "yaw_rad": [_wrap(a - b) for a, b in zip(col["yaw_rad"], col["sp_yaw_rad"], strict=True)],
     }
+
+
+def measured_errors(rec: SimRecord) -> dict[str, list[float]]:
+    """The paper's error, per tick: the pose the mocap measured against what the pilot commanded.
+
+    Position: the setpoint FC2 holds (the pilot's sticks integrated; the held position when they are centred).
+    Attitude: level roll and pitch while FC2 flies as a multicopter (the pilot commands velocities, never a
+    tilt), FC2's own attitude setpoint in PX4's fixed-wing flight and its transitions; yaw: FC2's yaw
+    setpoint (the yaw-rate stick integrated). NaN where the mocap saw nothing (occluded)."""
+    col = {n: rec.column(n) for n in COLUMNS}
+    mc = [int(v) == int(VtolMode.MC) for v in col["vtol_state"]]
+    roll_cmd = [0.0 if m else r for m, r in zip(mc, col["sp_roll_rad"], strict=True)]
+    pitch_cmd = [0.0 if m else p for m, p in zip(mc, col["sp_pitch_rad"], strict=True)]
+    return {
+        "x_m": [a - b for a, b in zip(col["mocap_x_m"], col["sp_x_m"], strict=True)],
+        "y_m": [a - b for a, b in zip(col["mocap_y_m"], col["sp_y_m"], strict=True)],
+        "z_m": [a - b for a, b in zip(col["mocap_z_m"], col["sp_z_m"], strict=True)],
+        "roll_rad": [_wrap(a - b) for a, b in zip(col["mocap_roll_rad"], roll_cmd, strict=True)],
+        "pitch_rad": [_wrap(a - b) for a, b in zip(col["mocap_pitch_rad"], pitch_cmd, strict=True)],
+        "yaw_rad": [_wrap(a - b) for a, b in zip(col["mocap_yaw_rad"], col["sp_yaw_rad"], strict=True)],
+    }
+
+
+#: The paper's error figure's phases, (a) to (f).
+PHASES: tuple[str, ...] = (
+    "a_takeoff",
+    "b_vtol",
+    "c_forward_transition",
+    "d_forward_flight",
+    "e_backward_transition",
+    "f_landing",
+)
+#: What the paper's RMSE figures average over, by its text: "the largest deviations occurred during takeoff (a)
+#: and VTOL mode (b), with RMSE of 0.074 m in x, 0.064 m in y, and 0.008 m in z"; the roll/pitch/yaw figures
+#: follow in the next sentence without naming phases. The report shows all six over (a) and (b) together.
+PAPER_PHASES: tuple[str, ...] = ("a_takeoff", "b_vtol")
+#: What the verdict compares with the paper: (b) alone. The emulated FC2 flies the takeoff as position control
+#: from the table (sim/px4/fc2.py: no takeoff ramp, MPC_TKO_RAMP_T), so phase (a)'s error measures that
+#: stand-in's lift-off (a 6 cm overshoot even in the ideal world: 64 mm RMSE in z over (a)), not the daemon;
+#: over (b) the figures are the hover's own, which is what the disturbances and the daemon set. Both spans
+#: are in the report and the table.
+COMPARED_PHASES: tuple[str, ...] = ("b_vtol",)
+
+
+def phase_of_ticks(rec: SimRecord) -> list[str | None]:
+    """Each tick's phase of the paper's error figure (None on the ground or before the first state):
+
+    (a) takeoff: airborne, from lift-off until the climb stick has been centred ``HOVER_SETTLE_S`` in VTOL;
+    (b) VTOL: airborne in VTOL (and any other non-transition state) after that, until the landing;
+    (c) forward transition: DECELERATION_PREPARATION, ROTOR_DECELERATION, FORWARD_FLIGHT_INITIATION;
+    (d) forward flight: FORWARD_FLIGHT;
+    (e) backward transition: VTOL_INITIATION, ROTOR_ACCELERATION;
+    (f) landing: from the end of the last backward transition (the paper's VTOL before landing), or without
+        one from the pilot's first descent command after (b), to touchdown."""
+    t = rec.column("t_s")
+    states = rec.column("state")
+    landed = rec.column("landed")
+    climb = rec.column("climb_stick")
+    hover = hover_indices(rec)
+    b_start = hover[0] if hover else len(t)
+    last_e = max((i for i, s in enumerate(states) if s >= 0 and FlightState(int(s)) in BACKWARD_STATES), default=None)
+    if last_e is not None:
+        f_start = last_e + 1
+    else:
+        f_start = next((i for i in range(b_start, len(t)) if climb[i] < -1e-6), len(t))
+    out: list[str | None] = []
+    for i in range(len(t)):
+        s = int(states[i])
+        if s < 0 or landed[i] >= 0.5:
+            out.append(None)
+            continue
+        state = FlightState(s)
+        if state in FORWARD_STATES:
+            out.append("c_forward_transition")
+        elif state == S.FORWARD_FLIGHT:
+            out.append("d_forward_flight")
+        elif state in BACKWARD_STATES:
+            out.append("e_backward_transition")
+        elif i >= f_start:
+            out.append("f_landing")
+        elif i >= b_start:
+            out.append("b_vtol")
+        else:
+            out.append("a_takeoff")
+    return out
+
+
+def _rmse_finite(values: Sequence[float]) -> float:
+    return _rmse([v for v in values if math.isfinite(v)])
+
+
+def rmse_by_phase(rec: SimRecord) -> dict[str, dict[str, float]]:
+    """The paper's error (``measured_errors``) as RMSE per phase (a)-(f), each with its duration."""
+    errs = measured_errors(rec)
+    phases = phase_of_ticks(rec)
+    dt = rec.rows[1][0] - rec.rows[0][0] if len(rec.rows) > 1 else 0.0
+    out: dict[str, dict[str, float]] = {}
+    for name in PHASES:
+        idx = [i for i, ph in enumerate(phases) if ph == name]
+        if idx:
+            out[name] = {k: round(_rmse_finite([v[i] for i in idx]), 5) for k, v in errs.items()}
+            out[name]["duration_s"] = round(len(idx) * dt, 2)
+    return out
+
+
+def paper_rmse(rec: SimRecord, phases: Sequence[str] = PAPER_PHASES) -> dict[str, float]:
+    """The paper's error as RMSE over ``phases`` together (default: (a) takeoff and (b) VTOL)."""
+    errs = measured_errors(rec)
+    tick_phases = phase_of_ticks(rec)
+    idx = [i for i, ph in enumerate(tick_phases) if ph in phases]
+    dt = rec.rows[1][0] - rec.rows[0][0] if len(rec.rows) > 1 else 0.0
+    out = {k: round(_rmse_finite([v[i] for i in idx]), 5) for k, v in errs.items()}
+    out["duration_s"] = round(len(idx) * dt, 2)
+    return out
 
 
 def transitions(rec: SimRecord) -> dict[str, Any]:
@@ -95,7 +211,8 @@ def _rmse(values: Sequence[float]) -> float:
 
 
 def rmse_by_state(rec: SimRecord) -> dict[str, dict[str, float]]:
-    errs = _errors(rec)
+    """The paper's error (``measured_errors``) as RMSE per daemon state, airborne."""
+    errs = measured_errors(rec)
     states = rec.column("state")
     landed = rec.column("landed")
     out: dict[str, dict[str, float]] = {}
@@ -103,7 +220,7 @@ def rmse_by_state(rec: SimRecord) -> dict[str, dict[str, float]]:
         idx = [i for i, s in enumerate(states) if int(s) == int(state) and landed[i] < 0.5]
         if not idx:
             continue
-        out[state.name] = {k: round(_rmse([v[i] for i in idx]), 5) for k, v in errs.items()}
+        out[state.name] = {k: round(_rmse_finite([v[i] for i in idx]), 5) for k, v in errs.items()}
     return out
 
 
@@ -131,9 +248,10 @@ def hover_indices(rec: SimRecord) -> list[int]:
 
 
 def hover_rmse(rec: SimRecord) -> dict[str, float]:
-    errs = _errors(rec)
+    """The paper's error over phase (b) alone (hover)."""
+    errs = measured_errors(rec)
     idx = hover_indices(rec)
-    out = {k: round(_rmse([v[i] for i in idx]), 5) for k, v in errs.items()}
+    out = {k: round(_rmse_finite([v[i] for i in idx]), 5) for k, v in errs.items()}
     dt = rec.rows[1][0] - rec.rows[0][0] if len(rec.rows) > 1 else 0.0
     out["duration_s"] = round(len(idx) * dt, 2)
     return out
@@ -313,12 +431,16 @@ def expectations(
                     f"{key} within 25 % of the paper's {paper} s", ok, f"measured {got} s; {_breakdown(rec, key)}"
                 )
             )
-        vtol = hover_rmse(rec)
+        vtol = paper_rmse(rec, COMPARED_PHASES)
+        both = paper_rmse(rec, PAPER_PHASES)
         for k, paper in PAPER_RMSE.items():
             got = vtol.get(k, math.nan)
             out.append(
                 Expectation(
-                    f"VTOL hover RMSE {k} no worse than the paper's", got <= paper, f"{got:.4f} vs paper {paper}"
+                    f"VTOL hover RMSE {k} no worse than the paper's",
+                    got <= paper,
+                    f"{got:.4f} vs paper {paper} (mocap pose against the pilot's command over phase (b), "
+                    f"{vtol['duration_s']:.1f} s; over (a) + (b) {both[k]:.4f})",
                 )
             )
     if scenario.require_fw_s > 0.0:
@@ -361,6 +483,9 @@ def build_report(
         ],
         "transitions": trans,
         "rmse": rmse,
+        "rmse_by_phase": rmse_by_phase(rec),
+        "paper_rmse": {"phases": list(PAPER_PHASES), **paper_rmse(rec, PAPER_PHASES)},
+        "compared_rmse": {"phases": list(COMPARED_PHASES), **paper_rmse(rec, COMPARED_PHASES)},
         "hover_rmse": hover_rmse(rec),
         "max_altitude_error_m": alt,
         "max_yaw_error_rad": yaw,
@@ -370,34 +495,53 @@ def build_report(
         "wall_time_s": round(rec.wall_time_s, 3),
         "daemon_restarts": rec.daemon_restarts,
         "versions": versions,
+        "provenance": provenance(rec.config_hash or None),
+        "profile": rec.profile,
+        "supervisor": rec.supervisor,
+        "mocap_link": rec.mocap_link,
+        "outage": {
+            "mode": rec.outage,
+            "restart_budget_s": rec.restart_budget,
+            "realtime_paced_s": round(rec.realtime_paced_s, 3),
+        },
     }
 
 
 def format_table(report: dict[str, Any]) -> str:
     """The end-of-run table: measured against the paper."""
     lines = [
-        f"scenario {report['scenario']}  seed {report['seed']}  "
+        f"scenario {report['scenario']}  seed {report['seed']}  profile {report.get('profile', {}).get('name', '?')}  "
         f"sim {report['sim_time_s']:.1f} s in {report['wall_time_s']:.1f} s wall "
         f"({report['sim_time_s'] / max(report['wall_time_s'], 1e-9):.1f}x real time)  "
         f"command delay {report.get('command_delay_ticks', 1)} tick",
         "",
     ]
-    lines.append(f"{'figure':34s} {'measured':>10s} {'paper':>8s}")
     tr = report["transitions"]
 
     def fmt(v: object, unit: str = "") -> str:
         return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.3f}{unit}"
 
+    vtol = report["compared_rmse"]
+    both = report["paper_rmse"]
+    lines.append(f"{'figure':34s} {'measured':>10s} {'paper':>8s} {'(a)+(b)':>9s}")
     lines.append(f"{'forward transition (s)':34s} {fmt(tr['forward_s']):>10s} {PAPER_FORWARD_S:>8.1f}")
     lines.append(f"{'backward transition (s)':34s} {fmt(tr['backward_s']):>10s} {PAPER_BACKWARD_S:>8.1f}")
-    vtol = report["hover_rmse"]
     for k, paper in PAPER_RMSE.items():
-        lines.append(f"{'VTOL hover RMSE ' + k:34s} {fmt(vtol.get(k)):>10s} {paper:>8.3f}")
-    whole = report["rmse"].get("VTOL", {})
+        lines.append(f"{'VTOL hover RMSE ' + k:34s} {fmt(vtol.get(k)):>10s} {paper:>8.3f} {fmt(both.get(k)):>9s}")
     lines.append(
-        f"  (hover = the paper's phase (b): {vtol.get('duration_s', 0.0):.1f} s in VTOL before the first transition, "
-        f"climb stick centred; the whole VTOL state, takeoff and landing included: z {fmt(whole.get('z_m'))} m)"
+        "  (the mocap pose against the pilot's command; hover = the paper's phase (b), "
+        f"{vtol.get('duration_s', 0.0):.1f} s; (a)+(b) = takeoff and VTOL together as the paper's text names them, "
+        f"{both.get('duration_s', 0.0):.1f} s)"
     )
+    lines.append("")
+    keys = list(PAPER_RMSE)
+    lines.append(f"{'RMSE per phase':24s} " + " ".join(f"{k:>9s}" for k in keys) + f" {'s':>6s}")
+    for name, row in report.get("rmse_by_phase", {}).items():
+        lines.append(
+            f"{'  (' + name[0] + ') ' + name[2:].replace('_', ' '):24s} "
+            + " ".join(f"{fmt(row.get(k)):>9s}" for k in keys)
+            + f" {row.get('duration_s', 0.0):>6.1f}"
+        )
     alt = report["max_altitude_error_m"]
     lines.append("")
     lines.append(f"{'max altitude error (m)':34s} {'with ff':>10s} {'no ff':>8s}")

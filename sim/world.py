@@ -52,7 +52,7 @@ from sim.scenarios import FaultSpec, Scenario
 from sim.supervisor import UNIT_FILE, RestartBudget, Supervisor, UnitState, read_unit
 from sim.vicon import ViconEmulator, ViconEmulatorConfig, measured_pose_ned
 from spero_onboard import __version__
-from spero_onboard.config import load_config
+from spero_onboard.config import config_hash, load_config
 from spero_onboard.control.config import ControlConfig
 from spero_onboard.core.states import FlightState
 from spero_onboard.px4.params import default_param_file
@@ -377,6 +377,7 @@ class World:
             env["WATCHDOG_USEC"] = str(round(self.unit.watchdog_s * 1e6))
         self.daemon = DaemonProcess(self.config_path, self.daemon_log, env)
         self.record = SimRecord(scenario=scenario.name, seed=seed, command_delay_ticks=command_delay_ticks)
+        self.record.config_hash = config_hash(self.config_path)
         self._statustexts_seen = [0, 0]
         # the daemon's faults act between two of its ticks (after SPDN), the others where the sensors are built
         self._fault_events: list[tuple[float, FaultSpec, bool]] = []
