@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from sim.profiles import DEFAULT_PROFILE, PROFILES
+from sim.progress import FlightProgress
 from sim.scenarios import SCENARIOS, FaultSpec, Scenario
 
 
@@ -19,6 +22,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="what to fly (default: bidirectional, the paper's flight)",
     )
     parser.add_argument("--seed", type=int, default=1, help="noise and fault seed (same seed, same flight)")
+    parser.add_argument(
+        "--seeds",
+        default=None,
+        metavar="RANGE",
+        help="a campaign: fly every seed of RANGE (e.g. 1-20, or 1,4,7-9) in parallel and write p50 / p95 / worst "
+        "per metric against the paper (OUT/campaign.md, campaign.json, distributions.png; each seed in OUT/seed-N)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=None, help="campaign: local worker processes (default: the CPU count)"
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="campaign: run the flights on this Dask scheduler (e.g. tcp://10.0.0.5:8786) instead of local processes",
+    )
+    parser.add_argument(
+        "--outage",
+        choices=("paced", "charged"),
+        default="paced",
+        help="while no daemon answers (crash, hang, restart): paced = simulated time runs at real-time pace "
+        "(default, SPEC section 6); charged = each restart costs a stated budget of simulated time and the sim "
+        "waits for the new daemon without pacing (deterministic; sim/supervisor.py RestartBudget)",
+    )
     parser.add_argument(
         "--realtime",
         action="store_true",
@@ -68,6 +95,17 @@ def parse_fault(text: str) -> FaultSpec:
     return FaultSpec(name, t_s)
 
 
+@contextlib.contextmanager
+def _progress(args: argparse.Namespace, scenario: Scenario, label: str) -> Iterator[FlightProgress | None]:
+    if args.quiet:
+        yield None
+        return
+    from sim.progress import flight_progress
+
+    with flight_progress(scenario.duration_s, sys.stderr, label) as bar:
+        yield bar
+
+
 def _exit_on_sigterm(signum: int, _frame: object) -> None:
     # unwind (the runner's finally stops the daemon it started) instead of dying with the child left behind
     raise SystemExit(128 + signum)
@@ -83,6 +121,32 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _run_campaign(args: argparse.Namespace, extra: tuple[FaultSpec, ...]) -> int:
+    from sim.campaign import FlightSpec, parse_seeds, run_campaign, table_markdown
+
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as exc:
+        raise SystemExit(f"spero-onboard sim: {exc}") from None
+    if args.realtime:
+        raise SystemExit("spero-onboard sim: --seeds flies in lockstep; --realtime is for one flight")
+    out: Path = args.out or Path("out") / f"campaign-{args.scenario}"
+    spec = FlightSpec(
+        scenario=args.scenario,
+        out_dir=str(out),
+        profile=args.profile,
+        outage=args.outage,
+        command_delay_ticks=args.command_delay_ticks,
+        faults=tuple((f.name, f.t_s) for f in extra),
+    )
+    summary = run_campaign(
+        spec, seeds, workers=args.workers, scheduler=args.scheduler, progress=None if args.quiet else sys.stderr
+    )
+    print(table_markdown(summary))
+    print(f"\n{len(seeds)} flights in {summary.wall_time_s:.1f} s wall ({summary.workers}); outputs in {out}")
+    return 0 if len(summary.passed) == len(summary.seeds) else 1
+
+
 def _run(args: argparse.Namespace) -> int:
     from dataclasses import replace
     from functools import partial
@@ -93,27 +157,28 @@ def _run(args: argparse.Namespace) -> int:
 
     scenario: Scenario = SCENARIOS[args.scenario]()
     extra = tuple(parse_fault(f) for f in args.fault)
+    if args.seeds is not None:
+        return _run_campaign(args, extra)
     if extra:
         scenario = replace(scenario, faults=scenario.faults + extra)
     out: Path | None = args.out
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    progress = None if args.quiet else sys.stderr
     fly = partial(
         run_scenario,
         scenario,
         seed=args.seed,
         realtime=args.realtime,
-        progress=progress,
         command_delay_ticks=args.command_delay_ticks,
         profile=args.profile,
+        outage=args.outage,
     )
-    rec, info = fly(out_dir=out, lift_feedforward=True)
+    with _progress(args, scenario, "flight") as progress:
+        rec, info = fly(out_dir=out, lift_feedforward=True, progress=progress)
     no_ff = None
     if not args.no_compare and scenario.name == "bidirectional" and not extra:
-        if progress is not None:
-            print("\nsecond run, same seed, lift feedforward off ...", file=progress)
-        no_ff, _ = fly(out_dir=None, lift_feedforward=False)
+        with _progress(args, scenario, "same seed, lift feedforward off") as progress:
+            no_ff, _ = fly(out_dir=None, lift_feedforward=False, progress=progress)
     report = build_report(rec, scenario, sim_time_s=info.sim_time_s, no_ff=no_ff, versions=info.versions)
     print()
     print(format_table(report))

@@ -49,6 +49,7 @@ COLUMNS: tuple[str, ...] = (
     "mocap_yaw_rad",
     "fc1_actuator_updates",  # DO_SET_ACTUATOR commands FC1 has applied so far: the daemon's control reaching it
     "kill_switch",  # the pilot's kill switch (1 = engaged)
+    "rotor_torque_n_m",  # the main rotor motor's torque (true)
 )
 
 

@@ -9,6 +9,7 @@ from typing import Any
 
 from sim.record import COLUMNS, SimRecord
 from sim.scenarios import Scenario
+from sim.verdicts import judge, metrics
 from spero_onboard.core.states import FlightState, VtolMode
 from spero_onboard.provenance import provenance
 
@@ -450,7 +451,33 @@ def expectations(
         out.append(px4_transition_bounds(fc2_transitions))
     for fault in rec.faults:
         out.append(Expectation(f"fault {fault['name']} ends safe", bool(fault.get("safe")), str(fault.get("outcome"))))
+    out.extend(supervision(rec, scenario))
+    for bound, value in judge(rec, scenario.bounds):
+        what = f"{bound.metric}({bound.state})" if bound.state else bound.metric
+        out.append(
+            Expectation(
+                f"bound: {what} {'>=' if bound.at_least else '<='} {bound.limit:g}",
+                bound.holds(value),
+                f"measured {value:g}; {bound.why}",
+            )
+        )
     return out
+
+
+def supervision(rec: SimRecord, scenario: Scenario) -> list[Expectation]:
+    """systemd's view: it must not give up on the unit, and restarts no more often than the fault explains
+    (a restart storm fails every scenario)."""
+    sup = rec.supervisor
+    gave_up = sup.get("gave_up")
+    restarts = int(rec.daemon_restarts)
+    return [
+        Expectation("systemd keeps the unit", not gave_up, str(gave_up) if gave_up else f"state {sup.get('state')}"),
+        Expectation(
+            f"daemon restarts at most {scenario.max_restarts}",
+            restarts <= scenario.max_restarts,
+            f"{restarts} restart(s), {sup.get('watchdog_kills', 0)} by the watchdog",
+        ),
+    ]
 
 
 def _breakdown(rec: SimRecord, key: str) -> str:
@@ -491,6 +518,7 @@ def build_report(
         "max_yaw_error_rad": yaw,
         "fc2_vtol_transitions": fc2_transitions,
         "faults": rec.faults,
+        "fault_metrics": metrics(rec),
         "sim_time_s": round(sim_time_s, 3),
         "wall_time_s": round(rec.wall_time_s, 3),
         "daemon_restarts": rec.daemon_restarts,

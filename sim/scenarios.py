@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from sim.pilot import Action
+from sim.verdicts import Bound
 from spero_onboard.core.states import Command, FlightState
 
 S = FlightState
@@ -54,6 +55,8 @@ class Scenario:
     pilot_obeys_flip: bool = True
     require_fw_s: float = 0.0  # > 0: FC2 must fly FW with the quads off at least this long (trimmed flight)
     extra: dict[str, float] = field(default_factory=dict)
+    bounds: tuple[Bound, ...] = ()  # what the fault must respect (sim/verdicts.py); the report checks each
+    max_restarts: int = 0  # daemon restarts the supervisor may make (more: a restart storm, the scenario fails)
 
 
 def _takeoff_and_hover(t0: float) -> list[Action]:
@@ -144,6 +147,35 @@ def trimmed_forward() -> Scenario:
     )
 
 
+# --- bounds (sim/verdicts.py): each with why it is what it is ---------------------------------------------------
+CONTROL = (
+    Bound("max_yaw_error_rad", 0.5, "no loss of yaw control (the report's control bound), through the fault"),
+    Bound("max_altitude_error_m", 0.5, "no loss of altitude control, through the fault"),
+    Bound("ends_safe", 1.0, "ends disarmed on the ground or with the daemon back in control", at_least=True),
+)
+DAEMON_OUTAGE = (
+    Bound("restarts", 1.0, "one fault, one restart: systemd restarts the daemon once", at_least=True),
+    Bound("supervisor_gave_up", 0.0, "systemd must not give up on the unit"),
+    Bound(
+        "uncontrolled_excursion_m",
+        0.3,
+        "FC2 holds position on its own while FC1 keeps its latched values: the vehicle must stay within 0.3 m",
+    ),
+    Bound(
+        "uncontrolled_yaw_excursion_rad",
+        0.5,
+        "yaw must not be lost while the daemon is away (the rotor's latched torque roughly balances its drag)",
+    ),
+)
+#: daemon-crash: RestartSec 0.2 s + the restart (about 1 s on the bench, sim/supervisor.py RestartBudget) + the
+#: daemon's settle 0.2 s + its first actuator tick; 2 s leaves margin for a slower target, and a restart of 3 s
+#: fails it.
+CRASH_UNCONTROLLED_S = 2.0
+#: daemon-hang: up to WatchdogSec (2 s) from the hang to the kill (the last WATCHDOG=1 is at most half the
+#: interval before it), then what a crash costs.
+HANG_UNCONTROLLED_S = 2.0 + CRASH_UNCONTROLLED_S
+
+
 def _fault(
     name: str,
     t_s: float,
@@ -153,6 +185,8 @@ def _fault(
     duration_s: float | None = None,
     obeys_flip: bool = True,
     pilot_delay_s: float = 0.0,
+    bounds: tuple[Bound, ...] = CONTROL,
+    max_restarts: int = 0,
 ) -> Callable[[], Scenario]:
     def make() -> Scenario:
         base = bidirectional()
@@ -166,9 +200,38 @@ def _fault(
             final_state=final,
             faults=(FaultSpec(name, t_s, duration_s),),
             pilot_obeys_flip=obeys_flip,
+            bounds=bounds,
+            max_restarts=max_restarts,
         )
 
     return make
+
+
+def kill() -> Scenario:
+    """The pilot's kill switch in hover: every motor stops (PX4's own kill on both boards, the daemon's KILL
+    with its force-disarm), the vehicle drops to the table or floor and ends disarmed."""
+    actions = [
+        *_takeoff_and_hover(0.0),
+        Action.at(26.0, kill=True),
+        Action.at(31.0, kill=False, arm=False, mode=Command.NULL, climb_stick=-1.0),
+    ]
+    return Scenario(
+        name="kill",
+        description="takeoff, VTOL hover with yaw inputs, the pilot's kill switch at 26 s",
+        duration_s=36.0,
+        actions=tuple(actions),
+        must_visit=(S.VTOL, S.KILL),
+        final_state=S.DISARMED,
+        bounds=(
+            Bound(
+                "kill_to_motors_off_s",
+                0.3,
+                "one RC frame (FC2 streams RC_CHANNELS at 20 Hz; PX4's own kill acts on the receiver's frame), a "
+                "tick, and the motors' 40 ms lag down to 2 % (0.16 s)",
+            ),
+            Bound("ends_safe", 1.0, "ends disarmed on the ground", at_least=True),
+        ),
+    )
 
 
 SCENARIOS: dict[str, Callable[[], Scenario]] = {
@@ -190,14 +253,61 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "cop-rail-stall": _fault("cop-rail-stall", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),
     "mocap-dropout": _fault("mocap-dropout", 41.5, S.DISARMED, (S.DECELERATION_PREPARATION,), duration_s=1.0),
     "mocap-jump": _fault("mocap-jump", 41.5, S.DISARMED, (S.DECELERATION_PREPARATION,)),
-    "fc1-link-loss": _fault("fc1-link-loss", 41.5, None, (S.DECELERATION_PREPARATION,), duration_s=3.0),
+    "fc1-link-loss": _fault(
+        "fc1-link-loss",
+        41.5,
+        None,
+        (S.DECELERATION_PREPARATION,),
+        duration_s=3.0,
+        bounds=(
+            *CONTROL,
+            Bound(
+                "uncontrolled_s",
+                4.5,
+                "the link is down 3 s; control must reach FC1 within 1.5 s of its return (the daemon reopens a "
+                "failed link after [fc1] reconnect_s, 1 s by default)",
+            ),
+        ),
+    ),
     "fc2-link-loss": _fault("fc2-link-loss", 41.5, None, (S.DECELERATION_PREPARATION,), duration_s=3.0),
-    "fc1-reboot": _fault("fc1-reboot", 30.0, None, (S.VTOL,)),
+    "fc1-reboot": _fault(
+        "fc1-reboot",
+        30.0,
+        None,
+        (S.VTOL,),
+        bounds=(
+            *CONTROL,
+            Bound("uncontrolled_s", 4.0, "FC1 is silent for its 3 s reboot; control must be back within 1 s of it"),
+        ),
+    ),
     # FC2 flies the quads: rebooting it in the air drops the vehicle (as a real PX4 would). The scenario
     # reboots it on the ground before arming (the pilot waits for the boards, 5 s later than usual), where the
     # daemon must wait for it, send the origin again once its EKF navigates, and then fly the whole flight.
     "fc2-reboot": _fault("fc2-reboot", 1.0, S.DISARMED, tuple(PAPER_ORDER[1:]), pilot_delay_s=5.0),
-    "daemon-crash": _fault("daemon-crash", 30.0, S.DISARMED, (S.VTOL, S.FORWARD_FLIGHT)),
-    "daemon-hang": _fault("daemon-hang", 30.0, None, (S.VTOL,)),
+    "daemon-crash": _fault(
+        "daemon-crash",
+        30.0,
+        S.DISARMED,
+        (S.VTOL, S.FORWARD_FLIGHT),
+        bounds=(
+            *CONTROL,
+            *DAEMON_OUTAGE,
+            Bound("uncontrolled_s", CRASH_UNCONTROLLED_S, "see sim/scenarios.py CRASH_UNCONTROLLED_S"),
+        ),
+        max_restarts=1,
+    ),
+    "daemon-hang": _fault(
+        "daemon-hang",
+        30.0,
+        S.DISARMED,
+        (S.VTOL, S.FORWARD_FLIGHT),
+        bounds=(
+            *CONTROL,
+            *DAEMON_OUTAGE,
+            Bound("uncontrolled_s", HANG_UNCONTROLLED_S, "see sim/scenarios.py HANG_UNCONTROLLED_S"),
+        ),
+        max_restarts=1,
+    ),
     "gust": _fault("gust", 20.0, S.DISARMED, tuple(PAPER_ORDER[1:])),
+    "kill": kill,
 }

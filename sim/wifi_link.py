@@ -125,7 +125,11 @@ class WifiMocapLink:
                     c["dropped"] += 1
             return
         if self._outage_buffer:  # the outage is over: what the access point kept arrives at once
-            self._arrive(self._buffer_release_s + cfg.latency_min_s, list(self._outage_buffer))
+            release = self._buffer_release_s + cfg.latency_min_s
+            if self._held:  # a frame held back before the outage goes first: one queue, no overtaking
+                self._arrive(release, self._held)
+                self._held = []
+            self._arrive(release, list(self._outage_buffer))
             self._outage_buffer.clear()
         kept = []
         for d in datagrams:

@@ -43,6 +43,7 @@ from sim.pilot import PilotCommand, RcMap, ScriptedPilot
 from sim.plant import Plant
 from sim.plant_config import PLANT_FAULTS
 from sim.profiles import DEFAULT_PROFILE, Profile, Realisation, profile_named
+from sim.progress import FlightProgress
 from sim.px4.fc1 import Fc1Board
 from sim.px4.fc2 import Fc2Board
 from sim.px4.inputs import merge_inputs
@@ -298,6 +299,7 @@ class World:
         daemon_overrides: Mapping[str, Mapping[str, object]] | None = None,
         board_params: Mapping[int, Mapping[str, float]] | None = None,
         transmitter: RcMap | None = None,
+        pin_cpus: bool = True,
     ) -> None:
         """``profile``: the world flown (sim/profiles.py; the mocap link is the profile's unless ``mocap_link``
         is given). ``outage``: while no daemon answers, "paced" runs simulated time at real-time pace (SPEC
@@ -305,12 +307,14 @@ class World:
         simulated time and waits for the new daemon without pacing (deterministic: the suite).
         ``daemon_overrides``: ``{section: {key: value}}`` over the daemon's config (broken systems in tests);
         ``board_params``: parameter overrides per board system id; ``transmitter``: the pilot's channel map
-        (default: the daemon's own ``[rc]``)."""
+        (default: the daemon's own ``[rc]``). ``pin_cpus``: in lockstep on >= 2 cores, give the daemon a core of
+        its own and poll for its answers (off when several flights share the machine: a campaign)."""
         if command_delay_ticks not in (0, 1):
             raise ValueError(f"command_delay_ticks is 0 or 1, got {command_delay_ticks}")
         if outage not in ("paced", "charged"):
             raise ValueError(f"outage is 'paced' or 'charged', got {outage!r}")
         self.outage: Outage = outage
+        self.pin_cpus = pin_cpus
         self.restart_budget = restart_budget or RestartBudget()
         self.profile = profile_named(profile) if isinstance(profile, str) else profile
         self.realisation: Realisation = self.profile.realise(seed)
@@ -397,11 +401,11 @@ class World:
         self._vicon_out: list[bytes] = []  # the Vicon datagrams of the next sensor time, not sent yet
 
     # ------------------------------------------------------------------ the loop
-    def run(self, progress: IO[str] | None = None) -> SimRecord:
+    def run(self, progress: IO[str] | FlightProgress | None = None) -> SimRecord:
         wall0 = time.perf_counter()
         cpus = _cpus()
         affinity = set(cpus) if cpus else None
-        if not self.realtime and len(cpus) >= 2:
+        if not self.realtime and len(cpus) >= 2 and self.pin_cpus:
             self.daemon.cpu = cpus[-1]
             os.sched_setaffinity(0, set(cpus[:-1]))
             self._spin = True
@@ -450,7 +454,7 @@ class World:
                 return
         raise RuntimeError(f"the daemon did not answer the lockstep tick in 30 s; see {self.work_dir / 'daemon.log'}")
 
-    def _loop(self, progress: IO[str] | None, wall0: float) -> None:
+    def _loop(self, progress: IO[str] | FlightProgress | None, wall0: float) -> None:
         """The lockstep: per tick, the sensors of t go out, then SPTK(t); the daemon answers SPDN when its
         commands are in the boards' sockets; the boards collect them at once (so the next tick's frames
         never mix in).
@@ -528,7 +532,7 @@ class World:
                 if delay > 0:
                     time.sleep(delay)
                 self.record.realtime_paced_s += dt
-        if progress is not None:
+        if progress is not None and not hasattr(progress, "update"):
             progress.write("\n")
 
     def _mark_down(self, t: float, why: str) -> None:
@@ -780,6 +784,7 @@ class World:
                 *mocap,
                 float(self.fc1.actuator_commands),
                 1.0 if self._pilot_cmd.kill else 0.0,
+                truth.extras.get("rotor_motor_torque_n_m", 0.0),
             )
         )
 
@@ -788,17 +793,21 @@ class World:
         mode = getattr(self.fc2, "companion_custom_mode", None)
         return -1 if mode is None else int(mode)
 
-    def _progress(self, out: IO[str], t: float, wall0: float) -> None:
+    def _progress(self, out: IO[str] | FlightProgress, t: float, wall0: float) -> None:
         state = self.companion_state()
         name = FlightState(state).name if 0 <= state <= 10 else "—"
         truth = self._truth if self._truth is not None else self.plant.truth()
         sp = self.fc2.setpoint
         ez = truth.pos_ned_m[2] - sp.pos_ned_m[2] if math.isfinite(sp.pos_ned_m[2]) else math.nan
         wall = time.perf_counter() - wall0
-        out.write(
-            f"\r t {t:6.1f} s  {name:26s} rotor {truth.rotor_speed_rad_s:5.1f} rad/s  "
-            f"height {-truth.pos_ned_m[2]:5.2f} m  z err {ez:+.3f} m  ({t / max(wall, 1e-9):4.1f}x)   "
+        status = (
+            f"{name:26s} rotor {truth.rotor_speed_rad_s:5.1f} rad/s  height {-truth.pos_ned_m[2]:5.2f} m  "
+            f"z err {ez:+.3f} m"
         )
+        if hasattr(out, "update"):  # a progress bar (sim/progress.py)
+            out.update(t, status)
+            return
+        out.write(f"\r t {t:6.1f} s  {status}  ({t / max(wall, 1e-9):4.1f}x)   ")
         out.flush()
 
 
@@ -842,7 +851,7 @@ def run_scenario(
     realtime: bool,
     out_dir: Path | None,
     lift_feedforward: bool,
-    progress: IO[str] | None,
+    progress: IO[str] | FlightProgress | None,
     command_delay_ticks: int = 1,
     **world_options: object,
 ) -> tuple[SimRecord, RunInfo]:

@@ -1,0 +1,65 @@
+"""Every verdict of the sim can fail: deliberately broken systems fail the scenario that should catch them.
+
+- the pilot's kill switch not reaching the kill channel (the transmitter sends it on channel 10): neither PX4's
+  own kill nor the daemon's acts, the `kill` scenario's bound on motors-off fails;
+- the daemon's yaw feedback removed (feedforward only, through config: gains scaled to 1e-6, since zero gains
+  are refused by the daemon's own stability check, with stability_margin 0 so it accepts them);
+- the relay forwarding one pose a second (``[mocap] rate_hz = 1``).
+
+The restart taking 3 s and a unit systemd gives up on: tests/sim/test_sim_restart.py."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from sim.pilot import RcMap
+from sim.report import build_report
+from sim.scenarios import SCENARIOS
+from sim.world import run_scenario
+from spero_onboard.control.config import ControlConfig
+from spero_onboard.control.yaw import resolve_yaw_gains
+
+pytestmark = [pytest.mark.sim, pytest.mark.slow]
+
+
+def _report(name: str, **world: Any) -> dict[str, Any]:
+    sc = SCENARIOS[name]()
+    rec, info = run_scenario(sc, seed=1, realtime=False, out_dir=None, lift_feedforward=True, progress=None, **world)
+    return build_report(rec, sc, sim_time_s=info.sim_time_s, no_ff=None, versions={})
+
+
+def _failed(report: dict[str, Any]) -> set[str]:
+    return {e["name"] for e in report["expectations"] if not e["passed"]}
+
+
+def test_the_kill_stops_every_motor_and_a_kill_that_does_not_act_fails() -> None:
+    good = _report("kill")
+    assert good["passed"], _failed(good)
+    assert good["fault_metrics"]["kill_to_motors_off_s"] <= 0.3
+    broken = _report("kill", transmitter=RcMap(kill=10))
+    assert not broken["passed"]
+    assert "bound: kill_to_motors_off_s <= 0.3" in _failed(broken)
+
+
+def _feedforward_only() -> dict[str, dict[str, object]]:
+    g = resolve_yaw_gains(ControlConfig())
+    gains = [g.outer.kp, g.outer.ki, g.inner.kp, g.inner.ki, g.inner.kd]
+    return {"control": {"yaw_gains_explicit": [1e-6 * x for x in gains], "stability_margin": 0.0}}
+
+
+def test_the_daemons_yaw_feedback_removed_fails_the_paper_flight() -> None:
+    broken = _report("bidirectional", daemon_overrides=_feedforward_only())
+    assert not broken["passed"], broken["expectations"]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="FC2's EKF stand-in dead-reckons on the plant's true velocity between vision fixes (sim/px4/ekf.py), so "
+    "1 Hz poses fly as well as 50 Hz ones; it fails once the emulated boards fuse a simulated IMU (branch "
+    "estimator, issue 18 item 1)",
+)
+def test_the_relay_forwarding_one_pose_a_second_fails_the_paper_flight() -> None:
+    broken = _report("bidirectional", daemon_overrides={"mocap": {"rate_hz": 1}})
+    assert not broken["passed"], broken["expectations"]
