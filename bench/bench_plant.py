@@ -4,8 +4,9 @@ Run: .venv/bin/python bench/bench_plant.py [--seconds SIM_S] [--repeats N]
 
 Three cases: the bare plant step in hover (rotor at 80 rad/s, quads, counterbalances working); the
 same in forward flight (the wing model on); and the step plus what the runner adds per step at most
-(truth() every step, one Vicon frame every 5th step). The best of N repeats is reported, as the
-machine may be shared.
+(truth() every step, one Vicon frame every 5th step). Each in the ideal world and in the room profile's
+(sim/profiles.py: turbulence, rotor drag, CG offset, mismatch, 1/rev ripple, battery sag). The best of N
+repeats is reported, as the machine may be shared.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sim.interfaces import PlantInputs
 from sim.plant import Plant
+from sim.plant_config import PlantConfig
+from sim.profiles import ROOM
 from sim.vicon import ViconEmulator, ViconEmulatorConfig
 from spero_onboard.core.params import GRAVITY_M_S2, PAPER
 
@@ -37,8 +40,12 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
+CFG = {"ideal": PlantConfig(), "room": ROOM.realise(1).plant}
+WORLD = ["ideal"]
+
+
 def hover_plant() -> tuple[Plant, PlantInputs]:
-    plant = Plant(seed=1)
+    plant = Plant(cfg=CFG[WORLD[0]], seed=1)
     plant.reset_pose((0.0, 0.0, -2.0), rotor_speed_rad_s=80.0)
     thr = (PAPER.weight_n - PAPER.rotor_lift_n(80.0)) / 4.0 / PAPER.quad_max_thrust_n
     u = PlantInputs(
@@ -53,7 +60,7 @@ def hover_plant() -> tuple[Plant, PlantInputs]:
 
 
 def ff_plant() -> tuple[Plant, PlantInputs]:
-    plant = Plant(seed=1)
+    plant = Plant(cfg=CFG[WORLD[0]], seed=1)
     plant.reset_pose((0.0, 0.0, -20.0), vel_ned_m_s=(15.0, 0.0, 0.0), wing_flip_deg=190.0, wing_latched=True)
     plant.set_fault("gust", True)
     thr = 0.5 * PAPER.mass_kg * GRAVITY_M_S2 / 4.0 / PAPER.quad_max_thrust_n
@@ -85,14 +92,16 @@ def main() -> int:
     n = round(args.seconds / DT)
     print(f"python {platform.python_version()}, nproc {os.cpu_count()}, CPU {cpu_model()}")
     print(f"{n} steps of {DT * 1e3:.0f} ms per repeat, best of {args.repeats}")
-    for label, make, sensors in (
-        ("hover step", hover_plant, False),
-        ("forward-flight step (gust on)", ff_plant, False),
-        ("hover step + truth() + Vicon 100 Hz", hover_plant, True),
-    ):
-        best = min(time_steps(*make(), n, sensors) for _ in range(args.repeats))
-        us = best / n * 1e6
-        print(f"{label:40s} {us:7.1f} us/step   real-time factor at 500 Hz: {DT * 1e6 / us:6.1f}x")
+    for world in ("ideal", "room"):
+        WORLD[0] = world
+        for label, make, sensors in (
+            ("hover step", hover_plant, False),
+            ("forward-flight step (gust on)", ff_plant, False),
+            ("hover step + truth() + Vicon 100 Hz", hover_plant, True),
+        ):
+            best = min(time_steps(*make(), n, sensors) for _ in range(args.repeats))
+            us = best / n * 1e6
+            print(f"{world:5s} {label:40s} {us:7.1f} us/step   real-time factor at 500 Hz: {DT * 1e6 / us:6.1f}x")
     return 0
 
 

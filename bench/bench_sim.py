@@ -15,8 +15,13 @@ the real-time factor, and the per-tick cost of each side:
 - wait: the runner's wall time per tick spent waiting for SPDN after its own work.
 
 Run: ``.venv/bin/python bench/bench_sim.py`` (hover and a 60 s slice of bidirectional), or
-``--scenario hover``; ``--repeats N`` keeps the best run. The targets (issues 3 and 7) are a real-time
-factor of at least 20x; compare figures only on an idle machine (``uptime``).
+``--scenario hover``; ``--repeats N`` keeps the best run; ``--profile room|ideal`` (default room, what
+``spero-onboard sim`` flies). ``--whole`` flies the whole scenario and also prints the real-time factor of the
+whole run, the daemon's start-up included, as report.json's ``wall_time_s`` counts it (issue 18's target:
+>= 20x on bidirectional under room). ``--campaign N`` flies a campaign of N seeds of the first scenario in
+local worker processes (``spero-onboard sim --seeds 1-N``) and prints its wall time against N flights / cores
+at 20x. The targets (issues 3, 7 and 18) are a real-time factor of at least 20x; compare figures only on an
+idle machine (``uptime``).
 """
 
 from __future__ import annotations
@@ -95,12 +100,14 @@ class TimedWorld(World):
             self.ticks = round(self.scenario.duration_s * self.loop_hz)
 
 
-def run_once(name: str, seed: int, delay: int = 1) -> dict[str, float]:
+def run_once(name: str, seed: int, delay: int = 1, profile: str = "room", whole: bool = False) -> dict[str, float]:
     scenario = SCENARIOS[name]()
-    if scenario.duration_s > SLICE_S:
+    if scenario.duration_s > SLICE_S and not whole:
         scenario = dataclasses.replace(scenario, duration_s=SLICE_S)
     with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
-        world = TimedWorld(scenario, seed=seed, work_dir=Path(tmp), lift_feedforward=True, command_delay_ticks=delay)
+        world = TimedWorld(
+            scenario, seed=seed, work_dir=Path(tmp), lift_feedforward=True, command_delay_ticks=delay, profile=profile
+        )
         rec = world.run(None)
     n = max(world.ticks, 1)
     return {
@@ -108,6 +115,7 @@ def run_once(name: str, seed: int, delay: int = 1) -> dict[str, float]:
         "wall_s": world.loop_wall_s,
         "total_wall_s": rec.wall_time_s,
         "rtf": scenario.duration_s / world.loop_wall_s,
+        "whole_rtf": scenario.duration_s / rec.wall_time_s,
         "sim_ms": (world.loop_wall_s - world.wait_s) / n * 1e3,
         "sim_cpu_ms": world.sim_cpu_s / n * 1e3,
         "wait_ms": world.wait_s / n * 1e3,
@@ -125,12 +133,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--command-delay-ticks", type=int, choices=(0, 1), default=1, help="1: pipelined (default); 0: sequential"
     )
+    ap.add_argument("--profile", default="room", choices=("room", "ideal"))
+    ap.add_argument("--whole", action="store_true", help="the whole scenario; also the whole run's real-time factor")
+    ap.add_argument("--campaign", type=int, default=0, metavar="N", help="a campaign of N seeds (local processes)")
     args = ap.parse_args(argv)
     names = args.scenario or list(DEFAULT)
+    if args.campaign:
+        return campaign(names[0], args.campaign, args.profile)
     print(
         f"machine: nproc {os.cpu_count()}, {cpu_model()}, Python {platform.python_version()}, "
         f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, "
-        f"command delay {args.command_delay_ticks} tick ({'pipelined' if args.command_delay_ticks else 'sequential'})"
+        f"command delay {args.command_delay_ticks} tick ({'pipelined' if args.command_delay_ticks else 'sequential'}), "
+        f"profile {args.profile}"
     )
     header = (
         f"{'scenario':14s} {'sim s':>6s} {'wall s':>7s} {'RTF':>6s} {'sim ms/tick':>12s} "
@@ -138,14 +152,34 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(header)
     for name in names:
-        runs = [run_once(name, args.seed, args.command_delay_ticks) for _ in range(max(1, args.repeats))]
+        runs = [
+            run_once(name, args.seed, args.command_delay_ticks, args.profile, args.whole)
+            for _ in range(max(1, args.repeats))
+        ]
         r = min(runs, key=lambda x: x["wall_s"])
         print(
             f"{name:14s} {r['sim_s']:6.1f} {r['wall_s']:7.2f} {r['rtf']:5.1f}x {r['sim_ms']:12.3f} "
             f"{r['sim_cpu_ms']:6.3f} {r['rtt_ms']:15.3f} {r['daemon_ms']:6.3f} {r['wait_ms']:13.3f}"
             + (f"  ({int(r['restarts'])} daemon restarts!)" if r["restarts"] else "")
+            + (f"  whole run {r['total_wall_s']:.2f} s: {r['whole_rtf']:.1f}x" if args.whole else "")
         )
         sys.stdout.flush()
+    return 0
+
+
+def campaign(name: str, n: int, profile: str) -> int:
+    from sim.campaign import FlightSpec, run_campaign
+
+    cores = os.cpu_count() or 1
+    with tempfile.TemporaryDirectory(prefix="spero-bench-campaign-") as tmp:
+        summary = run_campaign(
+            FlightSpec(scenario=name, out_dir=tmp, profile=profile), list(range(1, n + 1)), progress=None
+        )
+    target = n * SCENARIOS[name]().duration_s / 20.0 / cores
+    print(
+        f"campaign {name} x{n} under {profile}: {summary.wall_time_s:.1f} s wall on {summary.workers} "
+        f"(target: {n} flights / {cores} cores at 20x = {target:.1f} s); {len(summary.passed)}/{n} passed"
+    )
     return 0
 
 

@@ -23,6 +23,7 @@ from spero_onboard.core.params import GRAVITY_M_S2, PAPER, VehicleParams
 
 _State = tuple[float, float, float, float, float, float, float, float, float, float, float, float, float, float, float]
 _TWO_PI = 2.0 * math.pi
+DISTURB_EVERY = 5  # the rig's slow disturbances (battery, turbulence) update every 5 steps: 10 ms at 500 Hz
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 
 
@@ -211,6 +212,8 @@ class Plant:
         self.supply_fraction = 1.0  # the battery's voltage over its full-charge value
         self._xf = (0.0, 0.0, 0.0)  # the disturbances' force (NED, N) and moment (body FRD, N m), held per step
         self._xm = (0.0, 0.0, 0.0)
+        self._dsteps = 0  # steps since the reset (the slow disturbances update every DISTURB_EVERY of them)
+        self._dscale = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
         self._last_normal_n = 0.0
         self._diag: tuple[float, ...] = ()
         self._update_step_constants(PlantInputs())
@@ -330,17 +333,29 @@ class Plant:
         tg = self._targets if u is self._targets_for else self._actuator_targets(u)
         tau_cmd, tl, tr, c0, c1, c2, c3, tilt_l, tilt_r, rail, flip = tg
         qmax = p.quad_max_thrust_n
-        if self._disturbed:
-            tau_cmd, tl, tr, c0, c1, c2, c3 = self._disturb_targets(dt, tg, qmax)
-        # main rotor motor torque (bidirectional ESC), counterbalance thrusts, quads: first-order lags
-        self._tau_motor = a * self._tau_motor + b * tau_cmd
-        self._cb_thrust_l = a * self._cb_thrust_l + b * tl
-        self._cb_thrust_r = a * self._cb_thrust_r + b * tr
         q = self._quad
-        q[0] = a * q[0] + b * c0 * qmax
-        q[1] = a * q[1] + b * c1 * qmax
-        q[2] = a * q[2] + b * c2 * qmax
-        q[3] = a * q[3] + b * c3 * qmax
+        if self._disturbed:  # battery sag and motor mismatch scale the targets (factors updated every 5 steps)
+            n = self._dsteps
+            self._dsteps = n + 1
+            if n % DISTURB_EVERY == 0:
+                self._disturb_slow(dt * (DISTURB_EVERY if n else 1), qmax)
+            ks = self._dscale
+            self._tau_motor = a * self._tau_motor + b * tau_cmd * ks[0]
+            self._cb_thrust_l = a * self._cb_thrust_l + b * tl * ks[1]
+            self._cb_thrust_r = a * self._cb_thrust_r + b * tr * ks[2]
+            q[0] = a * q[0] + b * c0 * ks[3]
+            q[1] = a * q[1] + b * c1 * ks[4]
+            q[2] = a * q[2] + b * c2 * ks[5]
+            q[3] = a * q[3] + b * c3 * ks[6]
+        else:
+            # main rotor motor torque (bidirectional ESC), counterbalance thrusts, quads: first-order lags
+            self._tau_motor = a * self._tau_motor + b * tau_cmd
+            self._cb_thrust_l = a * self._cb_thrust_l + b * tl
+            self._cb_thrust_r = a * self._cb_thrust_r + b * tr
+            q[0] = a * q[0] + b * c0 * qmax
+            q[1] = a * q[1] + b * c1 * qmax
+            q[2] = a * q[2] + b * c2 * qmax
+            q[3] = a * q[3] + b * c3 * qmax
         # servos: finite slew (a NaN target: stuck by a fault)
         step_tilt, step_rail, step_flip = self._slew_steps
         if not math.isnan(tilt_l):
@@ -365,13 +380,11 @@ class Plant:
             for i in range(3):
                 tb[i] = ta * tb[i] + sig * g(0.0, 1.0)
 
-    def _disturb_targets(
-        self, dt: float, targets: tuple[float, ...], qmax: float
-    ) -> tuple[float, float, float, float, float, float, float]:
-        """The rig's motors: battery sag and motor mismatch on the actuator targets; the room's turbulence
-        advanced by one step (a first-order Dryden-type filter per axis)."""
+    def _disturb_slow(self, dt: float, qmax: float) -> None:
+        """The rig's slow disturbances, every DISTURB_EVERY steps (``dt``: the time since the last update):
+        battery sag (the load's integral) into the motors' scale factors, and the room's turbulence (a
+        first-order Dryden-type filter per axis; its time constant is seconds, 10 ms updates resolve it)."""
         cfg = self.cfg
-        tau, tl, tr, c0, c1, c2, c3 = targets[:7]
         q = self._quad
         load = (q[0] + q[1] + q[2] + q[3]) / (4.0 * qmax)
         self._load_integral_s += load * dt
@@ -380,6 +393,15 @@ class Plant:
         self.supply_fraction = v
         v2 = v * v
         qs, cs = cfg.quad_thrust_scale, cfg.cb_thrust_scale
+        self._dscale = (
+            cfg.rotor_torque_scale * v,
+            cs[0] * v2,
+            cs[1] * v2,
+            qs[0] * v2 * qmax,
+            qs[1] * v2 * qmax,
+            qs[2] * v2 * qmax,
+            qs[3] * v2 * qmax,
+        )
         sig = cfg.turbulence_sigma_ned_m_s
         if sig[0] > 0.0 or sig[1] > 0.0 or sig[2] > 0.0:
             st = self._s
@@ -392,15 +414,6 @@ class Plant:
             tb[0] = ta * tb[0] + sig[0] * k * g(0.0, 1.0)
             tb[1] = ta * tb[1] + sig[1] * k * g(0.0, 1.0)
             tb[2] = ta * tb[2] + sig[2] * k * g(0.0, 1.0)
-        return (
-            tau * cfg.rotor_torque_scale * v,
-            tl * cs[0] * v2,
-            tr * cs[1] * v2,
-            c0 * qs[0] * v2,
-            c1 * qs[1] * v2,
-            c2 * qs[2] * v2,
-            c3 * qs[3] * v2,
-        )
 
     def _disturbance_loads(self) -> None:
         """The disturbances' force (NED) and moment (body) over the next step, from the state at its start:

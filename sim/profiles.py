@@ -69,16 +69,15 @@ class Profile:
 
     def realise(self, seed: int) -> Realisation:
         """This profile's world for ``seed``: the vehicle's drawn quantities and the room's settings."""
+        # every draw is made whatever its sigma, so switching one disturbance off (bench/disturbances.py) leaves
+        # the others' draws as they were
         rng = random.Random(f"profile-{self.name}-{seed}")
-        cg = tuple(round(rng.gauss(0.0, s), 5) if s > 0.0 else 0.0 for s in self.cg_offset_sigma_frd_m)
+        cg = tuple(round(rng.gauss(0.0, 1.0) * s, 5) + 0.0 for s in self.cg_offset_sigma_frd_m)
         ts, ks = self.thrust_mismatch_sigma, self.torque_mismatch_sigma
 
         def factors(n: int, sigma: float) -> tuple[float, ...]:
             # each draw clipped to 3 sigma: a motor 10 % off would be replaced, not flown
-            return tuple(
-                round(1.0 + max(-3.0 * sigma, min(3.0 * sigma, rng.gauss(0.0, sigma))), 5) if sigma > 0 else 1.0
-                for _ in range(n)
-            )
+            return tuple(round(1.0 + max(-3.0, min(3.0, rng.gauss(0.0, 1.0))) * sigma, 5) for _ in range(n))
 
         quad_thrust = factors(4, ts)
         quad_torque = factors(4, ks)

@@ -50,6 +50,8 @@ COLUMNS: tuple[str, ...] = (
     "fc1_actuator_updates",  # DO_SET_ACTUATOR commands FC1 has applied so far: the daemon's control reaching it
     "kill_switch",  # the pilot's kill switch (1 = engaged)
     "rotor_torque_n_m",  # the main rotor motor's torque (true)
+    "quad_yaw_torque_n_m",  # the quads' yaw moment (FC2's yaw control, the paper's "assist")
+    "cb_yaw_torque_n_m",  # the counterbalances' yaw torque (the daemon's yaw control)
 )
 
 

@@ -9,8 +9,9 @@ Metrics:
 
 - ``uncontrolled_s``: the longest airborne span without an actuator update reaching FC1 (``DO_SET_ACTUATOR``
   applied): the daemon's control of the rotor and counterbalances interrupted.
-- ``uncontrolled_excursion_m`` / ``uncontrolled_yaw_excursion_rad``: how far the vehicle moved (3-D) and
-  turned from where it was when that span began, during it.
+- ``uncontrolled_excursion_m`` / ``uncontrolled_yaw_excursion_rad``: how far the vehicle's position error
+  (3-D) and yaw error against FC2's setpoint moved from what they were when that span began, during it (what
+  the pilot commanded meanwhile, and FC2 flew on its own, is no excursion).
 - ``restarts``: the daemon's restarts by the supervisor; ``supervisor_gave_up``: 1 when systemd gave up.
 - ``max_altitude_error_m`` / ``max_yaw_error_rad`` / ``max_position_error_m``: the true pose against FC2's
   setpoint, airborne (position: horizontal).
@@ -19,6 +20,9 @@ Metrics:
 - ``ends_safe``: 1 when the flight ends disarmed on the ground or with the daemon back in control (a state
   other than DISARMED or KILL, FC1's actuators updated in the last 0.5 s), else 0.
 - ``fault_to_state_s``: from the fault to the first entry of the bound's ``state`` (NaN: never).
+- ``hover_quad_yaw_n_m``: the quads' mean |yaw moment| over phase (b) (hover): in VTOL the counterbalances
+  carry yaw (the paper: "yaw is controlled by the counterbalances"), the quads' small yaw moment is the assist;
+  quads that carry the rotor's drag reaction themselves mean the daemon's yaw loop is not doing its work.
 """
 
 from __future__ import annotations
@@ -66,7 +70,11 @@ def uncontrolled(rec: SimRecord, start: int) -> dict[str, float]:
     t = rec.column("t_s")
     updates = rec.column("fc1_actuator_updates")
     landed = rec.column("landed")
-    x, y, z, yaw = rec.column("x_m"), rec.column("y_m"), rec.column("z_m"), rec.column("yaw_rad")
+    # errors against FC2's setpoint: what the pilot commands meanwhile (FC2 flies it on its own) is no excursion
+    ex = [a - b for a, b in zip(rec.column("x_m"), rec.column("sp_x_m"), strict=True)]
+    ey = [a - b for a, b in zip(rec.column("y_m"), rec.column("sp_y_m"), strict=True)]
+    ez = [a - b for a, b in zip(rec.column("z_m"), rec.column("sp_z_m"), strict=True)]
+    eyaw = [_wrap(a - b) for a, b in zip(rec.column("yaw_rad"), rec.column("sp_yaw_rad"), strict=True)]
     best = (0.0, start, start)  # (length, first tick, last tick)
     last_i = start
     for i in range(start, len(t)):
@@ -77,8 +85,8 @@ def uncontrolled(rec: SimRecord, start: int) -> dict[str, float]:
     length, a, b = best
     exc = turn = 0.0
     for i in range(a, b + 1):
-        exc = max(exc, math.dist((x[i], y[i], z[i]), (x[a], y[a], z[a])))
-        turn = max(turn, abs(_wrap(yaw[i] - yaw[a])))
+        exc = max(exc, math.dist((ex[i], ey[i], ez[i]), (ex[a], ey[a], ez[a])))
+        turn = max(turn, abs(_wrap(eyaw[i] - eyaw[a])))
     return {
         "uncontrolled_s": round(length, 3),
         "uncontrolled_from_s": round(t[a], 3) if t else 0.0,
@@ -140,7 +148,16 @@ def metrics(rec: SimRecord) -> dict[str, Any]:
     out["max_position_error_m"] = round(max((math.hypot(x[i] - sx[i], y[i] - sy[i]) for i in air), default=0.0), 4)
     out["kill_to_motors_off_s"] = kill_to_motors_off(rec, start)
     out["ends_safe"] = ends_safe(rec)
+    out["hover_quad_yaw_n_m"] = hover_quad_yaw(rec)
     return out
+
+
+def hover_quad_yaw(rec: SimRecord) -> float:
+    from sim.report import hover_indices
+
+    idx = hover_indices(rec)
+    qy = rec.column("quad_yaw_torque_n_m")
+    return round(sum(abs(qy[i]) for i in idx) / len(idx), 5) if idx else math.nan
 
 
 def fault_to_state(rec: SimRecord, state: str) -> float:

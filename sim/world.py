@@ -593,6 +593,8 @@ class World:
             if sup.request_start(t):
                 daemon.start()
                 self.record.events.append((t, "sim", f"systemd restarts the daemon (restart {sup.restarts})"))
+                if self._outage_since is not None:  # back in control = this daemon's first command reaching FC1
+                    self._outage_since = (self._outage_since[0], self.fc1.actuator_commands)
                 if self.outage == "charged":
                     self._resume_at = t + self.restart_budget.total_s
             else:
@@ -785,6 +787,8 @@ class World:
                 float(self.fc1.actuator_commands),
                 1.0 if self._pilot_cmd.kill else 0.0,
                 truth.extras.get("rotor_motor_torque_n_m", 0.0),
+                truth.extras.get("quad_yaw_torque_n_m", 0.0),
+                truth.extras.get("cb_yaw_torque_n_m", 0.0),
             )
         )
 
@@ -888,7 +892,7 @@ def run_scenario(
             )
             rec = world.run(progress)
             files = []
-    _judge_faults(rec)
+    judge_faults(rec)
     info = RunInfo(sim_time_s=scenario.duration_s, files=files, versions={"spero-onboard": __version__})
     return rec, info
 
@@ -903,7 +907,7 @@ def _collect_tlog(log_dir: Path, dest: Path) -> Path:
     return dest
 
 
-def _judge_faults(rec: SimRecord) -> None:
+def judge_faults(rec: SimRecord) -> None:
     """Each fault's outcome: the states entered after it, and whether the flight ended safe."""
     seq = rec.state_sequence()
     for fault in rec.faults:

@@ -19,7 +19,7 @@ from sim.report import build_report
 from sim.scenarios import SCENARIOS, FaultSpec, Scenario
 from sim.supervisor import UNIT_FILE, RestartBudget, read_unit
 from sim.verdicts import metrics
-from sim.world import World
+from sim.world import World, judge_faults
 from spero_onboard.core.states import FlightState
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
@@ -43,7 +43,7 @@ def _scenario(fault: str) -> Scenario:
 
 def _fly(tmp_path: Path, scenario: Scenario, **kw: object) -> World:
     world = World(scenario, seed=3, work_dir=tmp_path, lift_feedforward=False, outage="charged", **kw)
-    world.run(None)
+    judge_faults(world.run(None))  # what run_scenario does after the flight: each fault's outcome
     return world
 
 
@@ -121,6 +121,7 @@ def test_the_paced_outage_runs_on_the_wall_clock_and_the_daemon_comes_back(tmp_p
     sc = _scenario("daemon-crash")
     world = World(sc, seed=3, work_dir=tmp_path, lift_feedforward=False)
     rec = world.run(None)
+    judge_faults(rec)
     assert world.supervisor.restarts == 1
     assert rec.realtime_paced_s > 0.0
     assert any(src == "sim" and "back in control" in text for _t, src, text in rec.events), rec.events
