@@ -251,11 +251,14 @@ def write_distributions(summary: CampaignSummary, path: Path) -> Path:
 def _local_results(
     spec: FlightSpec, seeds: Sequence[int], workers: int
 ) -> Iterable[tuple[int, dict[str, Any] | BaseException]]:
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers)
+    try:
         futures = {pool.submit(fly_seed, spec, s): s for s in seeds}
         for fut in as_completed(futures):
             exc = fut.exception()
             yield futures[fut], exc if exc is not None else fut.result()
+    finally:  # stopped early (Ctrl-C, SIGTERM): the flights not started yet are not started
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _dask_results(

@@ -37,6 +37,10 @@ class _NoProcess:
 
     starts = 1
     cpu: int | None = None
+    pid: int | None = None
+
+    def exit_status(self) -> int | None:
+        return None
 
     def start(self) -> None:
         pass
@@ -95,7 +99,9 @@ class StandInWorld(World):
 
 def _fly(tmp_path: Path, delay: int) -> StandInWorld:
     scenario = dataclasses.replace(SCENARIOS["hover"](), duration_s=N_TICKS * 0.01, faults=())
-    world = StandInWorld(scenario, seed=1, work_dir=tmp_path, lift_feedforward=False, command_delay_ticks=delay)
+    world = StandInWorld(
+        scenario, seed=1, work_dir=tmp_path, lift_feedforward=False, command_delay_ticks=delay, profile="ideal"
+    )
     world.setup_stand_in()
     world.run(None)
     return world
