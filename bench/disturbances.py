@@ -72,11 +72,21 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {name} | " + " | ".join(f"{mean[name][k]:.4f}" for k in AXES) + " |")
     print()
     room = mean["room (all)"]
+    ideal = mean["ideal (none)"]
     for k in AXES:
         drops = {n: room[k] - mean[f"room without {n}"][k] for n in OFF}
         top = max(drops, key=lambda n: drops[n])
         share = drops[top] / room[k] if room[k] > 0 else 0.0
-        print(f"- {k}: dominated by {top} (switching it off lowers it by {drops[top]:.4f}, {share:.0%} of the room's)")
+        if room[k] <= 1.25 * ideal[k]:  # no higher than the ideal world's: the disturbances do not set it
+            print(
+                f"- {k}: not set by the disturbances: the ideal world's is {ideal[k]:.4f}, the room's {room[k]:.4f} "
+                f"(the largest drop, {top} off, {drops[top]:.4f})"
+            )
+        else:
+            print(
+                f"- {k}: dominated by {top} (switching it off lowers it by {drops[top]:.4f}, {share:.0%} of the "
+                f"room's; the ideal world's is {ideal[k]:.4f})"
+            )
     return 0
 
 

@@ -54,7 +54,7 @@ class FlightSpec:
 
     scenario: str
     out_dir: str
-    profile: str = "room"
+    profile: str | None = None  # None: the scenario's own, else sim/profiles.py DEFAULT_PROFILE
     outage: str = "paced"
     command_delay_ticks: int = 1
     faults: tuple[tuple[str, float], ...] = ()
@@ -309,7 +309,11 @@ def run_campaign(
     finally:
         if progress is None:
             stream.close()
-    summary = summarise(spec.scenario, spec.profile, reports)
+    from sim.profiles import DEFAULT_PROFILE
+    from sim.scenarios import SCENARIOS
+
+    profile = spec.profile or SCENARIOS[spec.scenario]().profile or DEFAULT_PROFILE
+    summary = summarise(spec.scenario, profile, reports)
     for seed, err in errors.items():
         summary.seeds.append(seed)
         summary.failed[seed] = [err]

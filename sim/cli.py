@@ -67,10 +67,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     parser.add_argument(
         "--profile",
-        default=DEFAULT_PROFILE,
+        default=None,
         choices=sorted(PROFILES),
-        help="the world flown: room (default: the rig's turbulence, CG offset, motor mismatch, rotor ripple, "
-        "battery sag, mocap over WiFi) or ideal (none of them); see sim/profiles.py",
+        help=f"the world flown: room (the default, {DEFAULT_PROFILE!r} unless the scenario names its own: the rig's "
+        "turbulence, CG offset, motor mismatch, rotor ripple, battery sag, mocap over WiFi) or ideal (none of "
+        "them); see sim/profiles.py",
     )
     parser.add_argument(
         "--command-delay-ticks",

@@ -439,8 +439,14 @@ class Plant:
         wn, we, wd = self._wind_now
         an, ae, ad = s[3] - wn, s[4] - we, s[5] - wd
         kd = cfg.rotor_drag_s_per_m * thrust
-        fx = -kd * (r00 * an + r10 * ae + r20 * ad)
-        fy = -kd * (r01 * an + r11 * ae + r21 * ad)
+        ub = r00 * an + r10 * ae + r20 * ad
+        vb = r01 * an + r11 * ae + r21 * ad
+        sp2 = ub * ub + vb * vb
+        vmax = cfg.rotor_drag_max_air_speed_m_s
+        if sp2 > vmax * vmax:  # beyond the linear model's range the force stays at its value there
+            kd *= vmax / math.sqrt(sp2)
+        fx = -kd * ub
+        fy = -kd * vb
         if cfg.rotor_imbalance_kg_m > 0.0 or cfg.rotor_lift_1p_fraction > 0.0:
             c, sn = math.cos(s[13]), math.sin(s[13])
             f1 = cfg.rotor_imbalance_kg_m * omega * omega

@@ -84,6 +84,9 @@ class PlantConfig:
     # Rotor drag (blade flapping / induced drag of the lifting rotors): a horizontal body force
     # -k * (quad thrust + rotor lift) * v_air (body x and y), k in s/m (N per N of thrust per m/s).
     rotor_drag_s_per_m: float = 0.0
+    # The linear rotor-drag model holds at the speeds it is identified at (a few m/s); beyond this air speed the
+    # force stays at its value there (an assumption: open-air flight at 20 m/s is not the room's).
+    rotor_drag_max_air_speed_m_s: float = 5.0
     # The CG relative to the thrust centre (the rotor axis with the rail forward, the counterbalances' torque
     # centre and the quads' centre, which the design aligns; the mocap body's origin sits there too): the
     # quads' and rotor's lift then pitch/roll the body and the counterbalances' forward force yaws it.
@@ -135,6 +138,7 @@ class PlantConfig:
             "turbulence_length_m": self.turbulence_length_m,
             "turbulence_min_speed_m_s": self.turbulence_min_speed_m_s,
             "rotor_torque_scale": self.rotor_torque_scale,
+            "rotor_drag_max_air_speed_m_s": self.rotor_drag_max_air_speed_m_s,
         }
         for name, values in (
             ("quad_thrust_scale", self.quad_thrust_scale),

@@ -57,6 +57,7 @@ class Scenario:
     extra: dict[str, float] = field(default_factory=dict)
     bounds: tuple[Bound, ...] = ()  # what the fault must respect (sim/verdicts.py); the report checks each
     max_restarts: int = 0  # daemon restarts the supervisor may make (more: a restart storm, the scenario fails)
+    profile: str | None = None  # the world it flies unless told otherwise (None: sim/profiles.py DEFAULT_PROFILE)
 
 
 def _takeoff_and_hover(t0: float) -> list[Action]:
@@ -144,6 +145,9 @@ def trimmed_forward() -> Scenario:
         must_visit=(S.VTOL, S.FORWARD_FLIGHT, S.VTOL_INITIATION, S.VTOL),
         open_air=True,
         require_fw_s=10.0,
+        # open air, not the room: and the plant has no lateral-directional aerodynamics in FW (no weathercock,
+        # no roll or yaw control: sim/README.md, "Limits"), so the room's CG offset would yaw it away there
+        profile="ideal",
     )
 
 

@@ -291,7 +291,7 @@ class World:
         lift_feedforward: bool,
         realtime: bool = False,
         command_delay_ticks: int = 1,
-        profile: Profile | str = DEFAULT_PROFILE,
+        profile: Profile | str | None = None,
         mocap_link: MocapLink | None = None,
         outage: Outage = "paced",
         restart_budget: RestartBudget | None = None,
@@ -316,6 +316,8 @@ class World:
         self.outage: Outage = outage
         self.pin_cpus = pin_cpus
         self.restart_budget = restart_budget or RestartBudget()
+        if profile is None:
+            profile = scenario.profile or DEFAULT_PROFILE
         self.profile = profile_named(profile) if isinstance(profile, str) else profile
         self.realisation: Realisation = self.profile.realise(seed)
         self.scenario = scenario

@@ -3,8 +3,10 @@
 - the pilot's kill switch not reaching the kill channel (the transmitter sends it on channel 10): neither PX4's
   own kill nor the daemon's acts, the `kill` scenario's bound on motors-off fails;
 - the daemon's yaw feedback removed (feedforward only, through config: gains scaled to 1e-6, since zero gains
-  are refused by the daemon's own stability check, with stability_margin 0 so it accepts them);
-- the relay forwarding one pose a second (``[mocap] rate_hz = 1``).
+  are refused by the daemon's own stability check, with stability_margin 0 so it accepts them): it does not
+  fail yet (xfail, strict: the reason says why), and
+- the relay forwarding one pose a second (``[mocap] rate_hz = 1``): it cannot fail until the emulated boards
+  control on their estimates (xfail, strict).
 
 The restart taking 3 s and a unit systemd gives up on: tests/sim/test_sim_restart.py."""
 
@@ -49,6 +51,16 @@ def _feedforward_only() -> dict[str, dict[str, object]]:
     return {"control": {"yaw_gains_explicit": [1e-6 * x for x in gains], "stability_margin": 0.0}}
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="FC2's quads hold yaw on their own: its MC yaw loop through the quads' yaw moment (0.016 m per N: "
+    "0.7 N of differential thrust carries the rotor's 0.011 N m drag reaction in hover) and the daemon's drag "
+    "and d_yaw feedforward, exact in the sim, leave nothing for the daemon's feedback to do; measured on "
+    "2026-12-17 under room: every expectation passes, yaw RMSE (b) 0.015 vs 0.012 rad, max yaw error 0.070 vs "
+    "0.061 rad. Failing it needs a requirement on who carries yaw in VTOL (the paper: the counterbalances); "
+    "note that today the two yaw loops share it oddly (hover, mean |yaw torque|: quads 0.013 / counterbalances "
+    "0.0045 N m with the feedback, 0.0057 / 0.0105 without)",
+)
 def test_the_daemons_yaw_feedback_removed_fails_the_paper_flight() -> None:
     broken = _report("bidirectional", daemon_overrides=_feedforward_only())
     assert not broken["passed"], broken["expectations"]

@@ -28,8 +28,8 @@ def test_percentiles_and_worst() -> None:
     assert percentile([1.0, 2.0, 3.0, 4.0], 50) == 2.5
     assert percentile([1.0, 2.0, 3.0, 4.0, math.nan], 95) == pytest.approx(3.85)
     m = MetricSummary("t", [3.0, 4.4, 5.5], paper=4.2, worst_is_far_from_paper=True).compute()
-    assert m.worst == 5.5
-    assert m.within_paper == pytest.approx(2 / 3)
+    assert m.worst == 5.5  # the farthest from the paper's 4.2 s
+    assert m.within_paper == pytest.approx(1 / 3)  # within 25 % of it: 4.4 only
     r = MetricSummary("x", [0.01, 0.09, 0.05], paper=0.074).compute()
     assert r.worst == 0.09
     assert r.within_paper == pytest.approx(2 / 3)

@@ -51,6 +51,7 @@ def test_same_seed_same_flight_and_another_seed_differs() -> None:
     reports = [build_report(r, scenario, sim_time_s=25.0, no_ff=None, versions={}) for r in (a, b, c)]
     for r in reports:
         r.pop("wall_time_s")
+        r.pop("provenance")  # the config hash is of the daemon's config as written: this run's ports and folders
     assert reports[0] == reports[1]
     assert reports[0]["rmse"] != reports[2]["rmse"]
 

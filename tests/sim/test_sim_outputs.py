@@ -9,19 +9,33 @@ from pathlib import Path
 
 import pytest
 
+from spero_onboard import __version__
 from spero_onboard.cli import main
+from spero_onboard.config import config_hash
+from spero_onboard.provenance import git_commit
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
 
 def test_sim_out_dir_has_report_tlog_and_plots(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out"
-    rc = main(["sim", "--scenario", "hover", "--seed", "2", "--quiet", "--out", str(out)])
-    printed = capsys.readouterr().out
+    rc = main(["sim", "--scenario", "hover", "--seed", "2", "--out", str(out)])
+    captured = capsys.readouterr()
+    printed = captured.out
     report = json.loads((out / "report.json").read_text())
     assert rc == (0 if report["passed"] else 1)
     assert report["scenario"] == "hover"
     assert report["seed"] == 2
+    # the world flown, named; where the report came from (issue 15): version, the checkout's commit, the config
+    assert report["profile"]["name"] == "room"
+    prov = report["provenance"]
+    assert prov["version"] == __version__
+    assert prov["git_commit"] == git_commit()
+    assert prov["config_hash"] == config_hash(out / "run" / "daemon.toml")
+    # the progress, as plain lines when stderr is not a terminal: one every 10 s of simulated time
+    lines = [ln for ln in captured.err.splitlines() if ln.startswith("  t ")]
+    assert len(lines) >= 6, captured.err
+    assert "/ 60 s" in lines[0]
     assert [s["state"] for s in report["states"]][:4] == ["DISARMED", "ARMED", "ROTOR_SPIN_UP", "VTOL"]
     assert "forward transition (s)" in printed  # the table against the paper
     for name in ("trajectory.png", "errors.png", "timeline.png", "trace.json"):
