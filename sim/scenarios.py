@@ -171,10 +171,10 @@ DAEMON_OUTAGE = (
         "yaw must not be lost while the daemon is away (the rotor's latched torque roughly balances its drag)",
     ),
 )
-#: daemon-crash: RestartSec 0.2 s + the restart (about 1 s on the bench, sim/supervisor.py RestartBudget) + the
-#: daemon's settle 0.2 s + its first actuator tick; 2 s leaves margin for a slower target, and a restart of 3 s
-#: fails it.
-CRASH_UNCONTROLLED_S = 2.0
+#: daemon-crash: RestartSec 0.2 s + the restart (1.86 s end to end on the 2-core dev machine, sim/supervisor.py
+#: RestartBudget) + the daemon's settle 0.2 s + its first actuator tick = 2.3 s; 3 s leaves 0.7 s for a slower
+#: machine, and a restart of 3 s fails it. (On the rig the figure to hold is the Pi's restart: the timing bench.)
+CRASH_UNCONTROLLED_S = 3.0
 #: daemon-hang: up to WatchdogSec (2 s) from the hang to the kill (the last WATCHDOG=1 is at most half the
 #: interval before it), then what a crash costs.
 HANG_UNCONTROLLED_S = 2.0 + CRASH_UNCONTROLLED_S

@@ -142,19 +142,23 @@ class UnitState(Enum):
 class RestartBudget:
     """What one restart costs, charged in simulated time when the sim does not pace the outage in real time.
 
-    Per phase of the new daemon's start before its first tick. The defaults were measured on this project's
-    2-core x86 machine under load (``python -c pass`` 0.06-0.10 s, ``python -X importtime`` of the daemon's
-    modules 0.76 s); a Pi 4 is slower: replace them with the restart bench's figure on the target. The daemon's
-    own settle (``[daemon] settle_s``) is not charged here: it runs in simulated time once the daemon ticks."""
+    Per phase of the new daemon's start before its first tick, measured on this project's 2-core x86 machine
+    (AMD EPYC, virtualised) on 2026-12-17: ``python -c pass`` 0.06-0.10 s, ``python -X importtime`` of the
+    daemon's modules 0.76 s, and the whole start end to end 1.86 s (the paced daemon-crash scenario at load
+    1.5: 2.26 s without control, less RestartSec and the settle); config and links are estimates and the rest
+    of that end-to-end figure is charged as ``rest_s``. A Pi 4 is slower: replace these with the restart
+    bench's figure on the target. The daemon's own settle (``[daemon] settle_s``) is not charged here: it runs
+    in simulated time once the daemon ticks."""
 
     interpreter_s: float = 0.08  # the Python interpreter's start
     imports_s: float = 0.76  # importing spero_onboard's daemon modules (pymavlink, zenoh, numpy)
-    config_s: float = 0.05  # reading and validating the config, the stability check
-    links_s: float = 0.05  # opening both FC links and the mocap socket
+    config_s: float = 0.05  # reading and validating the config, the stability check (estimate)
+    links_s: float = 0.05  # opening both FC links and the mocap socket (estimate)
+    rest_s: float = 0.92  # the rest of the measured 1.86 s to the first answered tick (build_core, logs, lockstep)
 
     @property
     def total_s(self) -> float:
-        return self.interpreter_s + self.imports_s + self.config_s + self.links_s
+        return self.interpreter_s + self.imports_s + self.config_s + self.links_s + self.rest_s
 
     def phases(self) -> dict[str, float]:
         return {
@@ -162,6 +166,7 @@ class RestartBudget:
             "imports_s": self.imports_s,
             "config_s": self.config_s,
             "links_s": self.links_s,
+            "rest_s": self.rest_s,
         }
 
 

@@ -77,11 +77,13 @@ def test_kill_9_mid_vtol_restart_costs_exactly_its_budget_and_repeats(tmp_path: 
 
 def test_a_restart_taking_3_s_fails_the_verdict(tmp_path: Path) -> None:
     sc = _scenario("daemon-crash")
-    world = _fly(tmp_path, sc, restart_budget=RestartBudget(imports_s=3.0))
+    slow = RestartBudget(imports_s=1.9)  # the whole start 3 s instead of 1.86 s
+    assert slow.total_s == pytest.approx(3.0)
+    world = _fly(tmp_path, sc, restart_budget=slow)
     report = build_report(world.record, sc, sim_time_s=sc.duration_s, no_ff=None, versions={})
     failed = {e["name"] for e in report["expectations"] if not e["passed"]}
     assert not report["passed"]
-    assert "bound: uncontrolled_s <= 2" in failed, failed
+    assert "bound: uncontrolled_s <= 3" in failed, failed
 
 
 def test_a_unit_systemd_gives_up_on_fails_the_verdict(tmp_path: Path) -> None:
