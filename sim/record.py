@@ -52,6 +52,19 @@ COLUMNS: tuple[str, ...] = (
     "est_pitch_rad",
     "est_yaw_rad",  # FC2's estimated attitude (ATTITUDE)
     "est_xy_valid",  # 1.0 while FC2's local position is valid (fusing or dead-reckoning within EKF2_NOAID_TOUT)
+    # the pose as the mocap captured it (the body object, noise and marker lever arm included; NaN when occluded):
+    # what the paper's error figure measures against the pilot's command
+    "mocap_x_m",
+    "mocap_y_m",
+    "mocap_z_m",
+    "mocap_roll_rad",
+    "mocap_pitch_rad",
+    "mocap_yaw_rad",
+    "fc1_actuator_updates",  # DO_SET_ACTUATOR commands FC1 has applied so far: the daemon's control reaching it
+    "kill_switch",  # the pilot's kill switch (1 = engaged)
+    "rotor_torque_n_m",  # the main rotor motor's torque (true)
+    "quad_yaw_torque_n_m",  # the quads' yaw moment (FC2's yaw control, the paper's "assist")
+    "cb_yaw_torque_n_m",  # the counterbalances' yaw torque (the daemon's yaw control)
 )
 
 
@@ -66,6 +79,12 @@ class SimRecord:
     daemon_restarts: int = 0
     realtime_paced_s: float = 0.0
     command_delay_ticks: int = 1  # lockstep: ticks between a daemon command's computation and its effect
+    profile: dict[str, object] = field(default_factory=dict)  # the world flown (sim/profiles.py summary)
+    supervisor: dict[str, object] = field(default_factory=dict)  # systemd's view (sim/supervisor.py summary)
+    mocap_link: dict[str, int] = field(default_factory=dict)  # the mocap link's counters
+    outage: str = "paced"  # how a daemon outage was timed: "paced" (real time) or "charged" (restart budget)
+    restart_budget: dict[str, float] = field(default_factory=dict)  # outage="charged": the budget per phase
+    config_hash: str = ""  # sha256 of the daemon's config file as the sim wrote it for this flight
 
     def column(self, name: str) -> list[float]:
         i = COLUMNS.index(name)
@@ -97,6 +116,8 @@ class SimRecord:
             "seed": self.seed,
             "faults": self.faults,
             "command_delay_ticks": self.command_delay_ticks,
+            "profile": self.profile,
+            "supervisor": self.supervisor,
         }
         path.write_text(json.dumps(data, separators=(",", ":")))
 
@@ -110,6 +131,8 @@ class SimRecord:
         rec.events = [(float(t), str(s), str(x)) for t, s, x in data["events"]]
         rec.faults = list(data.get("faults", []))
         rec.command_delay_ticks = int(data.get("command_delay_ticks", 0))  # traces before it existed: 0
+        rec.profile = dict(data.get("profile", {}))
+        rec.supervisor = dict(data.get("supervisor", {}))
         return rec
 
 

@@ -594,6 +594,10 @@ class Px4Board:
         elif now_s - self._still_since_s >= p.get("LNDMC_TRIG_TIME", LNDMC_TRIG_TIME_S):
             self._land_detected = True
 
+    def discard_queued(self) -> None:
+        """Drop what was queued for the next ``flush`` (the sim's daemon is down: nobody would read it)."""
+        self._out.clear()
+
     def flush(self) -> None:
         """Send the queued messages, bundled into datagrams (dropped while the link is down)."""
         out = self._out
