@@ -3,12 +3,17 @@ scripted pilot around the daemon, which runs unchanged as its own process (``spe
 
 One synchronisation per daemon tick (docs/ARCHITECTURE.md, "Lockstep"): the runner sends every sensor
 datagram for time t, then the tick ``SPTK(t)``; on ``SPDN(t)`` it collects the daemon's frames in a fixed
-order (FC1, FC2). Pipelined (the default, ``command_delay_ticks=1``): while the daemon computes tick t the
-runner records the row for t, has the boards handle tick t - dt's commands, steps the plant to t + dt
-(zero-order hold, 500 Hz RK4 sub-steps) and builds the sensors of t + dt, so a command computed at t acts
-over [t + dt, t + 2 dt]: the one tick of delay the sampled-stability check assumes. Sequential
-(``command_delay_ticks=0``): the runner waits for tick t's commands before it steps; they act over
-[t, t + dt]. The Vicon emulator's latency (0 frames by default) adds to either.
+order (FC1, FC2). Mocap goes through a ``sim.mocap_link.MocapLink`` (``IdealMocapLink`` by default: arrival
+at capture time) and each arrival is delivered at its own time between two ticks: the datagrams, then the
+mark ``SPAT(t_arrival)``; on ``SPAK`` the runner collects the ODOMETRY the daemon relayed, and the boards
+handle it at that arrival time (one more synchronisation per distinct arrival time).
+
+Pipelined (the default, ``command_delay_ticks=1``): while the daemon computes tick t the runner records the
+row for t, has the boards handle tick t - dt's commands, steps the plant to t + dt (zero-order hold, 500 Hz
+RK4 sub-steps) and builds the sensors of t + dt, so a command computed at t acts over [t + dt, t + 2 dt]: the
+one tick of delay the sampled-stability check assumes. Sequential (``command_delay_ticks=0``): the runner
+waits for tick t's commands before it steps; they act over [t, t + dt]. The Vicon emulator's latency (0 frames
+by default) adds to either.
 
 When the daemon does not answer within ``answer_timeout_s`` of wall time (crashed, hung, restarting),
 simulated time goes on at real-time pace until the daemon's first actuator command after it answers
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import math
 import os
 import shutil
@@ -36,6 +42,7 @@ from pathlib import Path
 from typing import IO
 
 from sim.interfaces import PlantTruth
+from sim.mocap_link import IdealMocapLink, MocapLink
 from sim.pilot import PilotCommand, RcMap, ScriptedPilot
 from sim.plant import Plant
 from sim.plant_config import PLANT_FAULTS, PlantConfig
@@ -54,6 +61,8 @@ from spero_onboard.px4.params import default_param_file
 
 TICK = b"SPTK"
 DONE = b"SPDN"
+ARRIVAL = b"SPAT"
+ACK = b"SPAK"
 PLANT_HZ = 500
 SPIN_S = 0.005  # lockstep: poll for SPDN this long before blocking (the runner has its own core)
 WATCHDOG_S = 2.0  # systemd/spero-onboard.service WatchdogSec
@@ -218,6 +227,7 @@ class World:
         lift_feedforward: bool,
         realtime: bool = False,
         command_delay_ticks: int = 1,
+        mocap_link: MocapLink | None = None,
     ) -> None:
         if command_delay_ticks not in (0, 1):
             raise ValueError(f"command_delay_ticks is 0 or 1, got {command_delay_ticks}")
@@ -254,6 +264,7 @@ class World:
         self.substeps = max(1, round(PLANT_HZ * self.dt_s))
         self.plant = Plant(self.config.physics, PlantConfig(), seed=seed)
         self.vicon = ViconEmulator(ViconEmulatorConfig(rotor_name="SPERO_rotor", wing_name="SPERO_wing"), seed=seed + 1)
+        self.mocap_link: MocapLink = mocap_link if mocap_link is not None else IdealMocapLink()
         self.fc1 = Fc1Board(
             port=ports["fc1_port"], params=ParamStore(load_params_file(default_param_file(1))), seed=seed + 2
         )
@@ -286,7 +297,7 @@ class World:
         self._paced_until_actuator: int | None = None  # FC1 actuator-command count to wait past
         self._hung_since_wall: float | None = None
         self._spin = False  # set when the runner and the daemon have a core each (lockstep, >= 2 cores)
-        self._vicon_out: list[bytes] = []  # the Vicon datagrams of the next sensor time, not sent yet
+        self._mark_seq = 0  # SPAT sequence numbers
 
     # ------------------------------------------------------------------ the loop
     def run(self, progress: IO[str] | None = None) -> SimRecord:
@@ -324,6 +335,8 @@ class World:
         # so how long the daemon takes to start changes nothing in the flight
         self._build_sensors(0.0)
         self._send_sensors()
+        for _t, dgram in self.mocap_link.arrivals_until(0.0):  # before the daemon binds: lost, as on the rig
+            self.vicon_sock.sendto(dgram, self.vicon_addr)
         while time.monotonic() < deadline:
             if not self.daemon.alive():
                 raise RuntimeError(f"the daemon exited at start-up; see {self.work_dir / 'daemon.log'}")
@@ -359,10 +372,14 @@ class World:
             if not pipelined:
                 self._handle_commands((k - 1) * dt)
                 self._advance_to(t)
+            pacing = self.realtime or self._paced_until_actuator is not None
             self._send_sensors()
+            # the mocap arrivals up to t, each at its own time; the row for t while the daemon handles the first
+            recorded = self._deliver_mocap(t, pacing, functools.partial(self._record, t))
             self._send_tick(t_ns, k)
             # while the daemon computes tick k: the row for t, then (pipelined) the step to t + dt
-            self._record(t)
+            if not recorded:
+                self._record(t)
             if progress is not None and (t - last_progress >= 2.0 or k == n_ticks):
                 last_progress = t
                 self._progress(progress, t, wall0)
@@ -373,9 +390,7 @@ class World:
             pacing = self.realtime or self._paced_until_actuator is not None
             answered = self._wait_done(k, 0.0 if pacing else 1.0)
             if not answered and not pacing:
-                # crashed or hung: real-time pacing from here until its first actuator command
-                self._paced_until_actuator = self.fc1.actuator_commands
-                self._hung_since_wall = time.monotonic()
+                self._lost_daemon()
             self.fc1.collect()
             self.fc2.collect()
             self._apply_daemon_faults(t + dt)  # between two ticks, so a kill never lands mid-tick
@@ -398,6 +413,37 @@ class World:
                     self.record.events.append((t, "sim", "daemon back in control: lockstep resumed"))
         if progress is not None:
             progress.write("\n")
+
+    def _lost_daemon(self) -> None:
+        """No answer: crashed or hung. Real-time pacing from here until its first actuator command."""
+        self._paced_until_actuator = self.fc1.actuator_commands
+        self._hung_since_wall = time.monotonic()
+
+    def _deliver_mocap(self, t: float, pacing: bool, meanwhile: Callable[[], None]) -> bool:
+        """Every mocap datagram that reaches the daemon at or before ``t``, at its arrival time: per distinct
+        arrival time the datagrams, then ``SPAT``; on ``SPAK`` the boards collect the ODOMETRY it relayed,
+        stamped with that arrival time. ``meanwhile`` runs while the daemon handles the first arrival; returns
+        whether it ran."""
+        arrivals = self.mocap_link.arrivals_until(t)
+        ran = False
+        sock, addr = self.vicon_sock, self.vicon_addr
+        i, n = 0, len(arrivals)
+        while i < n:
+            t_a = arrivals[i][0]
+            while i < n and arrivals[i][0] == t_a:
+                sock.sendto(arrivals[i][1], addr)
+                i += 1
+            self._mark_seq += 1
+            self.tick_sock.sendto(ARRIVAL + struct.pack("<QI", round(t_a * 1e9), self._mark_seq), self.tick_addr)
+            if not ran:
+                meanwhile()
+                ran = True
+            if not self._wait_answer(ACK, self._mark_seq, 0.0 if pacing else 1.0) and not pacing:
+                self._lost_daemon()
+                pacing = True
+            self.fc1.collect(t_a)
+            self.fc2.collect(t_a)
+        return ran
 
     def _handle_commands(self, t: float) -> None:
         """The boards handle the daemon's collected frames at ``t``."""
@@ -435,22 +481,23 @@ class World:
         truth = self._truth = self.plant.truth()  # the plant stands still until the next step: read it once
         self.fc1.step(t, truth, send=False)
         self.fc2.step(t, truth, send=False)
-        self._vicon_out = self.vicon.frame(t, truth)
+        self.mocap_link.send(t, self.vicon.frame(t, truth))
 
     def _send_sensors(self) -> None:
-        """Send what ``_build_sensors`` queued: FC1's and FC2's telemetry, then the Vicon datagrams."""
+        """Send what ``_build_sensors`` queued of FC1's and FC2's telemetry (mocap: ``_deliver_mocap``)."""
         self.fc1.flush()
         self.fc2.flush()
-        sock, addr = self.vicon_sock, self.vicon_addr
-        for dgram in self._vicon_out:
-            sock.sendto(dgram, addr)
-        self._vicon_out = []
 
     def _send_tick(self, t_ns: int, seq: int) -> None:
         self.tick_sock.sendto(TICK + struct.pack("<QI", t_ns, seq), self.tick_addr)
 
     def _wait_done(self, seq: int, timeout_s: float) -> bool:
-        """Wait (wall clock) for SPDN(seq); older answers are discarded.
+        """Wait (wall clock) for SPDN(seq); older answers are discarded."""
+        return self._wait_answer(DONE, seq, timeout_s)
+
+    def _wait_answer(self, magic: bytes, seq: int, timeout_s: float) -> bool:
+        """Wait (wall clock) for ``magic`` (SPDN or SPAK) with ``seq``; older answers and the other kind are
+        discarded.
 
         In lockstep the runner has a core of its own: it polls the socket for up to ``SPIN_S`` before it
         blocks, so the answer is seen without a scheduler wake-up (the common case: a daemon tick takes
@@ -468,7 +515,7 @@ class World:
                         break
                     os.sched_yield()  # a busy machine: whoever else is runnable on this core goes first
                     continue
-                if len(data) >= 16 and data[:4] == DONE:
+                if len(data) >= 16 and data[:4] == magic:
                     _t_ns, got = struct.unpack_from("<QI", data, 4)
                     if got >= seq:
                         return True
@@ -483,7 +530,7 @@ class World:
                 if remaining <= 0:
                     return False
                 continue
-            if len(data) >= 16 and data[:4] == DONE:
+            if len(data) >= 16 and data[:4] == magic:
                 _t_ns, got = struct.unpack_from("<QI", data, 4)
                 if got >= seq:
                     return True

@@ -265,7 +265,8 @@ class Px4Board:
             self._mav.signing.allow_unsigned_callback = None
         self.rx_bad_signature = 0  # frames dropped for a missing or wrong signature (signing on)
         self._out: list[bytes] = []
-        self._inbox: list[tuple[bytes, Any]] = []  # collected datagrams and their senders, not yet handled
+        # collected datagrams (arrival time or None, bytes, sender), not yet handled
+        self._inbox: list[tuple[float | None, bytes, Any]] = []
         self.ekf = EkfStandIn(
             noise_std_m=ekf_noise_std_m, seed=seed, noaid_timeout_s=params.get("EKF2_NOAID_TOUT", 5e6) / 1e6
         )
@@ -372,11 +373,13 @@ class Px4Board:
         self.collect()
         return self.handle_collected(now_s)
 
-    def collect(self) -> int:
-        """Read every datagram waiting in the socket into the inbox, unparsed; returns how many.
+    def collect(self, arrival_s: float | None = None) -> int:
+        """Read every datagram waiting in the socket into the inbox, unparsed, as arriving at ``arrival_s``
+        (None: at the time of the ``handle_collected`` that handles it); returns how many.
 
         The pipelined lockstep (sim/world.py) collects right after the daemon's SPDN, so the inbox holds
-        exactly that tick's frames, and parses them later, while the daemon computes the next tick."""
+        exactly that tick's frames, and parses them later, while the daemon computes the next tick; after an
+        SPAK it collects the ODOMETRY the daemon relayed for a mocap arrival, with that arrival time."""
         sock = self._sock
         if sock is None:
             return 0
@@ -384,17 +387,19 @@ class Px4Board:
         n = 0
         while True:
             try:
-                inbox.append(sock.recvfrom(65535))
+                data, addr = sock.recvfrom(65535)
             except BlockingIOError:
                 return n
             except OSError as exc:  # e.g. ICMP port unreachable surfaced on Linux
                 if exc.errno in (errno.ECONNREFUSED, errno.EAGAIN):
                     continue
                 raise
+            inbox.append((arrival_s, data, addr))
             n += 1
 
     def handle_collected(self, now_s: float) -> int:
-        """Handle the collected datagrams' messages in arrival order at ``now_s``; returns the number handled.
+        """Handle the collected datagrams' messages, each at its arrival time (``now_s`` for those collected
+        without one), in time order (arrival order for equal times); returns the number handled.
 
         A datagram collected while the link is down or the board reboots is dropped here."""
         self._now_s = now_s
@@ -403,8 +408,11 @@ class Px4Board:
         if not inbox:
             return 0
         self._inbox = []
+        if len(inbox) > 1:
+            inbox.sort(key=lambda e: now_s if e[0] is None else e[0])  # stable: arrival order within a time
         mav = self._mav
-        for data, addr in inbox:
+        for arrival_s, data, addr in inbox:
+            at_s = now_s if arrival_s is None else arrival_s
             if not self.link_up or self._reboot_until_s is not None:
                 self.rx_dropped_link_down += 1
                 continue
@@ -416,7 +424,7 @@ class Px4Board:
                 for msg in msgs:
                     self.rx_count += 1
                     handled += 1
-                    self._dispatch_safely(msg, now_s, addr)
+                    self._dispatch_safely(msg, at_s, addr)
                 continue
             try:
                 msgs = mav.parse_buffer(data)
@@ -441,7 +449,7 @@ class Px4Board:
                     continue
                 self.rx_count += 1
                 handled += 1
-                self._dispatch_safely(msg, now_s, addr)
+                self._dispatch_safely(msg, at_s, addr)
         return handled
 
     def _dispatch_safely(self, msg: mavlink.MAVLink_message, now_s: float, addr: Any) -> None:

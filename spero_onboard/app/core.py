@@ -1,7 +1,12 @@
 """``DaemonCore.tick(now_ns)``: one tick of the daemon, with every edge behind a small port (pure-ish).
 
+Mocap is not read by the tick: each datagram is handled when it arrives (``on_mocap``, called by the daemon's
+reader between ticks, or at the sim's ``SPAT`` mark in lockstep): recorded raw, decoded, validated by the relay
+and relayed as ODOMETRY to both FCs at once. The tick reads the latest accepted pose.
+
 Fixed order each tick (SPEC section 2, ARCHITECTURE "Lockstep"):
-1. mocap source -> relay -> ODOMETRY to BOTH FCs immediately;
+1. the relay's held ODOMETRY (a pose due but within 10 ms of the last send) to BOTH FCs, mocap loss
+   detection, the mocap edge's housekeeping (NatNet handshake sends);
 2. FC1, then FC2 (TIMESYNC answered inside the link session; telemetry decoded);
 3. ground commands;
 4. ModeInputs: RC mapping + ``arbitrate`` with the ground command, RC loss, rotor angle and wing flip from
@@ -44,6 +49,7 @@ from spero_onboard.app.telemetry import hash_number, link_values, named_values, 
 from spero_onboard.config.schema import Config
 from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, VtolMode
+from spero_onboard.errors import ProtocolError
 from spero_onboard.frames.rotations import quat_conj, quat_mul, yaw_rad
 from spero_onboard.ground.link import GroundPort
 from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind, RcSwitches, arbitrate
@@ -58,12 +64,14 @@ from spero_onboard.links.session import (
     MAVLINK_MSG_ID_HEARTBEAT,
     FcSession,
 )
-from spero_onboard.mocap.source import MocapSource
+from spero_onboard.mocap.source import MocapDecoder, MocapSource, open_decoder
+from spero_onboard.mocap.types import MocapSample
 from spero_onboard.modes.core import ResumeObservation
 from spero_onboard.px4.origin import OriginManager
 from spero_onboard.relay.odometry import odometry_message
 
 _events_log = logging.getLogger("spero_onboard.events")
+_mocap_log = logging.getLogger("spero_onboard.mocap")
 _LOG_LEVELS = {"debug": logging.DEBUG, "info": logging.INFO, "notice": logging.INFO, "warning": logging.WARNING,
                "error": logging.ERROR, "critical": logging.CRITICAL, "alert": logging.CRITICAL,
                "emergency": logging.CRITICAL}  # fmt: skip
@@ -105,6 +113,8 @@ def _q4(q: tuple[float, ...]) -> tuple[float, float, float, float]:
 class TickCounters:
     ticks: int = 0
     odometry_sent: int = 0
+    mocap_datagrams: int = 0  # handled by on_mocap (after the edge's filters)
+    mocap_decode_errors: int = 0
     actuator_commands: int = 0
     dry_run_actuator_values: int = 0
     arm_requests: int = 0
@@ -134,6 +144,7 @@ class DaemonCore:
     version: str = ""
     config_hash: str = ""
     wall_clock_s: Any = None  # callable returning Unix seconds (state file stamps); None = 0.0
+    decoder: MocapDecoder | None = None  # the mocap source's decoder (None: built from cfg.mocap)
     loop: LoopHealth = field(default_factory=LoopHealth)
     counters: TickCounters = field(default_factory=TickCounters)
     event_log: deque[tuple[int, Event]] = field(default_factory=lambda: deque(maxlen=1000))
@@ -165,6 +176,8 @@ class DaemonCore:
     _telemetry_cycles: int = 0
 
     def __post_init__(self) -> None:
+        if self.decoder is None:
+            self.decoder = open_decoder(self.cfg.mocap)
         self.rc_mapper = RcMapper(self.cfg.rc)
         self.lift_ff = (
             LiftFeedforward(self.cfg.physics, self.cfg.control.hover_speed_rad_s)
@@ -200,19 +213,44 @@ class DaemonCore:
     def state(self) -> FlightState:
         return self.modes.state if self.resumed else (self.resumed_state or FlightState.DISARMED)
 
+    # --- mocap, as it arrives ---------------------------------------------------------------------
+    def on_mocap(self, data: bytes, arrival_ns: int, sender: str = "") -> None:
+        """One mocap datagram (zenoh: payload) at its arrival time, between ticks: recorded raw (replay feeds
+        it back here), decoded (only the tracked bodies), validated by the relay, and any ODOMETRY it makes due
+        sent to both FCs at once. A decode error is counted and logged with the sender, never raised."""
+        self.recorder.record("mocap_datagram", arrival_ns, data)
+        self.counters.mocap_datagrams += 1
+        assert self.decoder is not None
+        try:
+            samples = self.decoder.decode(data, arrival_ns)
+        except ProtocolError as exc:
+            n = self.counters.mocap_decode_errors = self.counters.mocap_decode_errors + 1
+            if n <= 10 or n % 1000 == 0:
+                _mocap_log.warning("mocap: bad datagram from %s (%d so far): %s", sender or "?", n, exc)
+            return
+        self._relay(samples, arrival_ns)
+
+    def relay_samples(self, samples: list[MocapSample], now_ns: int) -> None:
+        """Decoded samples into the relay (replay of raw logs from before mocap datagrams were recorded)."""
+        for sample in samples:
+            self.recorder.record("mocap", now_ns, sample)
+        self._relay(samples, now_ns)
+
+    def _relay(self, samples: list[MocapSample], now_ns: int) -> None:
+        for odo in self.relay.ingest(samples, now_ns):
+            for s in (self.fc1, self.fc2):
+                s.send_message(odometry_message(s.port.mav, odo), now_ns)
+            self.counters.odometry_sent += 1
+
+    # --- the tick ---------------------------------------------------------------------------------
     def tick(self, now_ns: int) -> ModeOutput | None:
         """One tick at ``now_ns`` (the daemon clock). Returns the core's output (None while settling)."""
         now_s = now_ns / 1e9
         self.counters.ticks += 1
         self.recorder.record("tick", now_ns, self.loop)  # raw log: tick start + the loop health it sees
-        # 1. mocap -> relay -> ODOMETRY to both FCs, immediately
-        samples = self.mocap.poll(now_ns)
-        for sample in samples:
-            self.recorder.record("mocap", now_ns, sample)
-        for odo in self.relay.ingest(samples, now_ns):
-            for s in (self.fc1, self.fc2):
-                s.send_message(odometry_message(s.port.mav, odo), now_ns)
-            self.counters.odometry_sent += 1
+        # 1. held ODOMETRY to both FCs, loss detection (the datagrams themselves arrived in on_mocap)
+        self._relay([], now_ns)
+        self.mocap.service(now_ns)
         vehicle = self.relay.vehicle()
         # 2. FC1, FC2
         for s in (self.fc1, self.fc2):
@@ -621,6 +659,7 @@ class DaemonCore:
                 for s in (self.fc1, self.fc2)
             },
             "mocap_healthy": mocap_healthy,
+            "mocap": dict(self.mocap.counters()),  # the edge's drops and filters, its decoder's counts
             "rc_ok": bool(self.last_inputs.rc_ok) if self.last_inputs is not None else False,
             "preflight": {"ok": pre.ok, "failures": list(pre.failures)},
             "geofence": {"inside": self.fence.inside if self.fence else True},

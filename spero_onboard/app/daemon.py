@@ -50,6 +50,7 @@ from spero_onboard.px4.params import load_params
 log = logging.getLogger("spero_onboard.daemon")
 
 LOCKSTEP_POLL_S = 0.2  # how often the lockstep loop looks at the stop flag while waiting for a tick
+MOCAP_READS_PER_WAKE = 32  # mocap datagrams per reader wake-up: a flood costs the loop at most this per turn
 OVERRUN_WINDOW = 200  # ticks in the recent-overrun fraction
 
 
@@ -148,13 +149,16 @@ class Daemon:
                 (session, lc, load_signing_key(lc.signing_key_file) if lc.signing_key_file else None)
                 for session, lc in ((self.core.fc1, cfg.fc1), (self.core.fc2, cfg.fc2))
             ]  # a bad key file is a config error at start, before anything opens
-            source = open_source(cfg.mocap)
+            source = open_source(cfg.mocap, self.core.decoder)
             if isinstance(source, contextlib.AbstractAsyncContextManager):
                 await stack.enter_async_context(source)  # the sources are async context managers
             else:
                 stack.callback(source.close)
             self.core.mocap = source
             stack.callback(self._unset_mocap)
+            lockstep = cfg.sim is not None and cfg.sim.lockstep_address() is not None
+            if not lockstep:  # in lockstep the sim's SPAT marks say when mocap is read (sim time)
+                self._watch_mocap(stack, source)
             if cfg.ground is not None and self.core.ground is None:
                 self.core.ground = await stack.enter_async_context(_open_ground(cfg, self.config_hash))
                 stack.callback(self._unset_ground)
@@ -210,6 +214,33 @@ class Daemon:
     def _unset_mocap(self) -> None:
         self.core.mocap = _NoMocap()
 
+    def _watch_mocap(self, stack: contextlib.AsyncExitStack, source: MocapSource) -> None:
+        """Mocap is handled as it arrives: the loop calls ``_mocap_readable`` when a socket is readable, or
+        zenoh's thread asks it to (``call_soon_threadsafe``, once per batch: the source keeps a bounded queue)."""
+        loop = asyncio.get_running_loop()
+        fds = list(source.filenos())
+        for fd in fds:
+            loop.add_reader(fd, self._mocap_readable)
+            stack.callback(loop.remove_reader, fd)
+
+        def wake() -> None:  # zenoh's thread
+            loop.call_soon_threadsafe(self._mocap_readable)
+
+        source.set_waker(wake)
+        stack.callback(source.set_waker, None)
+
+    def _mocap_readable(self) -> None:
+        """The mocap reader: at most MOCAP_READS_PER_WAKE datagrams, each handled at once (``on_mocap``: ODOMETRY
+        to both FCs), stamped with the daemon clock when read. The loop's reader callback in real time (a flood
+        is read in bounded turns between the tick's timer and the kill); in lockstep called at each SPAT."""
+        batch = self.core.mocap.read(MOCAP_READS_PER_WAKE)
+        if not batch:
+            return
+        now_ns = self.clock.monotonic_ns()
+        on_mocap = self.core.on_mocap
+        for data, sender in batch:
+            on_mocap(data, now_ns, sender)
+
     def _unset_ground(self) -> None:
         self.core.ground = None
 
@@ -249,6 +280,9 @@ class Daemon:
                 req, addr = got
                 if req.t_ns < clock.monotonic_ns():
                     port.backwards += 1
+                elif req.arrival:  # SPAT: the mocap datagrams the sim just sent arrive now
+                    clock.set_ns(req.t_ns)
+                    self._mocap_readable()
                 else:
                     clock.set_ns(req.t_ns)
                     self._one_tick(req.t_ns)
@@ -305,9 +339,18 @@ class Daemon:
 
 
 class _NoMocap:
-    """The mocap source before it is opened: no samples."""
+    """The mocap source before it is opened: nothing to read."""
 
-    def fileno(self) -> int | None:
+    def filenos(self) -> list[int]:
+        return []
+
+    def set_waker(self, waker: Callable[[], None] | None) -> None:
+        return None
+
+    def read(self, max_n: int) -> list[tuple[bytes, str]]:
+        return []
+
+    def service(self, now_ns: int) -> None:
         return None
 
     def poll(self, now_ns: int) -> list[MocapSample]:
@@ -325,7 +368,3 @@ def _open_ground(cfg: Config, config_hash: str) -> GroundLink:
     key = load_key(cfg.ground.key_file) if cfg.ground.key_file else None
     vehicle = cfg.ground.vehicle or cfg.vehicle
     return GroundLink(cfg.ground, vehicle, key, config_hash=config_hash)
-
-
-def build_mocap(cfg: Config) -> MocapSource:
-    return open_source(cfg.mocap)

@@ -2,6 +2,12 @@
 
 The sim sends ``b"SPTK" + struct.pack("<QI", t_ns, seq)``; the daemon sets its clock to ``t_ns``, runs
 exactly one tick, and replies ``b"SPDN" + struct.pack("<QI", t_ns, seq)`` to the sender.
+
+Between two ticks the sim delivers each mocap arrival at its own time: it sends the datagrams to the
+daemon's mocap socket, then ``b"SPAT" + struct.pack("<QI", t_arrival_ns, seq)``; the daemon sets its clock
+to ``t_arrival_ns``, handles the waiting mocap datagrams exactly as its real-time reader does (one bounded
+read, ``Daemon._mocap_readable``), and replies ``b"SPAK" + struct.pack("<QI", t_arrival_ns, seq)``: the
+ODOMETRY it sent meanwhile is then in the boards' sockets, and the sim hands it to them at that time.
 """
 
 from __future__ import annotations
@@ -16,6 +22,8 @@ from dataclasses import dataclass
 
 TICK_MAGIC = b"SPTK"
 DONE_MAGIC = b"SPDN"
+ARRIVAL_MAGIC = b"SPAT"  # mocap arrival mark
+ACK_MAGIC = b"SPAK"  # its answer
 _BODY = struct.Struct("<QI")
 DATAGRAM_LEN = len(TICK_MAGIC) + _BODY.size
 YIELD_EVERY = 8  # ticks between two explicit yields to the event loop
@@ -24,16 +32,22 @@ SPIN_S = 0.002  # on a core of its own, poll this long for the next tick before 
 
 @dataclass(frozen=True, slots=True)
 class TickRequest:
+    """A tick (``SPTK``), or with ``arrival`` a mocap arrival mark (``SPAT``)."""
+
     t_ns: int
     seq: int
+    arrival: bool = False
 
 
 def parse_tick(data: bytes) -> TickRequest | None:
-    """A tick request, or None for anything else (counted by the caller)."""
-    if len(data) != DATAGRAM_LEN or not data.startswith(TICK_MAGIC):
+    """A tick request or an arrival mark, or None for anything else (counted by the caller)."""
+    if len(data) != DATAGRAM_LEN:
+        return None
+    magic = data[: len(TICK_MAGIC)]
+    if magic not in (TICK_MAGIC, ARRIVAL_MAGIC):
         return None
     t_ns, seq = _BODY.unpack_from(data, len(TICK_MAGIC))
-    return TickRequest(t_ns, seq)
+    return TickRequest(t_ns, seq, magic == ARRIVAL_MAGIC)
 
 
 def encode_tick(t_ns: int, seq: int) -> bytes:
@@ -44,8 +58,16 @@ def encode_done(t_ns: int, seq: int) -> bytes:
     return DONE_MAGIC + _BODY.pack(t_ns, seq)
 
 
+def encode_arrival(t_ns: int, seq: int) -> bytes:
+    return ARRIVAL_MAGIC + _BODY.pack(t_ns, seq)
+
+
+def encode_ack(t_ns: int, seq: int) -> bytes:
+    return ACK_MAGIC + _BODY.pack(t_ns, seq)
+
+
 class LockstepPort:
-    """The daemon's end: binds ``host:port``, waits for SPTK, replies SPDN to whoever sent it.
+    """The daemon's end: binds ``host:port``, waits for SPTK (or SPAT), replies SPDN (SPAK) to whoever sent it.
 
     Per tick the cost is one ``recvfrom`` when the tick is already waiting; otherwise the task waits on a
     future that a reader callback (registered once, on the first wait) completes when a datagram comes."""
@@ -148,8 +170,9 @@ class LockstepPort:
         return True
 
     def done(self, req: TickRequest, addr: tuple[str, int]) -> None:
+        answer = encode_ack if req.arrival else encode_done
         try:
-            self.sock.sendto(encode_done(req.t_ns, req.seq), addr)
+            self.sock.sendto(answer(req.t_ns, req.seq), addr)
         except OSError:
             self.bad_datagrams += 1
         self._done_at = time.monotonic()

@@ -12,7 +12,11 @@ core's ``start_ns``, dry run, whether the ground link is configured, and the seg
 tick, in the order the core consumed them:
 
 - TICK    the tick time (``t_ns``) and the ``LoopHealth`` the daemon gave the core ("<qqqd");
-- MOCAP   each ``MocapSample`` the source returned (binary, floats as IEEE doubles: exact);
+- MOCAP_DATAGRAM  each mocap datagram (zenoh: payload) the core handled, at its arrival time (``t_ns``),
+          between ticks: "<I" its length, then its bytes without their trailing NUL padding (a Vicon datagram
+          is padded to the block size; the decoder sees exactly the original bytes again). Replay feeds it back
+          through ``DaemonCore.on_mocap``, the same decoder and relay, after the tick it follows;
+- MOCAP   (logs from before MOCAP_DATAGRAM) each decoded ``MocapSample`` (binary, floats as IEEE doubles);
 - FC1/FC2 each MAVLink frame the link returned (its raw bytes, signature included);
 - GROUND  each ground command (JSON);
 - EVENT   each event the core said (JSON; not an input, kept for reading);
@@ -62,12 +66,14 @@ KIND_FC2 = 4
 KIND_GROUND = 5
 KIND_EVENT = 6
 KIND_RESULT = 7
+KIND_MOCAP_DATAGRAM = 8
 
 _REC = struct.Struct("<BQI")
 _CRC = struct.Struct("<I")
 _LOOP = struct.Struct("<qqqd")
 _MOCAP = struct.Struct("<qq8dB")
 _RESULT = struct.Struct("<b8s8s")
+_DGRAM_LEN = struct.Struct("<I")
 SETTLING = -1
 MAX_PAYLOAD = 1 << 24
 
@@ -167,6 +173,22 @@ def decode_mocap(p: bytes) -> MocapSample:
     return MocapSample(
         src, body, frame, capture, (x, y, z), (qw, qx, qy, qz), None if flags & 2 else quality, bool(flags & 1)
     )
+
+
+def encode_mocap_datagram(data: bytes) -> bytes:
+    """A mocap datagram as recorded: its length, then its bytes without the trailing NULs (padding)."""
+    return _DGRAM_LEN.pack(len(data)) + data.rstrip(b"\0")
+
+
+def decode_mocap_datagram(p: bytes) -> bytes:
+    """The recorded datagram, byte for byte (the NULs put back). Raises ValueError on a bad record."""
+    if len(p) < _DGRAM_LEN.size:
+        raise ValueError(f"mocap datagram record of {len(p)} bytes has no length")
+    (n,) = _DGRAM_LEN.unpack_from(p, 0)
+    body = p[_DGRAM_LEN.size :]
+    if len(body) > n or n > MAX_PAYLOAD:
+        raise ValueError(f"mocap datagram record: {len(body)} bytes for a datagram of {n}")
+    return body + bytes(n - len(body))
 
 
 def encode_ground(c: GroundCommand) -> bytes:
@@ -297,6 +319,9 @@ class RawLogWriter:
             self._write(KIND_TICK, t_ns, encode_loop(item))
             if self._timer.due(t_ns):
                 self.flush()
+        elif kind == "mocap_datagram":
+            assert isinstance(item, bytes)
+            self._write(KIND_MOCAP_DATAGRAM, t_ns, encode_mocap_datagram(item))
         elif kind == "mocap":
             assert isinstance(item, MocapSample)
             self._write(KIND_MOCAP, t_ns, encode_mocap(item))

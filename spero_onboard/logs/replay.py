@@ -2,11 +2,12 @@
 
 ``load_run(run_dir)`` reads the raw input log into ticks; ``replay_run(run)`` rebuilds the daemon's core
 from the recorded config, parameter files and persisted state (as ``spero_onboard.app.daemon.Daemon``
-builds it: the relay, the flight-mode core, preflight, both FC sessions), then for every recorded tick
-sets the tick's ``LoopHealth``, hands the replay ports that tick's mocap samples, FC1/FC2 frames and
-ground commands, calls ``DaemonCore.tick(t_ns)``, and compares what the tick produced (state, reason
-and the digests of the ModeInputs and ModeOutput) with the recorded RESULT. The first difference is a
-divergence: tick number, time, expected vs got.
+builds it: the relay, the mocap decoder, the flight-mode core, preflight, both FC sessions), then for every
+recorded tick sets the tick's ``LoopHealth``, hands the replay ports that tick's FC1/FC2 frames and ground
+commands, calls ``DaemonCore.tick(t_ns)``, compares what the tick produced (state, reason and the digests of
+the ModeInputs and ModeOutput) with the recorded RESULT, and then feeds the mocap datagrams that arrived
+before the next tick through ``DaemonCore.on_mocap`` at their recorded arrival times (the same decoder and
+relay as in flight). The first difference is a divergence: tick number, time, expected vs got.
 
 Everything the daemon sends in replay goes nowhere (the replay ports drop it); what the boards said is
 fed back exactly as recorded, so a reply to something the replayed core did differently is not
@@ -48,6 +49,7 @@ from spero_onboard.logs.rawlog import (
     KIND_GROUND,
     KIND_HEADER,
     KIND_MOCAP,
+    KIND_MOCAP_DATAGRAM,
     KIND_RESULT,
     KIND_TICK,
     RawLogError,
@@ -56,6 +58,7 @@ from spero_onboard.logs.rawlog import (
     decode_ground,
     decode_loop,
     decode_mocap,
+    decode_mocap_datagram,
     decode_result,
     digest_for,
     read_segment,
@@ -72,11 +75,12 @@ class RecordedTick:
     index: int
     t_ns: int
     loop: LoopHealth
-    mocap: list[MocapSample] = field(default_factory=list)
+    mocap: list[MocapSample] = field(default_factory=list)  # logs from before MOCAP_DATAGRAM records
     fc1: list[bytes] = field(default_factory=list)
     fc2: list[bytes] = field(default_factory=list)
     ground: list[GroundCommand] = field(default_factory=list)
     result: TickResult | None = None  # None: the run ended inside this tick (killed)
+    after: list[tuple[int, bytes]] = field(default_factory=list)  # mocap datagrams (arrival ns, bytes) after it
 
 
 @dataclass(slots=True)
@@ -85,6 +89,7 @@ class RecordedRun:
     header: dict[str, Any]
     ticks: list[RecordedTick]
     notes: list[str] = field(default_factory=list)  # truncation, events before the first tick, ...
+    before: list[tuple[int, bytes]] = field(default_factory=list)  # mocap datagrams before the first tick
 
 
 def load_run(run_dir: Path) -> RecordedRun:
@@ -94,6 +99,7 @@ def load_run(run_dir: Path) -> RecordedRun:
         raise RawLogError(f"{run_dir}: no raw input log (inputs-*.sprl)")
     header: dict[str, Any] | None = None
     ticks: list[RecordedTick] = []
+    before: list[tuple[int, bytes]] = []
     notes: list[str] = []
     unknown = 0
     for n, seg in enumerate(segs):
@@ -118,6 +124,12 @@ def load_run(run_dir: Path) -> RecordedRun:
                 raise RawLogError(f"{seg}: a second header record at byte {rec.offset}")
             elif rec.kind == KIND_EVENT:
                 continue
+            elif rec.kind == KIND_MOCAP_DATAGRAM:
+                try:
+                    dgram = decode_mocap_datagram(rec.payload)
+                except ValueError as exc:
+                    raise RawLogError(f"{seg}: record at byte {rec.offset}: {exc}") from None
+                (cur.after if cur is not None else before).append((rec.t_ns, dgram))
             elif cur is None:
                 raise RawLogError(f"{seg}: an input record (kind {rec.kind}) at byte {rec.offset} before any tick")
             elif rec.kind == KIND_MOCAP:
@@ -137,7 +149,7 @@ def load_run(run_dir: Path) -> RecordedRun:
     assert header is not None
     if unknown:
         notes.append(f"{unknown} records of kinds this version does not know were skipped")
-    return RecordedRun(run_dir, header, ticks, notes)
+    return RecordedRun(run_dir, header, ticks, notes, before)
 
 
 # --- replay ports -------------------------------------------------------------------------------------
@@ -191,16 +203,22 @@ class ReplayFcPort:
 
 
 class ReplayMocap:
-    """``MocapSource`` returning the current tick's recorded samples."""
+    """``MocapSource`` of replay: nothing to read (the recorded datagrams go to ``DaemonCore.on_mocap``)."""
 
-    def __init__(self, feed: _Feed) -> None:
-        self._feed = feed
+    def filenos(self) -> list[int]:
+        return []
 
-    def fileno(self) -> int | None:
+    def set_waker(self, waker: Callable[[], None] | None) -> None:
+        return None
+
+    def read(self, max_n: int) -> list[tuple[bytes, str]]:
+        return []
+
+    def service(self, now_ns: int) -> None:
         return None
 
     def poll(self, now_ns: int) -> list[MocapSample]:
-        return list(self._feed.tick.mocap) if self._feed.tick is not None else []
+        return []
 
     def close(self) -> None:
         return None
@@ -284,7 +302,7 @@ def build_replay_core(header: Mapping[str, Any], scratch: Path) -> tuple[DaemonC
         state_file = StateFile(str(path))
     core = build_core(  # as the daemon built it (spero_onboard/app/build.py)
         cfg,
-        mocap=ReplayMocap(feed),
+        mocap=ReplayMocap(),
         fc1_port=ReplayFcPort("fc1", cfg.fc1.system_id, feed),
         fc2_port=ReplayFcPort("fc2", cfg.fc2.system_id, feed),
         fc1_params=parse_params(str(header["fc1_params_text"]), "fc1 parameters (recorded)"),
@@ -364,12 +382,18 @@ def replay_run(run: RecordedRun) -> ReplayReport:
     try:
         with tempfile.TemporaryDirectory(prefix="spero-replay-") as scratch:
             core, feed, recorder = build_replay_core(run.header, Path(scratch))
+            for t_ns, dgram in run.before:
+                core.on_mocap(dgram, t_ns)
             for tick in run.ticks:
                 feed.tick = tick
                 core.loop = tick.loop
+                if tick.mocap:  # a log from before MOCAP_DATAGRAM: its samples were read at the tick's start
+                    core.relay_samples(tick.mocap, tick.t_ns)
                 core.tick(tick.t_ns)
                 replayed += 1
                 got = recorder.tick.result()
+                for t_ns, dgram in tick.after:  # what arrived before the next tick, in order
+                    core.on_mocap(dgram, t_ns)
                 if got.state_name() != last_state:
                     last_state = got.state_name()
                     sequence.append((tick.index, tick.t_ns, got.describe()))

@@ -106,11 +106,11 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_CONFIG
     source = open_source(cfg)
     relay = MocapRelay(cfg)
-    fd = source.fileno()
+    fds = list(source.filenos())
 
     def wait(timeout_s: float) -> None:
-        if fd is not None:
-            select.select([fd], [], [], timeout_s)
+        if fds:
+            select.select(fds, [], [], timeout_s)
         else:
             time.sleep(timeout_s)  # zenoh: its own thread fills the queue
 

@@ -11,6 +11,7 @@ the wire values (metres, in Motive's streaming frame, Y-up by default), quaterni
 from __future__ import annotations
 
 import struct
+from collections.abc import Container
 from dataclasses import dataclass
 from typing import Any
 
@@ -189,6 +190,7 @@ class FrameOfData:
     stamp_data_received: int
     stamp_transmit: int
     tracked_models_changed: bool
+    skipped_ids: tuple[int, ...] = ()  # rigid bodies not decoded (``decode_frame``'s ``rigid_body_ids``)
 
 
 def split_message(data: bytes) -> tuple[int, bytes]:
@@ -266,7 +268,12 @@ def _rigid_body_desc(r: _Reader, version: Version) -> RigidBodyDesc:
     return RigidBodyDesc(name, rb_id, parent, offset, markers)
 
 
-def decode_frame(payload: bytes, version: Version) -> FrameOfData:
+def decode_frame(
+    payload: bytes, version: Version, rigid_body_ids: Container[int] | None = None, labeled_markers: bool = True
+) -> FrameOfData:
+    """One frame of data. ``rigid_body_ids``: only those rigid bodies are decoded past their ids (the others are
+    skipped by their fixed size and listed in ``skipped_ids``; skeletons' bodies are then skipped too);
+    ``labeled_markers=False`` skips the labeled markers by size. The walk and its checks are the same."""
     if version < (3, 0):
         raise NatNetDecodeError(f"frame: NatNet {version[0]}.{version[1]} is not supported (3.x and 4.x are)")
     r = _Reader(payload, "frame")
@@ -296,7 +303,19 @@ def decode_frame(payload: bytes, version: Version) -> FrameOfData:
 
     n_rb, size = section("rigid body")
     start = r.off
-    rbs = tuple(_rigid_body(r) for _ in range(n_rb))
+    skipped: list[int] = []
+    if rigid_body_ids is None:
+        rbs = tuple(_rigid_body(r) for _ in range(n_rb))
+    else:
+        wanted = []
+        for _ in range(n_rb):
+            rb_id = r.i32("rigid body id")
+            if rb_id in rigid_body_ids:
+                wanted.append(_rigid_body(r, rb_id))
+            else:
+                r.skip(_RIGID_BODY_REST, "rigid body")
+                skipped.append(rb_id)
+        rbs = tuple(wanted)
     check("rigid bodies", start, size)
 
     n_sk, size = section("skeleton")
@@ -304,7 +323,10 @@ def decode_frame(payload: bytes, version: Version) -> FrameOfData:
     for _ in range(n_sk):
         r.i32("skeleton id")
         for _ in range(r.count("skeleton rigid body count")):
-            _rigid_body(r)
+            if rigid_body_ids is None:
+                _rigid_body(r)
+            else:
+                r.skip(4 + _RIGID_BODY_REST, "skeleton rigid body")
     check("skeletons", start, size)
 
     if has_size:
@@ -314,7 +336,9 @@ def decode_frame(payload: bytes, version: Version) -> FrameOfData:
     n_lm, size = section("labeled marker")
     start = r.off
     lms = []
-    for _ in range(n_lm):
+    if not labeled_markers:
+        r.skip(_LABELED_MARKER_SIZE * n_lm, "labeled markers")
+    for _ in range(n_lm if labeled_markers else 0):
         raw_id = r.i32("labeled marker id")
         pos = r.vec3("labeled marker position")
         msize = r.f32("labeled marker size")
@@ -360,11 +384,17 @@ def decode_frame(payload: bytes, version: Version) -> FrameOfData:
         received,
         transmit,
         bool(params & 0x02),
+        tuple(skipped),
     )
 
 
-def _rigid_body(r: _Reader) -> RigidBody:
-    rb_id = r.i32("rigid body id")
+_RIGID_BODY_REST = 12 + 16 + 4 + 2  # a rigid body after its id: position, orientation, mean error, params
+_LABELED_MARKER_SIZE = 4 + 12 + 4 + 2 + 4  # id, position, size, params, residual
+
+
+def _rigid_body(r: _Reader, rb_id: int | None = None) -> RigidBody:
+    if rb_id is None:
+        rb_id = r.i32("rigid body id")
     pos = r.vec3("rigid body position")
     q = r.quat("rigid body orientation")
     err = r.f32("rigid body mean marker error")

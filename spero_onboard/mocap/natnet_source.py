@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import math
 import socket
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from types import TracebackType
 
 from spero_onboard.mocap.config import MocapConfig, host_port
@@ -40,7 +40,9 @@ from spero_onboard.mocap.natnet import (
     model_def_request,
     split_message,
 )
+from spero_onboard.mocap.source import poll_decoded, tracked_bodies
 from spero_onboard.mocap.types import MocapSample
+from spero_onboard.mocap.udp import UdpIn, bound_socket
 
 log = logging.getLogger(__name__)
 RETRY_NS = 1_000_000_000
@@ -57,96 +59,43 @@ def wire_to_room(
     return (x, y, z), (qw, qx, qy, qz)
 
 
-class NatNetSource:
+class NatNetDecoder:
+    """NatNet datagrams (server info, model definitions, frames) -> samples of the tracked bodies, stamped
+    ``arrival_ns - latency_s - Motive's own latency``. Raises only NatNetDecodeError. Pure: it keeps the
+    server info, the NatNet version and the model definitions (ids to names) it has read, and says what it
+    still needs (``want_modeldef``); the edge (``NatNetSource.service``) sends the requests."""
+
     name = "natnet"
 
     def __init__(self, cfg: MocapConfig) -> None:
         self._cfg = cfg
-        self._server = host_port(cfg.listen)
         self._latency_ns = round(cfg.latency_s * 1e9)
-        self._cmd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._cmd.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        self._cmd.bind((cfg.natnet_local, 0))
-        self._cmd.setblocking(False)
-        self._data: socket.socket | None = None
-        if cfg.natnet_multicast:
-            d = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            d.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            d.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-            d.bind(("", cfg.natnet_data_port))
-            mreq = socket.inet_aton(cfg.natnet_multicast) + socket.inet_aton(cfg.natnet_local)
-            d.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, mreq)
-            d.setblocking(False)
-            self._data = d
+        self._tracked = frozenset(tracked_bodies(cfg))
         self.server_info: ServerInfo | None = None
         self._version: Version | None = _parse_version(cfg.natnet_version)
         self._names: dict[int, str] = {}
-        self._last_connect_ns: int | None = None
-        self._last_keepalive_ns: int | None = None
-        self._last_modeldef_ns: int | None = None
-        self._want_modeldef = True
+        self._wanted_ids: frozenset[int] = frozenset()
+        self.want_modeldef = True
         self._counters: dict[str, int] = dict.fromkeys(
-            ("datagrams", "samples", "frames", "decode_error", "unknown_id", "no_server_info", "other_messages"), 0
-        )
-        self._send(connect_request())
-
-    def _send(self, data: bytes) -> None:
-        try:
-            self._cmd.sendto(data, self._server)
-        except OSError as exc:
-            log.warning("natnet: cannot send to %s:%d: %s", *self._server, exc)
-
-    def fileno(self) -> int | None:
-        return (self._data or self._cmd).fileno()
-
-    def filenos(self) -> list[int]:
-        """Every socket to watch (command, and the multicast data socket if any)."""
-        return [s.fileno() for s in (self._cmd, self._data) if s is not None]
+            ("decoded", "samples", "frames", "decode_error", "unknown_id", "untracked", "no_server_info",
+             "other_messages"), 0,
+        )  # fmt: skip
 
     @property
     def names(self) -> Mapping[int, str]:
         return dict(self._names)
 
-    def poll(self, now_ns: int) -> list[MocapSample]:
-        out: list[MocapSample] = []
-        for sock in (self._cmd, self._data):
-            if sock is None:
-                continue
-            while True:
-                try:
-                    data, addr = sock.recvfrom(65535)
-                except (BlockingIOError, InterruptedError):
-                    break
-                except OSError as exc:
-                    log.warning("natnet: receive error: %s", exc)
-                    break
-                self._counters["datagrams"] += 1
-                try:
-                    out += self._handle(data, now_ns)
-                except NatNetDecodeError as exc:
-                    self._counters["decode_error"] += 1
-                    n = self._counters["decode_error"]
-                    if n <= 10 or n % 1000 == 0:
-                        log.warning("natnet: bad datagram from %s:%s (%d so far): %s", addr[0], addr[1], n, exc)
-        self._housekeeping(now_ns)
+    def decode(self, data: bytes, arrival_ns: int) -> list[MocapSample]:
+        self._counters["decoded"] += 1
+        try:
+            out = self._handle(data, arrival_ns)
+        except NatNetDecodeError:
+            self._counters["decode_error"] += 1
+            raise
         self._counters["samples"] += len(out)
         return out
 
-    def _housekeeping(self, now_ns: int) -> None:
-        if self.server_info is None and (self._last_connect_ns is None or now_ns - self._last_connect_ns >= RETRY_NS):
-            if self._last_connect_ns is not None:
-                self._send(connect_request())
-            self._last_connect_ns = now_ns
-        if self._data is None and (self._last_keepalive_ns is None or now_ns - self._last_keepalive_ns >= RETRY_NS):
-            if self._last_keepalive_ns is not None:
-                self._send(keep_alive())
-            self._last_keepalive_ns = now_ns
-        if self._want_modeldef and (self._last_modeldef_ns is None or now_ns - self._last_modeldef_ns >= RETRY_NS):
-            self._send(model_def_request())
-            self._last_modeldef_ns = now_ns
-            self._want_modeldef = False
-
-    def _handle(self, data: bytes, now_ns: int) -> list[MocapSample]:
+    def _handle(self, data: bytes, arrival_ns: int) -> list[MocapSample]:
         msg_id, payload = split_message(data)
         if msg_id == NAT_SERVERINFO:
             self.server_info = decode_server_info(payload)
@@ -160,6 +109,7 @@ class NatNetSource:
                 return []
             defs = decode_model_defs(payload, self._version)
             self._names = defs.names_by_id()
+            self._wanted_ids = frozenset(i for i, n in self._names.items() if n in self._tracked)
             return []
         if msg_id != NAT_FRAMEOFDATA:
             self._counters["other_messages"] += 1
@@ -167,9 +117,9 @@ class NatNetSource:
         if self._version is None:
             self._counters["no_server_info"] += 1
             return []
-        frame = decode_frame(payload, self._version)
+        frame = decode_frame(payload, self._version, self._wanted_ids, labeled_markers=False)
         self._counters["frames"] += 1
-        return self._samples(frame, now_ns - self._latency_ns - self.server_latency_ns(frame))
+        return self._samples(frame, arrival_ns - self._latency_ns - self.server_latency_ns(frame))
 
     def server_latency_ns(self, frame: FrameOfData) -> int:
         """Motive's own latency, camera mid-exposure to transmit, from the frame's stamps and the server
@@ -183,16 +133,15 @@ class NatNetSource:
 
     def _samples(self, frame: FrameOfData, capture_ns: int) -> list[MocapSample]:
         if frame.tracked_models_changed:
-            self._want_modeldef = True
-        out = []
-        for rb in frame.rigid_bodies:
-            name = self._names.get(rb.id)
-            if name is None:
+            self.want_modeldef = True
+        for rb_id in frame.skipped_ids:
+            if rb_id in self._names:
+                self._counters["untracked"] += 1
+            else:
                 self._counters["unknown_id"] += 1
-                self._want_modeldef = True
-                continue
-            out.append(self.to_sample(rb, name, frame.frame_number, capture_ns))
-        return out
+                self.want_modeldef = True
+        names = self._names
+        return [self.to_sample(rb, names[rb.id], frame.frame_number, capture_ns) for rb in frame.rigid_bodies]
 
     def to_sample(self, rb: RigidBody, name: str, frame_number: int, capture_ns: int) -> MocapSample:
         pos, q = wire_to_room(rb.pos_m, rb.q_xyzw, self._cfg.natnet_up_axis)
@@ -203,10 +152,97 @@ class NatNetSource:
     def counters(self) -> Mapping[str, int]:
         return dict(self._counters)
 
+
+class NatNetSource:
+    """The NatNet edge: the command socket (and the multicast data socket), the handshake (``service``)."""
+
+    name = "natnet"
+
+    def __init__(self, cfg: MocapConfig, decoder: NatNetDecoder | None = None) -> None:
+        self._cfg = cfg
+        self._server = host_port(cfg.listen)
+        self.decoder = decoder if decoder is not None else NatNetDecoder(cfg)
+        self._counters: dict[str, int] = {}
+        host = cfg.source_host
+        self._cmd = bound_socket(cfg.natnet_local, 0)
+        self._socks = [UdpIn(self._cmd, host, self._counters, "natnet")]
+        self._data: socket.socket | None = None
+        if cfg.natnet_multicast:
+            d = bound_socket("", cfg.natnet_data_port, reuse=True)
+            mreq = socket.inet_aton(cfg.natnet_multicast) + socket.inet_aton(cfg.natnet_local)
+            d.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, mreq)
+            self._data = d
+            self._socks.append(UdpIn(d, host, self._counters, "natnet data"))
+        self._last_connect_ns: int | None = None
+        self._last_keepalive_ns: int | None = None
+        self._last_modeldef_ns: int | None = None
+        self._poll_errors: dict[str, int] = {}
+        self._turn = 0
+        self._send(connect_request())
+
+    @property
+    def server_info(self) -> ServerInfo | None:
+        return self.decoder.server_info
+
+    @property
+    def names(self) -> Mapping[int, str]:
+        return self.decoder.names
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self._cmd.sendto(data, self._server)
+        except OSError as exc:
+            log.warning("natnet: cannot send to %s:%d: %s", *self._server, exc)
+
+    def fileno(self) -> int | None:
+        return (self._data or self._cmd).fileno()
+
+    def filenos(self) -> list[int]:
+        """Every socket to watch (command, and the multicast data socket if any)."""
+        return [u.fileno() for u in self._socks]
+
+    def set_waker(self, waker: Callable[[], None] | None) -> None:
+        return None  # sockets: the daemon's loop watches ``filenos``
+
+    def read(self, max_n: int) -> list[tuple[bytes, str]]:
+        """At most ``max_n`` datagrams from the sockets, the one read first taking turns (a flood on one
+        socket cannot keep the other unread)."""
+        out: list[tuple[bytes, str]] = []
+        socks = self._socks
+        self._turn = (self._turn + 1) % len(socks)
+        for u in socks[self._turn :] + socks[: self._turn]:
+            out += [(d, f"{a[0]}:{a[1]}") for d, a in u.read(max_n - len(out))]
+        return out
+
+    def poll(self, now_ns: int) -> list[MocapSample]:
+        """Read everything waiting, decode it at ``now_ns`` and do the handshake (``mocap probe``, tests)."""
+        out = poll_decoded(self, self.decoder, now_ns, self._poll_errors)
+        self.service(now_ns)
+        return out
+
+    def service(self, now_ns: int) -> None:
+        """The handshake the decoder's state asks for: connect until the server info arrives, keep-alive (unicast),
+        model definitions when asked for (at most once a second). Sends only."""
+        dec = self.decoder
+        if dec.server_info is None and (self._last_connect_ns is None or now_ns - self._last_connect_ns >= RETRY_NS):
+            if self._last_connect_ns is not None:
+                self._send(connect_request())
+            self._last_connect_ns = now_ns
+        if self._data is None and (self._last_keepalive_ns is None or now_ns - self._last_keepalive_ns >= RETRY_NS):
+            if self._last_keepalive_ns is not None:
+                self._send(keep_alive())
+            self._last_keepalive_ns = now_ns
+        if dec.want_modeldef and (self._last_modeldef_ns is None or now_ns - self._last_modeldef_ns >= RETRY_NS):
+            self._send(model_def_request())
+            self._last_modeldef_ns = now_ns
+            dec.want_modeldef = False
+
+    def counters(self) -> Mapping[str, int]:
+        return {**self._counters, **self.decoder.counters()}
+
     def close(self) -> None:
-        self._cmd.close()
-        if self._data is not None:
-            self._data.close()
+        for u in self._socks:
+            u.close()
 
     def __enter__(self) -> NatNetSource:
         return self

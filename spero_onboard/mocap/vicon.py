@@ -4,35 +4,36 @@ Datagram layout (little-endian): uint32 frame number, uint8 items in block, then
 (0 = object), uint16 item data size (72), then the item data: 24-byte NUL-padded name, 3 float64 position
 (mm), 3 float64 rotation (rad, Euler angles, intrinsic X-Y-Z by default); the datagram is padded to the
 block size. The decoder walks the items by count and size (never by datagram length), skips item types it
-does not know by their size, and rejects a truncated item with a named error. ``ViconSource`` takes the
-usual datagram (every item a 72-byte object, XYZ Euler angles) through ``decode_objects_fast``: one unpack
-per item, no intermediate objects, the same samples bit for bit (tests/unit/test_vicon_fast.py).
+does not know by their size, and rejects a truncated item with a named error. Only the tracked bodies are
+decoded past their names: a name is compared as bytes with the configured ones, so an untracked object costs
+a ``find`` and a dict lookup (bench "cost per extra body"). ``ViconDecoder`` takes the usual datagram (every
+item a 72-byte object, XYZ Euler angles) through ``decode_objects_fast``: one unpack per tracked object, no
+intermediate objects, the same samples bit for bit (tests/unit/test_vicon_fast.py). ``ViconSource`` is the
+UDP edge (mocap/udp.py: bounded reads, the configured sender only, the kernel's drops counted).
 """
 
 from __future__ import annotations
 
-import logging
 import math
-import select
 import socket
 import struct
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from types import TracebackType
 
 from spero_onboard.errors import ProtocolError
 from spero_onboard.frames.rotations import euler_to_quat, euler_xyz_to_quat
 from spero_onboard.mocap.config import MocapConfig, host_port
+from spero_onboard.mocap.source import poll_decoded, tracked_bodies
 from spero_onboard.mocap.types import MocapSample
-
-log = logging.getLogger(__name__)
+from spero_onboard.mocap.udp import UdpIn, bound_socket
 
 _HEADER = struct.Struct("<IB")
 _ITEM_HEADER = struct.Struct("<BH")
 _OBJECT = struct.Struct("<24s6d")
+_SIX = struct.Struct("<6d")
 OBJECT_ITEM_ID = 0
 OBJECT_DATA_SIZE = _OBJECT.size  # 72
-_ITEM = struct.Struct("<BH24s6d")  # item header + object data: the fast path's one unpack per item
 _NAN4 = (math.nan, math.nan, math.nan, math.nan)
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 _FastObject = tuple[str, float, float, float, float, float, float]  # name, x y z (mm), a b c (rad)
@@ -59,16 +60,20 @@ class ViconDatagram:
     frame_number: int
     objects: tuple[ViconObject, ...]
     skipped_items: int = 0  # items of a type other than 0, skipped by their size
+    untracked: int = 0  # objects not in ``wanted``, skipped by their names
 
 
-def decode_datagram(data: bytes) -> ViconDatagram:
-    """Decode one datagram. Raises ViconDecodeError naming what is wrong."""
+def decode_datagram(data: bytes, wanted: Mapping[bytes, str] | None = None) -> ViconDatagram:
+    """Decode one datagram. Raises ViconDecodeError naming what is wrong.
+
+    ``wanted`` (name bytes -> name): only those objects are decoded past their names, the others are
+    counted in ``untracked`` (their names are compared as bytes and never decoded)."""
     if len(data) < _HEADER.size:
         raise ViconDecodeError(f"datagram of {len(data)} bytes is shorter than the 5-byte header")
     frame_number, count = _HEADER.unpack_from(data, 0)
     off = _HEADER.size
     objects: list[ViconObject] = []
-    skipped = 0
+    skipped = untracked = 0
     for i in range(count):
         if off + _ITEM_HEADER.size > len(data):
             raise ViconDecodeError(
@@ -90,15 +95,24 @@ def decode_datagram(data: bytes) -> ViconDatagram:
             raise ViconDecodeError(
                 f"frame {frame_number}: item {i + 1} of {count} truncated: object data size {size} < {OBJECT_DATA_SIZE}"
             )
-        raw_name, px, py, pz, ra, rb, rc = _OBJECT.unpack_from(data, off)
+        nul = data.find(b"\0", off, off + 24)
+        name_bytes = data[off : nul if nul >= 0 else off + 24]
+        if wanted is not None:
+            known = wanted.get(name_bytes)
+            if known is None:
+                untracked += 1
+                off += size
+                continue
+            name = known
+        else:
+            try:
+                name = name_bytes.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise ViconDecodeError(f"frame {frame_number}: item {i + 1} name {name_bytes!r} is not UTF-8") from exc
+        px, py, pz, ra, rb, rc = _SIX.unpack_from(data, off + 24)
         off += size
-        name_bytes = raw_name.split(b"\0", 1)[0]
-        try:
-            name = name_bytes.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise ViconDecodeError(f"frame {frame_number}: item {i + 1} name {name_bytes!r} is not UTF-8") from exc
         objects.append(ViconObject(name, (px, py, pz), (ra, rb, rc)))
-    return ViconDatagram(frame_number, tuple(objects), skipped)
+    return ViconDatagram(frame_number, tuple(objects), skipped, untracked)
 
 
 def object_to_sample(
@@ -114,10 +128,13 @@ def object_to_sample(
     return MocapSample(source, obj.name, frame_number, capture_ns, pos_m, q, None, occluded)
 
 
-def decode_objects_fast(data: bytes) -> tuple[int, list[_FastObject]] | None:
-    """The usual datagram (every item an object of exactly 72 bytes, names UTF-8) as (frame number,
-    [(name, x, y, z mm, a, b, c rad)]), one unpack per item and no per-item objects; None for anything
-    else (the caller then uses ``decode_datagram``, which names the problem or skips other items)."""
+def decode_objects_fast(
+    data: bytes, wanted: Mapping[bytes, str] | None = None
+) -> tuple[int, list[_FastObject], int] | None:
+    """The usual datagram (every item an object of exactly 72 bytes) as (frame number, [(name, x, y, z mm,
+    a, b, c rad)], untracked), one unpack per decoded object and no per-item objects; None for anything else
+    (the caller then uses ``decode_datagram``, which names the problem or skips other items). With ``wanted``
+    only those names are unpacked (compared as bytes); without it every name must be UTF-8."""
     n = len(data)
     if n < 5:
         return None
@@ -125,18 +142,29 @@ def decode_objects_fast(data: bytes) -> tuple[int, list[_FastObject]] | None:
     if 5 + count * 75 > n:
         return None
     out: list[_FastObject] = []
+    untracked = 0
     off = 5
+    find, unpack_six = data.find, _SIX.unpack_from
     for _ in range(count):
-        item_id, size, raw_name, px, py, pz, ra, rb, rc = _ITEM.unpack_from(data, off)
-        if item_id != OBJECT_ITEM_ID or size != OBJECT_DATA_SIZE:
+        if data[off] != OBJECT_ITEM_ID or data[off + 1] != OBJECT_DATA_SIZE or data[off + 2] != 0:
             return None
-        try:
-            name = raw_name.split(b"\0", 1)[0].decode("utf-8")
-        except UnicodeDecodeError:
-            return None
-        out.append((name, px, py, pz, ra, rb, rc))
+        start = off + 3
+        nul = find(b"\0", start, start + 24)
+        raw = data[start : nul if nul >= 0 else start + 24]
+        if wanted is not None:
+            name = wanted.get(raw)
+            if name is None:
+                untracked += 1
+                off += 75
+                continue
+        else:
+            try:
+                name = raw.decode("utf-8")
+            except UnicodeDecodeError:
+                return None
+        out.append((name, *unpack_six(data, start + 24)))
         off += 75
-    return frame_number, out
+    return frame_number, out, untracked
 
 
 def _sample_xyz(obj: _FastObject, frame_number: int, capture_ns: int) -> MocapSample:
@@ -171,30 +199,75 @@ class FrameAssembler:
         return True
 
 
-class ViconSource:
-    """Non-blocking UDP receiver of the Tracker object stream (bind ``cfg.listen``)."""
+class ViconDecoder:
+    """Datagrams -> samples of the tracked bodies (``tracked_bodies``; ``bodies`` overrides, None = every
+    object), stamped ``arrival_ns - mocap.latency_s``. Raises only ViconDecodeError. Pure; the daemon core
+    owns it (``DaemonCore.on_mocap``), so replay decodes the recorded datagrams exactly as the flight did."""
 
     name = "vicon"
 
-    def __init__(self, cfg: MocapConfig, sock: socket.socket | None = None) -> None:
+    def __init__(self, cfg: MocapConfig, bodies: Iterable[str] | None = ()) -> None:
         self._cfg = cfg
-        if sock is None:
-            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-            sock.bind(host_port(cfg.listen))
-        sock.setblocking(False)
-        self._sock = sock
+        names = tracked_bodies(cfg) if bodies == () else bodies
+        self._wanted: dict[bytes, str] | None = None if names is None else {n.encode(): n for n in names}
         self._latency_ns = round(cfg.latency_s * 1e9)
         self._assembler = FrameAssembler()
-        self._counters: dict[str, int] = {"datagrams": 0, "samples": 0, "decode_error": 0, "duplicate": 0}
-        self._bufsize = max(65535, cfg.block_size)
         self._xyz = cfg.euler == "XYZ"  # the default convention has a fast path (same samples)
-        # after the first datagram of a poll, poll(0) before each further recvfrom: the drain then ends
-        # without raising BlockingIOError (any event, an error included, still goes to recvfrom)
-        self._poller: select.poll | None = None
-        if hasattr(select, "poll"):
-            self._poller = select.poll()
-            self._poller.register(sock.fileno(), select.POLLIN)
+        self._counters: dict[str, int] = dict.fromkeys(
+            ("decoded", "samples", "decode_error", "duplicate", "untracked", "other_items"), 0
+        )
+
+    def decode(self, data: bytes, arrival_ns: int) -> list[MocapSample]:
+        counters = self._counters
+        counters["decoded"] += 1
+        capture_ns = arrival_ns - self._latency_ns
+        out: list[MocapSample] = []
+        accept = self._assembler.accept
+        fast = decode_objects_fast(data, self._wanted) if self._xyz else None
+        if fast is not None:
+            frame_number, objects, untracked = fast
+            counters["untracked"] += untracked
+            for item in objects:
+                if accept(frame_number, item[0]):
+                    out.append(_sample_xyz(item, frame_number, capture_ns))
+                else:
+                    counters["duplicate"] += 1
+        else:
+            try:
+                dg = decode_datagram(data, self._wanted)
+            except ViconDecodeError:
+                counters["decode_error"] += 1
+                raise
+            counters["untracked"] += dg.untracked
+            counters["other_items"] += dg.skipped_items
+            for obj in dg.objects:
+                if accept(dg.frame_number, obj.name):
+                    out.append(object_to_sample(obj, dg.frame_number, capture_ns, self._cfg.euler))
+                else:
+                    counters["duplicate"] += 1
+        counters["samples"] += len(out)
+        return out
+
+    def counters(self) -> Mapping[str, int]:
+        return dict(self._counters)
+
+
+class ViconSource:
+    """The UDP edge of the Tracker object stream (bind ``mocap.listen``; only ``mocap.source_host`` when set)."""
+
+    name = "vicon"
+
+    def __init__(
+        self, cfg: MocapConfig, sock: socket.socket | None = None, decoder: ViconDecoder | None = None
+    ) -> None:
+        self._cfg = cfg
+        if sock is None:
+            sock = bound_socket(*host_port(cfg.listen))
+        self._counters: dict[str, int] = {}
+        self._udp = UdpIn(sock, cfg.source_host, self._counters, "vicon")
+        self._sock = sock
+        self.decoder = decoder if decoder is not None else ViconDecoder(cfg)
+        self._poll_errors: dict[str, int] = {}
 
     @property
     def address(self) -> tuple[str, int]:
@@ -204,50 +277,24 @@ class ViconSource:
     def fileno(self) -> int | None:
         return self._sock.fileno()
 
+    def filenos(self) -> list[int]:
+        return [self._sock.fileno()]
+
+    def set_waker(self, waker: Callable[[], None] | None) -> None:
+        return None  # a socket: the daemon's loop watches ``filenos``
+
+    def read(self, max_n: int) -> list[tuple[bytes, str]]:
+        return [(data, f"{addr[0]}:{addr[1]}") for data, addr in self._udp.read(max_n)]
+
+    def service(self, now_ns: int) -> None:
+        return None
+
     def poll(self, now_ns: int) -> list[MocapSample]:
-        out: list[MocapSample] = []
-        capture_ns = now_ns - self._latency_ns
-        first = True
-        while True:
-            if not first and self._poller is not None and not self._poller.poll(0):
-                break  # nothing queued and no socket error: recvfrom would raise BlockingIOError
-            first = False
-            try:
-                data, addr = self._sock.recvfrom(self._bufsize)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as exc:  # e.g. ICMP errors surfacing on a UDP socket
-                log.warning("vicon: receive error on %s: %s", self._cfg.listen, exc)
-                break
-            self._counters["datagrams"] += 1
-            fast = decode_objects_fast(data) if self._xyz else None
-            if fast is not None:
-                frame_number, objects = fast
-                for item in objects:
-                    if not self._assembler.accept(frame_number, item[0]):
-                        self._counters["duplicate"] += 1
-                        continue
-                    out.append(_sample_xyz(item, frame_number, capture_ns))
-                continue
-            try:
-                dg = decode_datagram(data)
-            except ViconDecodeError as exc:
-                self._counters["decode_error"] += 1
-                if self._counters["decode_error"] <= 10 or self._counters["decode_error"] % 1000 == 0:
-                    log.warning(
-                        "vicon: bad datagram from %s:%s (%d so far): %s", *addr[:2], self._counters["decode_error"], exc
-                    )
-                continue
-            for obj in dg.objects:
-                if not self._assembler.accept(dg.frame_number, obj.name):
-                    self._counters["duplicate"] += 1
-                    continue
-                out.append(object_to_sample(obj, dg.frame_number, capture_ns, self._cfg.euler))
-        self._counters["samples"] += len(out)
-        return out
+        """Read everything waiting and decode it at ``now_ns`` (``mocap probe``, tests)."""
+        return poll_decoded(self, self.decoder, now_ns, self._poll_errors)
 
     def counters(self) -> Mapping[str, int]:
-        return dict(self._counters)
+        return {**self._counters, **self.decoder.counters()}
 
     def close(self) -> None:
         self._sock.close()

@@ -4,12 +4,21 @@ passed in (``now_ns``, the daemon's monotonic clock), no sockets.
 Per sample, in this order (the first failing check names the reason it is counted under):
 ``unknown_body`` (a body nobody tracks; also counted per source), ``stale_frame`` / ``out_of_order`` (a frame
 number not above the last one of that body), ``occluded`` (the source says so, or an all-zero position),
-``non_finite``, ``zero_quaternion``, ``unnormalisable`` (norm more than 1 % off: not a rotation),
+``non_finite``, ``out_of_room`` (outside ``room_min_m``..``room_max_m``: physically impossible, e.g. a spoofed
+1e42 mm), ``zero_quaternion``, ``unnormalisable`` (norm more than 1 % off: not a rotation),
 ``frozen`` (bit-identical to the previous sample for ``frozen_frames`` frames), then, after the transform,
 ``speed_gate`` / ``rate_gate`` against the last accepted pose. A gated jump is accepted once
 ``reacquire_samples`` consecutive samples agree with each other at the new place; then ``reset_counter`` is
 raised and an event says so. A body without an accepted pose for ``timeout_s`` is lost; its next valid
 sample is accepted without gates and (for the vehicle) raises ``reset_counter``; so does a source switch.
+
+``ingest`` is called for each datagram as it arrives (``now_ns`` = its arrival time) and once per tick with
+no samples (loss detection, held sends). Spacing to the EKF: a pose is due only when its capture stamp is
+10 ms or more after the last one sent (PX4 drops closer samples on their time stamps), and it is sent no
+sooner than 10 ms after the last send (before TIMESYNC converges PX4 stamps on arrival); a frame that arrives
+bunched with an older one therefore never breaks the spacing. The last check before anything is sent:
+every ODOMETRY value within float32 (``out_of_range``) and an estimated velocity no faster than the gate
+(else sent as NaN, ``implausible_velocity``).
 """
 
 from __future__ import annotations
@@ -40,7 +49,11 @@ REASONS = (
     "speed_gate",
     "rate_gate",
     "decode_error",
+    "out_of_room",
+    "out_of_range",
+    "implausible_velocity",
 )
+FLOAT32_MAX = 3.4028234663852886e38
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,6 +113,7 @@ class MocapRelay:
         self._next_due: int = 0
         self._pending: _Pose | None = None
         self._accepted_times: deque[int] = deque()
+        self._room = (cfg.room_min_m, cfg.room_max_m)
         self._pose_cov = _pose_covariance(cfg.covariance_pos_m2, cfg.covariance_att_rad2)
         self._vel_cov = _vel_covariance(cfg.covariance_vel_m2_s2)
 
@@ -194,6 +208,10 @@ class MocapRelay:
             and isfinite(q[3])
         ):
             self._reject("non_finite")
+            return
+        lo, hi = self._room
+        if not (lo[0] <= pos[0] <= hi[0] and lo[1] <= pos[1] <= hi[1] and lo[2] <= pos[2] <= hi[2]):
+            self._reject("out_of_room")
             return
         n = quat_norm(q)
         if n < 1e-6:
@@ -310,18 +328,24 @@ class MocapRelay:
         if self._last_send_now is not None and now_ns - self._last_send_now < MIN_GAP_NS:
             return []  # held: sent at the next call, unless a newer pose replaces it
         self._pending = None
-        self._last_sent_cap = p.capture_ns
-        self._last_send_now = now_ns
-        self._ever_sent = True
-        self._counters["sent"] += 1
         tr = self._tracks[self._cfg.body]
         vel = NAN3
         if tr.vel_ned is not None and tr.last is p:
             vel = vector_ned_to_frd(tr.vel_ned, p.q)
+            if not math.sqrt(vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2) <= self._cfg.max_speed_m_s:
+                self._counters["implausible_velocity"] += 1
+                vel = NAN3
+        if not all(abs(v) <= FLOAT32_MAX for v in p.pos_ned_m):  # NaN fails too; never reached past the room check
+            self._counters["out_of_range"] += 1
+            return []
+        self._last_sent_cap = p.capture_ns
+        self._last_send_now = now_ns
+        self._ever_sent = True
+        self._counters["sent"] += 1
         quality = 0 if p.quality is None else max(1, min(100, round(p.quality * 100.0)))
         return [
             OdometryOut(
-                time_usec=p.capture_ns // 1000,
+                time_usec=max(0, p.capture_ns // 1000),
                 pos_ned_m=p.pos_ned_m,
                 q_frd_to_ned_wxyz=p.q,
                 vel_frd_m_s=vel,

@@ -27,6 +27,17 @@ DT_S = 0.01
 RC_US = [1500, 1500, 1000, 1500, 1000, 1000, 1000, 1000]
 
 
+def _answered(sock: socket.socket, want: bytes) -> bool:
+    """True once ``want`` arrives; False on a timeout (an answer to an earlier, retried request is skipped)."""
+    while True:
+        try:
+            data, _ = sock.recvfrom(64)
+        except TimeoutError:
+            return False
+        if data == want:
+            return True
+
+
 def test_daemon_feeds_both_ekfs_sends_origin_after_fusion_and_checks_params(tmp_path: Path) -> None:
     fc1 = Fc1Board(port=0, params=ParamStore(load_params_file(default_params_path("fc1"))))
     fc2 = Fc2Board(
@@ -76,14 +87,16 @@ lockstep = "127.0.0.1:{tick_port}"
             truth = plant.truth()
             for d in vicon.frame(t_s, truth):
                 sim.sendto(d, ("127.0.0.1", vicon_port))
+            # the frame arrives at t_s: the arrival mark, answered once the daemon relayed it (lockstep protocol)
+            body = struct.pack("<QI", round(t_s * 1e9), seq)
+            sim.sendto(b"SPAT" + body, ("127.0.0.1", tick_port))
+            if not _answered(sim, b"SPAK" + body):
+                continue  # the daemon is still starting: send it all again
             for b in (fc1, fc2):
                 b.step(t_s, truth)
-            sim.sendto(b"SPTK" + struct.pack("<QI", round(t_s * 1e9), seq), ("127.0.0.1", tick_port))
-            try:
-                data, _ = sim.recvfrom(64)
-            except TimeoutError:
+            sim.sendto(b"SPTK" + body, ("127.0.0.1", tick_port))
+            if not _answered(sim, b"SPDN" + body):
                 continue  # the daemon is still starting: send the tick again
-            assert data == b"SPDN" + struct.pack("<QI", round(t_s * 1e9), seq)
             seq += 1
             for b in (fc1, fc2):
                 b.receive(t_s)

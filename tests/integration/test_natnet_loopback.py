@@ -61,10 +61,11 @@ def test_natnet_unicast_handshake_names_and_relay(version: tuple[int, int]) -> N
                 assert server.publish(100 + k, server.bodies, 1.0 + k * 0.01, latency_s=0.004) == 1
                 wait_readable(source.filenos())
                 samples = source.poll(now)
-                assert [s.body for s in samples] == ["wand", "SPERO"]
+                assert [s.body for s in samples] == ["SPERO"]  # only the tracked body is decoded past its id
                 assert all(s.capture_ns == now - 4_000_000 for s in samples)  # Motive's 4 ms taken off
                 out += relay.ingest(samples, now)
             assert len(out) == 5
+            assert source.counters()["untracked"] == 10  # the wand, once per frame
             o = out[-1]
             # wire (x, y, z) Y-up -> room (x, -z, y) = (1, 2, 1.5) -> NED (1, -2, -1.5)
             assert o.pos_ned_m == pytest.approx((1.0, -2.0, -1.5), abs=1e-6)

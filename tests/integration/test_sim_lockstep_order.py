@@ -4,7 +4,8 @@ The daemon here is a stand-in written into the test (``_wait_done`` does its par
 the contract is about what the runner puts on the wire and when; the real daemon's side is covered by
 tests/sim. What must hold, in both command-delay modes:
 
-- when SPTK(t) goes out, the daemon's Vicon socket holds the frame of t and nothing of t + dt;
+- the Vicon frame of t (ideal link: it arrives at its capture time) is in the daemon's Vicon socket when the
+  arrival mark SPAT(t) goes out, and nothing of t + dt; the mark comes before SPTK(t);
 - the boards collect what the daemon sent in tick k right after SPDN(k), so frames of tick k + 1 never mix in;
 - a command sent in tick k acts on the plant's step from t_k + dt (delay 1, pipelined) or from t_k (delay 0).
 """
@@ -63,21 +64,33 @@ class StandInWorld(World):
         self.tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.tx.bind(("127.0.0.1", 0))
         self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)
-        self.frames_at_tick: dict[int, set[int]] = {}
+        self.frames_at_tick: dict[int, set[int]] = {}  # by SPAT(t): k = round(t / dt)
+        self.wire: list[tuple[bytes, int]] = []  # lockstep datagrams in the order they came: (magic, t_ns)
         self.rx_at_advance: list[tuple[float, int]] = []  # (t the plant steps to, FC1 messages handled)
 
-    def _wait_done(self, seq: int, timeout_s: float) -> bool:
+    def _wait_answer(self, magic: bytes, seq: int, timeout_s: float) -> bool:
+        if magic == b"SPDN":
+            return self._wait_done(seq, timeout_s)
         data = self.lock_rx.recv(64)
-        assert data[:4] == b"SPTK"
-        _t_ns, got = struct.unpack_from("<QI", data, 4)
+        assert data[:4] == b"SPAT"
+        t_ns, got = struct.unpack_from("<QI", data, 4)
         assert got == seq
+        self.wire.append((data[:4], t_ns))
         frames: set[int] = set()
         while True:
             try:
                 frames.add(decode_datagram(self.vicon_rx.recv(2048)).frame_number)
             except BlockingIOError:
                 break
-        self.frames_at_tick[seq] = frames
+        self.frames_at_tick[round(t_ns / 10_000_000)] = frames
+        return True
+
+    def _wait_done(self, seq: int, timeout_s: float) -> bool:
+        data = self.lock_rx.recv(64)
+        assert data[:4] == b"SPTK"
+        t_ns, got = struct.unpack_from("<QI", data, 4)
+        assert got == seq
+        self.wire.append((data[:4], t_ns))
         if seq == CMD_TICK:
             hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, 8, 0, 0, 0, 3)
             self.tx.sendto(hb.pack(self.mav), ("127.0.0.1", self.fc1.port))
@@ -102,11 +115,16 @@ def _fly(tmp_path: Path, delay: int) -> StandInWorld:
 
 
 @pytest.mark.parametrize("delay", [0, 1])
-def test_each_tick_carries_exactly_the_vicon_frame_of_its_time(tmp_path: Path, delay: int) -> None:
+def test_each_arrival_mark_carries_exactly_the_vicon_frame_of_its_time(tmp_path: Path, delay: int) -> None:
     world = _fly(tmp_path, delay)
     assert world.dt_s == pytest.approx(0.01)
-    # Vicon frame numbers start at 1 for t = 0 and count one per 100 Hz frame: tick k carries frame k + 1
-    assert world.frames_at_tick == {k: {k + 1} for k in range(N_TICKS + 1)}
+    # Vicon frame numbers start at 1 for t = 0 and count one per 100 Hz frame: the mark at t_k carries frame
+    # k + 1. The frame of t = 0 goes out before the daemon is up, without a mark (a real daemon has not bound
+    # its socket yet: lost; the stand-in's socket is there from the start, so it waits for the first mark)
+    assert world.frames_at_tick == {1: {1, 2}} | {k: {k + 1} for k in range(2, N_TICKS + 1)}
+    # per tick: the arrival mark of its time, then the tick
+    expected = [(magic, k * 10_000_000) for k in range(1, N_TICKS + 1) for magic in (b"SPAT", b"SPTK")]
+    assert world.wire == [(b"SPTK", 0), *expected]
 
 
 @pytest.mark.parametrize(("delay", "first_step_to"), [(0, CMD_TICK + 1), (1, CMD_TICK + 2)])

@@ -25,10 +25,9 @@ from spero_onboard.links.session import (
     MAV_CMD_DO_VTOL_TRANSITION,
     FcSession,
 )
-from spero_onboard.mocap.types import MocapSample
 from spero_onboard.modes.core import ResumeObservation
 from spero_onboard.relay.relay import MocapRelay
-from tests.unit.standins import QueueMocap
+from tests.unit.standins import QueueMocap, vicon_datagram
 from tests.unit.test_links_support import Board, FakePort
 
 pytestmark = pytest.mark.unit
@@ -207,12 +206,11 @@ def test_resume_reads_the_persisted_state(tmp_path: pytest.TempPathFactory) -> N
     assert r.modes.resumed_with[0].last_state is FlightState.FORWARD_FLIGHT
 
 
-def test_odometry_to_both_fcs_in_the_same_tick() -> None:
+def test_odometry_to_both_fcs_as_the_datagram_arrives() -> None:
     r = settled(rig(idle()))
-    t = r.clock.monotonic_ns() + 10 * MS
-    r.mocap.queue.append(MocapSample("vicon", "SPERO", 1, t, (1.0, 2.0, 0.5), (1.0, 0.0, 0.0, 0.0)))
-    r.tick()
-    o1, o2 = r.p1.take("ODOMETRY"), r.p2.take("ODOMETRY")
+    t = r.clock.monotonic_ns() + 3 * MS  # between two ticks
+    r.core.on_mocap(vicon_datagram(1, (1.0, 2.0, 0.5)), t)
+    o1, o2 = r.p1.take("ODOMETRY"), r.p2.take("ODOMETRY")  # sent at once, not at the next tick
     assert len(o1) == 1
     assert len(o2) == 1
     assert (o1[0].x, o1[0].y, o1[0].z) == pytest.approx((1.0, -2.0, -0.5))  # FLU room -> NED
@@ -376,7 +374,7 @@ def test_geofence_far_outside_kills_only_when_armed() -> None:
     def fly(x: float) -> None:
         for _ in range(3):
             t = r.clock.monotonic_ns() + 10 * MS
-            r.mocap.queue.append(MocapSample("vicon", "SPERO", t // MS, t, (x, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0)))
+            r.core.on_mocap(vicon_datagram(t // MS, (x, 0.0, 1.0)), t)
             r.tick()
 
     fly(1.5)

@@ -10,22 +10,24 @@ from pathlib import Path
 
 import pytest
 
+from sim.vicon import ViconObject, encode_frame
 from spero_onboard.cli import main
 from spero_onboard.logs.files import LogLimits
 from spero_onboard.logs.rawlog import (
     FILE_HEAD,
     KIND_FC2,
     KIND_HEADER,
-    KIND_MOCAP,
+    KIND_MOCAP_DATAGRAM,
     RawLogError,
     RawRecord,
-    decode_mocap,
-    encode_mocap,
+    decode_mocap_datagram,
+    encode_mocap_datagram,
     encode_record,
     read_segment,
     segments,
 )
 from spero_onboard.logs.replay import load_run, replay_run
+from spero_onboard.mocap.vicon import decode_datagram
 from tests.unit.test_links_support import Board
 from tests.unit.test_logs_support import Session, flew_the_synthetic_flight, record_session
 
@@ -119,19 +121,26 @@ def test_an_altered_rc_frame_makes_replay_diverge_at_that_tick(
     assert "expected state ARMED" in out
 
 
-def test_a_changed_mocap_sample_shows_as_different_inputs_in_its_own_tick(flown: Session, tmp_path: Path) -> None:
+def test_a_changed_mocap_datagram_shows_as_different_inputs_in_the_next_tick(flown: Session, tmp_path: Path) -> None:
+    """The raw log holds each mocap datagram as it arrived (5 ms before its tick here); replay decodes it again:
+    a datagram moved 10 mm up changes the height the next tick sees."""
     run_dir = _copy_run(flown.run_dir, tmp_path / "0001-mocap")
     target = flown.core.start_ns + 3_000_000_000
+    edited = []
 
     def edit(rec: RawRecord) -> bytes | None:
-        if rec.kind != KIND_MOCAP or rec.t_ns != target:
+        if rec.kind != KIND_MOCAP_DATAGRAM or rec.t_ns != target - 5_000_000:
             return None
-        s = decode_mocap(rec.payload)
-        moved = type(s)(s.source, s.body, s.frame_number, s.capture_ns, (s.pos_m[0], s.pos_m[1], s.pos_m[2] + 0.01),
-                        s.q_wxyz, s.quality, s.occluded)  # fmt: skip
-        return encode_mocap(moved)
+        data = decode_mocap_datagram(rec.payload)
+        dg = decode_datagram(data)
+        (obj,) = dg.objects
+        x, y, z = obj.pos_mm
+        edited.append(obj)
+        moved = ViconObject(obj.name, (x, y, z + 10.0), obj.rot_rad)
+        return encode_mocap_datagram(encode_frame(dg.frame_number, [moved], block_size=len(data))[0])
 
     _rewrite(segments(run_dir)[0], edit)
+    assert len(edited) == 1
     report = replay_run(load_run(run_dir))
     d = report.divergence
     assert d is not None

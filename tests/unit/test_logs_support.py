@@ -23,10 +23,9 @@ from spero_onboard.core.clock import ManualClock
 from spero_onboard.links.session import MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_ACTUATOR, FcSession
 from spero_onboard.logs.files import LogLimits
 from spero_onboard.logs.flight import FlightLogs, run_info
-from spero_onboard.mocap.types import MocapSample
 from spero_onboard.modes.core import FlightModeCore
 from spero_onboard.relay.relay import MocapRelay
-from tests.unit.standins import QueueMocap
+from tests.unit.standins import QueueMocap, vicon_datagram
 from tests.unit.test_links_support import Board, FakePort
 
 MS = 1_000_000
@@ -68,6 +67,11 @@ class Session:
     @property
     def run_dir(self) -> Path:
         return self.logs.run_dir
+
+
+def _unit(q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    n = math.sqrt(sum(c * c for c in q))
+    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
 
 
 def write_config(tmp: Path) -> Path:
@@ -137,7 +141,8 @@ def record_session(
         frame += 1
         wobble = 0.002 * math.sin(0.7 * k)  # a live body moves a little (a constant pose is a frozen frame)
         pos = (wobble, -wobble, 0.05 + wobble)
-        mocap.queue.append(MocapSample("vicon", "SPERO", frame, t - 5 * MS, pos, (1.0, 0.0, 0.0, wobble)))
+        # the frame's datagram arrived 5 ms before the tick: on_mocap, as the daemon's reader hands it over
+        core.on_mocap(vicon_datagram(frame, pos, _unit((1.0, 0.0, 0.0, wobble))), t - 5 * MS)
         rotor_rad_s = max(0.0, rotor_cmd) * 900.0 if armed[0] else 0.0
         rpm = rotor_rad_s * 60 / (2 * math.pi)
         inbox1 = [b1.raw_rpm(0, rpm), b1.raw_rpm(1, 0.0), b1.raw_rpm(2, 0.0), *acks[0]]

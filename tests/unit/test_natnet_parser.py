@@ -140,6 +140,42 @@ def test_natnet4_frame(version: tuple[int, int], sized: bool) -> None:
     assert f.tracked_models_changed
 
 
+@pytest.mark.parametrize(("version", "sized", "ids"), [((3, 0), None, {2}), ((3, 0), None, set()),
+                                                        ((4, 1), True, {3}), ((4, 0), False, {7, 3})])  # fmt: skip
+def test_tracked_only_decode_is_the_full_decode_filtered(
+    version: tuple[int, int], sized: bool | None, ids: set[int]
+) -> None:
+    """The daemon decodes only the tracked rigid bodies past their ids and skips the labeled markers by size:
+    the same bodies, stamps and flags as the full decode, and the same errors at every truncation."""
+    payload = load("mocapframe_packet_v3.bin")[1] if sized is None else frame_v4(version, sized)
+    full = decode_frame(payload, version)
+    part = decode_frame(payload, version, ids, labeled_markers=False)
+    assert part.rigid_bodies == tuple(rb for rb in full.rigid_bodies if rb.id in ids)
+    assert part.skipped_ids == tuple(rb.id for rb in full.rigid_bodies if rb.id not in ids)
+    assert part.labeled_markers == ()
+    same_fields = (
+        "frame_number",
+        "stamp_camera_mid_exposure",
+        "stamp_transmit",
+        "tracked_models_changed",
+        "timestamp_s",
+    )
+    assert [getattr(part, k) for k in same_fields] == [getattr(full, k) for k in same_fields]
+
+    def fails(*args: object) -> bool:
+        try:
+            decode_frame(*args)  # type: ignore[arg-type]
+        except NatNetDecodeError:
+            return True
+        return False
+
+    outcomes = [
+        (fails(payload[:cut], version), fails(payload[:cut], version, ids, False)) for cut in range(len(payload))
+    ]
+    assert all(a == b for a, b in outcomes)
+    assert outcomes[0] == (True, True)
+
+
 def test_natnet41_section_size_mismatch_is_an_error() -> None:
     good = frame_v4((4, 1), True)
     # corrupt the rigid body section's size field: frame number 4, marker sets 8+len(ms), legacy 8
@@ -212,11 +248,10 @@ def test_y_up_to_room_is_rotation_about_x() -> None:
 
 
 def test_quality_and_occlusion_mapping() -> None:
-    from spero_onboard.mocap.natnet_source import NatNetSource
+    from spero_onboard.mocap.natnet_source import NatNetDecoder
 
     cfg = MocapConfig(body="RaceQuad", source="natnet", listen="127.0.0.1:9", natnet_up_axis="z")
-    src = NatNetSource.__new__(NatNetSource)
-    src._cfg = cfg  # only the conversion is exercised here, no sockets
+    src = NatNetDecoder(cfg)  # the decoder is pure: no sockets
     s = src.to_sample(RigidBody(2, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0), 0.001, True), "RaceQuad", 5, 9)
     assert s.quality == pytest.approx(0.8)
     assert not s.occluded
@@ -239,18 +274,19 @@ def test_sim_room_to_wire_inverts_wire_to_room(up: str) -> None:
 
 
 def test_capture_latency_from_the_real_frame_stamps() -> None:
-    from spero_onboard.mocap.natnet_source import NatNetSource
+    from dataclasses import replace
+
+    from spero_onboard.mocap.natnet_source import NatNetDecoder
 
     _, si_payload = load("serverinfo_packet_v3.bin")
     _, frame_payload = load("mocapframe_packet_v3.bin")
-    src = NatNetSource.__new__(NatNetSource)  # the stamp arithmetic only, no sockets
-    src._cfg = MocapConfig(body="RaceQuad", source="natnet", listen="127.0.0.1:9")
+    cfg = MocapConfig(body="RaceQuad", source="natnet", listen="127.0.0.1:9")
+    src = NatNetDecoder(cfg)  # the stamp arithmetic only, no sockets
     src.server_info = decode_server_info(si_payload)
     frame = decode_frame(frame_payload, (3, 0))
     # (1416497748722 - 1416497730518) ticks at 3312787 Hz = 5.495 ms
     assert src.server_latency_ns(frame) == round((1416497748722 - 1416497730518) * 1e9 / 3312787)
     assert 5_400_000 < src.server_latency_ns(frame) < 5_600_000
-    from dataclasses import replace
-
-    src._cfg = replace(src._cfg, natnet_use_stamps=False)
-    assert src.server_latency_ns(frame) == 0
+    off = NatNetDecoder(replace(cfg, natnet_use_stamps=False))
+    off.server_info = src.server_info
+    assert off.server_latency_ns(frame) == 0

@@ -205,7 +205,7 @@ def _boards() -> tuple[Fc1Board, Fc2Board]:
 
 def _feed(board: Any, datagrams: list[bytes]) -> dict[str, Any]:
     for i, d in enumerate(datagrams):
-        board._inbox.append((d, ("127.0.0.1", 5000 + i)))
+        board._inbox.append((None, d, ("127.0.0.1", 5000 + i)))
     board.handle_collected(1.0)
     return {
         "rx_count": board.rx_count,
@@ -313,7 +313,7 @@ def _session(fast: bool, monkeypatch: pytest.MonkeyPatch) -> list[list[bytes]]:
                 data += bytes(m.pack(daemon))
                 daemon.seq = (daemon.seq + 1) & 0xFF
             if data:
-                board._inbox.append((data, ("127.0.0.1", 14550)))
+                board._inbox.append((None, data, ("127.0.0.1", 14550)))
             board.handle_collected(t)
             board.set_rc(rc)
             board.step(t, truth, send=False)
@@ -325,7 +325,7 @@ def _session(fast: bool, monkeypatch: pytest.MonkeyPatch) -> list[list[bytes]]:
                     (req,) = mavlink.MAVLink(None).parse_buffer(frame) or []
                     if req.tc1 == 0:
                         ans = mavlink.MAVLink_timesync_message(req.ts1 + 1, req.ts1).pack(daemon)
-                        board._inbox.append((bytes(ans), ("127.0.0.1", 14550)))
+                        board._inbox.append((None, bytes(ans), ("127.0.0.1", 14550)))
     for board in boards:
         assert board.armed, board.sent_statustexts
     return out

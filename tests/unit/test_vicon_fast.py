@@ -76,23 +76,47 @@ def _key(s: object) -> str:
     return repr(s)  # NaN-safe equality, floats by their shortest repr (which round-trips the bits)
 
 
+WANTED = {b"SPERO": "SPERO", b"SPERO_rotor": "SPERO_rotor"}
+
+
 @settings(max_examples=1500, deadline=None)
-@given(datagrams())
-def test_fast_decode_matches_the_decoder_or_declines(data: bytes) -> None:
-    fast = decode_objects_fast(data)
+@given(datagrams(), st.booleans())
+def test_fast_decode_matches_the_decoder_or_declines(data: bytes, tracked_only: bool) -> None:
+    """Every object, or (as the daemon decodes) only the tracked ones, compared as bytes by both paths."""
+    wanted = WANTED if tracked_only else None
+    fast = decode_objects_fast(data, wanted)
     try:
-        dg = decode_datagram(data)
+        dg = decode_datagram(data, wanted)
     except ViconDecodeError:
         assert fast is None
         return
     if fast is None:
         return  # declined: the source decodes it with decode_datagram, as before
-    frame, objects = fast
+    frame, objects, untracked = fast
     assert dg.skipped_items == 0
     assert frame == dg.frame_number
+    assert untracked == dg.untracked
     want = [object_to_sample(o, dg.frame_number, 123) for o in dg.objects]
     got = [_sample_xyz(o, frame, 123) for o in objects]
     assert [_key(x) for x in got] == [_key(x) for x in want]
+    if wanted is not None:
+        everything = decode_objects_fast(data)
+        if everything is not None:  # the tracked ones are exactly those of the full decode
+            assert [_key(o) for o in everything[1] if o[0] in WANTED.values()] == [_key(o) for o in objects]
+
+
+def test_untracked_objects_are_not_decoded_past_their_names() -> None:
+    """An untracked object with a name that is not UTF-8 and impossible values costs nothing and is counted."""
+    bad = struct.pack("<BH", 0, 72) + b"\xff\xfe".ljust(24, b"\0") + struct.pack("<6d", *[math.nan] * 6)
+    good = struct.pack("<BH", 0, 72) + b"SPERO".ljust(24, b"\0") + struct.pack("<6d", 1.0, 2.0, 3.0, 0, 0, 0.1)
+    data = (struct.pack("<IB", 5, 3) + bad + good + bad).ljust(512, b"\0")
+    with pytest.raises(ViconDecodeError, match="not UTF-8"):
+        decode_datagram(data)  # every name decoded: the bad one is an error
+    fast = decode_objects_fast(data, WANTED)
+    assert fast is not None
+    assert fast[2] == 2
+    assert [o[0] for o in fast[1]] == ["SPERO"]
+    assert decode_datagram(data, WANTED).untracked == 2
 
 
 def test_fast_path_takes_the_usual_datagram() -> None:
