@@ -69,7 +69,7 @@ def decode_payload(
     if len(data) > MAX_PAYLOAD:
         raise ZenohPayloadError(f"payload of {len(data)} bytes is over {MAX_PAYLOAD}: refused unread")
     try:
-        obj = json.loads(data, parse_constant=_no_constant)
+        obj = json.loads(data, parse_constant=_no_constant, parse_int=_small_int)
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:  # JSONDecodeError, int digit limit, nesting
         raise ZenohPayloadError(f"payload is not JSON: {str(exc)[:200]}") from None
     items = obj if isinstance(obj, list) else [obj]
@@ -92,6 +92,14 @@ def decode_payload(
 
 def _no_constant(name: str) -> float:
     raise ValueError(f"{name} is not a number")
+
+
+def _small_int(text: str) -> int:
+    """JSON integers of at most 20 characters (a frame counter needs 19): a 5,000-digit one is refused before
+    Python converts it (which would take milliseconds, or raise ValueError past 4,300 digits)."""
+    if len(text) > 20:
+        raise ValueError(f"an integer of {len(text)} digits")
+    return int(text)
 
 
 def _short(v: object) -> str:

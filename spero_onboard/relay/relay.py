@@ -278,7 +278,9 @@ class MocapRelay:
     def _gate(self, last: _Pose, pose: _Pose, max_rate: float) -> str | None:
         dt_cap = (pose.capture_ns - last.capture_ns) * 1e-9
         dt_frames = (pose.frame_number - last.frame_number) * self._frame_period_s
-        dt = max(dt_cap, dt_frames, 1e-4)
+        # frame numbers come from the datagram: they may stretch the time base over bunched arrivals, but never
+        # past what the capture times allow plus the loss timeout (a spoofed frame number cannot open the gate)
+        dt = max(dt_cap, min(dt_frames, dt_cap + self._timeout_ns * 1e-9), 1e-4)
         if _dist(last.pos_ned_m, pose.pos_ned_m) > self._cfg.max_speed_m_s * dt:
             return "speed_gate"
         if quat_angle_rad(last.q, pose.q) > max_rate * dt:

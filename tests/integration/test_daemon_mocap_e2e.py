@@ -165,3 +165,68 @@ settle_s = 0.3
         p1.close()
         p2.close()
     assert code == 0, err
+
+
+def test_spoofed_1e42_mm_datagrams_are_rejected_and_the_daemon_flies_on(tmp_path: Path) -> None:
+    """Issue 14: 20 spoofed datagrams at 1e42 mm (agreeing with each other, so the old relay took them for a
+    jump and crashed packing them as float32) are rejected as outside the room; the daemon keeps relaying."""
+    p1, p2 = Peer(free_udp_port(), 1), Peer(free_udp_port(), 2)
+    vicon_port = free_udp_port()
+    cfg = tmp_path / "spoof.toml"
+    cfg.write_text(
+        f"""
+[mocap]
+body = "SPERO"
+listen = "127.0.0.1:{vicon_port}"
+rotor_body = ""
+wing_body = ""
+[fc1]
+url = "udpout:127.0.0.1:{_port(p1)}"
+system_id = 1
+[fc2]
+url = "udpout:127.0.0.1:{_port(p2)}"
+system_id = 2
+[daemon]
+state_file = "{tmp_path}/state.json"
+settle_s = 0.3
+"""
+    )
+    proc = start(cfg)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    frame = 0
+
+    def send(n: int, pos_mm: tuple[float, float, float]) -> None:
+        nonlocal frame
+        for _ in range(n):
+            frame += 1
+            tx.sendto(vicon_datagram(frame, [("SPERO", pos_mm, ANGLES)]), ("127.0.0.1", vicon_port))
+            deadline = time.monotonic() + 0.01  # about 100 Hz, reading both peers meanwhile
+            while time.monotonic() < deadline:
+                for p in (p1, p2):
+                    p.heartbeat_if_due()
+                msg = p1.conn.recv_match(blocking=True, timeout=0.005)
+                if msg is not None:
+                    p1.received.append(msg)
+                p2.pump()
+
+    def odometry() -> list[Any]:
+        return [m for m in p1.received if m.get_type() == "ODOMETRY"]
+
+    try:
+        deadline = time.monotonic() + 20.0
+        while not odometry() and time.monotonic() < deadline:
+            send(10, (1200.0, 300.0, 1000.0))
+        assert odometry(), "the daemon relays the genuine stream"
+        send(20, (1e42, 1e42, 1e42))  # the spoof
+        before = len(odometry())
+        send(60, (1200.0, 300.0, 1000.0))
+        assert proc.poll() is None, "the daemon is still running"
+        assert len(odometry()) > before, "and still relays the genuine stream"
+        assert all(abs(v) < 100.0 for m in odometry() for v in (m.x, m.y, m.z))  # nothing impossible forwarded
+    finally:
+        tx.close()
+        code, err = stop(proc, (p1, p2))
+        p1.close()
+        p2.close()
+    assert code == 0, err
+    assert "OverflowError" not in err
