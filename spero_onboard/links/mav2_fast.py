@@ -141,10 +141,24 @@ class FastMav2:
         return out, off
 
 
-def parse_datagram(mav: Any, data: bytes, fast: FastMav2 | None) -> list[tuple[Any, int]]:
+class SlowBudget:
+    """How many bytes pymavlink's byte-by-byte parser may still take in one drain (it costs ~1 us a byte of
+    garbage, the fast path ~3 us a whole frame): a flood of garbage on a link cannot stop the tick."""
+
+    __slots__ = ("bytes_left", "refused")
+
+    def __init__(self, bytes_left: int) -> None:
+        self.bytes_left = bytes_left
+        self.refused = 0  # datagrams (or their remainders) not parsed for want of budget
+
+
+def parse_datagram(
+    mav: Any, data: bytes, fast: FastMav2 | None, budget: SlowBudget | None = None
+) -> list[tuple[Any, int]]:
     """Every frame of one datagram, in order, as (message or None for a parser exception, the parser's
     ``signing.badsig_count`` before it): the fast path for the leading frames it takes, pymavlink's
-    ``parse_char`` for the rest (and for what the parser still buffers)."""
+    ``parse_char`` for the rest (and for what the parser still buffers). With ``budget``, a rest longer than
+    ``budget.bytes_left`` is not parsed at all (counted in ``budget.refused``)."""
     out: list[tuple[Any, int]] = []
     signing = mav.signing
     chunk: bytes = data
@@ -156,6 +170,11 @@ def parse_datagram(mav: Any, data: bytes, fast: FastMav2 | None) -> list[tuple[A
         if off == len(data):
             return out
         chunk = data[off:]
+    if budget is not None:
+        if len(chunk) > budget.bytes_left:
+            budget.refused += 1
+            return out
+        budget.bytes_left -= len(chunk)
     while True:
         badsig_before = signing.badsig_count
         try:

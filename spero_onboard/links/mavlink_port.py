@@ -1,11 +1,15 @@
 """The pymavlink edge of one FC link: serial (pyserial, 921600), UDP (udpin/udpout) or TCP.
 
 ``mavutil.mavlink_connection(url, source_system=<that FC's id>, source_component=191)``, dialect common,
-MAVLink 2 only. ``drain()`` reads every waiting UDP datagram and parses its bytes with the link's
+MAVLink 2 only. ``drain()`` reads the waiting UDP datagrams and parses their bytes with the link's
 parser (serial and TCP: loops ``recv_match(blocking=False)`` until None); BAD_DATA (bad CRC, bad or
-missing signature) is counted by reason and dropped. With a signing key, outgoing frames are signed and
-unsigned or badly signed incoming frames are rejected and counted. Every frame in and out goes to the
-``FrameLog`` hook with its raw bytes.
+missing signature) is counted by reason and dropped. A drain is bounded, so a flood on one link never stops
+the tick: at most ``MAX_DATAGRAMS_PER_DRAIN`` datagrams (serial/TCP: ``MAX_MESSAGES_PER_DRAIN`` messages;
+the rest wait for the next tick), and at most ``SLOW_BYTES_PER_DRAIN`` bytes through pymavlink's byte
+parser (garbage, signed frames): a datagram over what is left of that is dropped unparsed and counted
+(``flood_dropped``), while whole unsigned frames (the fast path) still get through. With a signing key,
+outgoing frames are signed and unsigned or badly signed incoming frames are rejected and counted. Every
+frame in and out goes to the ``FrameLog`` hook with its raw bytes.
 """
 
 from __future__ import annotations
@@ -20,14 +24,16 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from pymavlink import mavutil
-
 from spero_onboard.errors import ConfigError, LinkError
-from spero_onboard.links.mav2_fast import FastMav2, parse_datagram
+from spero_onboard.links.lean_mavutil import mavutil
+from spero_onboard.links.mav2_fast import FastMav2, SlowBudget, parse_datagram
 from spero_onboard.links.mav2_pack import FastSend
 from spero_onboard.links.port import FrameLog, NullFrameLog
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
+MAX_DATAGRAMS_PER_DRAIN = 64  # a board sends a few per 10 ms tick
+MAX_MESSAGES_PER_DRAIN = 256  # serial/TCP (921600 baud carries ~20 messages per tick)
+SLOW_BYTES_PER_DRAIN = 4096  # ~1.5-5 ms of pymavlink's parser on garbage; a signed link's frames all go there
 
 
 def load_signing_key(path: str) -> bytes:
@@ -67,6 +73,7 @@ class MavlinkPort:
             "bad_signature": 0,
             "unsigned": 0,
             "bad_data": 0,
+            "flood_dropped": 0,
             "send_errors": 0,
         }
         try:
@@ -110,7 +117,7 @@ class MavlinkPort:
             return self._drain_udp(now_ns)
         out: list[Any] = []
         signing = self._conn.mav.signing
-        while True:
+        for _ in range(MAX_MESSAGES_PER_DRAIN):
             badsig_before = signing.badsig_count
             try:
                 msg = self._conn.recv_match(blocking=False)
@@ -130,29 +137,37 @@ class MavlinkPort:
         """UDP: one ``recvfrom`` per datagram (mavutil's ``recv`` keeps its udpin client list), then its
         frames (links/mav2_fast.py: whole unsigned v2 frames decoded directly, the rest by pymavlink's
         parser); the same frames, in the same order, as the ``recv_match`` loop, without its per-message
-        bookkeeping that nothing here reads."""
+        bookkeeping that nothing here reads. A datagram is whole frames (PX4, mavlink-router and the sim send
+        no frame across two): what the parser still holds at its end is dropped and counted, so garbage
+        cannot swallow the next datagram's frames or keep them off the fast path."""
         out: list[Any] = []
         conn = self._conn
         mav = conn.mav
         fast = self._fast
-        first = True
-        while True:
-            if not first and self._poller is not None and not self._poller.poll(0):
-                return out  # nothing queued and no socket error: recv would end the drain with EAGAIN
-            first = False
+        budget = SlowBudget(SLOW_BYTES_PER_DRAIN)
+        for i in range(MAX_DATAGRAMS_PER_DRAIN):
+            if i and self._poller is not None and not self._poller.poll(0):
+                break  # nothing queued and no socket error: recv would end the drain with EAGAIN
             try:
                 data = conn.recv()
             except OSError as exc:
                 raise LinkError(f"{self.name}: read from {self.url!r} failed: {exc}") from exc
             if not data:
-                return out
+                break
             if conn.first_byte:
                 conn.auto_mavlink_version(data)
-            for msg, badsig_before in parse_datagram(mav, data, fast):
+            for msg, badsig_before in parse_datagram(mav, data, fast, budget):
                 if msg is None:  # pymavlink MAVError on a malformed frame: count it, never crash the loop
                     self._counters["bad_data"] += 1
                 else:
                     self._accept(msg, badsig_before, now_ns, out)
+            if mav.buf_len() > 0:  # a frame cut off at a datagram's end never continues in the next one (UDP)
+                self._counters["bad_data"] += 1
+                mav.buf = bytearray()
+                mav.buf_index = 0
+                mav.expected_length = 8  # HEADER_LEN_V1 + 2, the parser's initial state
+        self._counters["flood_dropped"] += budget.refused
+        return out
 
     def _accept(self, msg: Any, badsig_before: int, now_ns: int, out: list[Any]) -> None:
         if msg.get_type() == "BAD_DATA":
