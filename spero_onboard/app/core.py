@@ -13,16 +13,20 @@ Fixed order each tick (SPEC section 2, ARCHITECTURE "Lockstep"):
    the mocap bodies, height / horizontal speed / yaw from the relay and LOCAL_POSITION_NED, yaw rate from
    FC2 ATTITUDE, landed / vtol_state from EXTENDED_SYS_STATE, preflight, geofence;
 5. the flight-mode core's ``step``;
-6. outputs: DO_SET_ACTUATOR to FC1 at ``actuator_hz`` (not in dry run), arm / disarm (force 21196 only to
+6. outputs: DO_SET_ACTUATOR to FC1 when its values change (at most at ``actuator_hz``), at once on a state
+   change, and unchanged every ``ACTUATOR_KEEPALIVE_S`` (PX4 latches the values: no timeout; the command
+   is tracked and retried until acknowledged) and after FC1 reboots (not in dry run), arm / disarm (force 21196 only to
    disarm; never arm in dry run), kill = force-disarm both boards repeated until they report disarmed,
    DO_VTOL_TRANSITION to FC2 when EXTENDED_SYS_STATE differs from the request, STATUSTEXT for every event,
    heartbeats with custom_mode = the state, SET_GPS_GLOBAL_ORIGIN when the origin manager says so,
    NAMED_VALUE_FLOAT and ground telemetry.
 
-Restart without harm: for the first ``[daemon] settle_s`` (and until both links are heard, at most
-``SETTLE_MAX_WAIT_S`` more) the core only listens — heartbeats, ODOMETRY, TIMESYNC replies, the RAW_RPM
-rate request and parameter reads go out, but no actuator, arm, VTOL or origin command — then hands the
-boards' real state and the persisted last state to the flight-mode core's ``resume``.
+Restart without harm: until both boards' state has been read (a heartbeat from each: link up and armed;
+FC2's EXTENDED_SYS_STATE: VTOL state and landed; with a board armed, FC1's RAW_RPM; all asked for at the
+first tick), at most ``[daemon] settle_s`` + ``SETTLE_MAX_WAIT_S``, the core only listens — heartbeats,
+ODOMETRY, TIMESYNC replies, the RAW_RPM rate request and parameter reads go out, but no actuator, arm, VTOL or
+origin command — then hands the boards' real state and the persisted last state to the flight-mode core's
+``resume``. The settle ends as soon as that state is known, not after a fixed time.
 
 Geometry (the sim's Vicon convention, sim/vicon.py and H1: all in NED / body FRD):
 ``q_rotor = q_vehicle ⊗ Rz(rotor_angle)`` (about body FRD z, the spin direction), and
@@ -35,9 +39,10 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import struct
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from spero_onboard.app.geofence import FenceStatus, check_geofence
 from spero_onboard.app.inputs import RcInput, RcMapper
@@ -51,7 +56,6 @@ from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, VtolMode
 from spero_onboard.errors import ProtocolError
 from spero_onboard.frames.rotations import quat_conj, quat_mul, yaw_rad
-from spero_onboard.ground.link import GroundPort
 from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind, RcSwitches, arbitrate
 from spero_onboard.links.session import (
     MAV_CMD_COMPONENT_ARM_DISARM,
@@ -70,6 +74,9 @@ from spero_onboard.modes.core import ResumeObservation
 from spero_onboard.px4.origin import OriginManager
 from spero_onboard.relay.odometry import odometry_message
 
+if TYPE_CHECKING:
+    from spero_onboard.ground.link import GroundPort  # the port only; zenoh is imported when a link is opened
+
 _events_log = logging.getLogger("spero_onboard.events")
 _mocap_log = logging.getLogger("spero_onboard.mocap")
 _LOG_LEVELS = {"debug": logging.DEBUG, "info": logging.INFO, "notice": logging.INFO, "warning": logging.WARNING,
@@ -77,12 +84,16 @@ _LOG_LEVELS = {"debug": logging.DEBUG, "info": logging.INFO, "notice": logging.I
                "emergency": logging.CRITICAL}  # fmt: skip
 
 MAV_CMD_DO_SET_MODE = 176
-SETTLE_MAX_WAIT_S = 5.0  # after settle_s, wait at most this long more for both links before resuming
+SETTLE_MAX_WAIT_S = 5.0  # with settle_s: the longest the core waits for both boards' state before resuming
+MAVLINK_MSG_ID_EXTENDED_SYS_STATE = 245
 ARM_RETRY_S = 1.0  # an arm/disarm request that did not take is repeated this often
 KILL_REPEAT_S = 0.2  # force-disarm on kill repeats this often until both boards report disarmed
 VTOL_RETRY_S = 1.0
 GROUND_KILL_HOLD_S = 1.0  # a ground kill is held this long (the KILL state then needs arm off, command NULL)
 HORIZONTAL_SPEED_MAX_AGE_S = 0.3
+ACTUATOR_KEEPALIVE_S = 1.0  # PX4 latches DO_SET_ACTUATOR values (no timeout): unchanged values are resent this often
+PREFLIGHT_PERIOD_S = 0.1  # the go/no-go is evaluated at 10 Hz (it gates arming and spin-up, not the loop)
+_SIX_DOUBLES = struct.Struct("<6d")  # actuator values compared bit for bit (NaN = leave unchanged)
 _ORIGIN_TYPES = frozenset({"HEARTBEAT", "LOCAL_POSITION_NED", "GPS_GLOBAL_ORIGIN"})  # what _origin_on_message reads
 
 
@@ -164,6 +175,9 @@ class DaemonCore:
     _first_tick_ns: int | None = None
     _asked_heartbeat: bool = False
     _next_actuator_ns: int = 0
+    _last_actuators: tuple[bytes, int] | None = None  # values sent (bits) and FC1's reboot count then
+    _last_actuators_ns: int = 0
+    _next_preflight_ns: int = 0
     _next_telemetry_ns: int = 0
     _last_arm_ns: dict[str, int] = field(default_factory=dict)
     _last_vtol_ns: int = -(10**18)
@@ -275,9 +289,11 @@ class DaemonCore:
             self._event(now_ns, ev)
         # 4. inputs
         mocap_health = self.relay.health(now_ns)
-        self.last_preflight = self.preflight.evaluate(
-            now_ns, fc1=self.fc1, fc2=self.fc2, mocap=mocap_health, loop=self.loop
-        )
+        if now_ns >= self._next_preflight_ns:  # at its own rate (10 Hz)
+            self._next_preflight_ns = now_ns + round(PREFLIGHT_PERIOD_S * 1e9)
+            self.last_preflight = self.preflight.evaluate(
+                now_ns, fc1=self.fc1, fc2=self.fc2, mocap=mocap_health, loop=self.loop
+            )
         rc = self.rc_mapper.map(self.fc2.telemetry.rc, now_ns)
         # while settling, ground commands are refused below and must not act (a kill hold, an override)
         settling = not self.resumed and not self._settled(now_ns)
@@ -286,10 +302,12 @@ class DaemonCore:
         self.last_inputs = inputs
         if not self.resumed:
             if not self._asked_heartbeat:
-                # a restart: ask both boards for their HEARTBEAT (armed state) now instead of waiting up to 1 s
+                # a restart: ask both boards for their HEARTBEAT (armed state) and FC2 for EXTENDED_SYS_STATE
+                # (VTOL state) now instead of waiting for their streams
                 self._asked_heartbeat = True
                 for s in (self.fc1, self.fc2):
                     s.request_message(MAVLINK_MSG_ID_HEARTBEAT, now_ns)
+                self.fc2.request_message(MAVLINK_MSG_ID_EXTENDED_SYS_STATE, now_ns)
             if settling:
                 self.counters.settle_ticks += 1
                 for cmd in commands:
@@ -328,23 +346,22 @@ class DaemonCore:
 
     # --- settle / resume ----------------------------------------------------------------------
     def _settled(self, now_ns: int) -> bool:
-        both = self.fc1.link_up(now_ns) and self.fc2.link_up(now_ns)
-        if both and self._both_up_ns is None:
-            self._both_up_ns = now_ns
+        """True once both boards' state has been read since this daemon started: a heartbeat from each (link
+        up, armed), FC2's EXTENDED_SYS_STATE (VTOL state, landed) and, with a board armed, FC1's rotor speed
+        (RAW_RPM); at once, no fixed wait (issue 16). After ``settle_s`` + SETTLE_MAX_WAIT_S the core resumes
+        with what it knows."""
         if self._first_tick_ns is None:
             self._first_tick_ns = now_ns  # the settle window starts with the first tick (lockstep: sim time)
         elapsed_s = (now_ns - self._first_tick_ns) / 1e9
-        settle = self.cfg.daemon.settle_s
-        if elapsed_s >= settle + SETTLE_MAX_WAIT_S:
+        if elapsed_s >= self.cfg.daemon.settle_s + SETTLE_MAX_WAIT_S:
             return True  # resume with what is known (links down: the boards are taken as disarmed)
-        if self._both_up_ns is None or elapsed_s < settle or (now_ns - self._both_up_ns) / 1e9 < min(settle, 0.2):
+        t1, t2 = self.fc1.telemetry, self.fc2.telemetry
+        if not (self.fc1.link_up(now_ns) and self.fc2.link_up(now_ns)) or t2.ext_state is None:
             return False
-        # an armed vehicle: wait (bounded) for the rotor speed and FC2's VTOL/landed state before resuming
-        if self.fc1.telemetry.armed or self.fc2.telemetry.armed:
-            rpm = self.fc1.telemetry.rpm_rad_s(0, now_ns, self.cfg.preflight.rpm_max_age_s)
-            if rpm is None or self.fc2.telemetry.ext_state is None:
-                return False
-        return True
+        if self._both_up_ns is None:
+            self._both_up_ns = now_ns
+        # an armed vehicle: wait (bounded) for the rotor speed too before resuming
+        return not (t1.armed or t2.armed) or t1.rpm_rad_s(0, now_ns, self.cfg.preflight.rpm_max_age_s) is not None
 
     def _resume(self, now_ns: int, inputs: ModeInputs) -> None:
         obs = ResumeObservation(
@@ -499,16 +516,27 @@ class DaemonCore:
     def _send_outputs(self, now_ns: int, inputs: ModeInputs, out: ModeOutput) -> None:
         values = out.actuators.as_params()
         killing = out.force_disarm or out.state is FlightState.KILL
-        # at actuator_hz, and at once on a state change (the kill values go out on the tick KILL is entered)
-        if now_ns >= self._next_actuator_ns or out.state != self._actuator_state:
+        # at most at actuator_hz, and at once on a state change (the kill values go out on the tick KILL is
+        # entered); sent when they changed, after FC1 rebooted, or unchanged every ACTUATOR_KEEPALIVE_S
+        changed_state = out.state != self._actuator_state
+        if now_ns >= self._next_actuator_ns or changed_state:
             self._actuator_state = out.state
             period = round(1e9 / self.cfg.control.actuator_hz)
             self._next_actuator_ns = max(self._next_actuator_ns + period, now_ns + period // 2)
             if not all(math.isnan(v) for v in values):
+                key = (_SIX_DOUBLES.pack(*values), self.fc1.telemetry.reboots)
+                due = (
+                    changed_state
+                    or key != self._last_actuators
+                    or now_ns - self._last_actuators_ns >= ACTUATOR_KEEPALIVE_S * 1e9
+                )
                 if self.dry_run:
                     self.counters.dry_run_actuator_values += 1
-                elif self.fc1.link_up(now_ns):
+                elif not self.fc1.link_up(now_ns):
+                    self._last_actuators = None  # sent again as soon as the link is back
+                elif due:
                     self.fc1.set_actuators(values, now_ns)
+                    self._last_actuators, self._last_actuators_ns = key, now_ns
                     self.counters.actuator_commands += 1
         for s, want, armed in (
             (self.fc1, out.want_armed_fc1, inputs.fc1_armed),

@@ -116,6 +116,7 @@ class Rig:
     ground: FakeGround
     fc1_armed: bool = False
     fc2_armed: bool = False
+    ext_state: bool = True  # FC2 reports EXTENDED_SYS_STATE (withheld: the core cannot know the VTOL state yet)
     rc: list[int] = field(default_factory=lambda: [1500, 1500, 1000, 1500, 1000, 1000, 1000, 1500])
 
     def tick(self, n: int = 1, dt_ms: int = 10) -> None:
@@ -124,11 +125,9 @@ class Rig:
             t = self.clock.monotonic_ns()
             boot = t // MS
             self.p1.inject(self.b1.heartbeat(self.fc1_armed), self.b1.raw_rpm(0, 0.0))
-            self.p2.inject(
-                self.b2.heartbeat(self.fc2_armed),
-                self.b2.rc_channels(boot, self.rc),
-                self.b2.ext_state(3, 1),
-            )
+            self.p2.inject(self.b2.heartbeat(self.fc2_armed), self.b2.rc_channels(boot, self.rc))
+            if self.ext_state:
+                self.p2.inject(self.b2.ext_state(3, 1))
             self.core.tick(t)
 
 
@@ -173,20 +172,20 @@ def test_nothing_commanded_while_settling_then_resume_with_the_boards_state() ->
     r = rig(lambda i: replace(want(i), actuators=ActuatorSetpoint(rotor_esc=0.4)))
     r.modes.resume_to = FlightState.VTOL
     r.fc1_armed = r.fc2_armed = True
+    r.ext_state = False  # FC2's VTOL state not read yet: the core must not take over
     r.p1.inject(r.b1.raw_rpm(0, 763.94))
-    r.tick(40)  # 0.4 s < settle_s
+    r.tick(40)
     assert not r.core.resumed
     assert r.modes.inputs == []  # the core is not stepped while settling
     sent_cmds = [m for p in (r.p1, r.p2) for m in p.sent if m.get_type() == "COMMAND_LONG"]
     assert {c.command for c in sent_cmds} <= {511, 512}  # only reads: the RAW_RPM rate, a HEARTBEAT request
-    assert [c.param1 for c in sent_cmds if c.command == 512 and c.confirmation == 0] == [
-        0.0,
-        0.0,
-    ]  # HEARTBEAT, once each
+    # HEARTBEAT once from each board, EXTENDED_SYS_STATE (245) from FC2
+    assert [c.param1 for c in sent_cmds if c.command == 512 and c.confirmation == 0] == [0.0, 0.0, 245.0]
     assert r.p1.take("HEARTBEAT")  # heartbeats do go out
     r.p1.inject(r.b1.raw_rpm(0, 763.94))
-    r.tick(20)
-    assert r.core.resumed
+    r.ext_state = True
+    r.tick()
+    assert r.core.resumed  # as soon as both boards' state is read: no fixed wait
     (obs,) = r.modes.resumed_with
     assert obs.fc1_armed
     assert obs.fc2_armed
@@ -220,17 +219,37 @@ def test_odometry_to_both_fcs_as_the_datagram_arrives() -> None:
 
 
 def test_actuators_to_fc1_only_at_actuator_hz_with_nan_kept() -> None:
-    sp = ActuatorSetpoint(0.3, -1.0, -1.0, 1.0, 1.0, math.nan)
-    r = settled(rig(lambda i: ModeOutput(FlightState.VTOL, "", sp)))
+    ticks = iter(range(10**6))
+
+    def moving(_: ModeInputs) -> ModeOutput:  # values that change every tick (a control loop's output)
+        return ModeOutput(
+            FlightState.VTOL, "", ActuatorSetpoint(0.3 + 1e-4 * next(ticks), -1.0, -1.0, 1.0, 1.0, math.nan)
+        )
+
+    r = settled(rig(moving))
     r.tick(100)  # 1 s at 100 Hz
     cmds = r.p1.commands(MAV_CMD_DO_SET_ACTUATOR)
-    assert 49 <= len(cmds) <= 51  # 50 Hz
+    assert 49 <= len([c for c in cmds if c.confirmation == 0]) <= 51  # 50 Hz, no faster
     assert r.p2.commands(MAV_CMD_DO_SET_ACTUATOR) == []
     c = cmds[-1]
-    assert (c.param1, c.param2, c.param3, c.param4, c.param5) == pytest.approx((0.3, -1.0, -1.0, 1.0, 1.0))
+    assert (c.param2, c.param3, c.param4, c.param5) == pytest.approx((-1.0, -1.0, 1.0, 1.0))
     assert math.isnan(c.param6)
     assert c.param7 == 0.0
     assert c.target_system == 1
+
+
+def test_unchanged_actuator_values_go_out_once_then_as_a_keepalive() -> None:
+    """PX4 latches DO_SET_ACTUATOR values: unchanged ones are not resent every period, only kept alive (and
+    each command is retried until acknowledged, which this stand-in board never does)."""
+    sp = ActuatorSetpoint(0.3, -1.0, -1.0, 1.0, 1.0, math.nan)
+    r = rig(lambda i: ModeOutput(FlightState.VTOL, "", sp))
+    r.tick()  # the boards' state is read in the first tick: resumed, VTOL entered, its values sent
+    assert r.core.resumed
+    assert r.core.counters.actuator_commands == 1
+    r.tick(250)  # 2.5 s more
+    first = [c for c in r.p1.commands(MAV_CMD_DO_SET_ACTUATOR) if c.confirmation == 0]
+    assert len(first) == 3  # 1 on entering, then only every ACTUATOR_KEEPALIVE_S (1 s), not at actuator_hz
+    assert r.core.counters.actuator_commands == 3
 
 
 def test_dry_run_sends_no_actuator_and_never_arms() -> None:
@@ -351,6 +370,7 @@ def test_ground_kill_wins_and_contradicting_arm_is_refused() -> None:
 
 def test_ground_commands_refused_while_settling() -> None:
     r = rig(idle())
+    r.ext_state = False
     r.ground.commands.append(GroundCommand(GroundCommandKind.VTOL, "op", 1, "v1"))
     r.tick()
     assert r.ground.replies == [("vtol", False, "daemon starting: reading the boards' state")]
@@ -407,10 +427,11 @@ def test_settle_window_starts_at_the_first_tick_not_at_construction() -> None:
     """Under lockstep the clock jumps to the sim's time at the first tick: the window must still hold."""
     r = rig(idle(FlightState.VTOL, want_armed_fc1=True))
     r.clock.advance_s(40.0)  # a restart 40 s into a simulated flight
+    r.ext_state = False  # FC2's state unknown: the core waits, at most settle_s + 5 s from its FIRST tick
     r.tick(30)
     assert not r.core.resumed
     assert r.p1.commands(MAV_CMD_COMPONENT_ARM_DISARM) == []
-    r.tick(30)
+    r.tick(530)  # 5.5 s after the first tick: resumes with what it knows
     assert r.core.resumed
 
 
@@ -435,12 +456,14 @@ def test_heartbeat_while_settling_says_booting_with_the_persisted_state(tmp_path
     path = f"{tmp_path}/state.json"
     StateFile(path).write(FlightState.VTOL, 1.0, "x")
     r = rig(idle(FlightState.VTOL))
+    r.ext_state = False  # still settling
     r.core._persisted = StateFile(path).read()
     r.tick(10)
     (hb, *_) = r.p1.take("HEARTBEAT")
     assert hb.system_status == 1  # MAV_STATE_BOOT: not in control yet
     assert hb.custom_mode == int(FlightState.VTOL)  # never a misleading DISARMED mid-flight
     r2 = rig(idle())
+    r2.ext_state = False
     r2.tick(10)
     (hb2, *_) = r2.p1.take("HEARTBEAT")
     assert (hb2.system_status, hb2.custom_mode) == (1, 0)
@@ -448,9 +471,11 @@ def test_heartbeat_while_settling_says_booting_with_the_persisted_state(tmp_path
 
 def test_a_ground_kill_refused_while_settling_does_not_act_after_it() -> None:
     r = rig(idle())
+    r.ext_state = False
     r.ground.commands.append(GroundCommand(GroundCommandKind.KILL, "op", 1, "k1"))
     r.tick()
     assert r.ground.replies == [("kill", False, "daemon starting: reading the boards' state")]
+    r.ext_state = True
     settled(r)  # 0.6 s later, inside the 1 s a ground kill is held for
     r.tick()
     assert not r.modes.inputs[-1].kill  # answered "refused", so it must not have been applied

@@ -150,7 +150,9 @@ def record_session(
         acks = [[], []]
         if k % 10 == 0:
             inbox1 += [b1.heartbeat(armed[0]), b1.battery(16.0)]
-            inbox2 += [b2.heartbeat(armed[1]), b2.battery(16.0), b2.ext_state(3, 1)]
+            inbox2 += [b2.heartbeat(armed[1]), b2.battery(16.0)]
+            if k:  # FC2's VTOL state first arrives at 0.1 s: the core settles until then (replayed too)
+                inbox2.append(b2.ext_state(3, 1))
         for port, inbox in ((p1, inbox1), (p2, inbox2)):
             port.inject(*inbox)
             for m in inbox:
