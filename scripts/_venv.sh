@@ -14,3 +14,7 @@ if [ ! -f "$_stamp" ] || [ "$_root/pyproject.toml" -nt "$_stamp" ]; then
     python -m pip install -q --disable-pip-version-check -e "$_root[analysis,dev]"
     touch "$_stamp"
 fi
+# Bytecode for the project's own modules (pip compiles site-packages, not an editable install's sources). This
+# machine sets PYTHONDONTWRITEBYTECODE, so nothing is cached at import: without this every `spero-onboard run`
+# compiles the whole daemon again (start-up, docs/performance.md). Up to date it only compares mtimes.
+python -m compileall -q "$_root/spero_onboard" "$_root/sim" >/dev/null || true

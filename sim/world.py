@@ -106,6 +106,8 @@ euler = "XYZ"
 origin_lla = [42.3601, -71.0942, 10.0]
 rotor_body = "SPERO_rotor"
 wing_body = "SPERO_wing"
+room_min_m = {room_min}
+room_max_m = {room_max}
 
 [fc1]
 url = "udpout:127.0.0.1:{fc1_port}"
@@ -249,6 +251,9 @@ class World:
                 **ports,
                 lift_feedforward="true" if lift_feedforward else "false",
                 geofence="false" if scenario.open_air else "true",
+                # open air (trimmed forward flight) goes far beyond any room: the capture volume is the sky
+                room_min="[-5000.0, -5000.0, -50.0]" if scenario.open_air else "[-20.0, -20.0, -2.0]",
+                room_max="[5000.0, 5000.0, 1000.0]" if scenario.open_air else "[20.0, 20.0, 20.0]",
                 forward_limit=25.0 if scenario.open_air else ControlConfig().forward_speed_limit_m_s,
                 state_dir=work_dir,
                 log_dir=work_dir / "logs",

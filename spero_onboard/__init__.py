@@ -1,10 +1,7 @@
 """spero-onboard: companion-computer flight software for the SPERO stopped-rotor VTOL UAV."""
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("spero-onboard")
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0.0.0+unknown"
+# The one place the version is written: pyproject.toml reads it (``[tool.setuptools.dynamic]``), so the daemon
+# knows it without importlib.metadata (a tenth of a second of its start on this machine).
+__version__ = "0.1.0"
 
 __all__ = ["__version__"]

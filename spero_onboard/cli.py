@@ -3,7 +3,9 @@
 Each subcommand lives in the module that owns it; that module provides
 ``add_arguments(parser: argparse.ArgumentParser) -> None`` and ``run(args: argparse.Namespace) -> int``.
 The table below is the whole command line; a module that is missing (or lacks ``run``) makes its
-subcommand say "not implemented yet" instead of breaking the others.
+subcommand say "not implemented yet" instead of breaking the others. ``main`` imports only the module of
+the command it runs (``spero-onboard run`` never imports the sim, the analysis or the replay); the full
+parser, every module imported, is built for ``--help`` and anything that names no command.
 """
 
 from __future__ import annotations
@@ -62,7 +64,9 @@ def _not_implemented(name: str) -> Callable[[argparse.Namespace], int]:
     return handler
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The command line; with ``only`` (a command's words, e.g. ``("run",)``) only that command's module is
+    imported and the others are listed without their options."""
     parser = argparse.ArgumentParser(
         prog="spero-onboard",
         description="Flight software of SPERO's companion computer, and its software-in-the-loop sim.",
@@ -71,8 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
     top = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     groups: dict[str, argparse._SubParsersAction[argparse.ArgumentParser]] = {}
     for cmd in COMMANDS:
-        module = _load(cmd.module)
-        implemented = module is not None and hasattr(module, "run")
+        skipped = only is not None and tuple(only) != cmd.path
+        module = None if skipped else _load(cmd.module)
+        implemented = skipped or (module is not None and hasattr(module, "run"))
         help_text = cmd.help if implemented else f"{cmd.help} (not implemented yet)"
         if len(cmd.path) == 1:
             sub = top.add_parser(cmd.path[0], help=help_text, description=help_text)
@@ -84,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
                     dest=f"{group_name}_command", metavar="SUBCOMMAND", required=True
                 )
             sub = groups[group_name].add_parser(leaf, help=help_text, description=help_text)
+        if skipped:
+            continue
         if implemented:
             assert module is not None
             if hasattr(module, "add_arguments"):
@@ -94,8 +101,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _command_of(argv: Sequence[str]) -> tuple[str, ...] | None:
+    """The command ``argv`` starts with (its words), or None."""
+    for cmd in COMMANDS:
+        if tuple(argv[: len(cmd.path)]) == cmd.path:
+            return cmd.path
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(_command_of(words)).parse_args(words)
     handler: Callable[[argparse.Namespace], int] = args.handler
     return int(handler(args))
 

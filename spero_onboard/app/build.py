@@ -4,19 +4,24 @@ replay (logs/replay.py), so a replayed core is built exactly as the flying one w
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from spero_onboard.app.core import DaemonCore
 from spero_onboard.app.ports import InputRecorder
 from spero_onboard.app.preflight import Preflight
 from spero_onboard.app.state_file import StateFile
 from spero_onboard.config.schema import Config, LinkConfig
-from spero_onboard.ground.link import GroundPort
+from spero_onboard.control.stability_cache import CachedStabilityCheck
 from spero_onboard.links.port import FcPort
 from spero_onboard.links.session import FcSession
 from spero_onboard.mocap.source import MocapSource
 from spero_onboard.modes.core import FlightModeCore
 from spero_onboard.px4.params import ParamSpec
 from spero_onboard.relay.relay import MocapRelay
+
+if TYPE_CHECKING:
+    from spero_onboard.ground.link import GroundPort  # zenoh only when a ground link is opened
 
 
 def fc_session(name: str, lc: LinkConfig, rpm_hz: float, port: FcPort) -> FcSession:
@@ -32,6 +37,12 @@ def fc_session(name: str, lc: LinkConfig, rpm_hz: float, port: FcPort) -> FcSess
         command_timeout_s=lc.command_timeout_s,
         rpm_hz=rpm_hz,
     )
+
+
+def stability_check(cfg: Config) -> CachedStabilityCheck:
+    """The start-up stability check, its passes cached beside the state file (``[daemon] state_file``)."""
+    state = cfg.daemon.state_file
+    return CachedStabilityCheck(Path(state).parent if state else None)
 
 
 def build_core(
@@ -67,7 +78,7 @@ def build_core(
         relay=MocapRelay(cfg.mocap),
         fc1=fc_session("fc1", cfg.fc1, cfg.daemon.rpm_hz, fc1_port),
         fc2=fc_session("fc2", cfg.fc2, 0.0, fc2_port),
-        modes=FlightModeCore(cfg.modes, cfg.control, cfg.actuators, cfg.physics),
+        modes=FlightModeCore(cfg.modes, cfg.control, cfg.actuators, cfg.physics, stability_check=stability_check(cfg)),
         preflight=preflight,
         start_ns=start_ns,
         ground=ground,

@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     except (StabilityError, ConfigError) as exc:
         print(f"{args.config}: refused: {exc}", file=sys.stderr)
         return EXIT_INVALID_CONFIG
-    from spero_onboard.logs import attach_logs
+    from spero_onboard.logs.flight import attach_logs
 
     try:
         logs = attach_logs(daemon, args.config)  # tlog, raw input log, events (spero_onboard/logs)

@@ -23,7 +23,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from spero_onboard import __version__
 from spero_onboard.app.build import build_core
@@ -39,13 +39,15 @@ from spero_onboard.core.messages import Event
 from spero_onboard.core.states import FlightState
 from spero_onboard.errors import LinkError
 from spero_onboard.ground.config import load_key
-from spero_onboard.ground.link import GroundLink
 from spero_onboard.links.mavlink_port import MavlinkPort, load_signing_key
 from spero_onboard.links.port import ClosedPort, FrameLog
 from spero_onboard.links.session import FcSession
 from spero_onboard.mocap.source import MocapSource, open_source
 from spero_onboard.mocap.types import MocapSample
 from spero_onboard.px4.params import load_params
+
+if TYPE_CHECKING:
+    from spero_onboard.ground.link import GroundLink
 
 log = logging.getLogger("spero_onboard.daemon")
 
@@ -364,6 +366,8 @@ class _NoMocap:
 
 
 def _open_ground(cfg: Config, config_hash: str) -> GroundLink:
+    from spero_onboard.ground.link import GroundLink  # zenoh: imported only when a ground link is configured
+
     assert cfg.ground is not None
     key = load_key(cfg.ground.key_file) if cfg.ground.key_file else None
     vehicle = cfg.ground.vehicle or cfg.vehicle

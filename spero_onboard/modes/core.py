@@ -9,6 +9,7 @@ After a daemon restart it calls ``resume`` with what the boards report before th
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from spero_onboard.allocation.allocate import (
@@ -22,7 +23,6 @@ from spero_onboard.allocation.allocate import (
 from spero_onboard.allocation.config import ActuatorConfig
 from spero_onboard.control.config import ControlConfig
 from spero_onboard.control.rotor import RotorCommand, RotorController, RotorMode
-from spero_onboard.control.stability import check_cascaded
 from spero_onboard.control.yaw import YawCommand, YawController, cb_torque_limits, resolve_yaw_gains
 from spero_onboard.core.messages import ActuatorSetpoint, Event, ModeInputs, ModeOutput
 from spero_onboard.core.params import VehicleParams
@@ -130,7 +130,11 @@ class FlightModeCore:
         params: VehicleParams,
         initial: FlightState = FlightState.DISARMED,
         now_s: float = 0.0,
+        *,
+        stability_check: Callable[..., object] | None = None,
     ) -> None:
+        """``stability_check`` (default ``control.stability.check_cascaded``, which imports numpy) has its
+        signature: the daemon passes the cached one (``control.stability_cache``)."""
         problems = modes.validate() + control.validate() + actuators.validate()
         if problems:
             raise ConfigError(problems)
@@ -140,7 +144,11 @@ class FlightModeCore:
         self.params = params
         self.gains = resolve_yaw_gains(control)
         # refuses (StabilityError naming the inequality or root) gains that fail either check
-        check_cascaded(
+        if stability_check is None:
+            from spero_onboard.control.stability import check_cascaded
+
+            stability_check = check_cascaded
+        stability_check(
             self.gains,
             params.i_body_z_kg_m2,
             control.loop_hz,

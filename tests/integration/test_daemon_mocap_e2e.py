@@ -199,7 +199,8 @@ settle_s = 0.3
         nonlocal frame
         for _ in range(n):
             frame += 1
-            tx.sendto(vicon_datagram(frame, [("SPERO", pos_mm, ANGLES)]), ("127.0.0.1", vicon_port))
+            moving = (pos_mm[0] + 0.2 * frame, pos_mm[1], pos_mm[2])  # a live body moves (a still one is frozen)
+            tx.sendto(vicon_datagram(frame, [("SPERO", moving, ANGLES)]), ("127.0.0.1", vicon_port))
             deadline = time.monotonic() + 0.01  # about 100 Hz, reading both peers meanwhile
             while time.monotonic() < deadline:
                 for p in (p1, p2):
