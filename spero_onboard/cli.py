@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import ModuleType
 
-from spero_onboard import __version__
+from spero_onboard import IMPORTED_S, __version__
 
 EXIT_NOT_IMPLEMENTED = 3
 
@@ -110,6 +110,9 @@ def _command_of(argv: Sequence[str]) -> tuple[str, ...] | None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from spero_onboard.app import startup
+
+    startup.STAMPS.setdefault("main", IMPORTED_S)
     words = list(sys.argv[1:] if argv is None else argv)
     args = build_parser(_command_of(words)).parse_args(words)
     handler: Callable[[argparse.Namespace], int] = args.handler

@@ -48,20 +48,22 @@ def run(args: argparse.Namespace) -> int:
         digest,
         " (DRY RUN)" if args.dry_run else "",
     )
+    from spero_onboard.app import startup
     from spero_onboard.app.daemon import Daemon
+    from spero_onboard.logs.flight import attach_logs
 
+    startup.mark("imported")
     try:
         daemon = Daemon(cfg, config_hash=digest, dry_run=bool(args.dry_run))
     except (StabilityError, ConfigError) as exc:
         print(f"{args.config}: refused: {exc}", file=sys.stderr)
         return EXIT_INVALID_CONFIG
-    from spero_onboard.logs.flight import attach_logs
-
     try:
         logs = attach_logs(daemon, args.config)  # tlog, raw input log, events (spero_onboard/logs)
     except OSError as exc:
         logging.getLogger("spero_onboard.daemon").error("FLIGHT LOGS OFF: cannot open [daemon] log_dir: %s", exc)
         logs = None
+    startup.mark("configured")
     try:
         with contextlib.nullcontext() if logs is None else logs:
             return asyncio.run(daemon.run())

@@ -252,8 +252,9 @@ class DaemonCore:
 
     def _relay(self, samples: list[MocapSample], now_ns: int) -> None:
         for odo in self.relay.ingest(samples, now_ns):
+            msg = odometry_message(self.fc1.port.mav, odo)  # one message, framed by each link (its id and seq)
             for s in (self.fc1, self.fc2):
-                s.send_message(odometry_message(s.port.mav, odo), now_ns)
+                s.send_message(msg, now_ns)
             self.counters.odometry_sent += 1
 
     # --- the tick ---------------------------------------------------------------------------------

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from spero_onboard import __version__
+from spero_onboard.app import startup
 from spero_onboard.app.build import build_core
 from spero_onboard.app.core import DaemonCore
 from spero_onboard.app.lockstep import LockstepPort
@@ -53,6 +54,7 @@ log = logging.getLogger("spero_onboard.daemon")
 
 LOCKSTEP_POLL_S = 0.2  # how often the lockstep loop looks at the stop flag while waiting for a tick
 MOCAP_READS_PER_WAKE = 32  # mocap datagrams per reader wake-up: a flood costs the loop at most this per turn
+MOCAP_READ_CHUNK = 8  # read and handled this many at a time; in real time the reader yields when the tick is due
 OVERRUN_WINDOW = 200  # ticks in the recent-overrun fraction
 
 
@@ -97,6 +99,7 @@ class Daemon:
     _overruns: int = 0
     _late: int = 0
     _ready_sent: bool = False
+    _tick_due_ns: int | None = None  # real time: when the next tick is due (the mocap reader yields to it)
 
     def __post_init__(self) -> None:
         cfg = self.cfg
@@ -202,6 +205,8 @@ class Daemon:
                                            frame_log=self.frame_log) as port:  # fmt: skip
                         session.port = port
                         session.failure = None
+                        if not any(isinstance(s.port, ClosedPort) for s in (self.core.fc1, self.core.fc2)):
+                            startup.mark("links open")
                         await failed.wait()
                         self._report_failure(session, lc)  # said here, outside the tick
                 except LinkError as exc:  # could not open it
@@ -232,16 +237,25 @@ class Daemon:
         stack.callback(source.set_waker, None)
 
     def _mocap_readable(self) -> None:
-        """The mocap reader: at most MOCAP_READS_PER_WAKE datagrams, each handled at once (``on_mocap``: ODOMETRY
-        to both FCs), stamped with the daemon clock when read. The loop's reader callback in real time (a flood
-        is read in bounded turns between the tick's timer and the kill); in lockstep called at each SPAT."""
-        batch = self.core.mocap.read(MOCAP_READS_PER_WAKE)
-        if not batch:
-            return
-        now_ns = self.clock.monotonic_ns()
-        on_mocap = self.core.on_mocap
-        for data, sender in batch:
-            on_mocap(data, now_ns, sender)
+        """The mocap reader: at most MOCAP_READS_PER_WAKE datagrams, read MOCAP_READ_CHUNK at a time and each
+        handled at once (``on_mocap``: ODOMETRY to both FCs), stamped with the daemon clock when read. The loop's
+        reader callback in real time, where it also stops as soon as the tick is due (what it did not read waits
+        in the socket, whose overflow the kernel counts): a flood is read in bounded turns and never delays the
+        tick or the kill by more than one chunk. In lockstep called at each SPAT (no tick deadline: the same
+        datagrams every run)."""
+        source, clock, on_mocap = self.core.mocap, self.clock, self.core.on_mocap
+        due = self._tick_due_ns
+        handled = 0
+        while handled < MOCAP_READS_PER_WAKE:
+            batch = source.read(MOCAP_READ_CHUNK)
+            if not batch:
+                return
+            now_ns = clock.monotonic_ns()
+            for data, sender in batch:
+                on_mocap(data, now_ns, sender)
+            handled += len(batch)
+            if len(batch) < MOCAP_READ_CHUNK or (due is not None and clock.monotonic_ns() >= due):
+                return
 
     def _unset_ground(self) -> None:
         self.core.ground = None
@@ -263,6 +277,7 @@ class Daemon:
             self._overruns += overran
             self._durations.append(overran)
             next_ns += period_ns
+            self._tick_due_ns = next_ns
             await asyncio.sleep(max(0.0, (next_ns - self.clock.monotonic_ns()) / 1e9))
 
     async def _lockstep_loop(self, port: LockstepPort) -> None:
@@ -305,7 +320,9 @@ class Daemon:
         if core.resumed and not self._ready_sent:
             self._ready_sent = True
             self.notifier.ready(f"in control: {core.state.name}")
+            startup.mark("in control")
             log.info("in control: %s", core.state.name)
+            log.info("start-up phases (CLOCK_MONOTONIC s): %s", startup.summary())
         healthy = core.resumed and recent <= self.cfg.preflight.max_overrun_fraction
         if healthy:
             self.notifier.tick_healthy(time.monotonic())

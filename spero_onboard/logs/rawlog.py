@@ -37,6 +37,7 @@ import json
 import logging
 import marshal
 import math
+import operator
 import struct
 import zlib
 from collections.abc import Callable, Iterator, Mapping
@@ -83,7 +84,7 @@ MAX_PAYLOAD = 1 << 24
 DIGEST_MARSHAL = "marshal2-blake2b8"
 DIGEST_REPR = "repr-blake2b8"
 _PLAIN_TYPES = frozenset({float, int, bool, str, bytes, type(None)})
-_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+_CONVERTERS: dict[type, Callable[[Any], object]] = {}
 
 
 def repr_digest(obj: object) -> bytes:
@@ -93,26 +94,49 @@ def repr_digest(obj: object) -> bytes:
 
 def _plain(v: object) -> object:
     """``v`` as plain values marshal takes: a dataclass as (class name, *fields), an enum as (class name,
-    value), tuples and lists as tuples, dicts kept in order. Anything else raises ValueError."""
+    value), tuples and lists as tuples, dicts kept in order. Anything else raises ValueError. One converter
+    per type, built on first use (a dataclass's fields read with one ``attrgetter``): the same values as the
+    field-by-field walk, at a fraction of its cost (the raw log digests two of them every tick)."""
     t = type(v)
     if t in _PLAIN_TYPES:
         return v
-    if isinstance(v, enum.Enum):
-        return (t.__name__, v.value)
-    names = _FIELD_NAMES.get(t)
-    if names is None:
-        names = tuple(f.name for f in dataclasses.fields(t)) if dataclasses.is_dataclass(t) else ()
-        _FIELD_NAMES[t] = names
+    conv = _CONVERTERS.get(t)
+    if conv is None:
+        conv = _CONVERTERS[t] = _converter(t)
+    return conv(v)
+
+
+def _converter(t: type) -> Callable[[Any], object]:
+    plain = _PLAIN_TYPES
+    if issubclass(t, enum.Enum):
+        enum_name = t.__name__
+        return lambda v: (enum_name, v.value)
+    names = tuple(f.name for f in dataclasses.fields(t)) if dataclasses.is_dataclass(t) else ()
     if names:
-        return (t.__name__, *[_plain(getattr(v, n)) for n in names])
+        get = operator.attrgetter(*names)
+        name = t.__name__
+        if len(names) == 1:
+            return lambda v: (name, _plain(get(v)))
+
+        def from_fields(v: Any) -> object:
+            return (name, *[x if type(x) in plain else _plain(x) for x in get(v)])
+
+        return from_fields
     if t is tuple or t is list:
-        return tuple([_plain(x) for x in v])  # type: ignore[attr-defined]
+        return lambda v: tuple([x if type(x) in plain else _plain(x) for x in v])
     if t is dict:
-        d: dict[object, object] = v  # type: ignore[assignment]
-        if all(type(x) in _PLAIN_TYPES for x in d.values()):
-            return d
-        return {k: _plain(x) for k, x in d.items()}
-    raise ValueError(f"no plain form for {t.__name__}")
+
+        def from_dict(d: Any) -> object:
+            if all(type(x) in plain for x in d.values()):
+                return d
+            return {k: _plain(x) for k, x in d.items()}
+
+        return from_dict
+
+    def refuse(_v: Any) -> object:
+        raise ValueError(f"no plain form for {t.__name__}")
+
+    return refuse
 
 
 def digest(obj: object) -> bytes:
