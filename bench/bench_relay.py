@@ -1,5 +1,7 @@
-"""Mocap relay speed over real loopback sockets: capture-to-send latency at 100 Hz, and the highest input
-rate handled without loss.
+"""COMPONENT bench, not the daemon: the mocap relay's pieces in one loop over real loopback sockets
+(ViconSource, MocapRelay, ODOMETRY), capture-to-send latency at 100 Hz and the highest input rate handled without
+loss. It skips everything the daemon also does (the 100 Hz tick, the FC links, the logs, the event loop), so its
+figures are NOT evidence of the daemon's timing: bench/bench_daemon.py measures ``spero-onboard run`` itself.
 
 Run: .venv/bin/python bench/bench_relay.py [--seconds S] [--rates 100,500,...]
 
@@ -24,6 +26,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ["MAVLINK20"] = "1"
@@ -74,9 +77,17 @@ def receive(rate_hz: float, seconds: float) -> dict[str, float]:
 
         def recvfrom(self, n: int, flags: int = 0) -> tuple[bytes, object]:  # type: ignore[override]
             data, addr = super().recvfrom(n, flags)
+            self._stamp(data)
+            return data, addr
+
+        def recvmsg(self, n: int, anc: int = 0, flags: int = 0) -> tuple[bytes, list[Any], int, Any]:  # type: ignore[override]
+            data, ancdata, msg_flags, addr = super().recvmsg(n, anc, flags)
+            self._stamp(data)
+            return data, ancdata, msg_flags, addr
+
+        def _stamp(self, data: bytes) -> None:
             if len(data) >= 5 + 3 * 75 + 8:
                 stamps[struct.unpack_from("<I", data)[0]] = STAMP.unpack_from(data, 5 + 3 * 75)[0]
-            return data, addr
 
     sock = StampingSocket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)

@@ -31,7 +31,8 @@ from sim.scenarios import SCENARIOS, Scenario
 from sim.world import World
 
 SLICE_S = 60.0
-Collected = dict[int, list[list[tuple[bytes, Any]]]]  # board system id -> per collect, its datagrams
+# board system id -> per collect, its datagrams (arrival time or None, bytes, sender)
+Collected = dict[int, list[list[tuple[float | None, bytes, Any]]]]
 
 
 def _rows_hash(rec: SimRecord) -> str:
@@ -51,9 +52,10 @@ class RecordingWorld(World):
         log = self.collected.setdefault(board.system_id, [])
         collect = board.collect
 
-        def recording() -> int:
-            n = collect()
-            log.append(list(board._inbox))  # the bench reads what the board collected
+        def recording(arrival_s: float | None = None) -> int:
+            before = len(board._inbox)  # the bench reads what the board collected (only this collect's)
+            n = collect(arrival_s)
+            log.append(board._inbox[before:])
             return n
 
         board.collect = recording  # type: ignore[method-assign]
@@ -67,16 +69,19 @@ class ReplayWorld(World):
     def replay(self, collected: Collected) -> float:
         self.marks = []
         for board in (self.fc1, self.fc2):
-            feed: Iterator[list[tuple[bytes, Any]]] = iter(collected[board.system_id])
+            feed: Iterator[list[tuple[float | None, bytes, Any]]] = iter(collected[board.system_id])
 
-            def replayed(board: Px4Board = board, feed: Iterator[list[tuple[bytes, Any]]] = feed) -> int:
+            def replayed(
+                arrival_s: float | None = None,
+                board: Px4Board = board,
+                feed: Iterator[list[tuple[float | None, bytes, Any]]] = feed,
+            ) -> int:
                 got = next(feed)
                 board._inbox.extend(got)
                 return len(got)
 
             board.collect = replayed  # type: ignore[method-assign]
-        self._build_sensors(0.0)  # what _wait_first_answer does, without a daemon
-        self._send_sensors()
+        self._first_sensors()  # what _wait_first_answer does, without a daemon
         self.fc1.collect()
         self.fc2.collect()
         t0 = time.perf_counter()
@@ -89,6 +94,9 @@ class ReplayWorld(World):
     def _wait_done(self, seq: int, timeout_s: float) -> bool:
         self.marks.append(time.perf_counter())
         return True
+
+    def _wait_answer(self, magic: bytes, seq: int, timeout_s: float) -> bool:
+        return self._wait_done(seq, timeout_s) if magic == b"SPDN" else True  # SPAK: nobody to wait for
 
 
 def _scenario(name: str) -> Scenario:

@@ -1,5 +1,6 @@
 """Lockstep speed of `spero-onboard sim`: the whole runner (plant, emulated boards, Vicon) against the daemon
-as its own process, one UDP tick ping-pong per 10 ms tick (docs/ARCHITECTURE.md, "Lockstep").
+as its own process, one UDP tick ping-pong per 10 ms tick and one per mocap arrival (SPAT/SPAK; the ideal link:
+one per tick) (docs/ARCHITECTURE.md, "Lockstep").
 
 Prints, per scenario: simulated seconds, wall seconds of the tick loop (the daemon's start-up excluded),
 the real-time factor, and the per-tick cost of each side:
@@ -12,7 +13,8 @@ the real-time factor, and the per-tick cost of each side:
   tick inside that window, so the round trip is the longer of the two sides plus the hops; with
   ``--command-delay-ticks 0`` (sequential) it is the daemon's tick plus the two datagram hops (the runner
   records its row meanwhile);
-- wait: the runner's wall time per tick spent waiting for SPDN after its own work.
+- wait: the runner's wall time per tick spent waiting for SPDN after its own work, and for SPAK (the mocap
+  arrival's round trip, during which the runner records its row).
 
 Run: ``.venv/bin/python bench/bench_sim.py`` (hover and a 60 s slice of bidirectional), or
 ``--scenario hover``; ``--repeats N`` keeps the best run. The targets (issues 3 and 7) are a real-time
@@ -80,6 +82,15 @@ class TimedWorld(World):
             t1 = time.perf_counter()
             self.wait_s += t1 - t0
             self.rtt_s += t1 - self._sent_at
+
+    def _wait_answer(self, magic: bytes, seq: int, timeout_s: float) -> bool:
+        if magic == b"SPDN":
+            return super()._wait_answer(magic, seq, timeout_s)
+        t0 = time.perf_counter()  # SPAK: the mocap arrival's round trip, counted as waiting
+        try:
+            return super()._wait_answer(magic, seq, timeout_s)
+        finally:
+            self.wait_s += time.perf_counter() - t0
 
     def _loop(self, progress: object, wall0: float) -> None:
         assert self.daemon.proc is not None

@@ -338,10 +338,7 @@ class World:
         deadline = time.monotonic() + 30.0
         # the sensors of t = 0 are sent once (they wait in the daemon's sockets); only the tick is retried,
         # so how long the daemon takes to start changes nothing in the flight
-        self._build_sensors(0.0)
-        self._send_sensors()
-        for _t, dgram in self.mocap_link.arrivals_until(0.0):  # before the daemon binds: lost, as on the rig
-            self.vicon_sock.sendto(dgram, self.vicon_addr)
+        self._first_sensors()
         while time.monotonic() < deadline:
             if not self.daemon.alive():
                 raise RuntimeError(f"the daemon exited at start-up; see {self.work_dir / 'daemon.log'}")
@@ -351,6 +348,14 @@ class World:
                 self.fc2.collect()
                 return
         raise RuntimeError(f"the daemon did not answer the lockstep tick in 30 s; see {self.work_dir / 'daemon.log'}")
+
+    def _first_sensors(self) -> None:
+        """The sensors of t = 0, sent once; the mocap arriving by then goes without a mark (the daemon is still
+        starting: lost, as on the rig)."""
+        self._build_sensors(0.0)
+        self._send_sensors()
+        for _t, dgram in self.mocap_link.arrivals_until(0.0):
+            self.vicon_sock.sendto(dgram, self.vicon_addr)
 
     def _loop(self, progress: IO[str] | None, wall0: float) -> None:
         """The lockstep: per tick, the sensors of t go out, then SPTK(t); the daemon answers SPDN when its
