@@ -385,7 +385,7 @@ class World:
             pacing = self.realtime or self._paced_until_actuator is not None
             self._send_sensors()
             # the mocap arrivals up to t, each at its own time; the row for t while the daemon handles the first
-            recorded = self._deliver_mocap(t, pacing, functools.partial(self._record, t))
+            recorded, mocap_lost = self._deliver_mocap(t, pacing, functools.partial(self._record, t))
             self._send_tick(t_ns, k)
             # while the daemon computes tick k: the row for t, then (pipelined) the step to t + dt
             if not recorded:
@@ -398,9 +398,9 @@ class World:
                 if k < n_ticks:
                     self._advance_to(t + dt)
             pacing = self.realtime or self._paced_until_actuator is not None
-            answered = self._wait_done(k, 0.0 if pacing else 1.0)
-            if not answered and not pacing:
-                self._lost_daemon()
+            answered = self._wait_done(k, 0.0 if pacing or mocap_lost else 1.0)
+            if (mocap_lost or not answered) and not pacing:
+                self._lost_daemon()  # here, after the boards handled what it sent before it went silent
             self.fc1.collect()
             self.fc2.collect()
             self._apply_daemon_faults(t + dt)  # between two ticks, so a kill never lands mid-tick
@@ -429,13 +429,13 @@ class World:
         self._paced_until_actuator = self.fc1.actuator_commands
         self._hung_since_wall = time.monotonic()
 
-    def _deliver_mocap(self, t: float, pacing: bool, meanwhile: Callable[[], None]) -> bool:
+    def _deliver_mocap(self, t: float, pacing: bool, meanwhile: Callable[[], None]) -> tuple[bool, bool]:
         """Every mocap datagram that reaches the daemon at or before ``t``, at its arrival time: per distinct
         arrival time the datagrams, then ``SPAT``; on ``SPAK`` the boards collect the ODOMETRY it relayed,
-        stamped with that arrival time. ``meanwhile`` runs while the daemon handles the first arrival; returns
-        whether it ran."""
+        stamped with that arrival time. ``meanwhile`` runs while the daemon handles the first arrival. Returns
+        whether it ran, and whether an SPAK never came (the daemon is lost: the caller paces from then on)."""
         arrivals = self.mocap_link.arrivals_until(t)
-        ran = False
+        ran = lost = False
         sock, addr = self.vicon_sock, self.vicon_addr
         i, n = 0, len(arrivals)
         while i < n:
@@ -448,12 +448,11 @@ class World:
             if not ran:
                 meanwhile()
                 ran = True
-            if not self._wait_answer(ACK, self._mark_seq, 0.0 if pacing else 1.0) and not pacing:
-                self._lost_daemon()
-                pacing = True
+            if not self._wait_answer(ACK, self._mark_seq, 0.0 if pacing or lost else 1.0) and not pacing:
+                lost = True
             self.fc1.collect(t_a)
             self.fc2.collect(t_a)
-        return ran
+        return ran, lost
 
     def _handle_commands(self, t: float) -> None:
         """The boards handle the daemon's collected frames at ``t``."""

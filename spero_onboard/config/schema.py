@@ -176,7 +176,9 @@ class DaemonConfig:
     state_file: str = "/var/lib/spero-onboard/state.json"  # last flight state, for a restart
     log_dir: str = "/var/log/spero-onboard"
     props_off_confirmed: bool = False  # `actuators test` refuses unless the props are off on both boards
-    settle_s: float = 0.5  # on start: read the boards' real state this long before commanding anything
+    # on start the core commands nothing until both boards' state is read (at once when it is); it waits at most
+    # settle_s + 5 s for it (app/core.py SETTLE_MAX_WAIT_S), then resumes with what it knows
+    settle_s: float = 0.5
     telemetry_hz: float = 10.0  # NAMED_VALUE_FLOAT and ground telemetry
     rpm_hz: float = 50.0  # RAW_RPM rate requested from FC1 with SET_MESSAGE_INTERVAL
 
