@@ -232,16 +232,18 @@ class DaemonCore:
         """One mocap datagram (zenoh: payload) at its arrival time, between ticks: recorded raw (replay feeds
         it back here), decoded (only the tracked bodies), validated by the relay, and any ODOMETRY it makes due
         sent to both FCs at once. A decode error is counted and logged with the sender, never raised."""
-        self.recorder.record("mocap_datagram", arrival_ns, data)
         self.counters.mocap_datagrams += 1
-        assert self.decoder is not None
+        decoder = self.decoder
+        assert decoder is not None
         try:
-            samples = self.decoder.decode(data, arrival_ns)
+            samples = decoder.decode(data, arrival_ns)
         except ProtocolError as exc:
+            self.recorder.record("mocap_datagram", arrival_ns, data)
             n = self.counters.mocap_decode_errors = self.counters.mocap_decode_errors + 1
             if n <= 10 or n % 1000 == 0:
                 _mocap_log.warning("mocap: bad datagram from %s (%d so far): %s", sender or "?", n, exc)
             return
+        self.recorder.record("mocap_datagram", arrival_ns, decoder.recorded(data))  # what replays it exactly
         self._relay(samples, arrival_ns)
 
     def relay_samples(self, samples: list[MocapSample], now_ns: int) -> None:

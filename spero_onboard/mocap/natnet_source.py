@@ -149,6 +149,9 @@ class NatNetDecoder:
         quality = max(0.0, min(1.0, 1.0 - err / self._cfg.natnet_max_error_m)) if math.isfinite(err) else 0.0
         return MocapSample("natnet", name, frame_number, capture_ns, pos, q, quality, not rb.tracking_valid)
 
+    def recorded(self, data: bytes) -> bytes:
+        return data  # the raw log keeps the whole datagram
+
     def counters(self) -> Mapping[str, int]:
         return dict(self._counters)
 

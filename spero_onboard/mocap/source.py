@@ -29,9 +29,13 @@ MAX_DATAGRAM = 65535  # the largest UDP payload; also the zenoh mocap payload li
 
 
 class MocapDecoder(Protocol):
-    """Bytes -> samples of the configured bodies, stamped ``arrival_ns`` minus the source's latency."""
+    """Bytes -> samples of the configured bodies, stamped ``arrival_ns`` minus the source's latency.
+    ``recorded(data)``, right after ``decode(data, ...)`` returned: the bytes the raw log keeps, ``data`` itself
+    or a shorter datagram that decodes to the same samples (Vicon: without the untracked objects)."""
 
     def decode(self, data: bytes, arrival_ns: int) -> list[MocapSample]: ...
+
+    def recorded(self, data: bytes) -> bytes: ...
 
     def counters(self) -> Mapping[str, int]: ...
 

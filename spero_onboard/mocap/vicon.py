@@ -129,12 +129,13 @@ def object_to_sample(
 
 
 def decode_objects_fast(
-    data: bytes, wanted: Mapping[bytes, str] | None = None
+    data: bytes, wanted: Mapping[bytes, str] | None = None, spans: list[int] | None = None
 ) -> tuple[int, list[_FastObject], int] | None:
     """The usual datagram (every item an object of exactly 72 bytes) as (frame number, [(name, x, y, z mm,
     a, b, c rad)], untracked), one unpack per decoded object and no per-item objects; None for anything else
     (the caller then uses ``decode_datagram``, which names the problem or skips other items). With ``wanted``
-    only those names are unpacked (compared as bytes); without it every name must be UTF-8."""
+    only those names are unpacked (compared as bytes); without it every name must be UTF-8. ``spans`` gets
+    the offset of each decoded item."""
     n = len(data)
     if n < 5:
         return None
@@ -163,6 +164,8 @@ def decode_objects_fast(
             except UnicodeDecodeError:
                 return None
         out.append((name, *unpack_six(data, start + 24)))
+        if spans is not None:
+            spans.append(off)
         off += 75
     return frame_number, out, untracked
 
@@ -216,6 +219,7 @@ class ViconDecoder:
         self._counters: dict[str, int] = dict.fromkeys(
             ("decoded", "samples", "decode_error", "duplicate", "untracked", "other_items"), 0
         )
+        self._compact: bytes | None = None
 
     def decode(self, data: bytes, arrival_ns: int) -> list[MocapSample]:
         counters = self._counters
@@ -223,10 +227,14 @@ class ViconDecoder:
         capture_ns = arrival_ns - self._latency_ns
         out: list[MocapSample] = []
         accept = self._assembler.accept
-        fast = decode_objects_fast(data, self._wanted) if self._xyz else None
+        spans: list[int] = []
+        self._compact = None
+        fast = decode_objects_fast(data, self._wanted, spans) if self._xyz else None
         if fast is not None:
             frame_number, objects, untracked = fast
             counters["untracked"] += untracked
+            if untracked:  # what the raw log keeps: the header and the tracked items (they decode the same)
+                self._compact = _HEADER.pack(frame_number, len(spans)) + b"".join(data[o : o + 75] for o in spans)
             for item in objects:
                 if accept(frame_number, item[0]):
                     out.append(_sample_xyz(item, frame_number, capture_ns))
@@ -247,6 +255,13 @@ class ViconDecoder:
                     counters["duplicate"] += 1
         counters["samples"] += len(out)
         return out
+
+    def recorded(self, data: bytes) -> bytes:
+        """The bytes the raw log keeps for ``data``, just decoded: the datagram itself, or, when untracked objects
+        were skipped on the fast path, its header and tracked items only (the same samples when decoded again:
+        replay is exact, an untracked body costs no log bytes)."""
+        compact = self._compact
+        return data if compact is None else compact
 
     def counters(self) -> Mapping[str, int]:
         return dict(self._counters)

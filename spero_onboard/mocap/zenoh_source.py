@@ -168,6 +168,9 @@ class ZenohDecoder:
         self._counters["samples"] += len(out)
         return out
 
+    def recorded(self, data: bytes) -> bytes:
+        return data  # the raw log keeps the whole datagram
+
     def counters(self) -> Mapping[str, int]:
         return dict(self._counters)
 

@@ -127,3 +127,39 @@ def test_fast_path_takes_the_usual_datagram() -> None:
     assert fast[0] == 9
     assert fast[1][0][0] == "SPERO"
     assert decode_objects_fast(data[:50]) is None  # truncated: the decoder's error names it
+
+
+@settings(max_examples=1500, deadline=None)
+@given(datagrams())
+def test_what_the_raw_log_keeps_decodes_to_the_same_samples(data: bytes) -> None:
+    """``ViconDecoder.recorded``: the datagram, or its header and tracked items only; a fresh decoder (replay's)
+    gets the same samples from it, or the same error."""
+    from spero_onboard.mocap.config import MocapConfig
+    from spero_onboard.mocap.vicon import ViconDecoder
+
+    cfg = MocapConfig(body="SPERO", rotor_body="SPERO_rotor", wing_body="")
+    flight, replay = ViconDecoder(cfg), ViconDecoder(cfg)
+    try:
+        got = flight.decode(data, 5)
+    except ViconDecodeError:
+        with pytest.raises(ViconDecodeError):
+            replay.decode(data, 5)
+        return
+    kept = flight.recorded(data)
+    assert len(kept) <= len(data)
+    assert [_key(x) for x in replay.decode(kept, 5)] == [_key(x) for x in got]
+
+
+def test_untracked_objects_cost_no_raw_log_bytes() -> None:
+    from spero_onboard.mocap.config import MocapConfig
+    from spero_onboard.mocap.vicon import ViconDecoder
+
+    def item(name: bytes) -> bytes:
+        return struct.pack("<BH", 0, 72) + name.ljust(24, b"\0") + struct.pack("<6d", 1.0, 2.0, 3.0, 0, 0, 0.1)
+
+    data = (struct.pack("<IB", 7, 51) + item(b"SPERO") + b"".join(item(b"decoy%d" % i) for i in range(50))).ljust(
+        4096, b"\0"
+    )
+    dec = ViconDecoder(MocapConfig(body="SPERO"))
+    assert len(dec.decode(data, 0)) == 1
+    assert dec.recorded(data) == struct.pack("<IB", 7, 1) + item(b"SPERO")
