@@ -629,42 +629,47 @@ def row_restart(tmp: Path, repeats: int) -> dict[str, Any]:
     }
 
 
-def row_bodies(tmp: Path, seconds: float, extra: int = 50, rate_hz: float = 1000.0) -> dict[str, Any]:
-    n = round(rate_hz * seconds)
+def row_bodies(tmp: Path, seconds: float, extra: int = 50, rate_hz: float = 1000.0, rounds: int = 3) -> dict[str, Any]:
+    """CPU per datagram with 0 and ``extra`` untracked bodies, in alternating windows (the median of each), so
+    the tick's own CPU, which varies from window to window, cancels out of the difference."""
+    n = round(rate_hz * seconds / rounds)
     out: dict[str, Any] = {}
+
+    def measure(port: int, pid: int, tmp_dir: Path) -> tuple[dict[int, float], list[tuple[int, int]]]:
+        cpu: dict[int, list[float]] = {0: [], extra: []}
+        windows = []
+        for _ in range(rounds):
+            for e in (0, extra):
+                c0 = _cpu_s(pid)
+                sent = _send(port, rate_hz, n, e, tmp_dir)
+                cpu[e].append((_cpu_s(pid) - c0) / n * 1e6)
+                if e:
+                    windows.append((sent[0], sent[-1]))
+        return {e: statistics.median(v) for e, v in cpu.items()}, windows
+
     boards = Boards()
     d = Daemon(tmp / "bodies", *boards.ports)
-    cpu: dict[int, float] = {}
-    windows = {}
     try:
         proc = d.start()
         _send(d.vicon, 100, 100, 0, d.tmp)
-        for e in (0, extra):
-            c0 = _cpu_s(proc.pid)
-            sent = _send(d.vicon, rate_hz, n, e, d.tmp)
-            cpu[e] = _cpu_s(proc.pid) - c0
-            windows[e] = sent
+        cpu, windows = measure(d.vicon, proc.pid, d.tmp)
     finally:
         d.stop()
         boards.close()
     ticks = d.records().get(1, [])
     out["daemon"] = {
-        "us_per_extra_body": (cpu[extra] - cpu[0]) / n / extra * 1e6,
-        "us_per_datagram_3_bodies": cpu[0] / n * 1e6,
-        "ticks_ran_with_50": len(_between(ticks, windows[extra][0], windows[extra][-1])),
-        "ticks_due": round(seconds * 100),
+        "us_per_extra_body": (cpu[extra] - cpu[0]) / extra,
+        "us_per_datagram_3_bodies": cpu[0],
+        "ticks_ran_with_50": sum(len(_between(ticks, a, b)) for a, b in windows),
+        "ticks_due": round(sum(b - a for a, b in windows) / 1e7),
     }
     boards = Boards()
     port = _free_udp_port()
     with _process(_self("--role", "floor-relay", str(port), *map(str, boards.ports), str(tmp / "bf.json"))) as p:
         time.sleep(0.5)
-        fcpu = {}
-        for e in (0, extra):
-            c0 = _cpu_s(p.pid)
-            _send(port, rate_hz, n, e, tmp)
-            fcpu[e] = _cpu_s(p.pid) - c0
+        fcpu, _ = measure(port, p.pid, tmp)
     boards.close()
-    out["floor"] = {"us_per_extra_body": (fcpu[extra] - fcpu[0]) / n / extra * 1e6}
+    out["floor"] = {"us_per_extra_body": (fcpu[extra] - fcpu[0]) / extra}
     return out
 
 

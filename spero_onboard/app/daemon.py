@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import logging
 import signal
 import time
@@ -54,7 +55,8 @@ log = logging.getLogger("spero_onboard.daemon")
 
 LOCKSTEP_POLL_S = 0.2  # how often the lockstep loop looks at the stop flag while waiting for a tick
 MOCAP_READS_PER_WAKE = 32  # mocap datagrams per reader wake-up: a flood costs the loop at most this per turn
-MOCAP_READ_CHUNK = 8  # read and handled this many at a time; in real time the reader yields when the tick is due
+MOCAP_READ_CHUNK = 2  # read and handled this many at a time; in real time the reader yields when the tick is due
+MOCAP_YIELD_BEFORE_NS = 300_000  # ... or this close to it (two datagrams take ~0.2 ms here): the tick starts on time
 OVERRUN_WINDOW = 200  # ticks in the recent-overrun fraction
 
 
@@ -239,9 +241,9 @@ class Daemon:
     def _mocap_readable(self) -> None:
         """The mocap reader: at most MOCAP_READS_PER_WAKE datagrams, read MOCAP_READ_CHUNK at a time and each
         handled at once (``on_mocap``: ODOMETRY to both FCs), stamped with the daemon clock when read. The loop's
-        reader callback in real time, where it also stops as soon as the tick is due (what it did not read waits
-        in the socket, whose overflow the kernel counts): a flood is read in bounded turns and never delays the
-        tick or the kill by more than one chunk. In lockstep called at each SPAT (no tick deadline: the same
+        reader callback in real time, where it also stops when the tick is (nearly) due (what it did not read
+        waits in the socket, whose overflow the kernel counts): a flood is read in bounded turns and never delays
+        the tick or the kill by more than one chunk. In lockstep called at each SPAT (no tick deadline: the same
         datagrams every run)."""
         source, clock, on_mocap = self.core.mocap, self.clock, self.core.on_mocap
         due = self._tick_due_ns
@@ -254,8 +256,10 @@ class Daemon:
             for data, sender in batch:
                 on_mocap(data, now_ns, sender)
             handled += len(batch)
-            if len(batch) < MOCAP_READ_CHUNK or (due is not None and clock.monotonic_ns() >= due):
+            if len(batch) < MOCAP_READ_CHUNK:
                 return
+            if due is not None and clock.monotonic_ns() >= due - MOCAP_YIELD_BEFORE_NS:
+                return  # the tick first: what waits in the socket is read after it
 
     def _unset_ground(self) -> None:
         self.core.ground = None
@@ -321,6 +325,10 @@ class Daemon:
             self._ready_sent = True
             self.notifier.ready(f"in control: {core.state.name}")
             startup.mark("in control")
+            # everything built so far (modules, pymavlink's message classes, the config, the core) lives as long
+            # as the process: moved out of the collector's reach, a full collection takes microseconds instead of
+            # ~15 ms here, so the collector no longer shows in the tick's jitter (issue 16)
+            gc.freeze()
             log.info("in control: %s", core.state.name)
             log.info("start-up phases (CLOCK_MONOTONIC s): %s", startup.summary())
         healthy = core.resumed and recent <= self.cfg.preflight.max_overrun_fraction
