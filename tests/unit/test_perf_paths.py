@@ -6,10 +6,11 @@ from __future__ import annotations
 import asyncio
 import math
 import socket
+import struct
 
 import pytest
 
-from spero_onboard.app.lockstep import LockstepPort, encode_tick
+from spero_onboard.app.lockstep import LockstepPort, encode_arrival, encode_tick
 from spero_onboard.app.telemetry import LINK_KEYS, link_values, named_values
 from spero_onboard.core.messages import ActuatorSetpoint, Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, VtolMode
@@ -104,6 +105,29 @@ def test_lockstep_port_reads_a_waiting_tick_skips_junk_and_answers_the_sender() 
         asyncio.run(go())
         data = sim.recv(64)
         assert data[:4] == b"SPDN"
+    finally:
+        sim.close()
+        port.close()
+
+
+def test_an_arrival_mark_is_read_as_such_and_answered_spak() -> None:
+    port_no = free_udp_port()
+    port = LockstepPort("127.0.0.1", port_no)
+    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sim.bind(("127.0.0.1", 0))
+    sim.settimeout(2.0)
+    try:
+        sim.sendto(encode_arrival(3_000_000, 9), ("127.0.0.1", port_no))
+
+        async def go() -> None:
+            got = await port.next_tick(2.0)
+            assert got is not None
+            req, addr = got
+            assert (req.t_ns, req.seq, req.arrival) == (3_000_000, 9, True)
+            port.done(req, addr)
+
+        asyncio.run(go())
+        assert sim.recv(64) == b"SPAK" + struct.pack("<QI", 3_000_000, 9)
     finally:
         sim.close()
         port.close()
