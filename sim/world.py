@@ -3,7 +3,12 @@ scripted pilot around the daemon, which runs unchanged as its own process (``spe
 
 One synchronisation per daemon tick (docs/ARCHITECTURE.md, "Lockstep"): the runner sends every sensor
 datagram for time t, then the tick ``SPTK(t)``; on ``SPDN(t)`` it collects the daemon's frames in a fixed
-order (FC1, FC2). Pipelined (the default, ``command_delay_ticks=1``): while the daemon computes tick t the
+order (FC1, FC2). Mocap goes through a ``sim.mocap_link.MocapLink`` (the profile's: WiFi in ``room``, arrival at
+capture time in ``ideal``) and each arrival is delivered at its own time between two ticks: the datagrams,
+then the mark ``SPAT(t_arrival)``; on ``SPAK`` the runner collects the ODOMETRY the daemon relayed, and the
+boards handle it at that arrival time (one more synchronisation per distinct arrival time).
+
+Pipelined (the default, ``command_delay_ticks=1``): while the daemon computes tick t the
 runner records the row for t, has the boards handle tick t - dt's commands, steps the plant to t + dt
 (zero-order hold, 500 Hz RK4 sub-steps) and builds the sensors of t + dt, so a command computed at t acts
 over [t + dt, t + 2 dt]: the one tick of delay the sampled-stability check assumes. Sequential
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import json
 import math
 import os
@@ -60,6 +66,8 @@ from spero_onboard.px4.params import default_param_file
 
 TICK = b"SPTK"
 DONE = b"SPDN"
+ARRIVAL = b"SPAT"
+ACK = b"SPAK"
 PLANT_HZ = 500
 SPIN_S = 0.005  # lockstep: poll for SPDN this long before blocking (the runner has its own core)
 FLIP_RANGE_DEG = 190.0
@@ -109,6 +117,8 @@ wing_body = "SPERO_wing"
 # the room's WiFi outages last up to 0.2 s (sim/wifi_link.py), plus up to 20 ms of latency: the default 0.2 s
 # would call the mocap lost in the longest of them; PX4 fuses for 0.4 s without a sample
 timeout_s = 0.3
+room_min_m = {room_min}
+room_max_m = {room_max}
 
 [fc1]
 url = "udpout:127.0.0.1:{fc1_port}"
@@ -340,6 +350,9 @@ class World:
             **ports,
             lift_feedforward="true" if lift_feedforward else "false",
             geofence="false" if scenario.open_air else "true",
+            # open air (trimmed forward flight) goes far beyond any room: the capture volume is the sky
+            room_min="[-5000.0, -5000.0, -50.0]" if scenario.open_air else "[-20.0, -20.0, -2.0]",
+            room_max="[5000.0, 5000.0, 1000.0]" if scenario.open_air else "[20.0, 20.0, 20.0]",
             forward_limit=25.0 if scenario.open_air else ControlConfig().forward_speed_limit_m_s,
             state_dir=work_dir,
             log_dir=work_dir / "logs",
@@ -408,9 +421,8 @@ class World:
         self._outage_since: tuple[float, int] | None = None  # (t, FC1 actuator commands) when control was lost
         self._down = False  # no daemon to tick (outage="charged": dead, hung, restarting, or systemd gave up)
         self._resume_at: float | None = None  # outage="charged": when the restarted daemon's budget is spent
-        self._sensor_t = 0.0  # the time of the sensors _build_sensors queued
         self._spin = False  # set when the runner and the daemon have a core each (lockstep, >= 2 cores)
-        self._vicon_out: list[bytes] = []  # the Vicon datagrams of the next sensor time, not sent yet
+        self._mark_seq = 0  # SPAT sequence numbers
 
     # ------------------------------------------------------------------ the loop
     def run(self, progress: IO[str] | FlightProgress | None = None) -> SimRecord:
@@ -454,8 +466,7 @@ class World:
         deadline = time.monotonic() + 30.0
         # the sensors of t = 0 are sent once (they wait in the daemon's sockets); only the tick is retried,
         # so how long the daemon takes to start changes nothing in the flight
-        self._build_sensors(0.0)
-        self._send_sensors()
+        self._first_sensors()
         while time.monotonic() < deadline:
             if not self.daemon.alive():
                 raise RuntimeError(f"the daemon exited at start-up; see {self.work_dir / 'daemon.log'}")
@@ -465,6 +476,14 @@ class World:
                 self.fc2.collect()
                 return
         raise RuntimeError(f"the daemon did not answer the lockstep tick in 30 s; see {self.work_dir / 'daemon.log'}")
+
+    def _first_sensors(self) -> None:
+        """The sensors of t = 0, sent once; the mocap arriving by then goes without a mark (the daemon is still
+        starting: lost, as on the rig)."""
+        self._build_sensors(0.0)
+        self._send_sensors()
+        for _t, dgram in self.mocap_link.arrivals_until(0.0):
+            self.vicon_sock.sendto(dgram, self.vicon_addr)
 
     def _loop(self, progress: IO[str] | FlightProgress | None, wall0: float) -> None:
         """The lockstep: per tick, the sensors of t go out, then SPTK(t); the daemon answers SPDN when its
@@ -497,18 +516,24 @@ class World:
             if not pipelined:
                 self._handle_commands((k - 1) * dt)
                 self._advance_to(t)
+            pacing = self.realtime or (self.outage == "paced" and self._outage_since is not None)
             ticking = not self._down
             first_after_restart = ticking and self._resume_at is not None
+            recorded = mocap_lost = False
             if ticking:
                 if first_after_restart:
-                    self._discard_sensors()  # the new daemon's sockets may not be bound yet: nothing it might miss
+                    self._discard_sensors(t)  # the new daemon's sockets may not be bound yet: nothing it might miss
                 else:
                     self._send_sensors()
+                    # the mocap arrivals up to t, each at its own time; the row for t while the daemon handles the
+                    # first of them
+                    recorded, mocap_lost = self._deliver_mocap(t, pacing, functools.partial(self._record, t))
                 self._send_tick(t_ns, k)
             else:
-                self._discard_sensors()
+                self._discard_sensors(t)
             # while the daemon computes tick k: the row for t, then (pipelined) the step to t + dt
-            self._record(t)
+            if not recorded:
+                self._record(t)
             if progress is not None and (t - last_progress >= 2.0 or k == n_ticks):
                 last_progress = t
                 self._progress(progress, t, wall0)
@@ -516,7 +541,6 @@ class World:
                 self._handle_commands(t)
                 if k < n_ticks:
                     self._advance_to(t + dt)
-            pacing = self.realtime or (self.outage == "paced" and self._outage_since is not None)
             if ticking:
                 if first_after_restart:
                     answered = self._retry_tick(t_ns, k)
@@ -524,8 +548,9 @@ class World:
                 elif self.outage == "charged" and not self.realtime:
                     answered = self._wait_done_charged(k)
                 else:
-                    answered = self._wait_done(k, 0.0 if pacing else 1.0)
-                if not answered and self._outage_since is None and not self.realtime:
+                    answered = self._wait_done(k, 0.0 if pacing or mocap_lost else 1.0)
+                if (mocap_lost or not answered) and self._outage_since is None and not self.realtime:
+                    # here, after the boards handled what it sent before it went silent
                     why = "no answer within 1 s (wall)" if self.outage == "paced" else "no answer"
                     self._mark_down(t, f"daemon silent ({why})")
                 if answered or self.outage == "paced":
@@ -577,11 +602,36 @@ class World:
             self._send_tick(t_ns, seq)
         return False
 
-    def _discard_sensors(self) -> None:
-        """No daemon to receive them: this tick's mocap arrivals and the boards' telemetry are lost."""
-        self._vicon_out = []
+    def _discard_sensors(self, t: float) -> None:
+        """No daemon to receive them: the mocap arriving by ``t`` and the boards' telemetry are lost."""
+        self.mocap_link.arrivals_until(t)
         self.fc1.discard_queued()
         self.fc2.discard_queued()
+
+    def _deliver_mocap(self, t: float, pacing: bool, meanwhile: Callable[[], None]) -> tuple[bool, bool]:
+        """Every mocap datagram that reaches the daemon at or before ``t``, at its arrival time: per distinct
+        arrival time the datagrams, then ``SPAT``; on ``SPAK`` the boards collect the ODOMETRY it relayed,
+        stamped with that arrival time. ``meanwhile`` runs while the daemon handles the first arrival. Returns
+        whether it ran, and whether an SPAK never came (the daemon is lost: the caller marks it down)."""
+        arrivals = self.mocap_link.arrivals_until(t)
+        ran = lost = False
+        sock, addr = self.vicon_sock, self.vicon_addr
+        i, n = 0, len(arrivals)
+        while i < n:
+            t_a = arrivals[i][0]
+            while i < n and arrivals[i][0] == t_a:
+                sock.sendto(arrivals[i][1], addr)
+                i += 1
+            self._mark_seq += 1
+            self.tick_sock.sendto(ARRIVAL + struct.pack("<QI", round(t_a * 1e9), self._mark_seq), self.tick_addr)
+            if not ran:
+                meanwhile()
+                ran = True
+            if not self._wait_answer(ACK, self._mark_seq, 0.0 if pacing or lost else 1.0) and not pacing:
+                lost = True
+            self.fc1.collect(t_a)
+            self.fc2.collect(t_a)
+        return ran, lost
 
     def _supervise(self, t: float) -> None:
         """systemd: the daemon's notifications (READY=1, WATCHDOG=1), its exit, then what the unit says to do
@@ -652,24 +702,22 @@ class World:
         self.fc2.step(t, truth, send=False)
         # the frame leaves the Vicon PC at its capture time; the link says when it reaches the Pi
         self.mocap_link.send(t, self.vicon.frame(t, truth))
-        self._sensor_t = t
-        self._vicon_out = [d for _t_arrival, d in self.mocap_link.arrivals_until(t)]
 
     def _send_sensors(self) -> None:
-        """Send what ``_build_sensors`` queued: FC1's and FC2's telemetry, then the mocap datagrams that have
-        reached the Pi by then (at tick granularity: each before the first tick at or after its arrival)."""
+        """Send what ``_build_sensors`` queued of FC1's and FC2's telemetry (mocap: ``_deliver_mocap``)."""
         self.fc1.flush()
         self.fc2.flush()
-        sock, addr = self.vicon_sock, self.vicon_addr
-        for dgram in self._vicon_out:
-            sock.sendto(dgram, addr)
-        self._vicon_out = []
 
     def _send_tick(self, t_ns: int, seq: int) -> None:
         self.tick_sock.sendto(TICK + struct.pack("<QI", t_ns, seq), self.tick_addr)
 
     def _wait_done(self, seq: int, timeout_s: float) -> bool:
-        """Wait (wall clock) for SPDN(seq); older answers are discarded.
+        """Wait (wall clock) for SPDN(seq); older answers are discarded."""
+        return self._wait_answer(DONE, seq, timeout_s)
+
+    def _wait_answer(self, magic: bytes, seq: int, timeout_s: float) -> bool:
+        """Wait (wall clock) for ``magic`` (SPDN or SPAK) with ``seq``; older answers and the other kind are
+        discarded.
 
         In lockstep the runner has a core of its own: it polls the socket for up to ``SPIN_S`` before it
         blocks, so the answer is seen without a scheduler wake-up (the common case: a daemon tick takes
@@ -687,7 +735,7 @@ class World:
                         break
                     os.sched_yield()  # a busy machine: whoever else is runnable on this core goes first
                     continue
-                if len(data) >= 16 and data[:4] == DONE:
+                if len(data) >= 16 and data[:4] == magic:
                     _t_ns, got = struct.unpack_from("<QI", data, 4)
                     if got >= seq:
                         return True
@@ -702,7 +750,7 @@ class World:
                 if remaining <= 0:
                     return False
                 continue
-            if len(data) >= 16 and data[:4] == DONE:
+            if len(data) >= 16 and data[:4] == magic:
                 _t_ns, got = struct.unpack_from("<QI", data, 4)
                 if got >= seq:
                     return True

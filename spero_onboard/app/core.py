@@ -1,23 +1,32 @@
 """``DaemonCore.tick(now_ns)``: one tick of the daemon, with every edge behind a small port (pure-ish).
 
+Mocap is not read by the tick: each datagram is handled when it arrives (``on_mocap``, called by the daemon's
+reader between ticks, or at the sim's ``SPAT`` mark in lockstep): recorded raw, decoded, validated by the relay
+and relayed as ODOMETRY to both FCs at once. The tick reads the latest accepted pose.
+
 Fixed order each tick (SPEC section 2, ARCHITECTURE "Lockstep"):
-1. mocap source -> relay -> ODOMETRY to BOTH FCs immediately;
+1. the relay's held ODOMETRY (a pose due but within 10 ms of the last send) to BOTH FCs, mocap loss
+   detection, the mocap edge's housekeeping (NatNet handshake sends);
 2. FC1, then FC2 (TIMESYNC answered inside the link session; telemetry decoded);
 3. ground commands;
 4. ModeInputs: RC mapping + ``arbitrate`` with the ground command, RC loss, rotor angle and wing flip from
    the mocap bodies, height / horizontal speed / yaw from the relay and LOCAL_POSITION_NED, yaw rate from
    FC2 ATTITUDE, landed / vtol_state from EXTENDED_SYS_STATE, preflight, geofence;
 5. the flight-mode core's ``step``;
-6. outputs: DO_SET_ACTUATOR to FC1 at ``actuator_hz`` (not in dry run), arm / disarm (force 21196 only to
+6. outputs: DO_SET_ACTUATOR to FC1 when its values change (at most at ``actuator_hz``), at once on a state
+   change, and unchanged every ``ACTUATOR_KEEPALIVE_S`` (PX4 latches the values: no timeout; the command
+   is tracked and retried until acknowledged) and after FC1 reboots (not in dry run), arm / disarm (force 21196 only to
    disarm; never arm in dry run), kill = force-disarm both boards repeated until they report disarmed,
    DO_VTOL_TRANSITION to FC2 when EXTENDED_SYS_STATE differs from the request, STATUSTEXT for every event,
    heartbeats with custom_mode = the state, SET_GPS_GLOBAL_ORIGIN when the origin manager says so,
    NAMED_VALUE_FLOAT and ground telemetry.
 
-Restart without harm: for the first ``[daemon] settle_s`` (and until both links are heard, at most
-``SETTLE_MAX_WAIT_S`` more) the core only listens — heartbeats, ODOMETRY, TIMESYNC replies, the RAW_RPM
-rate request and parameter reads go out, but no actuator, arm, VTOL or origin command — then hands the
-boards' real state and the persisted last state to the flight-mode core's ``resume``. A kill (RC, ground,
+Restart without harm: until both boards' state has been read (a heartbeat from each: link up and armed;
+FC2's EXTENDED_SYS_STATE: VTOL state and landed; with a board armed, FC1's RAW_RPM; all asked for at the
+first tick), at most ``[daemon] settle_s`` + ``SETTLE_MAX_WAIT_S``, the core only listens — heartbeats,
+ODOMETRY, TIMESYNC replies, the RAW_RPM rate request and parameter reads go out, but no actuator, arm, VTOL or
+origin command — then hands the boards' real state and the persisted last state to the flight-mode core's
+``resume``. The settle ends as soon as that state is known, not after a fixed time. A kill (RC, ground,
 geofence) ends the settle at once: resume with what is known, and the same tick enters KILL.
 
 Geometry (the sim's Vicon convention, sim/vicon.py and H1: all in NED / body FRD):
@@ -35,7 +44,7 @@ import struct
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from spero_onboard.app.geofence import FenceStatus, check_geofence
 from spero_onboard.app.inputs import RcInput, RcMapper
@@ -49,7 +58,6 @@ from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, VtolMode
 from spero_onboard.errors import ProtocolError
 from spero_onboard.frames.rotations import quat_conj, quat_mul, yaw_rad
-from spero_onboard.ground.link import GroundPort
 from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind, RcSwitches, arbitrate
 from spero_onboard.links.session import (
     MAV_CMD_COMPONENT_ARM_DISARM,
@@ -62,18 +70,24 @@ from spero_onboard.links.session import (
     MAVLINK_MSG_ID_HEARTBEAT,
     FcSession,
 )
-from spero_onboard.mocap.source import MocapSource
+from spero_onboard.mocap.source import MocapDecoder, MocapSource, open_decoder
+from spero_onboard.mocap.types import MocapSample
 from spero_onboard.modes.core import ResumeObservation
 from spero_onboard.px4.origin import OriginManager
 from spero_onboard.relay.odometry import odometry_message
 
+if TYPE_CHECKING:
+    from spero_onboard.ground.link import GroundPort  # the port only; zenoh is imported when a link is opened
+
 _events_log = logging.getLogger("spero_onboard.events")
+_mocap_log = logging.getLogger("spero_onboard.mocap")
 _LOG_LEVELS = {"debug": logging.DEBUG, "info": logging.INFO, "notice": logging.INFO, "warning": logging.WARNING,
                "error": logging.ERROR, "critical": logging.CRITICAL, "alert": logging.CRITICAL,
                "emergency": logging.CRITICAL}  # fmt: skip
 
 MAV_CMD_DO_SET_MODE = 176
-SETTLE_MAX_WAIT_S = 5.0  # after settle_s, wait at most this long more for both links before resuming
+SETTLE_MAX_WAIT_S = 5.0  # with settle_s: the longest the core waits for both boards' state before resuming
+MAVLINK_MSG_ID_EXTENDED_SYS_STATE = 245
 ARM_RETRY_S = 1.0  # an arm/disarm request that did not take is repeated this often
 KILL_REPEAT_S = 0.2  # force-disarm on kill repeats this often until both boards report disarmed
 VTOL_RETRY_S = 1.0
@@ -81,6 +95,9 @@ GROUND_KILL_HOLD_S = 1.0  # a ground kill is held this long (the KILL state then
 HORIZONTAL_SPEED_MAX_AGE_S = 0.3
 STATE_RETRY_S = 1.0  # a state file write that failed is tried again this often
 STORAGE_CHECK_S = 0.1  # how often the flight logs' write health is looked at
+ACTUATOR_KEEPALIVE_S = 1.0  # PX4 latches DO_SET_ACTUATOR values (no timeout): unchanged values are resent this often
+PREFLIGHT_PERIOD_S = 0.1  # the go/no-go is evaluated at 10 Hz (it gates arming and spin-up, not the loop)
+_SIX_DOUBLES = struct.Struct("<6d")  # actuator values compared bit for bit (NaN = leave unchanged)
 _ORIGIN_TYPES = frozenset({"HEARTBEAT", "LOCAL_POSITION_NED", "GPS_GLOBAL_ORIGIN"})  # what _origin_on_message reads
 _PREFLIGHT_TYPES = frozenset({"PARAM_VALUE", "PARAM_ERROR", "AUTOPILOT_VERSION"})  # what Preflight.on_message reads
 #: what handling one bad input raises (a value out of range, a field of the wrong type, float32 overflow,
@@ -117,6 +134,8 @@ def _q4(q: tuple[float, ...]) -> tuple[float, float, float, float]:
 class TickCounters:
     ticks: int = 0
     odometry_sent: int = 0
+    mocap_datagrams: int = 0  # handled by on_mocap (after the edge's filters)
+    mocap_decode_errors: int = 0
     actuator_commands: int = 0
     dry_run_actuator_values: int = 0
     arm_requests: int = 0
@@ -147,6 +166,7 @@ class DaemonCore:
     version: str = ""
     config_hash: str = ""
     wall_clock_s: Any = None  # callable returning Unix seconds (state file stamps); None = 0.0
+    decoder: MocapDecoder | None = None  # the mocap source's decoder (None: built from cfg.mocap)
     loop: LoopHealth = field(default_factory=LoopHealth)
     counters: TickCounters = field(default_factory=TickCounters)
     event_log: deque[tuple[int, Event]] = field(default_factory=lambda: deque(maxlen=1000))
@@ -166,6 +186,9 @@ class DaemonCore:
     _first_tick_ns: int | None = None
     _asked_heartbeat: bool = False
     _next_actuator_ns: int = 0
+    _last_actuators: tuple[bytes, int] | None = None  # values sent (bits) and FC1's reboot count then
+    _last_actuators_ns: int = 0
+    _next_preflight_ns: int = 0
     _next_telemetry_ns: int = 0
     _last_arm_ns: dict[str, int] = field(default_factory=dict)
     _last_vtol_ns: int = -(10**18)
@@ -185,6 +208,8 @@ class DaemonCore:
     _input_error_said_ns: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if self.decoder is None:
+            self.decoder = open_decoder(self.cfg.mocap)
         self.rc_mapper = RcMapper(self.cfg.rc)
         self.lift_ff = (
             LiftFeedforward(self.cfg.physics, self.cfg.control.hover_speed_rad_s)
@@ -220,20 +245,61 @@ class DaemonCore:
     def state(self) -> FlightState:
         return self.modes.state if self.resumed else (self.resumed_state or FlightState.DISARMED)
 
+    # --- mocap, as it arrives ---------------------------------------------------------------------
+    def on_mocap(self, data: bytes, arrival_ns: int, sender: str = "") -> None:
+        """One mocap datagram (zenoh: payload) at its arrival time, between ticks: recorded raw (replay feeds
+        it back here), decoded (only the tracked bodies), validated by the relay, and any ODOMETRY it makes due
+        sent to both FCs at once. A decode error is counted and logged with the sender, never raised; any other
+        failure of this one input is contained (``_contained``: dropped, counted, said)."""
+        self.counters.mocap_datagrams += 1
+        samples = self._contained("mocap", arrival_ns, self._decode_mocap, data, arrival_ns, sender)
+        if samples:
+            self._relay(samples, arrival_ns)
+
+    def _decode_mocap(self, data: bytes, arrival_ns: int, sender: str) -> list[MocapSample] | None:
+        decoder = self.decoder
+        assert decoder is not None
+        try:
+            samples = decoder.decode(data, arrival_ns)
+        except ProtocolError as exc:
+            self.recorder.record("mocap_datagram", arrival_ns, data)
+            n = self.counters.mocap_decode_errors = self.counters.mocap_decode_errors + 1
+            if n <= 10 or n % 1000 == 0:
+                _mocap_log.warning("mocap: bad datagram from %s (%d so far): %s", sender or "?", n, exc)
+            return None
+        except Exception:
+            self.recorder.record("mocap_datagram", arrival_ns, data)  # replay meets the same failure
+            raise
+        self.recorder.record("mocap_datagram", arrival_ns, decoder.recorded(data))  # what replays it exactly
+        return samples
+
+    def relay_samples(self, samples: list[MocapSample], now_ns: int) -> None:
+        """Decoded samples into the relay (replay of raw logs from before mocap datagrams were recorded)."""
+        for sample in samples:
+            self.recorder.record("mocap", now_ns, sample)
+        self._relay(samples, now_ns)
+
+    def _relay(self, samples: list[MocapSample], now_ns: int) -> None:
+        """Samples into the relay; what it makes due to both FCs. A bad input is dropped, counted and said
+        (``_contained``); what goes wrong outside an input's own handling is a bug: app/daemon.py stops safely."""
+        for odo in self._contained("mocap", now_ns, self.relay.ingest, samples, now_ns) or []:
+            # one message, framed by each link (its id and seq)
+            msg = self._contained("odometry", now_ns, odometry_message, self.fc1.port.mav, odo)
+            if msg is None:
+                continue
+            for s in (self.fc1, self.fc2):
+                self._contained("odometry", now_ns, s.send_message, msg, now_ns)
+            self.counters.odometry_sent += 1
+
+    # --- the tick ---------------------------------------------------------------------------------
     def tick(self, now_ns: int) -> ModeOutput | None:
         """One tick at ``now_ns`` (the daemon clock). Returns the core's output (None while settling)."""
         now_s = now_ns / 1e9
         self.counters.ticks += 1
         self.recorder.record("tick", now_ns, self.loop)  # raw log: tick start + the loop health it sees
-        # 1. mocap -> relay -> ODOMETRY to both FCs, immediately (a bad input is dropped, counted and said:
-        # ``_contained``; what goes wrong outside an input's own handling is a bug: app/daemon.py stops safely)
-        samples = self._contained("mocap", now_ns, self.mocap.poll, now_ns) or []
-        for sample in samples:
-            self.recorder.record("mocap", now_ns, sample)
-        for odo in self._contained("mocap", now_ns, self.relay.ingest, samples, now_ns) or []:
-            for s in (self.fc1, self.fc2):
-                self._contained("odometry", now_ns, self._send_odometry, s, odo, now_ns)
-            self.counters.odometry_sent += 1
+        # 1. held ODOMETRY to both FCs, loss detection (the datagrams themselves arrived in on_mocap)
+        self._relay([], now_ns)
+        self._contained("mocap", now_ns, self.mocap.service, now_ns)
         vehicle = self.relay.vehicle()
         # 2. FC1, FC2
         for s in (self.fc1, self.fc2):
@@ -259,9 +325,11 @@ class DaemonCore:
             self._event(now_ns, ev)
         # 4. inputs
         mocap_health = self.relay.health(now_ns)
-        self.last_preflight = self.preflight.evaluate(
-            now_ns, fc1=self.fc1, fc2=self.fc2, mocap=mocap_health, loop=self.loop
-        )
+        if now_ns >= self._next_preflight_ns:  # at its own rate (10 Hz)
+            self._next_preflight_ns = now_ns + round(PREFLIGHT_PERIOD_S * 1e9)
+            self.last_preflight = self.preflight.evaluate(
+                now_ns, fc1=self.fc1, fc2=self.fc2, mocap=mocap_health, loop=self.loop
+            )
         rc = self.rc_mapper.map(self.fc2.telemetry.rc, now_ns)
         # while settling, ground commands are refused below and must not act (an override), but a kill acts
         # in any phase of a restart: the RC's or a ground kill ends the settle at once
@@ -278,10 +346,12 @@ class DaemonCore:
         self.last_inputs = inputs
         if not self.resumed:
             if not self._asked_heartbeat:
-                # a restart: ask both boards for their HEARTBEAT (armed state) now instead of waiting up to 1 s
+                # a restart: ask both boards for their HEARTBEAT (armed state) and FC2 for EXTENDED_SYS_STATE
+                # (VTOL state) now instead of waiting for their streams
                 self._asked_heartbeat = True
                 for s in (self.fc1, self.fc2):
                     s.request_message(MAVLINK_MSG_ID_HEARTBEAT, now_ns)
+                self.fc2.request_message(MAVLINK_MSG_ID_EXTENDED_SYS_STATE, now_ns)
             if settling:
                 self.counters.settle_ticks += 1
                 for cmd in commands:
@@ -377,9 +447,6 @@ class DaemonCore:
                 self._event(now_ns, Event("warning", text))
             return None
 
-    def _send_odometry(self, s: FcSession, odo: Any, now_ns: int) -> None:
-        s.send_message(odometry_message(s.port.mav, odo), now_ns)
-
     def _on_fc_message(self, s: FcSession, msg: Any, now_s: float) -> None:
         kind = msg.get_type()
         if kind in _PREFLIGHT_TYPES:
@@ -389,23 +456,22 @@ class DaemonCore:
 
     # --- settle / resume ----------------------------------------------------------------------
     def _settled(self, now_ns: int) -> bool:
-        both = self.fc1.link_up(now_ns) and self.fc2.link_up(now_ns)
-        if both and self._both_up_ns is None:
-            self._both_up_ns = now_ns
+        """True once both boards' state has been read since this daemon started: a heartbeat from each (link
+        up, armed), FC2's EXTENDED_SYS_STATE (VTOL state, landed) and, with a board armed, FC1's rotor speed
+        (RAW_RPM); at once, no fixed wait (issue 16). After ``settle_s`` + SETTLE_MAX_WAIT_S the core resumes
+        with what it knows."""
         if self._first_tick_ns is None:
             self._first_tick_ns = now_ns  # the settle window starts with the first tick (lockstep: sim time)
         elapsed_s = (now_ns - self._first_tick_ns) / 1e9
-        settle = self.cfg.daemon.settle_s
-        if elapsed_s >= settle + SETTLE_MAX_WAIT_S:
+        if elapsed_s >= self.cfg.daemon.settle_s + SETTLE_MAX_WAIT_S:
             return True  # resume with what is known (links down: the boards are taken as disarmed)
-        if self._both_up_ns is None or elapsed_s < settle or (now_ns - self._both_up_ns) / 1e9 < min(settle, 0.2):
+        t1, t2 = self.fc1.telemetry, self.fc2.telemetry
+        if not (self.fc1.link_up(now_ns) and self.fc2.link_up(now_ns)) or t2.ext_state is None:
             return False
-        # an armed vehicle: wait (bounded) for the rotor speed and FC2's VTOL/landed state before resuming
-        if self.fc1.telemetry.armed or self.fc2.telemetry.armed:
-            rpm = self.fc1.telemetry.rpm_rad_s(0, now_ns, self.cfg.preflight.rpm_max_age_s)
-            if rpm is None or self.fc2.telemetry.ext_state is None:
-                return False
-        return True
+        if self._both_up_ns is None:
+            self._both_up_ns = now_ns
+        # an armed vehicle: wait (bounded) for the rotor speed too before resuming
+        return not (t1.armed or t2.armed) or t1.rpm_rad_s(0, now_ns, self.cfg.preflight.rpm_max_age_s) is not None
 
     def _resume(self, now_ns: int, inputs: ModeInputs) -> None:
         obs = ResumeObservation(
@@ -561,16 +627,29 @@ class DaemonCore:
     def _send_outputs(self, now_ns: int, inputs: ModeInputs, out: ModeOutput) -> None:
         values = out.actuators.as_params()
         killing = out.force_disarm or out.state is FlightState.KILL
-        # at actuator_hz, and at once on a state change (the kill values go out on the tick KILL is entered)
-        if now_ns >= self._next_actuator_ns or out.state != self._actuator_state:
+        # at most at actuator_hz, and at once on a state change (the kill values go out on the tick KILL is
+        # entered); sent when they changed, after FC1 rebooted, or unchanged every ACTUATOR_KEEPALIVE_S
+        changed_state = out.state != self._actuator_state
+        if now_ns >= self._next_actuator_ns or changed_state:
             self._actuator_state = out.state
             period = round(1e9 / self.cfg.control.actuator_hz)
             self._next_actuator_ns = max(self._next_actuator_ns + period, now_ns + period // 2)
             if not all(math.isnan(v) for v in values):
+                key = (_SIX_DOUBLES.pack(*values), self.fc1.telemetry.reboots)
+                due = (
+                    changed_state
+                    or key != self._last_actuators
+                    or now_ns - self._last_actuators_ns >= ACTUATOR_KEEPALIVE_S * 1e9
+                )
                 if self.dry_run:
-                    self._dry_run_actuators(now_ns, values)
-                elif self.fc1.link_up(now_ns):
+                    if due:  # what would have gone out, logged (events log, NAMED_VALUE_FLOAT dry_*)
+                        self._dry_run_actuators(now_ns, values)
+                        self._last_actuators, self._last_actuators_ns = key, now_ns
+                elif not self.fc1.link_up(now_ns):
+                    self._last_actuators = None  # sent again as soon as the link is back
+                elif due:
                     self.fc1.set_actuators(values, now_ns)
+                    self._last_actuators, self._last_actuators_ns = key, now_ns
                     self.counters.actuator_commands += 1
         for s, want, armed in (
             (self.fc1, out.want_armed_fc1, inputs.fc1_armed),
@@ -764,6 +843,7 @@ class DaemonCore:
                 for s in (self.fc1, self.fc2)
             },
             "mocap_healthy": mocap_healthy,
+            "mocap": dict(self.mocap.counters()),  # the edge's drops and filters, its decoder's counts
             "rc_ok": bool(self.last_inputs.rc_ok) if self.last_inputs is not None else False,
             "preflight": {"ok": pre.ok, "failures": list(pre.failures)},
             "geofence": {"inside": self.fence.inside if self.fence else True},

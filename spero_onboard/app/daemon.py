@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import logging
 import signal
 import time
@@ -24,9 +25,10 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from spero_onboard import __version__
+from spero_onboard.app import startup_phases
 from spero_onboard.app.build import build_core
 from spero_onboard.app.core import DaemonCore
 from spero_onboard.app.lockstep import LockstepPort
@@ -40,7 +42,6 @@ from spero_onboard.core.messages import Event
 from spero_onboard.core.states import FlightState
 from spero_onboard.errors import ConfigError, LinkError
 from spero_onboard.ground.config import load_keys
-from spero_onboard.ground.link import GroundLink
 from spero_onboard.links.mavlink_port import MavlinkPort, load_signing_key
 from spero_onboard.links.port import ClosedPort, FrameLog
 from spero_onboard.links.session import FcSession
@@ -48,9 +49,15 @@ from spero_onboard.mocap.source import MocapSource, open_source
 from spero_onboard.mocap.types import MocapSample
 from spero_onboard.px4.params import load_params
 
+if TYPE_CHECKING:
+    from spero_onboard.ground.link import GroundLink
+
 log = logging.getLogger("spero_onboard.daemon")
 
 LOCKSTEP_POLL_S = 0.2  # how often the lockstep loop looks at the stop flag while waiting for a tick
+MOCAP_READS_PER_WAKE = 32  # mocap datagrams per reader wake-up: a flood costs the loop at most this per turn
+MOCAP_READ_CHUNK = 2  # read and handled this many at a time; in real time the reader yields when the tick is due
+MOCAP_YIELD_BEFORE_NS = 300_000  # ... or this close to it (two datagrams take ~0.2 ms here): the tick starts on time
 OVERRUN_WINDOW = 200  # ticks in the recent-overrun fraction
 
 
@@ -95,6 +102,8 @@ class Daemon:
     _overruns: int = 0
     _late: int = 0
     _ready_sent: bool = False
+    _fatal: Exception | None = None  # a bug raised in the mocap callback, re-raised by the next tick
+    _tick_due_ns: int | None = None  # real time: when the next tick is due (the mocap reader yields to it)
 
     def __post_init__(self) -> None:
         cfg = self.cfg
@@ -158,13 +167,16 @@ class Daemon:
                 (session, lc, load_signing_key(lc.signing_key_file) if lc.signing_key_file else None)
                 for session, lc in ((self.core.fc1, cfg.fc1), (self.core.fc2, cfg.fc2))
             ]  # a bad key file is a config error at start, before anything opens
-            source = open_source(cfg.mocap)
+            source = open_source(cfg.mocap, self.core.decoder)
             if isinstance(source, contextlib.AbstractAsyncContextManager):
                 await stack.enter_async_context(source)  # the sources are async context managers
             else:
                 stack.callback(source.close)
             self.core.mocap = source
             stack.callback(self._unset_mocap)
+            lockstep = cfg.sim is not None and cfg.sim.lockstep_address() is not None
+            if not lockstep:  # in lockstep the sim's SPAT marks say when mocap is read (sim time)
+                self._watch_mocap(stack, source)
             if cfg.ground is not None and self.core.ground is None:
                 self.core.ground = await stack.enter_async_context(_open_ground(cfg, self.config_hash))
                 stack.callback(self._unset_ground)
@@ -206,6 +218,8 @@ class Daemon:
                                            frame_log=self.frame_log, peer=lc.peer or None) as port:  # fmt: skip
                         session.port = port
                         session.failure = None
+                        if not any(isinstance(s.port, ClosedPort) for s in (self.core.fc1, self.core.fc2)):
+                            startup_phases.mark("links open")
                         await failed.wait()
                         self._report_failure(session, lc)  # said here, outside the tick
                 except LinkError as exc:  # could not open it
@@ -219,6 +233,55 @@ class Daemon:
 
     def _unset_mocap(self) -> None:
         self.core.mocap = _NoMocap()
+
+    def _watch_mocap(self, stack: contextlib.AsyncExitStack, source: MocapSource) -> None:
+        """Mocap is handled as it arrives: the loop calls ``_mocap_readable`` when a socket is readable, or
+        zenoh's thread asks it to (``call_soon_threadsafe``, once per batch: the source keeps a bounded queue)."""
+        loop = asyncio.get_running_loop()
+        fds = list(source.filenos())
+        for fd in fds:
+            loop.add_reader(fd, self._mocap_callback)
+            stack.callback(loop.remove_reader, fd)
+
+        def wake() -> None:  # zenoh's thread
+            loop.call_soon_threadsafe(self._mocap_callback)
+
+        source.set_waker(wake)
+        stack.callback(source.set_waker, None)
+
+    def _mocap_callback(self) -> None:
+        """``_mocap_readable`` as the loop's callback. A bad datagram never raises (``on_mocap`` contains it); an
+        exception here is a bug, which asyncio would only log: the safe values go out at once and the next tick
+        re-raises it, so the process stops as it does for a bug in the tick (``_one_tick``)."""
+        try:
+            self._mocap_readable()
+        except Exception as exc:
+            if self._fatal is None:
+                self._fatal = exc
+                self._fail_safe(self.clock.monotonic_ns(), exc)
+
+    def _mocap_readable(self) -> None:
+        """The mocap reader: at most MOCAP_READS_PER_WAKE datagrams, read MOCAP_READ_CHUNK at a time and each
+        handled at once (``on_mocap``: ODOMETRY to both FCs), stamped with the daemon clock when read. The loop's
+        reader callback in real time, where it also stops when the tick is (nearly) due (what it did not read
+        waits in the socket, whose overflow the kernel counts): a flood is read in bounded turns and never delays
+        the tick or the kill by more than one chunk. In lockstep called at each SPAT (no tick deadline: the same
+        datagrams every run)."""
+        source, clock, on_mocap = self.core.mocap, self.clock, self.core.on_mocap
+        due = self._tick_due_ns
+        handled = 0
+        while handled < MOCAP_READS_PER_WAKE:
+            batch = source.read(MOCAP_READ_CHUNK)
+            if not batch:
+                return
+            now_ns = clock.monotonic_ns()
+            for data, sender in batch:
+                on_mocap(data, now_ns, sender)
+            handled += len(batch)
+            if len(batch) < MOCAP_READ_CHUNK:
+                return
+            if due is not None and clock.monotonic_ns() >= due - MOCAP_YIELD_BEFORE_NS:
+                return  # the tick first: what waits in the socket is read after it
 
     def _unset_ground(self) -> None:
         self.core.ground = None
@@ -240,6 +303,7 @@ class Daemon:
             self._overruns += overran
             self._durations.append(overran)
             next_ns += period_ns
+            self._tick_due_ns = next_ns
             await asyncio.sleep(max(0.0, (next_ns - self.clock.monotonic_ns()) / 1e9))
 
     async def _lockstep_loop(self, port: LockstepPort) -> None:
@@ -259,6 +323,9 @@ class Daemon:
                 req, addr = got
                 if req.t_ns < clock.monotonic_ns():
                     port.backwards += 1
+                elif req.arrival:  # SPAT: the mocap datagrams the sim just sent arrive now
+                    clock.set_ns(req.t_ns)
+                    self._mocap_readable()
                 else:
                     clock.set_ns(req.t_ns)
                     self._one_tick(req.t_ns)
@@ -275,6 +342,8 @@ class Daemon:
         core = self.core
         recent = sum(self._durations) / len(self._durations) if self._durations else 0.0
         core.loop = LoopHealth(core.counters.ticks, self._overruns, self._late, recent)
+        if self._fatal is not None:
+            raise self._fatal  # a bug in the mocap callback: already driven to the safe values there
         try:
             core.tick(now_ns)  # a bad input is contained inside the tick (DaemonCore._contained)
         except Exception as exc:  # anything else is a bug: safe values while the links are open, then exit
@@ -283,7 +352,13 @@ class Daemon:
         if core.resumed and not self._ready_sent:
             self._ready_sent = True
             self.notifier.ready(f"in control: {core.state.name}")
+            startup_phases.mark("in control")
+            # everything built so far (modules, pymavlink's message classes, the config, the core) lives as long
+            # as the process: moved out of the collector's reach, a full collection takes microseconds instead of
+            # ~15 ms here, so the collector no longer shows in the tick's jitter (issue 16)
+            gc.freeze()
             log.info("in control: %s", core.state.name)
+            log.info("start-up phases (CLOCK_MONOTONIC s): %s", startup_phases.summary())
         healthy = core.resumed and recent <= self.cfg.preflight.max_overrun_fraction
         if healthy:  # on the daemon's clock: the wall's on the rig, the sim's simulated time in lockstep
             self.notifier.tick_healthy(self.clock.monotonic_ns() / 1e9)
@@ -333,9 +408,18 @@ class Daemon:
 
 
 class _NoMocap:
-    """The mocap source before it is opened: no samples."""
+    """The mocap source before it is opened: nothing to read."""
 
-    def fileno(self) -> int | None:
+    def filenos(self) -> list[int]:
+        return []
+
+    def set_waker(self, waker: Callable[[], None] | None) -> None:
+        return None
+
+    def read(self, max_n: int) -> list[tuple[bytes, str]]:
+        return []
+
+    def service(self, now_ns: int) -> None:
         return None
 
     def poll(self, now_ns: int) -> list[MocapSample]:
@@ -349,6 +433,8 @@ class _NoMocap:
 
 
 def _open_ground(cfg: Config, config_hash: str) -> GroundLink:
+    from spero_onboard.ground.link import GroundLink  # zenoh: imported only when a ground link is configured
+
     assert cfg.ground is not None
     try:
         keys = load_keys(cfg.ground)  # checked with the config already: a file changed since is a config error
@@ -357,7 +443,3 @@ def _open_ground(cfg: Config, config_hash: str) -> GroundLink:
     vehicle = cfg.ground.vehicle or cfg.vehicle
     replay_file = cfg.ground.replay_file or str(Path(cfg.daemon.state_file).with_name("ground-replay.json"))
     return GroundLink(cfg.ground, vehicle, keys, replay_file=replay_file, config_hash=config_hash)
-
-
-def build_mocap(cfg: Config) -> MocapSource:
-    return open_source(cfg.mocap)

@@ -34,6 +34,7 @@ _CORE_SECTIONS = ("modes", "control", "actuators", "physics")  # what the flight
 def startup_problems(cfg: Config, source: str, known: tuple[str, ...] | list[str] = ()) -> list[str]:
     """Every start-up refusal of ``cfg`` beyond the file's own values, each naming its key. ``known``: the
     file's own problems; the stability check needs the core's sections valid and is skipped otherwise."""
+    from spero_onboard.app.build import stability_check
     from spero_onboard.ground.config import load_key
     from spero_onboard.links.mavlink_port import load_signing_key
     from spero_onboard.modes.core import FlightModeCore
@@ -44,7 +45,8 @@ def startup_problems(cfg: Config, source: str, known: tuple[str, ...] | list[str
                       for p in known for section in _CORE_SECTIONS)  # fmt: skip
     try:  # the same construction the daemon's build_core does: it refuses unstable gains
         if core_ok:
-            FlightModeCore(cfg.modes, cfg.control, cfg.actuators, cfg.physics)
+            # the daemon's own check, its pass cached beside the state file (no numpy on a restart)
+            FlightModeCore(cfg.modes, cfg.control, cfg.actuators, cfg.physics, stability_check=stability_check(cfg))
     except StabilityError as exc:
         key = "control.yaw_gains_explicit" if cfg.control.yaw_gains_explicit else "control.yaw_gains"
         problems.append(

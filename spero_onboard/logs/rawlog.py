@@ -12,7 +12,11 @@ core's ``start_ns``, dry run, whether the ground link is configured, and the seg
 tick, in the order the core consumed them:
 
 - TICK    the tick time (``t_ns``) and the ``LoopHealth`` the daemon gave the core ("<qqqd");
-- MOCAP   each ``MocapSample`` the source returned (binary, floats as IEEE doubles: exact);
+- MOCAP_DATAGRAM  each mocap datagram (zenoh: payload) the core handled, at its arrival time (``t_ns``),
+          between ticks: "<I" its length, then its bytes without their trailing NUL padding (a Vicon datagram
+          is padded to the block size; the decoder sees exactly the original bytes again). Replay feeds it back
+          through ``DaemonCore.on_mocap``, the same decoder and relay, after the tick it follows;
+- MOCAP   (logs from before MOCAP_DATAGRAM) each decoded ``MocapSample`` (binary, floats as IEEE doubles);
 - FC1/FC2 each MAVLink frame the link returned (its raw bytes, signature included);
 - GROUND  each ground command (JSON);
 - EVENT   each event the core said (JSON; not an input, kept for reading);
@@ -33,6 +37,7 @@ import json
 import logging
 import marshal
 import math
+import operator
 import struct
 import zlib
 from collections.abc import Callable, Iterator, Mapping
@@ -62,12 +67,14 @@ KIND_FC2 = 4
 KIND_GROUND = 5
 KIND_EVENT = 6
 KIND_RESULT = 7
+KIND_MOCAP_DATAGRAM = 8
 
 _REC = struct.Struct("<BQI")
 _CRC = struct.Struct("<I")
 _LOOP = struct.Struct("<qqqd")
 _MOCAP = struct.Struct("<qq8dB")
 _RESULT = struct.Struct("<b8s8s")
+_DGRAM_LEN = struct.Struct("<I")
 SETTLING = -1
 MAX_PAYLOAD = 1 << 24
 
@@ -77,7 +84,7 @@ MAX_PAYLOAD = 1 << 24
 DIGEST_MARSHAL = "marshal2-blake2b8"
 DIGEST_REPR = "repr-blake2b8"
 _PLAIN_TYPES = frozenset({float, int, bool, str, bytes, type(None)})
-_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+_CONVERTERS: dict[type, Callable[[Any], object]] = {}
 
 
 def repr_digest(obj: object) -> bytes:
@@ -87,26 +94,49 @@ def repr_digest(obj: object) -> bytes:
 
 def _plain(v: object) -> object:
     """``v`` as plain values marshal takes: a dataclass as (class name, *fields), an enum as (class name,
-    value), tuples and lists as tuples, dicts kept in order. Anything else raises ValueError."""
+    value), tuples and lists as tuples, dicts kept in order. Anything else raises ValueError. One converter
+    per type, built on first use (a dataclass's fields read with one ``attrgetter``): the same values as the
+    field-by-field walk, at a fraction of its cost (the raw log digests two of them every tick)."""
     t = type(v)
     if t in _PLAIN_TYPES:
         return v
-    if isinstance(v, enum.Enum):
-        return (t.__name__, v.value)
-    names = _FIELD_NAMES.get(t)
-    if names is None:
-        names = tuple(f.name for f in dataclasses.fields(t)) if dataclasses.is_dataclass(t) else ()
-        _FIELD_NAMES[t] = names
+    conv = _CONVERTERS.get(t)
+    if conv is None:
+        conv = _CONVERTERS[t] = _converter(t)
+    return conv(v)
+
+
+def _converter(t: type) -> Callable[[Any], object]:
+    plain = _PLAIN_TYPES
+    if issubclass(t, enum.Enum):
+        enum_name = t.__name__
+        return lambda v: (enum_name, v.value)
+    names = tuple(f.name for f in dataclasses.fields(t)) if dataclasses.is_dataclass(t) else ()
     if names:
-        return (t.__name__, *[_plain(getattr(v, n)) for n in names])
+        get = operator.attrgetter(*names)
+        name = t.__name__
+        if len(names) == 1:
+            return lambda v: (name, _plain(get(v)))
+
+        def from_fields(v: Any) -> object:
+            return (name, *[x if type(x) in plain else _plain(x) for x in get(v)])
+
+        return from_fields
     if t is tuple or t is list:
-        return tuple([_plain(x) for x in v])  # type: ignore[attr-defined]
+        return lambda v: tuple([x if type(x) in plain else _plain(x) for x in v])
     if t is dict:
-        d: dict[object, object] = v  # type: ignore[assignment]
-        if all(type(x) in _PLAIN_TYPES for x in d.values()):
-            return d
-        return {k: _plain(x) for k, x in d.items()}
-    raise ValueError(f"no plain form for {t.__name__}")
+
+        def from_dict(d: Any) -> object:
+            if all(type(x) in plain for x in d.values()):
+                return d
+            return {k: _plain(x) for k, x in d.items()}
+
+        return from_dict
+
+    def refuse(_v: Any) -> object:
+        raise ValueError(f"no plain form for {t.__name__}")
+
+    return refuse
 
 
 def digest(obj: object) -> bytes:
@@ -167,6 +197,22 @@ def decode_mocap(p: bytes) -> MocapSample:
     return MocapSample(
         src, body, frame, capture, (x, y, z), (qw, qx, qy, qz), None if flags & 2 else quality, bool(flags & 1)
     )
+
+
+def encode_mocap_datagram(data: bytes) -> bytes:
+    """A mocap datagram as recorded: its length, then its bytes without the trailing NULs (padding)."""
+    return _DGRAM_LEN.pack(len(data)) + data.rstrip(b"\0")
+
+
+def decode_mocap_datagram(p: bytes) -> bytes:
+    """The recorded datagram, byte for byte (the NULs put back). Raises ValueError on a bad record."""
+    if len(p) < _DGRAM_LEN.size:
+        raise ValueError(f"mocap datagram record of {len(p)} bytes has no length")
+    (n,) = _DGRAM_LEN.unpack_from(p, 0)
+    body = p[_DGRAM_LEN.size :]
+    if len(body) > n or n > MAX_PAYLOAD:
+        raise ValueError(f"mocap datagram record: {len(body)} bytes for a datagram of {n}")
+    return body + bytes(n - len(body))
 
 
 def encode_ground(c: GroundCommand) -> bytes:
@@ -297,6 +343,9 @@ class RawLogWriter:
             self._write(KIND_TICK, t_ns, encode_loop(item))
             if self._timer.due(t_ns):
                 self.flush()
+        elif kind == "mocap_datagram":
+            assert isinstance(item, bytes)
+            self._write(KIND_MOCAP_DATAGRAM, t_ns, encode_mocap_datagram(item))
         elif kind == "mocap":
             assert isinstance(item, MocapSample)
             self._write(KIND_MOCAP, t_ns, encode_mocap(item))

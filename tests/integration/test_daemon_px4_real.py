@@ -78,6 +78,13 @@ lockstep = "127.0.0.1:{tick_port}"
             truth = plant.truth()
             for d in vicon.frame(t_s, truth):
                 sim.sendto(d, ("127.0.0.1", vicon_port))
+            # the arrival mark: the daemon relays the frame now (docs/ARCHITECTURE.md "Lockstep")
+            sim.sendto(b"SPAT" + struct.pack("<QI", round(t_s * 1e9), seq), ("127.0.0.1", tick_port))
+            try:
+                while sim.recvfrom(64)[0][:4] != b"SPAK":
+                    pass
+            except TimeoutError:
+                continue
             for b in (fc1, fc2):
                 b.step(t_s, truth)
             sim.sendto(b"SPTK" + struct.pack("<QI", round(t_s * 1e9), seq), ("127.0.0.1", tick_port))

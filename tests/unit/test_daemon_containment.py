@@ -6,6 +6,7 @@ process (``spero-onboard run`` exits 1 and systemd restarts it)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from spero_onboard.core.states import FlightState
 from spero_onboard.errors import ProtocolError
 from spero_onboard.links.session import MAV_CMD_DO_SET_ACTUATOR
 from spero_onboard.mocap.types import MocapSample
+from tests.unit.standins import vicon_datagram
 from tests.unit.test_inputs_daemon_core import Rig, idle, rig, settled
 from tests.unit.test_links_support import FakePort
 
@@ -31,47 +33,59 @@ def _heartbeats(r: Rig, p: FakePort) -> int:
     return len([m for m in p.sent if m.get_type() == "HEARTBEAT"])
 
 
-def test_mocap_poses_odometry_cannot_pack_are_dropped_and_the_tick_goes_on() -> None:
-    """The issue's Vicon row: poses at 1e42 m are accepted by the relay as a jump after it re-acquires,
-    and packing them as float32 raised OverflowError out of the tick. Now each is dropped and counted."""
+def test_mocap_poses_at_1e42_are_never_sent_and_the_tick_goes_on() -> None:
+    """The issue's Vicon row: 20 spoofed datagrams at 1e42 mm were accepted as a jump and raised OverflowError
+    out of ODOMETRY's float32 packing. Now none is sent (the relay rejects them), and the tick goes on."""
     r = settled(rig(idle()))
     for i in range(40):
         t = r.clock.monotonic_ns() + 10 * MS
-        where = (1.0, 2.0, 0.5) if i < 10 else (1e42, 1e42, 1e42)
-        r.mocap.queue.append(MocapSample("vicon", "SPERO", i + 1, t, where, (1.0, 0.0, 0.0, 0.0)))
+        where = (1.0, 2.0, 0.5) if i < 10 else (1e39, 1e39, 1e39)  # m: 1e42 mm
+        r.core.on_mocap(vicon_datagram(i + 1, where), t)
         r.tick()
     assert r.core.counters.ticks == 100  # 60 to settle, then 40 with the poses
-    sent_bad = [m for m in r.p1.sent if m.get_type() == "ODOMETRY" and not math.isfinite(m.x)]
-    assert not sent_bad
-    r.tick(5)
+    odometry = [m for m in r.p1.sent if m.get_type() == "ODOMETRY"]
+    assert odometry  # the good poses went out
+    assert all(math.isfinite(m.x) and abs(m.x) < 1e3 for m in odometry)
     assert r.modes.inputs[-1] is not None  # the core is stepped on every tick
-    errors = r.core.input_errors.get("odometry", 0) + r.core.input_errors.get("mocap", 0)
-    if errors:  # the relay let them through: each send failed on its own and was said once a second
-        texts = [ev.text for _, ev in r.core.event_log if "bad input dropped" in ev.text]
-        assert texts
-        assert len(texts) <= 2
+    rejected = r.core.relay.health(r.clock.monotonic_ns()).counters
+    assert sum(v for k, v in rejected.items() if k not in ("accepted", "sent", "jumps_accepted", "reacquired")) >= 30
 
 
-class _BrokenSource:
-    """A mocap source whose parser raises its documented error on every poll (a stand-in for a Vicon or
-    NatNet socket fed garbage)."""
+def test_odometry_that_cannot_be_packed_is_dropped_counted_and_said() -> None:
+    """Whatever the relay lets through, one ODOMETRY that pymavlink cannot pack (float32 overflow) is that
+    input's failure: dropped, counted under "odometry", said; the next pose goes out and the tick goes on."""
+    r = settled(rig(idle()))
+    real = r.core.relay.ingest
+
+    def ingest(samples: list[MocapSample], now_ns: int) -> list[Any]:
+        out = real(samples, now_ns)
+        return [dataclasses.replace(o, pos_ned_m=(1e42, 0.0, 0.0)) for o in out] if samples[:1] and \
+            samples[0].frame_number == 5 else out  # fmt: skip
+
+    r.core.relay.ingest = ingest  # type: ignore[method-assign]
+    for i in range(12):
+        r.core.on_mocap(vicon_datagram(i + 1, (1.0, 2.0, 0.5)), r.clock.monotonic_ns() + 10 * MS)
+        r.tick(2)
+    assert r.core.input_errors.get("odometry", 0) >= 1
+    assert any("odometry: bad input dropped" in ev.text for _, ev in r.core.event_log)
+    assert len([m for m in r.p1.sent if m.get_type() == "ODOMETRY"]) >= 5
+    assert r.core.counters.ticks == 60 + 24
+
+
+class _BrokenDecoder:
+    """A mocap decoder that raises on every datagram (a stand-in for a Vicon or NatNet parser with a bug that
+    lets an exception other than its documented one out)."""
 
     def __init__(self, exc: Exception) -> None:
         self.exc = exc
-        self.polls = 0
+        self.calls = 0
 
-    def fileno(self) -> int | None:
-        return None
-
-    def poll(self, now_ns: int) -> list[MocapSample]:
-        self.polls += 1
+    def decode(self, data: bytes, arrival_ns: int) -> list[MocapSample]:
+        self.calls += 1
         raise self.exc
 
-    def close(self) -> None:
-        return None
-
-    def counters(self) -> dict[str, int]:
-        return {}
+    def recorded(self, data: bytes) -> bytes:
+        return data
 
 
 SOURCE_ERRORS = [
@@ -83,19 +97,25 @@ SOURCE_ERRORS = [
 
 
 @pytest.mark.parametrize("exc", SOURCE_ERRORS, ids=lambda e: type(e).__name__)
-def test_a_source_that_raises_is_contained_to_its_input(exc: Exception) -> None:
+def test_a_decoder_that_raises_is_contained_to_its_input(exc: Exception) -> None:
     r = settled(rig(idle()))
-    src = _BrokenSource(exc)
-    r.core.mocap = src
+    dec = _BrokenDecoder(exc)
+    r.core.decoder = dec  # type: ignore[assignment]
     before = _heartbeats(r, r.p1)
-    r.tick(200)  # 2 s
-    assert src.polls == 200
+    for _ in range(200):  # 2 s, one datagram between two ticks
+        r.core.on_mocap(b"\x01\x02", r.clock.monotonic_ns() + 5 * MS)
+        r.tick()
+    assert dec.calls == 200
+    assert _heartbeats(r, r.p1) > before  # the tick went on: heartbeats, the core stepped
+    if isinstance(exc, ProtocolError):  # the parser's documented error: a decode error, counted
+        assert r.core.counters.mocap_decode_errors == 200
+        assert "mocap" not in r.core.input_errors
+        return
     assert r.core.input_errors["mocap"] == 200
     assert r.core.counters.input_errors == 200
-    assert _heartbeats(r, r.p1) > before  # the tick went on: heartbeats, the core stepped
     said = [ev for _, ev in r.core.event_log if ev.text.startswith("mocap: bad input dropped")]
     assert 2 <= len(said) <= 3  # the first, then at most once a second
-    assert "200 so far" in said[-1].text or "so far" in said[-1].text
+    assert "so far" in said[-1].text
     assert r.core.health(r.clock.monotonic_ns(), False)["input_errors"] == {"mocap": 200}
 
 
@@ -144,7 +164,10 @@ def test_a_bug_is_not_an_input_error() -> None:
     """An error of another kind (here AssertionError, MemoryError) is not swallowed: it leaves the tick."""
     r = settled(rig(idle()))
     for exc in (AssertionError("invariant"), MemoryError()):
-        r.core.mocap = _BrokenSource(exc)
+        r.core.decoder = _BrokenDecoder(exc)  # type: ignore[assignment]
+        with pytest.raises(type(exc)):
+            r.core.on_mocap(b"\x01", r.clock.monotonic_ns())
+        r.ground.poll_commands = lambda e=exc: (_ for _ in ()).throw(e)  # type: ignore[method-assign]
         with pytest.raises(type(exc)):
             r.tick()
 

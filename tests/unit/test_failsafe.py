@@ -157,7 +157,7 @@ def _force_disarms(p: FakePort) -> list[object]:
 
 def test_rc_kill_while_the_restarted_daemon_settles_acts_at_once(tmp_path: Path) -> None:
     v = vehicle(tmp_path)
-    v.ext_state = (3, 2)  # MC, in air
+    v.ext_state = None  # FC2's EXTENDED_SYS_STATE not read yet: the restarted daemon still settles
     v.tick(10)
     assert not v.core.resumed
     v.rc = list(KILL_ON)
@@ -171,8 +171,9 @@ def test_rc_kill_while_the_restarted_daemon_settles_acts_at_once(tmp_path: Path)
 
 def test_ground_kill_while_settling_acts_and_other_commands_are_refused(tmp_path: Path) -> None:
     v = vehicle(tmp_path)
-    v.ext_state = (3, 2)
+    v.ext_state = None  # still settling: FC2's state not read yet
     v.tick(5)
+    assert not v.core.resumed
     v.ground.commands += [
         GroundCommand(GroundCommandKind.VTOL, "op", 1, "v1"),
         GroundCommand(GroundCommandKind.KILL, "op", 2, "k1"),
@@ -186,7 +187,7 @@ def test_ground_kill_while_settling_acts_and_other_commands_are_refused(tmp_path
 
 def test_without_a_kill_nothing_is_commanded_while_settling(tmp_path: Path) -> None:
     v = vehicle(tmp_path)
-    v.ext_state = (3, 2)
+    v.ext_state = None  # FC2's state not read: the settle lasts until it is (at most settle_s + 5 s)
     v.tick(40)
     assert not v.core.resumed
     assert not _force_disarms(v.p1)
