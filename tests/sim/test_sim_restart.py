@@ -1,9 +1,10 @@
 """`kill -9` of the daemon mid-VTOL and a hang, supervised as systemd supervises the shipped unit.
 
 The suite charges each restart a stated budget of simulated time (``outage="charged"``: RestartSec from the
-unit, then sim/supervisor.py RestartBudget, then the new daemon's own settle in lockstep) instead of pacing the
-outage on the wall clock, so every figure here is exact and does not depend on the machine's speed. The
-paced outage (the default of ``spero-onboard sim``) is checked for what it does, not for how long it takes.
+unit, then sim/supervisor.py RestartBudget, then the new daemon's own settle in lockstep, over once it has read
+both boards' state) instead of pacing the outage on the wall clock, so every figure here is exact and does not
+depend on the machine's speed. The paced outage (the default of ``spero-onboard sim``) is checked for what it
+does, not for how long it takes.
 
 The verdict can fail: a restart taking 3 s, or a unit that systemd gives up on, fails the daemon-crash
 bounds (sim/scenarios.py)."""
@@ -57,9 +58,12 @@ def test_kill_9_mid_vtol_restart_costs_exactly_its_budget_and_repeats(tmp_path: 
     assert a.supervisor.gave_up is None
     assert rec.realtime_paced_s == 0.0  # charged: nothing waited on the wall clock
     m = metrics(rec)
-    # RestartSec (read from the unit) + the budget + the daemon's settle_s (0.2, lockstep) + its first actuator tick
-    expected = read_unit().restart_s + RestartBudget().total_s + a.config.daemon.settle_s
-    assert expected <= m["uncontrolled_s"] <= expected + 0.1, m
+    # RestartSec (read from the unit) + the budget, then the new daemon's settle, which ends as soon as both
+    # boards' state has been read (app/core.py _settled: heartbeats, EXTENDED_SYS_STATE, RAW_RPM; a few ticks
+    # in lockstep), and its first actuator tick. A settle waiting out settle_s (0.2 s) would fail the upper bound.
+    base = read_unit().restart_s + RestartBudget().total_s
+    assert base <= m["uncontrolled_s"] <= base + 0.1, m
+    assert base + 0.1 < base + a.config.daemon.settle_s  # the bound above can tell the two settles apart
     report = build_report(rec, sc, sim_time_s=sc.duration_s, no_ff=None, versions={})
     failed = [e for e in report["expectations"] if not e["passed"]]
     assert failed == [], failed
