@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from sim.campaign import parse_seeds
+from sim.plant_config import IDEAL_IMU
 from sim.profiles import IDEAL, ROOM, Profile
 
 AXES = ("x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad")
@@ -30,6 +31,7 @@ OFF: dict[str, dict[str, Any]] = {
     "rotor 1/rev": {"rotor_imbalance_kg_m": 0.0, "rotor_lift_1p_fraction": 0.0},
     "battery sag": {"battery_sag_per_s": 0.0, "battery_load_sag": 0.0},
     "WiFi link": {"wifi": None},
+    "IMU noise and bias": {"imu": IDEAL_IMU},
 }
 
 

@@ -5,8 +5,8 @@
 - the daemon's yaw feedback removed (feedforward only, through config: gains scaled to 1e-6, since zero gains
   are refused by the daemon's own stability check, with stability_margin 0 so it accepts them): it does not
   fail yet (xfail, strict: the reason says why), and
-- the relay forwarding one pose a second (``[mocap] rate_hz = 1``): it cannot fail until the emulated boards
-  control on their estimates (xfail, strict).
+- the relay forwarding one pose a second (``[mocap] rate_hz = 1``): FC2 controls on its own EKF, which fuses a
+  simulated IMU and dead-reckons between vision fixes with drift, so the hover figures fail.
 
 The restart taking 3 s and a unit systemd gives up on: tests/sim/test_sim_restart.py."""
 
@@ -66,12 +66,6 @@ def test_the_daemons_yaw_feedback_removed_fails_the_paper_flight() -> None:
     assert not broken["passed"], broken["expectations"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="FC2's EKF stand-in dead-reckons on the plant's true velocity between vision fixes (sim/px4/ekf.py), so "
-    "1 Hz poses fly as well as 50 Hz ones; it fails once the emulated boards fuse a simulated IMU (branch "
-    "estimator, issue 18 item 1)",
-)
 def test_the_relay_forwarding_one_pose_a_second_fails_the_paper_flight() -> None:
     broken = _report("bidirectional", daemon_overrides={"mocap": {"rate_hz": 1}})
     assert not broken["passed"], broken["expectations"]
