@@ -11,7 +11,9 @@ the ground, mocap and FC-link floods can run together.
 
   Kinds of junk (seeded, so a run is reproducible): ``vicon-junk`` (datagrams shaped like a Vicon Tracker frame,
   header and item sizes right, names and values random, some truncated or oversize), ``mavlink-garbage``
-  (MAVLink 2 frame starts with random bodies and wrong CRCs, mixed with raw random bytes), ``random`` (random
+  (MAVLink 2 frame starts with random bodies and wrong CRCs, mixed with raw random bytes), ``mavlink-forged``
+  (well-formed MAVLink 2 frames, right CRC, that claim to be the boards: FC1's HEARTBEAT "armed" and FC2's
+  RC_CHANNELS with the kill switch off, from the flooder's socket: the wrong peer), ``random`` (random
   bytes). Every target is on 127.0.0.1 (the helper refuses anything else); each target gets ``count`` datagrams
   at ``rate_hz``, paced in batches of 1 ms. The child reports how many it has sent on its stdout.
 - The ground link's flood (``ground_flood``): junk command payloads (``ground_junk``) on the zenoh command key,
@@ -35,7 +37,7 @@ from pathlib import Path
 
 from spero_onboard.ground.protocol import COMMAND_SCHEMA, GroundCommandKind, sign_command
 
-KINDS = ("vicon-junk", "mavlink-garbage", "random")
+KINDS = ("vicon-junk", "mavlink-garbage", "mavlink-forged", "random")
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -51,6 +53,8 @@ def junk(kind: str, rng: random.Random) -> bytes:
         )
         data = struct.pack("<IB", rng.randrange(1 << 32), count + rng.choice((0, 0, 1, 5))) + items
         return data[: rng.randrange(len(data) + 1)] if rng.random() < 0.2 else data.ljust(512, b"\0")
+    if kind == "mavlink-forged":
+        return forged_frame(rng, rng.choice((1, 2)), 1)
     if kind == "mavlink-garbage":
         if rng.random() < 0.5:
             body_len = rng.randrange(1, 200)
@@ -58,6 +62,23 @@ def junk(kind: str, rng: random.Random) -> bytes:
             return head + rng.randbytes(body_len + 2)  # the CRC is random: wrong
         return rng.randbytes(rng.randrange(16, 300))
     return rng.randbytes(rng.randrange(1, 1024))
+
+
+def forged_frame(rng: random.Random, system_id: int, component_id: int) -> bytes:
+    """One well-formed MAVLink 2 frame (right CRC) as ``system_id``/``component_id``: HEARTBEAT "armed, active"
+    or RC_CHANNELS with every channel at 1000 us (kill, arm switch off) and RSSI full."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+    mav.seq = rng.randrange(256)
+    if rng.random() < 0.5:
+        msg: mavlink.MAVLink_message = mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_PX4, mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 0,
+            mavlink.MAV_STATE_ACTIVE, 3,
+        )  # fmt: skip
+    else:
+        msg = mavlink.MAVLink_rc_channels_message(rng.randrange(1 << 32), 16, *([1000] * 18), 255)
+    return bytes(msg.pack(mav))
 
 
 def _child(spec: list[str]) -> None:

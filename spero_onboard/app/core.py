@@ -97,6 +97,11 @@ STATE_RETRY_S = 1.0  # a state file write that failed is tried again this often
 STORAGE_CHECK_S = 0.1  # how often the flight logs' write health is looked at
 ACTUATOR_KEEPALIVE_S = 1.0  # PX4 latches DO_SET_ACTUATOR values (no timeout): unchanged values are resent this often
 PREFLIGHT_PERIOD_S = 0.1  # the go/no-go is evaluated at 10 Hz (it gates arming and spin-up, not the loop)
+REJECTION_CHECK_S = 1.0  # the edges' rejection counters are looked at this often (``_say_rejections``)
+REJECTION_EVENT_S = 10.0  # after the first, at most one "rejected" event per source this often (a flood)
+#: the edges' counters of inputs refused unread or unparsed: the FC links' (links/mavlink_port.py) and the mocap's
+_LINK_REJECTIONS = ("foreign_sender", "bad_crc", "bad_signature", "unsigned", "bad_data", "flood_dropped")
+_MOCAP_REJECTIONS = ("foreign", "kernel_dropped", "receive_errors", "oversize", "queue_full")
 _SIX_DOUBLES = struct.Struct("<6d")  # actuator values compared bit for bit (NaN = leave unchanged)
 _ORIGIN_TYPES = frozenset({"HEARTBEAT", "LOCAL_POSITION_NED", "GPS_GLOBAL_ORIGIN"})  # what _origin_on_message reads
 _PREFLIGHT_TYPES = frozenset({"PARAM_VALUE", "PARAM_ERROR", "AUTOPILOT_VERSION"})  # what Preflight.on_message reads
@@ -206,6 +211,8 @@ class DaemonCore:
     _storage_ok: dict[str, bool] = field(default_factory=dict)
     input_errors: dict[str, int] = field(default_factory=dict)  # bad inputs dropped, by source
     _input_error_said_ns: dict[str, int] = field(default_factory=dict)
+    _next_rejection_check_ns: int = 0
+    _rejections_said: dict[str, tuple[dict[str, int], int]] = field(default_factory=dict)  # source: counts, when
 
     def __post_init__(self) -> None:
         if self.decoder is None:
@@ -388,7 +395,8 @@ class DaemonCore:
                     self._state_retry_ns = now_ns + round(STATE_RETRY_S * 1e9)
             if changed and self.ground is not None:
                 self.ground.publish_state(out.state, out.reason, now_s)
-        if self._storage_changed(now_ns):
+        said = self._storage_changed(now_ns)
+        if self._say_rejections(now_ns) or said:
             self._flush_events(now_ns)
         return out
 
@@ -446,6 +454,45 @@ class DaemonCore:
                 text = f"{source}: bad input dropped ({type(exc).__name__}: {str(exc)[:80]}); {n} so far"
                 self._event(now_ns, Event("warning", text))
             return None
+
+    def rejected_inputs(self) -> dict[str, dict[str, int]]:
+        """Inputs the edges refused, by source and cause, since the start (the health record's ``rejected``):
+        per FC link the datagrams from a foreign sender, bad frames and what a flood left unparsed, and the
+        messages of another system or component; for the mocap the foreign, dropped and undecodable datagrams.
+        The ground link counts its own (``health.ground``)."""
+        out: dict[str, dict[str, int]] = {}
+        for s in (self.fc1, self.fc2):
+            c = s.port.counters()
+            causes = {k: int(c.get(k, 0)) for k in _LINK_REJECTIONS}
+            causes["other_system"] = s.telemetry.ignored_other_system
+            causes["other_component"] = s.telemetry.ignored_other_component
+            out[s.name] = causes
+        m = self.mocap.counters()
+        out["mocap"] = {k: int(m.get(k, 0)) for k in _MOCAP_REJECTIONS}
+        out["mocap"]["decode_error"] = self.counters.mocap_decode_errors
+        return out
+
+    def _say_rejections(self, now_ns: int) -> bool:
+        """An event per source whose rejected inputs grew (looked at every ``REJECTION_CHECK_S``): the first
+        at once, then at most every ``REJECTION_EVENT_S`` with the count since the last, by cause. True when
+        something was said."""
+        if now_ns < self._next_rejection_check_ns:
+            return False
+        self._next_rejection_check_ns = now_ns + round(REJECTION_CHECK_S * 1e9)
+        said = False
+        for source, causes in self.rejected_inputs().items():
+            prior, when = self._rejections_said.get(source, ({}, 0))
+            new = {k: v - prior.get(k, 0) for k, v in causes.items() if v > prior.get(k, 0)}
+            if not new or (prior and now_ns < when + round(REJECTION_EVENT_S * 1e9)):
+                continue
+            n = sum(new.values())
+            span = f" in the last {(now_ns - when) / 1e9:.0f} s" if prior else ""
+            parts = ", ".join(f"{k} {v}" for k, v in new.items())
+            text = f"{source}: rejected {n} input{'s' if n != 1 else ''}{span} ({parts})"
+            self._event(now_ns, Event("warning", text))
+            self._rejections_said[source] = (causes, now_ns)
+            said = True
+        return said
 
     def _on_fc_message(self, s: FcSession, msg: Any, now_s: float) -> None:
         kind = msg.get_type()
@@ -855,6 +902,7 @@ class DaemonCore:
             },
             "counters": dataclasses.asdict(self.counters),
             "input_errors": dict(self.input_errors),
+            "rejected": self.rejected_inputs(),
             "storage": self.storage(),
         }
 

@@ -22,7 +22,7 @@ from spero_onboard.links.session import MAV_CMD_DO_SET_ACTUATOR
 from spero_onboard.mocap.types import MocapSample
 from tests.unit.standins import vicon_datagram
 from tests.unit.test_inputs_daemon_core import Rig, idle, rig, settled
-from tests.unit.test_links_support import FakePort
+from tests.unit.test_links_support import Board, FakePort
 
 pytestmark = pytest.mark.unit
 
@@ -227,3 +227,38 @@ def test_an_unexpected_exception_drives_every_actuator_to_its_safe_value_then_en
     assert (actuators[-2].param1, actuators[-2].param2) == pytest.approx((0.4, 0.3))  # before: the flying values
     texts = [m.text for m in p1.sent if m.get_type() == "STATUSTEXT"]
     assert any("internal error RuntimeError" in t for t in texts)
+
+
+def test_rejected_inputs_are_counted_by_source_and_cause_and_said_at_most_every_10_s() -> None:
+    """What the edges refuse (a foreign sender's datagrams, frames of another system or component, undecodable
+    mocap) is counted per source and cause in ``health.rejected`` and named in an event: the first at once, then
+    at most one per source every 10 s with the count since the last (a flood is one line, not one per frame)."""
+    r = settled(rig(idle()))
+    link = {"foreign_sender": 0}
+    r.p1.counters = lambda: {"tx": len(r.p1.sent), **link}  # type: ignore[method-assign]
+    forger = Board(7)
+
+    def flood(ticks: int) -> None:
+        for _ in range(ticks):
+            link["foreign_sender"] += 5
+            r.p1.inject(forger.heartbeat(False))  # another system's, through the board's own link
+            r.core.on_mocap(b"\x00\x01junk", r.clock.monotonic_ns() + 3 * MS)
+            r.tick()
+
+    flood(150)  # 1.5 s
+    said = [ev.text for _, ev in r.core.event_log if "rejected" in ev.text]
+    assert any(t.startswith("fc1: rejected ") and "foreign_sender" in t and "other_system" in t for t in said), said
+    assert any(t.startswith("mocap: rejected ") and "decode_error" in t for t in said), said
+    assert not any(t.startswith("fc2:") for t in said)  # nothing refused there
+    assert len(said) == 2  # once per source, not once a second
+    health = r.core.health(r.clock.monotonic_ns(), True)
+    rejected: Any = health["rejected"]
+    assert rejected["fc1"]["foreign_sender"] == 750
+    assert rejected["fc1"]["other_system"] == 150
+    assert rejected["mocap"]["decode_error"] == 150
+    assert sum(rejected["fc2"].values()) == 0
+    flood(900)  # to 10.5 s: one more per source, with the count since the first
+    said = [ev.text for _, ev in r.core.event_log if "rejected" in ev.text]
+    assert len(said) == 4, said
+    assert any(t.startswith("fc1: rejected ") and " in the last 10 s " in t for t in said[2:]), said
+    assert r.core.counters.ticks == 60 + 1050  # ticking throughout
