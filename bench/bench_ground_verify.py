@@ -1,5 +1,5 @@
-"""CPU cost of the ground link's command check per payload (docs/security-ground.md): what zenoh's thread
-spends on each payload of a flood, before anything reaches the tick.
+"""CPU cost of the ground link's command check per payload (docs/security.md, "The ground link"): what zenoh's
+thread spends on each payload of a flood, before anything reaches the tick.
 
     .venv/bin/python bench/bench_ground_verify.py [--n 12000]
 

@@ -38,8 +38,8 @@ system_id = 2
 connect = ["tcp/127.0.0.1:7447"]
 """
 
-TIMING = "owner: branch `timing` ([mocap])"
-GROUND = "owner: branch `ground` ([ground])"
+TIMING = "checked by spero_onboard/mocap/config.py ([mocap])"
+GROUND = "checked by spero_onboard/ground/config.py ([ground])"
 
 # (section, key = value, the key the problem must name, owner when another engineer fixes it). 46 values.
 BAD_VALUES: list[tuple[str, str, str, str]] = [
@@ -140,7 +140,7 @@ def _cases() -> list[Any]:
     cases = []
     for section, assignment, key, owner in BAD_VALUES:
         marks = []
-        if owner and _still_accepted(section, assignment):  # the section's owner fixes it on their branch
+        if owner and _still_accepted(section, assignment):  # that section's own checker must refuse it
             marks.append(pytest.mark.xfail(strict=True, reason=f"{key} still accepted; {owner}"))
         cases.append(pytest.param(section, assignment, key, id=f"{section}.{assignment}", marks=marks))
     return cases
