@@ -51,7 +51,7 @@ GROUND_BEFORE = GROUND_AFTER = 10_000  # ground payloads before the kill goes ou
 GROUND_MAX = 200_000  # the ground flood's bound
 UDP_N = 200_000  # datagrams per UDP target (10 s at 20 kHz: longer than the flight needs)
 RATE_HZ = 20_000.0
-FORWARDED_PER_TICK = 2  # frames of another system / component FC1's board passes on, per tick of the flood
+FORWARDED_PER_TICK = 2  # per tick of the flood: frames of another system, and as many of another component, via FC1
 MAV_CMD_DO_SET_ACTUATOR = 187
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 FORCE = 21196.0
@@ -248,7 +248,8 @@ def _verdict(world: EveryFloodWorld, rec: SimRecord, health: dict[str, Any] | No
     ground = health["ground"]
     assert ground["received"] > GROUND_BEFORE // 2
     assert ground["refused"] == ground["received"] - 1  # every junk payload refused, the kill accepted
-    assert ground["verifier"]["bad_mac"] > 0
+    assert ground["verifier"]["bad_mac"] > 0  # junk that costs a parse and an HMAC, not only cheap garbage
+    assert ground["replies_suppressed"] > 0  # refusals answered at most 20 a second: the flood is not echoed back
     assert ground["kills"] == 1
     assert ground["kill_wait_polls_max"] == 1  # handed to the first tick after it arrived
     rejected = health["rejected"]
