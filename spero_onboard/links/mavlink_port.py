@@ -39,7 +39,11 @@ from spero_onboard.links.mav2_pack import FastSend
 from spero_onboard.links.port import FrameLog, NullFrameLog
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
-MAX_DATAGRAMS_PER_DRAIN = 64  # a board sends a few per 10 ms tick
+MAX_DATAGRAMS_PER_DRAIN = 64  # the peer's datagrams read per drain: a board sends a few per 10 ms tick
+# Foreign senders' datagrams are dropped unread (one recvfrom, ~1-2 us each) on a budget of their own, so a
+# forger's flood cannot use up the board's: before, 64 foreign datagrams ended the drain and the board's
+# frames waited behind them (a kill's force-disarm went out a second late under a 20 kHz forged flood).
+MAX_FOREIGN_DATAGRAMS_PER_DRAIN = 2048
 MAX_MESSAGES_PER_DRAIN = 256  # serial/TCP (921600 baud carries ~20 messages per tick)
 SLOW_BYTES_PER_DRAIN = 4096  # ~1.5-5 ms of pymavlink's parser on garbage; a signed link's frames all go there
 UDP_MAX_DATAGRAM = 65535
@@ -198,8 +202,9 @@ class MavlinkPort:
         mav = conn.mav
         fast = self._fast
         budget = SlowBudget(SLOW_BYTES_PER_DRAIN)
-        for i in range(MAX_DATAGRAMS_PER_DRAIN):
-            if i and self._poller is not None and not self._poller.poll(0):
+        read = foreign = 0
+        while read < MAX_DATAGRAMS_PER_DRAIN and foreign < MAX_FOREIGN_DATAGRAMS_PER_DRAIN:
+            if (read or foreign) and self._poller is not None and not self._poller.poll(0):
                 break  # nothing queued and no socket error: recv would end the drain with EAGAIN
             try:
                 data, addr = sock.recvfrom(UDP_MAX_DATAGRAM)
@@ -208,10 +213,13 @@ class MavlinkPort:
                     return out  # as mavutil's recv: nothing waiting (or the peer's port is closed for now)
                 raise LinkError(f"{self.name}: read from {self.url!r} failed: {exc}") from exc
             if not data:
-                continue  # an empty datagram (only recvfrom's EAGAIN ends the drain, not a sender)
+                foreign += 1  # an empty datagram, dropped unread (only recvfrom's EAGAIN ends the drain)
+                continue
             if not self._from_peer(addr):
                 self._counters["foreign_sender"] += 1
+                foreign += 1
                 continue
+            read += 1
             if conn.first_byte:
                 conn.auto_mavlink_version(data)
             for msg, badsig_before in parse_datagram(mav, data, fast, budget):

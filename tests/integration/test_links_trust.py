@@ -231,3 +231,34 @@ def test_signed_link_over_pymavlink_udpout_client() -> None:
         got = _drain_for(p, 3.0, lambda g, _c: len(g) >= 3)
         assert all(m.system_status == 4 for m in got)
         signed.close()
+
+
+def test_a_foreign_flood_does_not_use_up_the_boards_drain() -> None:
+    """A forger's 1,000 datagrams queued ahead of the board's one: a single drain still reads the board's frame
+    (foreign datagrams are dropped unread on a budget of their own; before, 64 of them ended the drain)."""
+    from spero_onboard.links.mavlink_port import MAX_DATAGRAMS_PER_DRAIN, MAX_FOREIGN_DATAGRAMS_PER_DRAIN
+
+    n = 1000
+    assert MAX_DATAGRAMS_PER_DRAIN < n < MAX_FOREIGN_DATAGRAMS_PER_DRAIN
+    board, forger = _udp(), _udp()
+    forger.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
+    with MavlinkPort("fc2", f"udpout:127.0.0.1:{board.getsockname()[1]}", 2) as p:
+        sock = p._conn.port
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)  # room for the whole flood, queued
+        p.send(p.mav.heartbeat_encode(18, 8, 0, 0, 3), 0)
+        _, daemon_addr = board.recvfrom(1024)
+        forged = _frame(2, 1, _heartbeat(7))
+        for _ in range(n):
+            forger.sendto(forged, daemon_addr)
+        board.sendto(_frame(2, 1, _heartbeat(4)), daemon_addr)
+        queued = n + 1
+        select.select([p.fileno()], [], [], 2.0)
+        got = p.drain(time.monotonic_ns())  # one drain, as one tick
+        later: list[Any] = []
+        while select.select([p.fileno()], [], [], 0)[0]:
+            later += p.drain(time.monotonic_ns())
+        assert p.counters()["foreign_sender"] + len(got) + len(later) == queued, "the kernel dropped some"
+        assert [m.system_status for m in got] == [4]  # before: [] (the board's frame waited behind 64 forged)
+        assert p.counters()["foreign_sender"] == n
+    board.close()
+    forger.close()
