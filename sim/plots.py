@@ -5,8 +5,10 @@ DIR is any of:
 - a run directory of the daemon's own logs (``[daemon] log_dir``/NNNN-..., copied from the Pi): read with
   ``spero_onboard.logs.flight_data.read_run`` — the measured pose the daemon relayed against FC2's setpoints;
 - a log directory holding run directories: every run, each into its own directory;
-- a directory written by ``spero-onboard sim --out DIR`` (``trace.json``): the sim's truth against FC2's
-  setpoint. Its daemon's logs are in ``DIR/run/logs/`` and plot like a real flight's.
+- a directory written by ``spero-onboard sim --out DIR`` (``trace.json``): the pose the sim's mocap captured
+  at every tick against FC2's setpoint, so its ``rmse.md`` is the report's ``rmse_by_phase`` and ``rmse``
+  (the same error, ``spero_onboard.analysis.paper_error``, and the same phases). Its daemon's logs are in
+  ``DIR/run/logs/`` and plot like a real flight's.
 
 The figures (``spero_onboard.analysis.flight_plots``): ``trajectory.png``, ``errors.png``, ``timeline.png``,
 ``transitions.png``, ``rmse.md`` / ``rmse.json``; with ``--fc1-ulog`` / ``--fc2-ulog`` (the boards' PX4 ULog
@@ -21,25 +23,28 @@ from pathlib import Path
 import numpy as np
 
 from sim.record import SimRecord
+from sim.report import CLIMB_STICK_DEADBAND
 from spero_onboard.logs.flight_data import Flight, FlightLogError, Track, is_run_dir, read_run
 
 
 def flight_from_sim(rec: SimRecord) -> Flight:
-    """The sim's per-tick trace as a ``Flight`` (truth against FC2's setpoint, the true mechanisms)."""
+    """The sim's per-tick trace as a ``Flight``: the mocap's pose (what the paper measured; the report's
+    ``measured_errors``) against FC2's setpoint, the plant's ground contact, the true mechanisms."""
     col = {name: np.asarray(rec.column(name), dtype=float) for name in _columns()}
     t = col["t_s"]
     flight = Flight(
         source=f"sim trace ({rec.scenario}, seed {rec.seed})",
-        title=f"{rec.scenario} (sim, truth)",
+        title=f"{rec.scenario} (sim, mocap)",
         t0_ns=0,
         t_s=t,
         state=col["state"].astype(np.int64),
-        pos_ned_m=np.column_stack([col["x_m"], col["y_m"], col["z_m"]]),
-        att_rad=np.column_stack([col["roll_rad"], col["pitch_rad"], col["yaw_rad"]]),
+        pos_ned_m=np.column_stack([col["mocap_x_m"], col["mocap_y_m"], col["mocap_z_m"]]),
+        att_rad=np.column_stack([col["mocap_roll_rad"], col["mocap_pitch_rad"], col["mocap_yaw_rad"]]),
         sp_pos_ned_m=np.column_stack([col["sp_x_m"], col["sp_y_m"], col["sp_z_m"]]),
         sp_att_rad=np.column_stack([col["sp_roll_rad"], col["sp_pitch_rad"], col["sp_yaw_rad"]]),
         landed=col["landed"] >= 0.5,
-        climbing=np.abs(col["climb_stick"]) > 1e-6,
+        climbing=np.abs(col["climb_stick"]) > CLIMB_STICK_DEADBAND,
+        vtol_state=col["vtol_state"].astype(np.int64),
         state_changes=[(a, s, "") for s, a, _b in rec.state_sequence()],
         events=[(ts, src, text) for ts, src, text in rec.events],
     )

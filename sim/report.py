@@ -7,10 +7,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from sim.record import COLUMNS, SimRecord
 from sim.scenarios import Scenario
 from sim.verdicts import judge, metrics
-from spero_onboard.core.states import FlightState, VtolMode
+from spero_onboard.analysis.paper_error import FloatArray, paper_errors, rmse
+from spero_onboard.analysis.phases import flight_phases
+from spero_onboard.core.states import FlightState
 from spero_onboard.provenance import provenance
 
 S = FlightState
@@ -59,25 +63,22 @@ def _errors(rec: SimRecord) -> dict[str, list[float]]:
     }
 
 
-def measured_errors(rec: SimRecord) -> dict[str, list[float]]:
-    """The paper's error, per tick: the pose the mocap measured against what the pilot commanded.
+def measured_errors(rec: SimRecord) -> dict[str, FloatArray]:
+    """The paper's error, per tick (``spero_onboard.analysis.paper_error``, the definition ``spero-onboard plot``
+    uses on the daemon's logs): the pose the mocap captured (the trace's ``mocap_*`` columns) against what the
+    pilot commanded — FC2's position setpoint, level roll and pitch while FC2 flies as a multicopter (its
+    attitude setpoint in PX4's FW and its transitions), FC2's yaw setpoint. NaN where the mocap saw nothing."""
 
-    Position: the setpoint FC2 holds (the pilot's sticks integrated; the held position when they are centred).
-    Attitude: level roll and pitch while FC2 flies as a multicopter (the pilot commands velocities, never a
-    tilt), FC2's own attitude setpoint in PX4's fixed-wing flight and its transitions; yaw: FC2's yaw
-    setpoint (the yaw-rate stick integrated). NaN where the mocap saw nothing (occluded)."""
-    col = {n: rec.column(n) for n in COLUMNS}
-    mc = [int(v) == int(VtolMode.MC) for v in col["vtol_state"]]
-    roll_cmd = [0.0 if m else r for m, r in zip(mc, col["sp_roll_rad"], strict=True)]
-    pitch_cmd = [0.0 if m else p for m, p in zip(mc, col["sp_pitch_rad"], strict=True)]
-    return {
-        "x_m": [a - b for a, b in zip(col["mocap_x_m"], col["sp_x_m"], strict=True)],
-        "y_m": [a - b for a, b in zip(col["mocap_y_m"], col["sp_y_m"], strict=True)],
-        "z_m": [a - b for a, b in zip(col["mocap_z_m"], col["sp_z_m"], strict=True)],
-        "roll_rad": [_wrap(a - b) for a, b in zip(col["mocap_roll_rad"], roll_cmd, strict=True)],
-        "pitch_rad": [_wrap(a - b) for a, b in zip(col["mocap_pitch_rad"], pitch_cmd, strict=True)],
-        "yaw_rad": [_wrap(a - b) for a, b in zip(col["mocap_yaw_rad"], col["sp_yaw_rad"], strict=True)],
-    }
+    def xyz(*names: str) -> FloatArray:
+        return np.asarray([rec.column(n) for n in names], dtype=float).reshape(3, -1).T
+
+    return paper_errors(
+        xyz("mocap_x_m", "mocap_y_m", "mocap_z_m"),
+        xyz("mocap_roll_rad", "mocap_pitch_rad", "mocap_yaw_rad"),
+        xyz("sp_x_m", "sp_y_m", "sp_z_m"),
+        xyz("sp_roll_rad", "sp_pitch_rad", "sp_yaw_rad"),
+        rec.column("vtol_state"),
+    )
 
 
 #: The paper's error figure's phases, (a) to (f).
@@ -101,75 +102,55 @@ PAPER_PHASES: tuple[str, ...] = ("a_takeoff", "b_vtol")
 COMPARED_PHASES: tuple[str, ...] = ("b_vtol",)
 
 
-def phase_of_ticks(rec: SimRecord) -> list[str | None]:
-    """Each tick's phase of the paper's error figure (None on the ground or before the first state):
+#: The pilot's climb stick off centre by more than this: a climb or descent input (phases (a) and (f)).
+CLIMB_STICK_DEADBAND = 1e-6
+_PHASE_KEY = {name[0]: name for name in PHASES}
 
-    (a) takeoff: airborne, from lift-off until the climb stick has been centred ``HOVER_SETTLE_S`` in VTOL;
-    (b) VTOL: airborne in VTOL (and any other non-transition state) after that, until the landing;
-    (c) forward transition: DECELERATION_PREPARATION, ROTOR_DECELERATION, FORWARD_FLIGHT_INITIATION;
-    (d) forward flight: FORWARD_FLIGHT;
-    (e) backward transition: VTOL_INITIATION, ROTOR_ACCELERATION;
-    (f) landing: from the end of the last backward transition (the paper's VTOL before landing), or without
-        one from the pilot's first descent command after (b), to touchdown."""
-    t = rec.column("t_s")
-    states = rec.column("state")
-    landed = rec.column("landed")
-    climb = rec.column("climb_stick")
-    hover = hover_indices(rec)
-    b_start = hover[0] if hover else len(t)
-    last_e = max((i for i, s in enumerate(states) if s >= 0 and FlightState(int(s)) in BACKWARD_STATES), default=None)
-    if last_e is not None:
-        f_start = last_e + 1
-    else:
-        f_start = next((i for i in range(b_start, len(t)) if climb[i] < -1e-6), len(t))
-    out: list[str | None] = []
-    for i in range(len(t)):
-        s = int(states[i])
-        if s < 0 or landed[i] >= 0.5:
-            out.append(None)
-            continue
-        state = FlightState(s)
-        if state in FORWARD_STATES:
-            out.append("c_forward_transition")
-        elif state == S.FORWARD_FLIGHT:
-            out.append("d_forward_flight")
-        elif state in BACKWARD_STATES:
-            out.append("e_backward_transition")
-        elif i >= f_start:
-            out.append("f_landing")
-        elif i >= b_start:
-            out.append("b_vtol")
-        else:
-            out.append("a_takeoff")
+
+def phase_of_ticks(rec: SimRecord) -> list[str | None]:
+    """Each tick's phase of the paper's error figure, cut by ``spero_onboard.analysis.phases.flight_phases``
+    (the function ``spero-onboard plot`` cuts the daemon's logs with) from the daemon's state, the plant's
+    ground contact and the pilot's climb stick; None on the ground or in no phase."""
+    states = [int(s) for s in rec.column("state")]
+    landed = [v >= 0.5 for v in rec.column("landed")]
+    climbing = [abs(v) > CLIMB_STICK_DEADBAND for v in rec.column("climb_stick")]
+    out: list[str | None] = [None] * len(states)
+    for ph in flight_phases(rec.column("t_s"), states, landed, climbing):
+        for i in range(ph.start, ph.stop):
+            if not landed[i]:  # a bounce's landed ticks belong to no phase's statistics
+                out[i] = _PHASE_KEY[ph.label]
     return out
 
 
-def _rmse_finite(values: Sequence[float]) -> float:
-    return _rmse([v for v in values if math.isfinite(v)])
+def _rmse_of(values: FloatArray) -> float:
+    """``paper_error.rmse``, NaN when there is nothing to average (the report's figures are numbers)."""
+    got = rmse(values)
+    return math.nan if got is None else got
+
+
+def _tick_s(rec: SimRecord) -> float:
+    return rec.rows[1][0] - rec.rows[0][0] if len(rec.rows) > 1 else 0.0
 
 
 def rmse_by_phase(rec: SimRecord) -> dict[str, dict[str, float]]:
     """The paper's error (``measured_errors``) as RMSE per phase (a)-(f), each with its duration."""
     errs = measured_errors(rec)
-    phases = phase_of_ticks(rec)
-    dt = rec.rows[1][0] - rec.rows[0][0] if len(rec.rows) > 1 else 0.0
+    phases = np.asarray(phase_of_ticks(rec), dtype=object)
     out: dict[str, dict[str, float]] = {}
     for name in PHASES:
-        idx = [i for i, ph in enumerate(phases) if ph == name]
-        if idx:
-            out[name] = {k: round(_rmse_finite([v[i] for i in idx]), 5) for k, v in errs.items()}
-            out[name]["duration_s"] = round(len(idx) * dt, 2)
+        sel = phases == name
+        if np.any(sel):
+            out[name] = {k: _rmse_of(v[sel]) for k, v in errs.items()}
+            out[name]["duration_s"] = round(int(np.count_nonzero(sel)) * _tick_s(rec), 2)
     return out
 
 
 def paper_rmse(rec: SimRecord, phases: Sequence[str] = PAPER_PHASES) -> dict[str, float]:
     """The paper's error as RMSE over ``phases`` together (default: (a) takeoff and (b) VTOL)."""
     errs = measured_errors(rec)
-    tick_phases = phase_of_ticks(rec)
-    idx = [i for i, ph in enumerate(tick_phases) if ph in phases]
-    dt = rec.rows[1][0] - rec.rows[0][0] if len(rec.rows) > 1 else 0.0
-    out = {k: round(_rmse_finite([v[i] for i in idx]), 5) for k, v in errs.items()}
-    out["duration_s"] = round(len(idx) * dt, 2)
+    sel = np.asarray([ph in phases for ph in phase_of_ticks(rec)], dtype=bool)
+    out = {k: _rmse_of(v[sel]) for k, v in errs.items()}
+    out["duration_s"] = round(int(np.count_nonzero(sel)) * _tick_s(rec), 2)
     return out
 
 
@@ -214,48 +195,25 @@ def _rmse(values: Sequence[float]) -> float:
 def rmse_by_state(rec: SimRecord) -> dict[str, dict[str, float]]:
     """The paper's error (``measured_errors``) as RMSE per daemon state, airborne."""
     errs = measured_errors(rec)
-    states = rec.column("state")
-    landed = rec.column("landed")
+    states = np.asarray(rec.column("state"), dtype=float)
+    airborne = np.asarray(rec.column("landed"), dtype=float) < 0.5
     out: dict[str, dict[str, float]] = {}
     for state in FlightState:
-        idx = [i for i, s in enumerate(states) if int(s) == int(state) and landed[i] < 0.5]
-        if not idx:
-            continue
-        out[state.name] = {k: round(_rmse_finite([v[i] for i in idx]), 5) for k, v in errs.items()}
+        sel = (states == int(state)) & airborne
+        if np.any(sel):
+            out[state.name] = {k: _rmse_of(v[sel]) for k, v in errs.items()}
     return out
-
-
-#: Hover, as the paper's phase (b) "VTOL" of its error figure: in VTOL before the first forward transition,
-#: airborne, with the climb stick centred for this long. Phase (a) (the takeoff climb) and the VTOL after the
-#: backward transition (the paper's phase (f), landing) are left out; ``rmse["VTOL"]`` covers the whole state.
-HOVER_SETTLE_S = 3.0
 
 
 def hover_indices(rec: SimRecord) -> list[int]:
-    t = rec.column("t_s")
-    states = rec.column("state")
-    landed = rec.column("landed")
-    climb = rec.column("climb_stick")
-    out: list[int] = []
-    last_climb_t = -math.inf
-    for i in range(len(t)):
-        if int(states[i]) in (int(S.DECELERATION_PREPARATION), int(S.VTOL_INITIATION)):
-            break  # phase (b) ends where the first transition starts
-        if abs(climb[i]) > 1e-6 or landed[i] >= 0.5:
-            last_climb_t = t[i]
-        if int(states[i]) == int(S.VTOL) and landed[i] < 0.5 and t[i] - last_climb_t >= HOVER_SETTLE_S:
-            out.append(i)
-    return out
+    """Hover: the ticks of the paper's phase (b) "VTOL" (``phase_of_ticks``), airborne in VTOL after the
+    takeoff (the climb stick centred for ``phases.HOVER_SETTLE_S``) and before the landing phase (f)."""
+    return [i for i, ph in enumerate(phase_of_ticks(rec)) if ph == "b_vtol"]
 
 
 def hover_rmse(rec: SimRecord) -> dict[str, float]:
     """The paper's error over phase (b) alone (hover)."""
-    errs = measured_errors(rec)
-    idx = hover_indices(rec)
-    out = {k: round(_rmse_finite([v[i] for i in idx]), 5) for k, v in errs.items()}
-    dt = rec.rows[1][0] - rec.rows[0][0] if len(rec.rows) > 1 else 0.0
-    out["duration_s"] = round(len(idx) * dt, 2)
-    return out
+    return paper_rmse(rec, ("b_vtol",))
 
 
 def _phase_indices(rec: SimRecord, phase: tuple[FlightState, ...]) -> list[list[int]]:

@@ -15,25 +15,28 @@
 - ``rmse.md`` and ``rmse.json`` — RMSE of each error per phase (a)–(f) and per state, airborne samples only,
   samples where nothing was commanded (NaN) left out.
 
-The phases come from ``spero_onboard.analysis.phases.flight_phases``, the same function the sim's report uses.
+The error is ``spero_onboard.analysis.paper_error.paper_errors`` (the measured pose against the pilot's
+command: FC2's position and yaw setpoints, level roll and pitch while FC2 flies as a multicopter) and the
+phases come from ``spero_onboard.analysis.phases.flight_phases``: the definition and the function the sim's
+report uses (``sim.report.measured_errors``, ``phase_of_ticks``), so the two tables compute the same figures
+from the data each has.
 """
 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from spero_onboard.analysis.paper_error import AXES, paper_errors, rmse
 from spero_onboard.analysis.phases import BACKWARD_TRANSITION, FORWARD_TRANSITION, Phase, flight_phases
 from spero_onboard.core.states import FlightState
 from spero_onboard.logs.flight_data import Flight, FloatArray
 from spero_onboard.logs.ulog import BoardLog
 
 S = FlightState
-AXES = ("x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad")
 STATE_COLOURS = {
     S.DISARMED: "#9e9e9e",
     S.ARMED: "#757575",
@@ -54,14 +57,15 @@ def phases_of(flight: Flight) -> list[Phase]:
     return flight_phases(list(flight.t_s), [int(s) for s in flight.state], list(flight.landed), list(flight.climbing))
 
 
-def _rmse(v: FloatArray) -> float | None:
-    v = v[np.isfinite(v)]
-    return round(float(math.sqrt(float(np.mean(v * v)))), 5) if len(v) else None
+def flight_errors(flight: Flight) -> dict[str, FloatArray]:
+    """The paper's error of each sample (``spero_onboard.analysis.paper_error``: measured against commanded)."""
+    return paper_errors(flight.pos_ned_m, flight.att_rad, flight.sp_pos_ned_m, flight.sp_att_rad, flight.vtol_state)
 
 
 def rmse_table(flight: Flight) -> dict[str, Any]:
-    """``{"phases": [...], "states": {name: {...}}}``: the RMSE of each error, airborne, per phase and per state."""
-    errs = flight.errors()
+    """``{"phases": [...], "states": {name: {...}}}``: the RMSE of the paper's error (``flight_errors``), airborne
+    samples only, per phase (a)-(f) and per state: the sim's report's ``rmse_by_phase`` and ``rmse`` (by state)."""
+    errs = flight_errors(flight)
     airborne = ~flight.landed
     phases = []
     for ph in phases_of(flight):
@@ -76,14 +80,14 @@ def rmse_table(flight: Flight) -> dict[str, Any]:
             "samples": int(np.count_nonzero(sel)),
         }
         for k in AXES:
-            row[k] = _rmse(errs[k][sel])
+            row[k] = rmse(errs[k][sel])
         phases.append(row)
     states: dict[str, dict[str, float | None]] = {}
     for st in FlightState:
         idx = (flight.state == int(st)) & airborne
         if not np.any(idx):
             continue
-        states[st.name] = {k: _rmse(errs[k][idx]) for k in AXES}
+        states[st.name] = {k: rmse(errs[k][idx]) for k in AXES}
     return {"source": flight.source, "phases": phases, "states": states, "notes": list(flight.notes)}
 
 
@@ -171,7 +175,7 @@ def write_figures(flight: Flight, out_dir: Path) -> list[Path]:
     plt.close(fig)
 
     # 2. errors against the commanded values, per phase
-    errs = flight.errors()
+    errs = flight_errors(flight)
     fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
     for key, lab in (("x_m", "x"), ("y_m", "y"), ("z_m", "z")):
         axes[0].plot(t, errs[key], lw=0.9, label=lab)

@@ -2,16 +2,17 @@
 
 (a) takeoff, (b) VTOL, (c) forward transition, (d) forward flight, (e) backward transition, (f) landing
 (paper, "Time traces of the error between commanded and measured position and attitude"). One function,
-``flight_phases``, used by the sim's report and by ``spero-onboard plot`` on the daemon's own logs, so that
-both cut a flight the same way. Only airborne samples belong to a phase (on the ground there is nothing to
-track). Per sample, in time order:
+``flight_phases``, used by the sim's report (``sim.report.phase_of_ticks``: the daemon's state, the plant's
+ground contact, the climb stick, per tick) and by ``spero-onboard plot`` on the daemon's own logs (the states
+of the events log, FC2's landed state, FC2's vertical setpoint), so that both cut a flight the same way.
+Only airborne samples belong to a phase (on the ground there is nothing to track). Per sample, in time order:
 
 - (c) every contiguous run of DECELERATION_PREPARATION, ROTOR_DECELERATION, FORWARD_FLIGHT_INITIATION;
   (d) FORWARD_FLIGHT; (e) VTOL_INITIATION, ROTOR_ACCELERATION (an abort ends its run where the state
   changes: the next run is whatever the state machine went to).
 - Every other airborne sample (VTOL, or a spin-up that lifted off) is VTOL flight, cut by the pilot's
   climb stick: until the stick has been centred for ``settle_s`` (and the vehicle airborne) after the
-  first lift-off it is (a) takeoff — the same rule as the sim's hover RMSE (``HOVER_SETTLE_S``).
+  first lift-off it is (a) takeoff (the sim's hover RMSE is phase (b): ``HOVER_SETTLE_S``).
 - The VTOL flight after the last transition, when a touchdown follows, is (f) landing: all of it when that
   transition was a backward one (the paper's flight), else (a flight without transitions, or one that
   ended after an aborted forward transition) from the start of the pilot's last climb or descent input;

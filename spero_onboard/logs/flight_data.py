@@ -5,11 +5,12 @@ run directory copied from the Pi:
 
 - the **events log**: the state changes (daemon clock, exact tick), the events, the dry-run actuator values;
 - the **tlog** (records read by ``tlog.read_frames``, the frames needed decoded by pymavlink): the measured
-  pose (the ODOMETRY the daemon sent, stamped with its capture time), the pilot's commanded pose (FC2's
-  POSITION_TARGET_LOCAL_NED and ATTITUDE_TARGET, which PX4 streams at 10 Hz in onboard mode), FC2's landed
-  and VTOL state (EXTENDED_SYS_STATE), rotor and counterbalance speeds (FC1's RAW_RPM), the actuator commands
-  (DO_SET_ACTUATOR to FC1), FC1's outputs (SERVO_OUTPUT_RAW), and each board's TIMESYNC requests (its boot
-  clock against the daemon's: ``Flight.clocks``);
+  pose (the ODOMETRY the daemon sent, stamped with its capture time: the arrival less ``mocap.latency_s``),
+  the pilot's commanded pose (FC2's POSITION_TARGET_LOCAL_NED and ATTITUDE_TARGET, which PX4 streams at 10 Hz
+  in onboard mode), FC2's landed and VTOL state (EXTENDED_SYS_STATE, 5 Hz: held per sample in ``landed`` and
+  ``vtol_state``), rotor and counterbalance speeds (FC1's RAW_RPM), the actuator commands (DO_SET_ACTUATOR
+  to FC1), FC1's outputs (SERVO_OUTPUT_RAW), and each board's TIMESYNC requests (its boot clock against the
+  daemon's: ``Flight.clocks``);
 - the **raw input log**: the recorded config (system ids, body names) and the mocap samples of the rotor and
   wing bodies, from which the wing's flip is computed as the daemon does (``app.core.wing_flip_deg``).
 
@@ -21,8 +22,10 @@ Time is the daemon clock in seconds since the daemon started (its first event, `
 measured pose's samples (ODOMETRY, ``rate_hz``): the commanded pose is interpolated linearly between FC2's
 samples, the states and FC2's landed flag are held from their last change.
 
-``sim/plots.py`` builds the same structure from the sim's per-tick trace (truth against FC2's setpoint), so
-``spero-onboard plot`` draws the same figures, and cuts the same phases (a)–(f), from either.
+``sim/plots.py`` builds the same structure from the sim's per-tick trace (the mocap's capture against FC2's
+setpoint), so ``spero-onboard plot`` draws the same figures, measures the same error
+(``spero_onboard.analysis.paper_error``: level roll and pitch while ``vtol_state`` is MC) and cuts the same
+phases (a)–(f) from either.
 """
 
 from __future__ import annotations
@@ -155,6 +158,7 @@ class Flight:
     sp_att_rad: FloatArray  # (n, 3)
     landed: npt.NDArray[np.bool_]
     climbing: npt.NDArray[np.bool_]
+    vtol_state: npt.NDArray[np.int64]  # FC2's MAV_VTOL_STATE per sample, 0 (UNDEFINED) before the first
     state_changes: list[tuple[float, FlightState, str]] = field(default_factory=list)  # (t_s, state, reason)
     events: list[tuple[float, str, str]] = field(default_factory=list)  # (t_s, severity, text)
     #: the timeline's panels: name -> [(label, Track)], in order
@@ -162,20 +166,6 @@ class Flight:
     clocks: dict[str, BoardClock] = field(default_factory=dict)  # "fc1", "fc2": from their TIMESYNC requests
     epoch_offset_ns: int = 0  # daemon clock + this = Unix ns
     notes: list[str] = field(default_factory=list)
-
-    def errors(self) -> dict[str, FloatArray]:
-        """Measured - commanded, per axis (NaN where nothing was commanded); angles wrapped to (-pi, pi]."""
-        pos = self.pos_ned_m - self.sp_pos_ned_m
-        att = self.att_rad - self.sp_att_rad
-        att = (att + math.pi) % (2.0 * math.pi) - math.pi
-        return {
-            "x_m": pos[:, 0],
-            "y_m": pos[:, 1],
-            "z_m": pos[:, 2],
-            "roll_rad": att[:, 0],
-            "pitch_rad": att[:, 1],
-            "yaw_rad": att[:, 2],
-        }
 
 
 # --- the daemon's logs -------------------------------------------------------------------------------
@@ -346,9 +336,11 @@ def read_run(run_dir: Path) -> Flight:
     for t_ns, st, _ in changes_ns:
         state[t_s >= rel(t_ns)] = int(st)
     landed = np.ones(n, dtype=bool)  # unknown is "on the ground": no phase, no RMSE
+    vtol_state = np.zeros(n, dtype=np.int64)  # unknown: no commanded roll and pitch (analysis/paper_error.py)
     if ext:
         e = np.asarray(ext, dtype=float)
         landed = _hold(t_s, e[:, 0], e[:, 1], before=float(MAV_LANDED_STATE_ON_GROUND)) == MAV_LANDED_STATE_ON_GROUND
+        vtol_state = _hold(t_s, e[:, 0], e[:, 2], before=0.0).astype(np.int64)
     flight = Flight(
         source=f"daemon logs {run_dir.name}",
         title=f"{run_dir.name} (the daemon's logs)",
@@ -361,6 +353,7 @@ def read_run(run_dir: Path) -> Flight:
         sp_att_rad=sp_att,
         landed=landed,
         climbing=climbing,
+        vtol_state=vtol_state,
         state_changes=[(rel(t), st, why) for t, st, why in changes_ns],
         events=[(rel(t), sev, text) for t, sev, text in said],
         epoch_offset_ns=epoch,

@@ -17,10 +17,12 @@ from typing import Any
 import numpy as np
 import pytest
 
+from sim.record import SimRecord
 from sim.report import build_report
 from sim.scenarios import SCENARIOS
 from sim.world import run_scenario
 from spero_onboard.cli import main
+from spero_onboard.core.states import VtolMode
 from spero_onboard.logs.flight_data import Flight, read_run
 from spero_onboard.logs.tlog import read_frames
 from tests.ulog_writer import write_ulog
@@ -28,21 +30,38 @@ from tests.ulog_writer import write_ulog
 # one sim flight (about 115 s of lockstep) for the whole module: a generous limit, the machine may be busy
 pytestmark = [pytest.mark.sim, pytest.mark.slow, pytest.mark.timeout(1200)]
 
-#: the logs measure the mocap pose (sub-mm noise, 50 Hz, stamped at capture) against FC2's 10 Hz setpoint
-#: stream, with FC2's landed flag at 5 Hz; the report the truth at every 100 Hz tick against FC2's setpoint
+#: The plot and the report compute the same error (analysis/paper_error.py) over the same phases
+#: (analysis/phases.py); what differs is the data each has. The report: the mocap's capture at every 100 Hz tick
+#: against FC2's setpoint, FC2's VTOL state and the daemon's state (as FC2 saw it) at that tick, airborne by the
+#: plant's ground contact. The logs: the ODOMETRY the daemon relayed (50 Hz of the 100 Hz capture, ~1.5 % lost
+#: on the room's WiFi) stamped at arrival (the sim's config has mocap.latency_s = 0: 8-20 ms after capture),
+#: against FC2's 10 Hz POSITION_TARGET_LOCAL_NED / ATTITUDE_TARGET stream interpolated to that stamp, FC2's
+#: landed and VTOL state at 5 Hz (EXTENDED_SYS_STATE), the states at the events log's ticks (2 ticks before
+#: FC2 sees them). Replacing the report's data by the logs' one piece at a time (seed 1): the 50 Hz sampling
+#: moves the RMSE of a short state by up to 1.4 mm (DECELERATION_PREPARATION is 0.65 s: 32 samples), the two
+#: ticks of the states another 1.5 mm there (2.4 mm in all, x); FC2's land detector calling the touchdown
+#: 0.65 s after the ground contact adds those samples to (f): 3.7 mm of its 34 mm z RMSE (11 %). ABS_TOL
+#: covers the sampling of the short states, REL_TOL the touchdown's share of a long phase, with margin: the
+#: seed-1 flight needs 2 % beside 3 mm. A definition that differs (FC2's attitude setpoint instead of level in
+#: MC: 2x in roll over the transitions) or a commanded pose 2 cm off fails (test_the_agreement_check_can_fail).
 ABS_TOL = 0.003  # m or rad
-REL_TOL = 0.15
+REL_TOL = 0.10
 FC2_REBOOT_S = 1.0 + 3.0  # the fault's time + the emulator's reboot_duration_s (sim/px4/README.md)
 
 
 @pytest.fixture(scope="module")
-def flight(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+def sim_flight(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], SimRecord]:
     out = tmp_path_factory.mktemp("fc2-reboot")
     scenario = SCENARIOS["fc2-reboot"]()
     rec, info = run_scenario(scenario, seed=1, realtime=False, out_dir=out, lift_feedforward=True, progress=None)
     report = build_report(rec, scenario, sim_time_s=info.sim_time_s, no_ff=None, versions=info.versions)
     (run_dir,) = sorted((out / "run" / "logs").iterdir())
-    return run_dir, report
+    return run_dir, report, rec
+
+
+@pytest.fixture(scope="module")
+def flight(sim_flight: tuple[Path, dict[str, Any], SimRecord]) -> tuple[Path, dict[str, Any]]:
+    return sim_flight[0], sim_flight[1]
 
 
 @pytest.fixture(scope="module")
@@ -55,16 +74,23 @@ def _agree(got: float | None, want: float) -> bool:
     return got is not None and abs(got - want) <= ABS_TOL + REL_TOL * abs(want)
 
 
-def _disagreements(table: dict[str, Any], report: dict[str, Any]) -> list[str]:
-    bad = []
+def _pairs(table: dict[str, Any], report: dict[str, Any]) -> list[tuple[str, float | None, float]]:
+    """(what, the plot's table, the report's) for every figure of the report's per-state and per-phase tables."""
+    out: list[tuple[str, float | None, float]] = []
     for state, want in report["rmse"].items():
         got = table["states"].get(state, {})
-        bad += [f"{state} {k}: {got.get(k)} vs {v}" for k, v in want.items() if not _agree(got.get(k), v)]
+        out += [(f"{state} {k}", got.get(k), v) for k, v in want.items()]
+    phases = {p["phase"]: p for p in table["phases"]}
+    for name, want in report["rmse_by_phase"].items():
+        got = phases.get(name[0], {})
+        out += [(f"({name[0]}) {k}", got.get(k), v) for k, v in want.items() if k != "duration_s"]
     (hover,) = [p for p in table["phases"] if p["phase"] == "b"]
-    for k, v in report["hover_rmse"].items():
-        if k != "duration_s" and not _agree(hover[k], v):
-            bad.append(f"(b) {k}: {hover[k]} vs {v}")
-    return bad
+    out += [(f"(b) {k}", hover[k], v) for k, v in report["hover_rmse"].items() if k != "duration_s"]
+    return out
+
+
+def _disagreements(table: dict[str, Any], report: dict[str, Any]) -> list[str]:
+    return [f"{what}: {got} vs {want}" for what, got, want in _pairs(table, report) if not _agree(got, want)]
 
 
 def _png_has_content(path: Path) -> bool:
@@ -95,14 +121,32 @@ def test_plot_on_the_daemons_logs_makes_the_papers_figures_and_agrees_with_the_r
     assert _disagreements(table, report) == []
 
 
+def test_the_sims_own_plot_is_the_report_exactly(sim_flight: tuple[Path, dict[str, Any], SimRecord]) -> None:
+    """The same data (the trace), the same error and phases: the same figures, to the last digit."""
+    from sim.plots import flight_from_sim
+    from spero_onboard.analysis.flight_plots import rmse_table
+
+    _, report, rec = sim_flight
+    pairs = _pairs(rmse_table(flight_from_sim(rec)), report)
+    assert len(pairs) > 6 * 6 * 2
+    assert [p for p in pairs if p[1] != p[2]] == []
+
+
 def test_the_agreement_check_can_fail(flight: tuple[Path, dict[str, Any]], logs: Flight) -> None:
     from spero_onboard.analysis.flight_plots import rmse_table
 
     _, report = flight
+    assert _disagreements(rmse_table(logs), report) == []
     f = dataclasses.replace(logs, sp_pos_ned_m=logs.sp_pos_ned_m.copy())
     f.sp_pos_ned_m[:, 0] += 0.02  # a commanded position 2 cm off (a frame or timing bug)
     bad = _disagreements(rmse_table(f), report)
     assert any(" x_m" in b for b in bad), bad
+    # the plot's old definition: roll and pitch against FC2's attitude setpoint in MC too (the tilt FC2's
+    # position controller asks for, not the pilot's command); here: as if FC2 flew FW throughout
+    g = dataclasses.replace(logs, vtol_state=np.full_like(logs.vtol_state, int(VtolMode.FW)))
+    bad = _disagreements(rmse_table(g), report)
+    assert any("roll_rad" in b for b in bad), bad
+    assert any("pitch_rad" in b for b in bad), bad
 
 
 def _fc2_local_positions(run_dir: Path, f: Flight) -> tuple[list[int], list[float], list[float]]:

@@ -62,6 +62,7 @@ def test_board_clock_keeps_each_boot_and_follows_drift() -> None:
 def test_read_run_puts_the_logs_on_one_timeline_and_takes_a_dry_runs_values(tmp_path: Path) -> None:
     """A run directory written with the daemon's own writers: the events log (states, the dry run's values) and
     a tlog holding the ODOMETRY the daemon sent and FC2's setpoint and landed state."""
+    from spero_onboard.analysis.flight_plots import flight_errors
     from spero_onboard.logs.events import EventLogWriter
     from spero_onboard.logs.flight_data import read_run
     from spero_onboard.logs.tlog import TlogWriter
@@ -98,10 +99,14 @@ def test_read_run_puts_the_logs_on_one_timeline_and_takes_a_dry_runs_values(tmp_
     assert f.state[np.searchsorted(f.t_s, 1.0)] == 0
     assert f.state[np.searchsorted(f.t_s, 2.5)] == 1
     assert not f.landed[10]  # landed_state 2: in air
-    err = f.errors()
+    assert f.vtol_state[10] == 3  # EXTENDED_SYS_STATE.vtol_state: MC
+    err = flight_errors(f)
     # the setpoint follows x exactly (interpolated between its 10 Hz samples); z is 0.2 m below the command
     assert np.nanmax(np.abs(err["x_m"][:140])) < 1e-6
     assert np.nanmean(err["z_m"][:140]) == pytest.approx(0.2, abs=1e-6)
+    # in MC the pilot commands level roll and pitch, with or without FC2's ATTITUDE_TARGET; its yaw, none here
+    assert np.all(err["roll_rad"] == 0.0)
+    assert np.isnan(err["yaw_rad"]).all()
     (label, track), *_ = f.panels["counterbalances (command)"]
     assert label == "tilt left (dry run, not sent)"
     assert track.values.tolist() == [1.0] * 6
