@@ -15,8 +15,9 @@ Angles are wrapped to [-pi, pi). A NaN in the measured or the commanded pose (oc
 gives a NaN error, and ``rmse`` leaves NaN out.
 
 Callers: ``sim.report.measured_errors`` (the trace's mocap columns against FC2's setpoint and VTOL state at
-every tick) and ``spero_onboard.logs.flight_data.Flight.errors`` (the ODOMETRY the daemon relayed against
-FC2's POSITION_TARGET_LOCAL_NED, ATTITUDE_TARGET and EXTENDED_SYS_STATE from the tlog). Which samples make a
+every tick) and ``spero_onboard.analysis.flight_plots.flight_errors`` (``plot``: on the daemon's logs, the
+ODOMETRY the daemon relayed against FC2's POSITION_TARGET_LOCAL_NED, ATTITUDE_TARGET and EXTENDED_SYS_STATE
+from the tlog; on a sim trace, the report's columns). Which samples make a
 phase: ``spero_onboard.analysis.phases.flight_phases``, the same for both.
 """
 
