@@ -162,3 +162,82 @@ def test_gains_resolve_from_preset_or_explicit() -> None:
     assert resolve_yaw_gains(ControlConfig(yaw_gains="paper")) == PAPER_YAW_CASCADED
     g = resolve_yaw_gains(ControlConfig(yaw_gains_explicit=(1.0, 0.5, 0.2, 0.1, 0.001)))
     assert g.as_flat() == (1.0, 0.5, 0.2, 0.1, 0.001)
+
+
+def test_the_yaw_target_is_fc2s_setpoint_carried_forward_by_its_rate() -> None:
+    ctrl = YawController(DEFAULT_YAW_CASCADED, CFG)
+    lo, hi = cb_torque_limits("-z opposite", PAPER)
+    kw = {"dt_s": DT, "lo_n_m": lo, "hi_n_m": hi, "feedforward_n_m": 0.0}
+    # stick centred: FC2's setpoint is the target, whatever the daemon integrated before
+    ctrl.step(0.0, 0.0, 0.4, **kw)
+    cmd = ctrl.step(0.0, 0.0, 0.0, **kw, fc2_target_rad=0.1, fc2_target_age_s=0.08, fc2_target_rate_rad_s=0.0)
+    assert cmd.target_rad == pytest.approx(0.1)
+    # stick out: FC2's setpoint moved on by FC2's own rate for the setpoint's age, and that rate fed forward
+    # (FC2 maps the stick with its own dead zone and scale: 0.58 rad/s here where the daemon's map says 0.42)
+    ctrl.reset(0.0)
+    cmd = ctrl.step(0.0, 0.0, 0.42, **kw, fc2_target_rad=0.0, fc2_target_age_s=0.05, fc2_target_rate_rad_s=0.58)
+    assert cmd.target_rad == pytest.approx(0.58 * 0.05)
+    g = DEFAULT_YAW_CASCADED
+    e1 = 0.58 * 0.05
+    assert cmd.rate_sp_rad_s == pytest.approx(g.outer.kp * e1 + g.outer.ki * DT * e1 + 0.58)
+    # beyond the leash FC2's target stays FC2's (only the error acted on is limited)
+    ctrl.reset(0.0)
+    cmd = ctrl.step(0.0, 0.0, 0.0, **kw, fc2_target_rad=1.0)
+    assert cmd.target_rad == pytest.approx(1.0)
+    assert cmd.error_rad == pytest.approx(CFG.yaw_leash_rad)
+    # no fresh FC2 setpoint: the stick integrated from where the target was
+    ctrl.reset(0.0)
+    ctrl.step(0.0, 0.0, 0.5, **kw)
+    cmd = ctrl.step(0.0, 0.0, 0.5, **kw)
+    assert cmd.target_rad == pytest.approx(2 * 0.5 * DT)
+
+
+def _two_loops(follow_fc2: bool) -> tuple[float, float]:
+    """The daemon's loop (counterbalances, one-sided) and a PX4-like MC yaw loop (quads: angle P 2.8, rate P
+    8 I 2 per I_body, its setpoint integrating the stick at its own 0.58 rad/s) on one body, with the rotor's
+    drag fed forward; a 2 s yaw input then a 3 s hold. FC2's setpoint reaches the daemon at 10 Hz.
+    Returns (the two targets' disagreement, mean quad torque) over the last second of the hold."""
+    lo, hi = cb_torque_limits("-z opposite", PAPER)
+    drag = 0.0105
+    ctrl = YawController(DEFAULT_YAW_CASCADED, CFG)
+    yaw = rate = tau_cb = fc2_sp = fc2_int = 0.0
+    sent_sp, sent_rate, sent_t = 0.0, 0.0, 0.0
+    diffs, quads = [], []
+    steps = round(5.0 / DT)
+    for k in range(steps):
+        t = k * DT
+        moving = t < 2.0
+        fc2_rate = 0.58 if moving else 0.0
+        fc2_sp += fc2_rate * DT
+        if k % 10 == 0:
+            sent_rate = (fc2_sp - sent_sp) / 0.1 if k else 0.0
+            sent_sp, sent_t = fc2_sp, t
+        follow = {"fc2_target_rad": sent_sp, "fc2_target_age_s": t - sent_t, "fc2_target_rate_rad_s": sent_rate}
+        cmd = ctrl.step(
+            yaw, rate, 0.42 if moving else 0.0, dt_s=DT, lo_n_m=lo, hi_n_m=hi, feedforward_n_m=drag,
+            **(follow if follow_fc2 else {}),
+        )  # fmt: skip
+        err = 2.8 * (fc2_sp - yaw) + fc2_rate - rate
+        fc2_int = max(-5.0, min(5.0, fc2_int + 2.0 * err * DT))
+        tau_q = PAPER.i_body_z_kg_m2 * (8.0 * err + fc2_int)
+        for _ in range(10):
+            tau_cb += (cmd.torque_n_m - tau_cb) * (DT / 10) / PAPER.motor_time_constant_s
+            rate += (tau_cb + tau_q - drag) / PAPER.i_body_z_kg_m2 * DT / 10
+            yaw += rate * DT / 10
+        if t >= 4.0:
+            diffs.append(abs(cmd.target_rad - fc2_sp))
+            quads.append(tau_q)
+    return max(diffs), sum(quads) / len(quads)
+
+
+def test_holding_fc2s_yaw_setpoint_the_two_loops_do_not_hold_different_yaws() -> None:
+    own_diff, own_quads = _two_loops(follow_fc2=False)
+    diff, quads = _two_loops(follow_fc2=True)
+    # each integrating the stick on its own, the targets part by (0.58 - 0.42) x 2 s and the quads carry the
+    # rotor's whole drag reaction against counterbalances pushed to their zero-thrust end
+    assert own_diff > 0.25
+    assert own_quads > 0.9 * 0.0105
+    assert diff < 0.01
+    # what remains is what FC2's integrator kept from the input while the counterbalances sat at their
+    # zero-thrust end (about a quarter of the drag here): nothing makes it unwind once the shared error is zero
+    assert abs(quads) < 0.5 * 0.0105
