@@ -65,6 +65,9 @@ COLUMNS: tuple[str, ...] = (
     "rotor_torque_n_m",  # the main rotor motor's torque (true)
     "quad_yaw_torque_n_m",  # the quads' yaw moment (FC2's yaw control, the paper's "assist")
     "cb_yaw_torque_n_m",  # the counterbalances' yaw torque (the daemon's yaw control)
+    # the quads' yaw moment as FC2 commands it (its throttles on nominal motors: the room's motor mismatch, which
+    # no controller asks for, left out): FC2's MC yaw loop's share
+    "quad_yaw_cmd_n_m",
 )
 
 

@@ -23,6 +23,10 @@ Metrics:
 - ``hover_quad_yaw_n_m``: the quads' mean |yaw moment| over phase (b) (hover): in VTOL the counterbalances
   carry yaw (the paper: "yaw is controlled by the counterbalances"), the quads' small yaw moment is the assist;
   quads that carry the rotor's drag reaction themselves mean the daemon's yaw loop is not doing its work.
+- ``hover_fc2_yaw_cmd_n_m`` / ``hover_cb_yaw_n_m``: over phase (b), the mean |yaw moment| FC2 commands from the
+  quads (its throttles on nominal motors: the room's motor mismatch left out) and the counterbalances' mean
+  |yaw torque|. Reported, not bounded: see tests/sim/test_sim_broken_systems.py for why no bound from the
+  paper's "minor adjustments" separates a good daemon from one without yaw feedback yet.
 """
 
 from __future__ import annotations
@@ -149,14 +153,17 @@ def metrics(rec: SimRecord) -> dict[str, Any]:
     out["kill_to_motors_off_s"] = kill_to_motors_off(rec, start)
     out["ends_safe"] = ends_safe(rec)
     out["hover_quad_yaw_n_m"] = hover_quad_yaw(rec)
+    out["hover_fc2_yaw_cmd_n_m"] = hover_quad_yaw(rec, "quad_yaw_cmd_n_m")
+    out["hover_cb_yaw_n_m"] = hover_quad_yaw(rec, "cb_yaw_torque_n_m")
     return out
 
 
-def hover_quad_yaw(rec: SimRecord) -> float:
+def hover_quad_yaw(rec: SimRecord, column: str = "quad_yaw_torque_n_m") -> float:
+    """The mean |``column``| over phase (b) (NaN without a hover)."""
     from sim.report import hover_indices
 
     idx = hover_indices(rec)
-    qy = rec.column("quad_yaw_torque_n_m")
+    qy = rec.column(column)
     return round(sum(abs(qy[i]) for i in idx) / len(idx), 5) if idx else math.nan
 
 

@@ -851,8 +851,16 @@ class World:
                 truth.extras.get("rotor_motor_torque_n_m", 0.0),
                 truth.extras.get("quad_yaw_torque_n_m", 0.0),
                 truth.extras.get("cb_yaw_torque_n_m", 0.0),
+                self._fc2_yaw_cmd_n_m(),
             )
         )
+
+    def _fc2_yaw_cmd_n_m(self) -> float:
+        """The quads' yaw moment FC2 commands: its throttles (PX4 quad-x: motors 1, 2 +yaw, 3, 4 -yaw) on nominal
+        motors, as its allocation assumes."""
+        q0, q1, q2, q3 = self.fc2.outputs().quad_throttle
+        p = self.plant.params
+        return p.quad_yaw_moment_m * p.quad_max_thrust_n * (q0 + q1 - q2 - q3)
 
     def _fc2_estimate(self) -> tuple[float, ...]:
         """FC2's estimate for the record: position (world frame), velocity, attitude, validity."""

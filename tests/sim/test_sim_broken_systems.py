@@ -3,8 +3,8 @@
 - the pilot's kill switch not reaching the kill channel (the transmitter sends it on channel 10): neither PX4's
   own kill nor the daemon's acts, the `kill` scenario's bound on motors-off fails;
 - the daemon's yaw feedback removed (feedforward only, through config: gains scaled to 1e-6, since zero gains
-  are refused by the daemon's own stability check, with stability_margin 0 so it accepts them): it does not
-  fail yet (xfail, strict: the reason says why), and
+  are refused by the daemon's own stability check, with stability_min_decay_per_s and stability_min_damping 0
+  so that it accepts them): it does not fail yet (xfail, strict: the reason says what was measured), and
 - the relay forwarding one pose a second (``[mocap] rate_hz = 1``): it cannot fail until the emulated boards
   control on their estimates (xfail, strict).
 
@@ -20,8 +20,13 @@ from sim.pilot import RcMap
 from sim.report import build_report
 from sim.scenarios import SCENARIOS
 from sim.world import run_scenario
+from spero_onboard.allocation.config import ActuatorConfig
 from spero_onboard.control.config import ControlConfig
 from spero_onboard.control.yaw import resolve_yaw_gains
+from spero_onboard.core.params import PAPER
+from spero_onboard.errors import StabilityError
+from spero_onboard.modes.config import ModesConfig
+from spero_onboard.modes.core import FlightModeCore
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
@@ -36,6 +41,11 @@ def _failed(report: dict[str, Any]) -> set[str]:
     return {e["name"] for e in report["expectations"] if not e["passed"]}
 
 
+@pytest.fixture(scope="module")
+def good_paper_flight() -> dict[str, Any]:
+    return _report("bidirectional")
+
+
 def test_the_kill_stops_every_motor_and_a_kill_that_does_not_act_fails() -> None:
     good = _report("kill")
     assert good["passed"], _failed(good)
@@ -45,25 +55,47 @@ def test_the_kill_stops_every_motor_and_a_kill_that_does_not_act_fails() -> None
     assert "bound: kill_to_motors_off_s <= 0.3" in _failed(broken)
 
 
+def _feedforward_only_gains() -> tuple[float, float, float, float, float]:
+    kp1, ki1, kp2, ki2, kd2 = (1e-6 * x for x in resolve_yaw_gains(ControlConfig()).as_flat())
+    return (kp1, ki1, kp2, ki2, kd2)
+
+
 def _feedforward_only() -> dict[str, dict[str, object]]:
-    g = resolve_yaw_gains(ControlConfig())
-    gains = [g.outer.kp, g.outer.ki, g.inner.kp, g.inner.ki, g.inner.kd]
-    return {"control": {"yaw_gains_explicit": [1e-6 * x for x in gains], "stability_margin": 0.0}}
+    return {
+        "control": {
+            "yaw_gains_explicit": list(_feedforward_only_gains()),
+            "stability_min_decay_per_s": 0.0,
+            "stability_min_damping": 0.0,
+        }
+    }
+
+
+def test_the_feedforward_only_override_is_a_config_the_daemon_flies() -> None:
+    """The broken system below must be the daemon flying without yaw feedback, not a config the daemon refuses
+    (a refused config is an exception, which an xfail counts as the expected failure: a check that cannot fail)."""
+    gains = _feedforward_only_gains()
+    ok = ControlConfig(yaw_gains_explicit=gains, stability_min_decay_per_s=0.0, stability_min_damping=0.0)
+    FlightModeCore(ModesConfig(), ok, ActuatorConfig(), PAPER)  # the daemon's own check at construction
+    with pytest.raises(StabilityError):  # the two keys are what makes it fly
+        FlightModeCore(ModesConfig(), ControlConfig(yaw_gains_explicit=gains), ActuatorConfig(), PAPER)
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="FC2's quads hold yaw on their own: its MC yaw loop through the quads' yaw moment (0.016 m per N: "
-    "0.7 N of differential thrust carries the rotor's 0.011 N m drag reaction in hover) and the daemon's drag "
-    "and d_yaw feedforward, exact in the sim, leave nothing for the daemon's feedback to do; measured on "
-    "2026-12-17 under room: every expectation passes, yaw RMSE (b) 0.015 vs 0.012 rad, max yaw error 0.070 vs "
-    "0.061 rad. Failing it needs a requirement on who carries yaw in VTOL (the paper: the counterbalances); "
-    "note that today the two yaw loops share it oddly (hover, mean |yaw torque|: quads 0.013 / counterbalances "
-    "0.0045 N m with the feedback, 0.0057 / 0.0105 without)",
+    reason="nothing in the paper flight's verdicts separates it from the good daemon yet. Measured 2026-12-17 under "
+    "room, seed 1, with the daemon holding FC2's yaw setpoint (ATTITUDE_TARGET): both fail only 'VTOL hover RMSE "
+    "y_m' (0.0683 good, 0.0694 feedforward only, paper 0.064), yaw RMSE (b) 0.0121 vs 0.0146 rad (paper 0.040), "
+    "max yaw error 0.060 vs 0.070 rad (bound 0.5). Who carries yaw in hover (phase (b), mean |yaw torque|, N m): "
+    "good: quads 0.0109 (FC2's command 0.0153), counterbalances 0.0164; feedforward only: quads 0.0057 (0.0101), "
+    "counterbalances 0.0105 - so the paper's 'the quads only minor adjustments' is no bound either: the feedforward "
+    "(exact in the sim) carries the drag, FC2's quads do the yaw inputs' accelerations (the counterbalances cannot "
+    "push below zero thrust) and FC2's yaw integrator keeps what it wound up meanwhile, since the daemon's stronger "
+    "integrator zeroes the shared error before it unwinds",
 )
-def test_the_daemons_yaw_feedback_removed_fails_the_paper_flight() -> None:
+def test_the_daemons_yaw_feedback_removed_fails_the_paper_flight(good_paper_flight: dict[str, Any]) -> None:
     broken = _report("bidirectional", daemon_overrides=_feedforward_only())
-    assert not broken["passed"], broken["expectations"]
+    # a verdict the good daemon passes on the same seed: both failing the same figure proves nothing
+    assert _failed(broken) - _failed(good_paper_flight), broken["expectations"]
 
 
 @pytest.mark.xfail(
