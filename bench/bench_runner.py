@@ -9,14 +9,22 @@ bench_sim.py measures the whole sim.
 
     .venv/bin/python bench/bench_runner.py                      # hover and a 60 s slice of bidirectional
     .venv/bin/python bench/bench_runner.py --scenario hover --repeats 8
+    .venv/bin/python bench/bench_runner.py --scenario bidirectional --keep /tmp/rec --cprofile /tmp/runner.prof
+
+``--keep DIR`` keeps each scenario's live recording (and its record's hash) in DIR and replays it on the next
+run instead of flying live again: A/B comparisons of runner changes against one recording, without the
+daemon's start-up and noise (a change that alters the flight shows as "DIFFERS from live"). ``--cprofile
+FILE`` writes a cProfile of one more replay (per scenario: FILE.<scenario>) after the timed ones.
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
 import dataclasses
 import hashlib
 import os
+import pickle
 import platform
 import sys
 import tempfile
@@ -104,11 +112,27 @@ def _scenario(name: str) -> Scenario:
     return dataclasses.replace(sc, duration_s=min(sc.duration_s, SLICE_S))
 
 
-def run(name: str, repeats: int, seed: int) -> dict[str, Any]:
-    sc = _scenario(name)
+def _live(sc: Scenario, seed: int, keep: Path | None) -> tuple[Collected, str, int]:
+    """The live run's collects, its record's hash and its loop rate (from ``keep`` if it holds this run)."""
+    saved = None if keep is None else keep / f"{sc.name}-seed{seed}.pickle"
+    if saved is not None and saved.exists():
+        with saved.open("rb") as f:
+            collected, digest, loop_hz = pickle.load(f)
+        return collected, digest, loop_hz
     with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
         live = RecordingWorld(sc, seed=seed, work_dir=Path(tmp), lift_feedforward=True)
         live_rec = live.run(None)
+    out = (live.collected, _rows_hash(live_rec), live.loop_hz)
+    if saved is not None:
+        saved.parent.mkdir(parents=True, exist_ok=True)
+        with saved.open("wb") as f:
+            pickle.dump(out, f)
+    return out
+
+
+def run(name: str, repeats: int, seed: int, keep: Path | None = None, cprofile: Path | None = None) -> dict[str, Any]:
+    sc = _scenario(name)
+    collected, live_hash, loop_hz = _live(sc, seed, keep)
     per_tick: list[float] | None = None
     best_wall = best_cpu = float("inf")
     same = True
@@ -116,14 +140,21 @@ def run(name: str, repeats: int, seed: int) -> dict[str, Any]:
         with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
             w = ReplayWorld(sc, seed=seed, work_dir=Path(tmp), lift_feedforward=True)
             c0 = time.process_time()
-            wall = w.replay(live.collected)
+            wall = w.replay(collected)
             cpu = time.process_time() - c0
             w.close()
-        same = same and _rows_hash(w.record) == _rows_hash(live_rec)
+        same = same and _rows_hash(w.record) == live_hash
         d = [b - a for a, b in zip(w.marks, w.marks[1:], strict=False)]
         per_tick = d if per_tick is None else [min(x, y) for x, y in zip(per_tick, d, strict=False)]
         best_wall, best_cpu = min(best_wall, wall), min(best_cpu, cpu)
-    n = round(sc.duration_s * live.loop_hz)
+    if cprofile is not None:
+        with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
+            w = ReplayWorld(sc, seed=seed, work_dir=Path(tmp), lift_feedforward=True)
+            prof = cProfile.Profile()
+            prof.runcall(w.replay, collected)
+            w.close()
+        prof.dump_stats(f"{cprofile}.{name}")
+    n = round(sc.duration_s * loop_hz)
     assert per_tick is not None
     return {
         "sim_s": sc.duration_s,
@@ -139,6 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", action="append", choices=sorted(SCENARIOS), help="repeatable; default both")
     ap.add_argument("--repeats", type=int, default=5, help="replays per scenario (default 5)")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--keep", type=Path, help="keep the live recordings here and replay them on later runs")
+    ap.add_argument("--cprofile", type=Path, help="write a cProfile of one replay to FILE.<scenario>")
     args = ap.parse_args(argv)
     print(
         f"machine: nproc {os.cpu_count()}, {platform.processor() or platform.machine()}, "
@@ -146,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"{'scenario':14s} {'sim s':>6s} {'runner us/tick':>15s} {'wall us/tick':>13s} {'cpu us/tick':>12s}  record")
     for name in args.scenario or ["hover", "bidirectional"]:
-        r = run(name, max(1, args.repeats), args.seed)
+        r = run(name, max(1, args.repeats), args.seed, args.keep, args.cprofile)
         print(
             f"{name:14s} {r['sim_s']:6.1f} {r['per_tick_us']:15.1f} {r['wall_us']:13.1f} {r['cpu_us']:12.1f}  "
             + ("same as live" if r["same"] else "DIFFERS from live")

@@ -59,9 +59,11 @@ from sim.scenarios import FaultSpec, Scenario
 from sim.supervisor import UNIT_FILE, RestartBudget, Supervisor, UnitState, read_unit
 from sim.vicon import ViconEmulator, ViconEmulatorConfig, measured_pose_ned
 from spero_onboard import __version__
-from spero_onboard.config import config_hash, load_config
+from spero_onboard.config import Config, config_hash, load_config
 from spero_onboard.control.config import ControlConfig
+from spero_onboard.control.stability_cache import CachedStabilityCheck
 from spero_onboard.core.states import FlightState
+from spero_onboard.modes.core import FlightModeCore
 from spero_onboard.px4.params import default_param_file
 
 TICK = b"SPTK"
@@ -434,6 +436,7 @@ class World:
             os.sched_setaffinity(0, set(cpus[:-1]))
             self._spin = True
         self.supervisor.request_start(0.0)
+        _warm_stability_cache(self.config)
         self.daemon.start()
         try:
             self._wait_first_answer()
@@ -527,7 +530,7 @@ class World:
                     self._send_sensors()
                     # the mocap arrivals up to t, each at its own time; the row for t while the daemon handles the
                     # first of them
-                    recorded, mocap_lost = self._deliver_mocap(t, pacing, functools.partial(self._record, t))
+                    recorded, mocap_lost = self._deliver_mocap(t, pacing, functools.partial(self._meanwhile, t))
                 self._send_tick(t_ns, k)
             else:
                 self._discard_sensors(t)
@@ -571,6 +574,13 @@ class World:
                 self.record.realtime_paced_s += dt
         if progress is not None and not hasattr(progress, "update"):
             progress.write("\n")
+
+    def _meanwhile(self, t: float) -> None:
+        """While the daemon handles the first mocap arrival before tick ``t``: the row for ``t``, and the decoding
+        of the commands the boards collected after the last SPDN (otherwise done in the step after the tick)."""
+        self._record(t)
+        self.fc1.preparse()
+        self.fc2.preparse()
 
     def _mark_down(self, t: float, why: str) -> None:
         """No daemon in control from ``t``: charged, nothing more goes to it; paced, real-time pacing starts."""
@@ -882,6 +892,20 @@ class World:
             return
         out.write(f"\r t {t:6.1f} s  {status}  ({t / max(wall, 1e-9):4.1f}x)   ")
         out.flush()
+
+
+def _warm_stability_cache(cfg: Config) -> None:
+    """What systemd's StateDirectory holds on the rig after the first start: the daemon's start-up stability
+    check passed for this config (spero_onboard/control/stability_cache.py), so the daemon answers it from the
+    cache instead of importing numpy at every start (~0.1 s of its start-up; here ~10 ms, numpy being loaded).
+    The same check, the same key, written where the daemon looks (beside ``[daemon] state_file``): a config
+    that fails it writes nothing, and the daemon refuses it itself, as it would without this."""
+    state = cfg.daemon.state_file  # the cache's place: spero_onboard/app/build.py stability_check
+    if not state:
+        return
+    check = CachedStabilityCheck(Path(state).parent)
+    with contextlib.suppress(Exception):  # whatever is wrong with the config is the daemon's to report
+        FlightModeCore(cfg.modes, cfg.control, cfg.actuators, cfg.physics, stability_check=check)
 
 
 def _toml_value(v: object) -> str:

@@ -128,6 +128,9 @@ _RX_SCRATCH = mavlink.MAVLink(None)  # decode_prefix keeps a parser's counters: 
 _FAST_TX = FastSend(mavlink.MAVLink(None))
 
 
+_UNPARSED: Any = object()  # Px4Board.handle_collected: an inbox entry ``preparse`` did not decode
+
+
 def fast_parse_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
     """The messages of one datagram, exactly as a fresh pymavlink parser's ``parse_buffer`` returns them,
     when the datagram is nothing but whole, unsigned MAVLink 2 frames of known messages with good CRCs;
@@ -318,6 +321,8 @@ class Px4Board:
         self._out: list[bytes] = []
         # collected datagrams (arrival time or None, bytes, sender), not yet handled
         self._inbox: list[tuple[float | None, bytes, Any]] = []
+        # what ``preparse`` made of inbox entries (keyed by the entry's id: alive in the inbox until handled)
+        self._preparsed: dict[int, list[mavlink.MAVLink_message] | None] = {}
         # the board's own sensors and estimator: the IMU samples the plant's truth, the EKF sees only the IMU
         # and the relayed vision (sim/px4/imu.py, ekf.py)
         self.imu = Imu(imu, seed=seed)
@@ -457,6 +462,17 @@ class Px4Board:
             inbox.append((arrival_s, data, addr))
             n += 1
 
+    def preparse(self) -> None:
+        """Decode the collected datagrams ahead of ``handle_collected`` (the fast codec's part only: a pure
+        function of the bytes), so the lockstep runner can do it while it waits for the daemon's SPAK instead
+        of in the step that follows; ``handle_collected`` uses the result exactly where it would have decoded
+        the datagram itself (and ignores it where it would not: signing on)."""
+        pre = self._preparsed
+        for entry in self._inbox:
+            key = id(entry)
+            if key not in pre:
+                pre[key] = fast_parse_datagram(entry[1])
+
     def handle_collected(self, now_s: float) -> int:
         """Handle the collected datagrams' messages, each at its arrival time (``now_s`` for those collected
         without one), in time order (arrival order for equal times); returns the number handled.
@@ -468,15 +484,24 @@ class Px4Board:
         if not inbox:
             return 0
         self._inbox = []
+        pre = self._preparsed
+        if pre:
+            self._preparsed = {}
         if len(inbox) > 1:
             inbox.sort(key=lambda e: now_s if e[0] is None else e[0])  # stable: arrival order within a time
         mav = self._mav
-        for arrival_s, data, addr in inbox:
+        for entry in inbox:
+            arrival_s, data, addr = entry
             at_s = now_s if arrival_s is None else arrival_s
             if not self.link_up or self._reboot_until_s is not None:
                 self.rx_dropped_link_down += 1
                 continue
-            msgs = None if mav.signing.secret_key is not None else fast_parse_datagram(data)
+            if mav.signing.secret_key is not None:
+                msgs = None
+            else:
+                msgs = pre.get(id(entry), _UNPARSED) if pre else _UNPARSED
+                if msgs is _UNPARSED:
+                    msgs = fast_parse_datagram(data)
             if msgs is not None:  # the common case, parsed as pymavlink would (no BAD_DATA); its counters too
                 mav.total_bytes_received += len(data)
                 mav.total_packets_received += len(msgs)

@@ -309,7 +309,8 @@ class Daemon:
     async def _lockstep_loop(self, port: LockstepPort) -> None:
         clock = self.clock
         assert isinstance(clock, ManualClock)
-        # the flight logs queue what a tick gives them and write it after SPDN, while the sim steps
+        # the flight logs queue what a tick (and the mocap arrivals before it) gives them and write it after SPDN,
+        # while the sim steps
         logs = self.recorder if isinstance(self.recorder, DeferredLogs) else None
         if logs is not None:
             logs.deferred = True
@@ -330,7 +331,7 @@ class Daemon:
                     clock.set_ns(req.t_ns)
                     self._one_tick(req.t_ns)
                 port.done(req, addr)
-                if logs is not None:
+                if logs is not None and not req.arrival:  # after SPAK the sim sends the tick at once: write then
                     logs.write_deferred()
                 if self._should_stop():
                     return

@@ -203,8 +203,11 @@ def _boards() -> tuple[Fc1Board, Fc2Board]:
     )
 
 
-def _feed(board: Any, datagrams: list[bytes]) -> dict[str, Any]:
+def _feed(board: Any, datagrams: list[bytes], preparse_first: int = 0) -> dict[str, Any]:
+    """``preparse_first``: that many datagrams are collected and ``preparse``d before the rest are collected."""
     for i, d in enumerate(datagrams):
+        if i == preparse_first and i:
+            board.preparse()
         board._inbox.append((None, d, ("127.0.0.1", 5000 + i)))
     board.handle_collected(1.0)
     return {
@@ -246,11 +249,14 @@ def test_a_board_counts_and_handles_the_same_with_and_without_the_fast_parser(
     bad_crc[-1] ^= 0xFF
     datagrams = [good, text + nvf, cmd + req, bytes(bad_crc), good[:-3], b"\x01\x02garbage" + nvf, nvf + b"\xfd\x09"]
     results = []
+    # preparsed: all of them, then only the first few (the rest collected after, as the ODOMETRY after an SPAK)
+    for preparse_first in (len(datagrams), 3):
+        results.append([_feed(b, datagrams, preparse_first) for b in _boards()])
     for fast in (True, False):
         if not fast:
             monkeypatch.setattr(common, "fast_parse_datagram", lambda data: None)
         results.append([_feed(b, datagrams) for b in _boards()])
-    assert results[0] == results[1]
+    assert results[0] == results[1] == results[2] == results[3]
     fc1 = results[0][0]
     assert fc1["rx_bad"] >= 3
     assert fc1["rx_count"] >= 6
@@ -277,8 +283,10 @@ def test_tx_frames_equal_pymavlink_pack(data: st.DataObject) -> None:
     assert TX_FRAMES[name].frame(_mav(7, 1, seq), *wire) == bytes(msg.pack(_mav(7, 1, seq)))
 
 
-def _session(fast: bool, monkeypatch: pytest.MonkeyPatch) -> list[list[bytes]]:
-    """Both boards through arming, commands, streams and one-shot requests; every frame they queue."""
+def _session(fast: bool, monkeypatch: pytest.MonkeyPatch, preparse: bool = False) -> list[list[bytes]]:
+    """Both boards through arming, commands, streams and one-shot requests; every frame they queue.
+    ``preparse``: what each board collected before a step's commands is decoded ahead (``Px4Board.preparse``),
+    as the lockstep runner does while it waits for the daemon's SPAK; the step's commands are not."""
     monkeypatch.setattr(common, "_FAST_CODEC", fast)
     boards = _boards()
     daemon = _mav(1, 191)
@@ -289,6 +297,8 @@ def _session(fast: bool, monkeypatch: pytest.MonkeyPatch) -> list[list[bytes]]:
     for i in range(400):
         t = i * 0.01
         for b, board in enumerate(boards):
+            if preparse:
+                board.preparse()
             sends: list[mavlink.MAVLink_message] = []
             sid = board.system_id
             if i == 1:
@@ -335,5 +345,6 @@ def test_the_boards_send_the_same_bytes_with_and_without_the_fast_codec(monkeypa
     fast = _session(True, monkeypatch)
     slow = _session(False, monkeypatch)
     assert fast == slow
+    assert _session(True, monkeypatch, preparse=True) == fast  # decoded ahead or at handling: the same
     ids = {f[7] | f[8] << 8 for f in fast[0] + fast[1]}
     assert {30, 32, 77, 111, 339} <= ids  # ATTITUDE, LOCAL_POSITION_NED, COMMAND_ACK, TIMESYNC, RAW_RPM
