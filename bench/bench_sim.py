@@ -22,8 +22,9 @@ Run: ``.venv/bin/python bench/bench_sim.py`` (hover and a 60 s slice of bidirect
 whole run, the daemon's start-up included, as report.json's ``wall_time_s`` counts it (issue 18's target:
 >= 20x on bidirectional under room). ``--campaign N`` flies a campaign of N seeds of the first scenario in
 local worker processes (``spero-onboard sim --seeds 1-N``) and prints its wall time against N flights / cores
-at 20x. The targets (issues 3, 7 and 18) are a real-time factor of at least 20x; compare figures only on an
-idle machine (``uptime``).
+at 20x. ``--startup N`` times N start-ups alone (``World.run`` to the daemon's first tick answered: the part of
+``wall_time_s`` before the tick loop). The targets (issues 3, 7 and 18) are a real-time factor of at least
+20x; compare figures only on an idle machine (``uptime``).
 """
 
 from __future__ import annotations
@@ -111,6 +112,27 @@ class TimedWorld(World):
             self.ticks = round(self.scenario.duration_s * self.loop_hz)
 
 
+class StartupWorld(World):
+    """The runner up to the daemon's first answer, timed; no tick loop."""
+
+    startup_s = 0.0
+
+    def _loop(self, progress: object, wall0: float) -> None:
+        self.startup_s = time.perf_counter() - wall0
+
+
+def startup(name: str, n: int, seed: int, profile: str) -> int:
+    scenario = dataclasses.replace(SCENARIOS[name](), duration_s=0.1)
+    times = []
+    for _ in range(n):
+        with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
+            world = StartupWorld(scenario, seed=seed, work_dir=Path(tmp), lift_feedforward=True, profile=profile)
+            world.run(None)
+            times.append(world.startup_s)
+    print(f"start-up to the first tick answered ({name}, {profile}), s: " + " ".join(f"{x:.3f}" for x in times))
+    return 0
+
+
 def run_once(name: str, seed: int, delay: int = 1, profile: str = "room", whole: bool = False) -> dict[str, float]:
     scenario = SCENARIOS[name]()
     if scenario.duration_s > SLICE_S and not whole:
@@ -147,8 +169,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="room", choices=("room", "ideal"))
     ap.add_argument("--whole", action="store_true", help="the whole scenario; also the whole run's real-time factor")
     ap.add_argument("--campaign", type=int, default=0, metavar="N", help="a campaign of N seeds (local processes)")
+    ap.add_argument("--startup", type=int, default=0, metavar="N", help="time N start-ups alone")
     args = ap.parse_args(argv)
     names = args.scenario or list(DEFAULT)
+    if args.startup:
+        return startup(names[0], args.startup, args.seed, args.profile)
     if args.campaign:
         return campaign(names[0], args.campaign, args.profile)
     print(
