@@ -45,12 +45,17 @@ class IdealMocapLink:
         self._counters["sent"] += len(datagrams)
 
     def arrivals_until(self, t_s: float) -> list[tuple[float, bytes]]:
-        out: list[tuple[float, bytes]] = []
-        q = self._queue
-        while q and q[0][0] <= t_s + 1e-12:
-            out.append(q.popleft())
-        self._counters["delivered"] += len(out)
-        return out
+        return pop_arrivals(self._queue, self._counters, t_s)
 
     def counters(self) -> Mapping[str, int]:
         return dict(self._counters)
+
+
+def pop_arrivals(queue: deque[tuple[float, bytes]], counters: dict[str, int], t_s: float) -> list[tuple[float, bytes]]:
+    """``MocapLink.arrivals_until`` over a queue of ``(arrival time, datagram)`` kept in arrival order: what
+    has arrived by ``t_s`` (1e-12 s of float slack), removed, and counted as ``delivered``."""
+    out: list[tuple[float, bytes]] = []
+    while queue and queue[0][0] <= t_s + 1e-12:
+        out.append(queue.popleft())
+    counters["delivered"] += len(out)
+    return out

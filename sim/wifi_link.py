@@ -24,6 +24,8 @@ from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from sim.mocap_link import pop_arrivals
+
 
 @dataclass(frozen=True, slots=True)
 class WifiLinkConfig:
@@ -156,12 +158,7 @@ class WifiMocapLink:
         self.max_latency_s = max(self.max_latency_s, lat)
 
     def arrivals_until(self, t_s: float) -> list[tuple[float, bytes]]:
-        out: list[tuple[float, bytes]] = []
-        q = self._queue
-        while q and q[0][0] <= t_s + 1e-12:
-            out.append(q.popleft())
-        self._counters["delivered"] += len(out)
-        return out
+        return pop_arrivals(self._queue, self._counters, t_s)
 
     def counters(self) -> Mapping[str, int]:
         return dict(self._counters)
