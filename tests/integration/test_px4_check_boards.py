@@ -35,6 +35,8 @@ DT = 0.02
 P = (1.0, 2.0, -0.5)  # the vehicle's true and relayed position (NED, m)
 LLA = (42.3601, -71.0942, 10.0)
 NAN21 = [math.nan] + [0.0] * 20
+#: the boards' EKF fuses a simulated IMU (noise, bias): its local z wanders by about a millimetre about the mocap's
+Z_TOL_M = 0.005
 
 
 def truth(t: float) -> PlantTruth:
@@ -133,7 +135,8 @@ def test_origin_is_sent_after_fusion_starts_and_never_before(fc_link: Daemonish)
     assert d.board.ekf.origin_set
     assert d.board.ekf.origin_lla == pytest.approx(LLA)
     assert d.board.ekf.local_z_offset_m == 0.0
-    assert d.local_z[-1] == pytest.approx(P[2], abs=1e-3)  # local z stays on the mocap
+    # local z stays on the mocap, within the IMU's noise (the estimate wanders by about a millimetre)
+    assert d.local_z[-1] == pytest.approx(P[2], abs=Z_TOL_M)
     assert d.origin.status(d.t) is OriginStatus.CONFIRMED
     assert d.board._arming_checks() is None  # the emulated PX4 would now arm
 
@@ -167,8 +170,8 @@ def test_origin_before_fusion_offsets_local_z_and_the_manager_never_accepts_it(f
     d.relaying = True
     d.run_until(4.0)
     assert d.board.ekf.local_z_offset_m == pytest.approx(LLA[2])
-    assert d.local_z[-1] == pytest.approx(P[2] + LLA[2], abs=1e-3)  # believes it is 10 m lower
-    assert d.origin.tracking_error_m == pytest.approx(LLA[2], abs=1e-3)
+    assert d.local_z[-1] == pytest.approx(P[2] + LLA[2], abs=Z_TOL_M)  # believes it is 10 m lower
+    assert d.origin.tracking_error_m == pytest.approx(LLA[2], abs=Z_TOL_M)
     assert not d.origin.navigating(d.t)  # so the manager never calls this EKF "navigating"
 
 
@@ -261,7 +264,7 @@ def test_px4_check_command_exit_codes(capsys: pytest.CaptureFixture[str]) -> Non
         argv = ["--fc1", f"udpout:127.0.0.1:{good.board.port}", "--timeout", "10"]
         assert cli_check.run(_check_args(argv)) == 0
         out = capsys.readouterr().out
-        assert "FC1: all 38 parameters match" in out
+        assert "FC1: all 40 parameters match" in out
         assert "EKF2_EV_CTRL" in out  # essential rows are listed
         argv = ["--fc2", f"udpout:127.0.0.1:{bad.board.port}", "--timeout", "10"]
         assert cli_check.run(_check_args(argv)) == 1
