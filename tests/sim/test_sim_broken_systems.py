@@ -83,8 +83,10 @@ def test_the_feedforward_only_override_is_a_config_the_daemon_flies() -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="nothing in the paper flight's verdicts separates it from the good daemon yet. Measured 2026-12-17 under "
-    "room, seed 1, with the daemon holding FC2's yaw setpoint (ATTITUDE_TARGET): both fail only 'VTOL hover RMSE "
-    "y_m' (0.0683 good, 0.0694 feedforward only, paper 0.064), yaw RMSE (b) 0.0121 vs 0.0146 rad (paper 0.040), "
+    "room, seed 1, with the daemon holding FC2's yaw setpoint (ATTITUDE_TARGET) and PX4's default EKF2_EVP_NOISE "
+    "(then both failed only 'VTOL hover RMSE y_m', 0.0683 good, 0.0694 feedforward only; since 0.01 m the good "
+    "flight passes every verdict and the broken one fails none the good one passes): yaw RMSE (b) 0.0121 vs "
+    "0.0146 rad (paper 0.040), "
     "max yaw error 0.060 vs 0.070 rad (bound 0.5). Who carries yaw in hover (phase (b), mean |yaw torque|, N m): "
     "good: quads 0.0109 (FC2's command 0.0153), counterbalances 0.0164; feedforward only: quads 0.0057 (0.0101), "
     "counterbalances 0.0105 - so the paper's 'the quads only minor adjustments' is no bound either: the feedforward "
