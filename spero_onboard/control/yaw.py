@@ -6,13 +6,12 @@ The discrete form is exactly the one :mod:`spero_onboard.control.stability` chec
 integrals including the current error, the derivative as a backward difference of the rate error. The
 stick rate is also fed forward into the rate setpoint (no effect on the characteristic polynomial).
 
-The yaw target is the one FC2 holds: its yaw setpoint (ATTITUDE_TARGET) carried forward over the setpoint's
-age by FC2's own setpoint rate while the stick is out (that rate is also the one fed forward). FC2's MC yaw
-loop acts on the same yaw through the quads (the paper's assist), so two loops with integrators hold one
-vehicle's yaw: with two different targets (each integrating the stick with its own dead zone, scale and
-start) they would wind against each other, one loop pushing what the other holds back, until a limit.
-Without a fresh FC2 setpoint the target integrates the pilot's yaw-rate stick from where it was
-(PX4-style), kept within a leash of the measured yaw.
+The yaw target is the one FC2 holds: its yaw setpoint (ATTITUDE_TARGET) carried forward by the stick over
+the setpoint's age. FC2's MC yaw loop acts on the same yaw through the quads (the paper's assist), so two
+loops with integrators hold one vehicle's yaw: with two different targets (each integrating the stick with
+its own dead zone, scale and start) they would wind against each other, one loop pushing what the other
+holds back, until a limit. Without a fresh FC2 setpoint the target integrates the pilot's yaw-rate stick from
+where it was (PX4-style), kept within a leash of the measured yaw.
 """
 
 from __future__ import annotations
