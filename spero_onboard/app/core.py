@@ -11,8 +11,7 @@ Fixed order each tick (SPEC section 2, ARCHITECTURE "Lockstep"):
 3. ground commands;
 4. ModeInputs: RC mapping + ``arbitrate`` with the ground command, RC loss, rotor angle and wing flip from
    the mocap bodies, height / horizontal speed / yaw from the relay and LOCAL_POSITION_NED, yaw rate from
-   FC2 ATTITUDE, FC2's yaw setpoint from its ATTITUDE_TARGET, landed / vtol_state from EXTENDED_SYS_STATE,
-   preflight, geofence;
+   FC2 ATTITUDE, landed / vtol_state from EXTENDED_SYS_STATE, preflight, geofence;
 5. the flight-mode core's ``step``;
 6. outputs: DO_SET_ACTUATOR to FC1 when its values change (at most at ``actuator_hz``), at once on a state
    change, and unchanged every ``ACTUATOR_KEEPALIVE_S`` (PX4 latches the values: no timeout; the command
@@ -94,7 +93,6 @@ KILL_REPEAT_S = 0.2  # force-disarm on kill repeats this often until both boards
 VTOL_RETRY_S = 1.0
 GROUND_KILL_HOLD_S = 1.0  # a ground kill is held this long (the KILL state then needs arm off, command NULL)
 HORIZONTAL_SPEED_MAX_AGE_S = 0.3
-FC2_YAW_SP_MAX_AGE_S = 0.3  # FC2's ATTITUDE_TARGET (10 Hz in PX4's onboard mode) older than this: not held
 STATE_RETRY_S = 1.0  # a state file write that failed is tried again this often
 STORAGE_CHECK_S = 0.1  # how often the flight logs' write health is looked at
 ACTUATOR_KEEPALIVE_S = 1.0  # PX4 latches DO_SET_ACTUATOR values (no timeout): unchanged values are resent this often
@@ -634,9 +632,6 @@ class DaemonCore:
         yaw_rate = None
         if att is not None and (now_ns - att.t_ns) <= HORIZONTAL_SPEED_MAX_AGE_S * 1e9:
             yaw_rate = att.rate_frd_rad_s[2]
-        yaw_sp = t2.attitude_target
-        yaw_sp_age = yaw_sp.age_s(now_ns) if yaw_sp is not None else math.inf
-        yaw_sp_fresh = yaw_sp is not None and yaw_sp_age <= FC2_YAW_SP_MAX_AGE_S
         self.fence = check_geofence(pos, cfg.geofence)
         # said once per change of status (inside / outside / far outside), not every tick as the distance grows
         fence_key = (self.fence.inside, self.fence.far_outside, self.fence.kill, self.fence.known)
@@ -660,9 +655,6 @@ class DaemonCore:
             wing_flip_deg=flip,
             yaw_rad=yaw,
             yaw_rate_rad_s=yaw_rate,
-            fc2_yaw_sp_rad=yaw_sp.yaw_rad if yaw_sp is not None and yaw_sp_fresh else None,
-            fc2_yaw_sp_age_s=yaw_sp_age if yaw_sp_fresh else 0.0,
-            fc2_yaw_sp_rate_rad_s=yaw_sp.yaw_sp_rate_rad_s if yaw_sp is not None and yaw_sp_fresh else math.nan,
             height_m=height,
             horizontal_speed_m_s=hspeed,
             landed=bool(landed),  # unknown is airborne for every decision that could stop a rotor

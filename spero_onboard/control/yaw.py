@@ -4,14 +4,8 @@ configuration, with anti-windup (conditional integration and clamped integrators
 
 The discrete form is exactly the one :mod:`spero_onboard.control.stability` checks: backward-Euler
 integrals including the current error, the derivative as a backward difference of the rate error. The
-stick rate is also fed forward into the rate setpoint (no effect on the characteristic polynomial).
-
-The yaw target is the one FC2 holds: its yaw setpoint (ATTITUDE_TARGET) carried forward by the stick over
-the setpoint's age. FC2's MC yaw loop acts on the same yaw through the quads (the paper's assist), so two
-loops with integrators hold one vehicle's yaw: with two different targets (each integrating the stick with
-its own dead zone, scale and start) they would wind against each other, one loop pushing what the other
-holds back, until a limit. Without a fresh FC2 setpoint the target integrates the pilot's yaw-rate stick from
-where it was (PX4-style), kept within a leash of the measured yaw.
+yaw target integrates the pilot's yaw-rate stick (PX4-style), kept within a leash of the measured yaw;
+the stick rate is also fed forward into the rate setpoint (no effect on the characteristic polynomial).
 """
 
 from __future__ import annotations
@@ -84,13 +78,7 @@ class YawController:
         hi_n_m: float,
         feedforward_n_m: float,
         integrate: bool = True,
-        fc2_target_rad: float | None = None,
-        fc2_target_age_s: float = 0.0,
-        fc2_target_rate_rad_s: float = math.nan,
     ) -> YawCommand:
-        """``fc2_target_rad``: FC2's yaw setpoint, ``fc2_target_age_s`` old (None: none fresh), moving at
-        ``fc2_target_rate_rad_s`` (NaN: not known). While the stick is out of its dead band, that rate stands for
-        the stick's (FC2 maps the stick with its own dead zone and scale, MPC_HOLD_DZ and MPC_MAN_Y_MAX)."""
         cfg, g = self.cfg, self.gains
         ff = feedforward_n_m if cfg.yaw_feedforward else 0.0
         if yaw_rad is None or not math.isfinite(yaw_rad):
@@ -101,21 +89,13 @@ class YawController:
             rate = 0.0 if self._yaw_prev is None else _wrap(yaw_rad - self._yaw_prev) / dt_s
         self._yaw_prev = yaw_rad
         stick = max(-cfg.yaw_rate_max_rad_s, min(cfg.yaw_rate_max_rad_s, stick_rate_rad_s))
-        following = fc2_target_rad is not None and math.isfinite(fc2_target_rad)
-        if following and stick != 0.0 and math.isfinite(fc2_target_rate_rad_s):
-            stick = max(-cfg.yaw_rate_max_rad_s, min(cfg.yaw_rate_max_rad_s, fc2_target_rate_rad_s))
-        if following:
-            assert fc2_target_rad is not None
-            self.target_rad = _wrap(fc2_target_rad + stick * max(0.0, fc2_target_age_s))
-        else:
-            if self.target_rad is None:
-                self.target_rad = yaw_rad
-            self.target_rad = _wrap(self.target_rad + stick * dt_s)
+        if self.target_rad is None:
+            self.target_rad = yaw_rad
+        self.target_rad = _wrap(self.target_rad + stick * dt_s)
         e1 = _wrap(self.target_rad - yaw_rad)
         if abs(e1) > cfg.yaw_leash_rad:
             e1 = math.copysign(cfg.yaw_leash_rad, e1)
-            if not following:  # FC2's target is FC2's: only the error acted on is limited
-                self.target_rad = _wrap(yaw_rad + e1)
+            self.target_rad = _wrap(yaw_rad + e1)
         ilim = cfg.yaw_rate_integrator_limit
         # outer PI (candidate integral includes the current error)
         i1 = self.i_outer + g.outer.ki * dt_s * e1

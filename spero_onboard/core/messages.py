@@ -31,11 +31,6 @@ class ModeInputs:
     # vehicle state: yaw from mocap (NED), body yaw rate from FC2 ATTITUDE (FRD z), height above the floor
     yaw_rad: float | None = None
     yaw_rate_rad_s: float | None = None
-    # FC2's yaw setpoint (ATTITUDE_TARGET, NED) and its age: the yaw its MC loop holds with the quads, which
-    # the daemon's yaw loop holds too (modes/core.py); None when stale or never received
-    fc2_yaw_sp_rad: float | None = None
-    fc2_yaw_sp_age_s: float = 0.0
-    fc2_yaw_sp_rate_rad_s: float = NAN  # how fast that setpoint moves (the pilot's yaw rate as FC2 flies it)
     height_m: float | None = None
     horizontal_speed_m_s: float | None = None
     # FC2 EXTENDED_SYS_STATE

@@ -17,8 +17,6 @@ MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_LANDED_STATE_ON_GROUND = 1
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 RAW_RPM_MSG_ID = 339
-ATTITUDE_TARGET_NORM_TOL = 0.01  # |q|^2 within 1 +- this (PX4 sends float32 unit quaternions)
-ATTITUDE_TARGET_RATE_SPAN_MS = 500  # the setpoint's rate from two stamps at most this far apart (10 Hz stream)
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,22 +66,6 @@ class Attitude:
 
 
 @dataclass(frozen=True, slots=True)
-class AttitudeTarget:
-    """ATTITUDE_TARGET: the attitude FC2's controller holds (PX4's vehicle_attitude_setpoint, 10 Hz in onboard
-    mode). ``age_at_receipt_s``: how old the setpoint was when it arrived, on the board's clock (PX4 stamps
-    it with the setpoint's own time and re-sends an old one while nothing new is published)."""
-
-    yaw_rad: float  # ZYX yaw of q_d, NED
-    yaw_sp_rate_rad_s: float  # how fast the setpoint moves (from the previous one; NaN: not known)
-    time_boot_ms: int  # the setpoint's stamp
-    age_at_receipt_s: float
-    t_ns: int
-
-    def age_s(self, now_ns: int) -> float:
-        return self.age_at_receipt_s + (now_ns - self.t_ns) / 1e9
-
-
-@dataclass(frozen=True, slots=True)
 class Battery:
     voltage_v: float  # NaN when the board does not know
     remaining_pct: int  # -1 unknown
@@ -116,8 +98,6 @@ class FcTelemetry:
     ext_state: ExtendedSysState | None = None
     local_position: LocalPositionNed | None = None
     attitude: Attitude | None = None
-    attitude_target: AttitudeTarget | None = None
-    rejected_attitude_targets: int = 0  # ATTITUDE_TARGET with no usable attitude (non-finite or not unit q)
     battery: Battery | None = None
     rpm: dict[int, RpmSample] = field(default_factory=dict)  # RAW_RPM index -> latest
     params: dict[str, float] = field(default_factory=dict)  # PARAM_VALUE by name
@@ -185,8 +165,6 @@ class FcTelemetry:
                 now_ns,
             )
             self._boot(int(msg.time_boot_ms))
-        elif kind == "ATTITUDE_TARGET":
-            self._attitude_target(msg, now_ns)
         elif kind == "BATTERY_STATUS":
             cells = [int(v) for v in msg.voltages if int(v) != 65535]
             volts = sum(cells) / 1000.0 if cells else math.nan
@@ -214,27 +192,6 @@ class FcTelemetry:
             self.statustexts.append(text.rstrip("\x00"))
             del self.statustexts[:-32]
         return kind
-
-    def _attitude_target(self, msg: Any, now_ns: int) -> None:
-        """PX4 sends q = (0, 0, 0, 0) when no setpoint was ever published: rejected and counted, like any
-        attitude that is not a unit quaternion; the previous target is kept (its age says how old it is)."""
-        w, x, y, z = (float(v) for v in msg.q)
-        norm2 = w * w + x * x + y * y + z * z
-        if not (math.isfinite(norm2) and abs(norm2 - 1.0) <= ATTITUDE_TARGET_NORM_TOL):
-            self.rejected_attitude_targets += 1
-            return
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        stamp_ms = int(msg.time_boot_ms)
-        # before any other stamped message the board's clock is this one (no age known: 0)
-        age = 0.0 if self.time_boot_ms is None else max(0.0, (self.time_boot_ms - stamp_ms) / 1000.0)
-        prev = self.attitude_target
-        rate = math.nan
-        if prev is not None and 0 < stamp_ms - prev.time_boot_ms <= ATTITUDE_TARGET_RATE_SPAN_MS:
-            d = (yaw - prev.yaw_rad + math.pi) % (2.0 * math.pi) - math.pi
-            rate = d / ((stamp_ms - prev.time_boot_ms) / 1000.0)
-        elif prev is not None and stamp_ms == prev.time_boot_ms:
-            rate = prev.yaw_sp_rate_rad_s  # the same setpoint sent again
-        self.attitude_target = AttitudeTarget(yaw, rate, stamp_ms, age, now_ns)
 
     def _boot(self, time_boot_ms: int) -> None:
         if self.time_boot_ms is not None and time_boot_ms + 1000 < self.time_boot_ms:

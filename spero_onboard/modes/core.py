@@ -347,9 +347,6 @@ class FlightModeCore:
                 hi_n_m=m,
                 feedforward_n_m=p.rotor_drag_torque_n_m(w),
                 integrate=airborne,
-                fc2_target_rad=i.fc2_yaw_sp_rad,
-                fc2_target_age_s=i.fc2_yaw_sp_age_s,
-                fc2_target_rate_rad_s=i.fc2_yaw_sp_rate_rad_s,
             )
             rcmd = self.rotor.step(d.rotor, i.rotor_speed_rad_s, i.rotor_angle_rad, dt, ycmd.torque_n_m)
             thrusts = (0.0, 0.0)
@@ -368,9 +365,6 @@ class FlightModeCore:
                     hi_n_m=hi,
                     feedforward_n_m=p.d_yaw_n_m(w, rcmd.alpha_ref_rad_s2),
                     integrate=airborne,
-                    fc2_target_rad=i.fc2_yaw_sp_rad,
-                    fc2_target_age_s=i.fc2_yaw_sp_age_s,
-                    fc2_target_rate_rad_s=i.fc2_yaw_sp_rate_rad_s,
                 )
                 thrusts = yaw_to_thrusts(ycmd.torque_n_m, d.cb, p)
             elif d.cb == CbConfig.FORWARD and not d.cbs_stopped:

@@ -226,35 +226,3 @@ def test_a_failed_read_drops_the_port_and_tells_the_owner_without_raising() -> N
     assert s.counters.link_failures == 1
     s.heartbeat_hz = 1.0
     s.service(3_000_000_000, 0, 3)  # sends go nowhere, without an error
-
-
-def test_attitude_target_yaw_its_age_on_the_boards_clock_and_how_fast_it_moves() -> None:
-    s, port, board = session(system_id=2)
-
-    def target(stamp_ms: int, yaw: float, q: list[float] | None = None) -> object:
-        q = q or [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
-        return board.make(board.mav.attitude_target_encode(stamp_ms, 0, q, 0.0, 0.0, 0.0, 0.5))
-
-    port.inject(board.attitude(1000, 0.0), target(1000, 0.30))
-    s.poll(0)
-    t = s.telemetry.attitude_target
-    assert t is not None
-    assert t.yaw_rad == pytest.approx(0.30, abs=1e-6)
-    assert math.isnan(t.yaw_sp_rate_rad_s)  # one setpoint: no rate yet
-    assert t.age_s(50 * MS) == pytest.approx(0.05)
-    port.inject(board.attitude(1100, 0.0), target(1100, 0.35))
-    s.poll(100 * MS)
-    t = s.telemetry.attitude_target
-    assert t is not None
-    assert t.yaw_sp_rate_rad_s == pytest.approx(0.5, rel=1e-4)
-    # PX4 re-sends the last setpoint with its own (old) stamp when nothing new is published: it is that old
-    port.inject(board.attitude(1800, 0.0), target(1100, 0.35))
-    s.poll(800 * MS)
-    t = s.telemetry.attitude_target
-    assert t is not None
-    assert t.age_s(800 * MS) == pytest.approx(0.7)
-    # never published: q = 0; not a unit quaternion: rejected, counted, the last good one kept
-    port.inject(target(1900, 0.0, [0.0, 0.0, 0.0, 0.0]), target(1900, 0.0, [0.9, 0.0, 0.0, 0.0]))
-    s.poll(900 * MS)
-    assert s.telemetry.rejected_attitude_targets == 2
-    assert s.telemetry.attitude_target is t
