@@ -82,17 +82,14 @@ def test_the_feedforward_only_override_is_a_config_the_daemon_flies() -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="nothing in the paper flight's verdicts separates it from the good daemon yet. Measured 2026-12-17 under "
-    "room, seed 1, with the daemon holding FC2's yaw setpoint (ATTITUDE_TARGET) and PX4's default EKF2_EVP_NOISE "
-    "(then both failed only 'VTOL hover RMSE y_m', 0.0683 good, 0.0694 feedforward only; since 0.01 m the good "
-    "flight passes every verdict and the broken one fails none the good one passes): yaw RMSE (b) 0.0121 vs "
-    "0.0146 rad (paper 0.040), "
-    "max yaw error 0.060 vs 0.070 rad (bound 0.5). Who carries yaw in hover (phase (b), mean |yaw torque|, N m): "
-    "good: quads 0.0109 (FC2's command 0.0153), counterbalances 0.0164; feedforward only: quads 0.0057 (0.0101), "
-    "counterbalances 0.0105 - so the paper's 'the quads only minor adjustments' is no bound either: the feedforward "
-    "(exact in the sim) carries the drag, FC2's quads do the yaw inputs' accelerations (the counterbalances cannot "
-    "push below zero thrust) and FC2's yaw integrator keeps what it wound up meanwhile, since the daemon's stronger "
-    "integrator zeroes the shared error before it unwinds",
+    reason="nothing in the paper flight's verdicts separates it from the good daemon yet: FC2's quads hold yaw "
+    "through its MC yaw loop and the daemon's drag and d_yaw feedforward is exact in the sim, so the feedback has "
+    "little left to do. Measured 2026-12-17 under room, seed 1 (PX4's default EKF2_EVP_NOISE): both failed only "
+    "'VTOL hover RMSE y_m' (0.0683 good, 0.0694 feedforward only); hover, mean |yaw torque|: quads 0.013 / "
+    "counterbalances 0.0045 N m with the feedback, 0.0057 / 0.0105 without - the daemon's and FC2's yaw targets "
+    "integrate the stick with different dead zones and scales and drift 0.3 rad apart after a yaw input. Holding "
+    "FC2's yaw setpoint (ATTITUDE_TARGET) instead removed that, but made the fc1-link-loss scenario lose yaw "
+    "control (2.36 rad) when the rotor re-accelerated from a latched reverse brake, so it is not in the tree",
 )
 def test_the_daemons_yaw_feedback_removed_fails_the_paper_flight(good_paper_flight: dict[str, Any]) -> None:
     broken = _report("bidirectional", daemon_overrides=_feedforward_only())
