@@ -47,6 +47,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+from sim.px4.mc_control import quat_mul
 from spero_onboard.core.params import GRAVITY_M_S2
 
 if TYPE_CHECKING:
@@ -187,17 +188,6 @@ def _rotvec_quat(ax: float, ay: float, az: float) -> Quat:
     return (1.0 - n2 / 8.0, k * ax, k * ay, k * az)
 
 
-def _qmul(a: Quat, b: Quat) -> Quat:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
 def _qnorm(q: Quat) -> Quat:
     w, x, y, z = q
     n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
@@ -270,8 +260,8 @@ class _Output:
 
     def rotate(self, dq: Quat) -> None:
         """A core attitude reset (nav-frame ``dq`` on the left) applied to the history and the newest state."""
-        self.q = _qnorm(_qmul(dq, self.q))
-        self.hist = deque((_qnorm(_qmul(dq, q)), v, p) for q, v, p in self.hist)
+        self.q = _qnorm(quat_mul(dq, self.q))
+        self.hist = deque((_qnorm(quat_mul(dq, q)), v, p) for q, v, p in self.hist)
 
 
 class EkfStandIn:
@@ -752,7 +742,7 @@ class EkfStandIn:
         r, p, _ = quat_to_euler(self._q)
         q_new = euler_to_quat(r, p, s.yaw)
         w, x, y, z = self._q
-        dq = _qnorm(_qmul(q_new, (w, -x, -y, -z)))
+        dq = _qnorm(quat_mul(q_new, (w, -x, -y, -z)))
         self._q = q_new
         self._yw[0] = s.yaw_var
         self._yw[1] = 0.0
@@ -803,7 +793,7 @@ class EkfStandIn:
         phi[0] = phi[1] = phi[2] = bias[0] = bias[1] = bias[2] = 0.0
         w, x, y, z = self._q
         if pn or pe or pd:
-            self._q = _qnorm(_qmul(_rotvec_quat(pn, pe, pd), (w, x, y, z)))
+            self._q = _qnorm(quat_mul(_rotvec_quat(pn, pe, pd), (w, x, y, z)))
         if bn or be or bd:
             xx, yy, zz = x * x, y * y, z * z
             b = self._bg
@@ -866,7 +856,7 @@ class EkfStandIn:
         out = self._out
         w, x, y, z = self._q
         # q_err = conj(q_core) * q_out
-        qw, qx, qy, qz = _qmul((w, -x, -y, -z), q_d)
+        qw, qx, qy, qz = quat_mul((w, -x, -y, -z), q_d)
         sc = -2.0 if qw >= 0.0 else 2.0
         delay = max(self._t_latest - self._t_delayed, self._dt_avg)
         gain = 0.5 * self._dt_avg / delay
