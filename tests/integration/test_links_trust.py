@@ -136,7 +136,6 @@ def test_a_forged_kill_off_stream_from_another_sender_does_not_hide_the_kill() -
             board.sendto(_frame(2, 1, _rc(KILL_ON)), daemon_addr)
             for _ in range(5):  # the forger outpaces the board and always speaks last
                 forger.sendto(_frame(2, 1, _rc(KILL_OFF)), daemon_addr)
-            time.sleep(0.002)
             deadline = time.monotonic() + 2.0
             heard = 6 * (len(kills) + 1)  # the board's frame and the forger's five: read or dropped
             while s.telemetry.messages + p.counters().get("foreign_sender", 0) < heard and time.monotonic() < deadline:
