@@ -19,10 +19,12 @@ from spero_onboard.control.config import ControlConfig
 from spero_onboard.core.params import VehicleParams
 from spero_onboard.core.ranges import Range, check_ranges
 from spero_onboard.core.states import Command
+from spero_onboard.errors import ConfigError
 from spero_onboard.ground.config import GroundConfig
 from spero_onboard.mocap.config import MocapConfig
 from spero_onboard.modes.config import ModesConfig
 from spero_onboard.px4.config import Px4Config
+from spero_onboard.px4.params import load_params
 
 _URL_PREFIXES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/", "COM")
 
@@ -130,9 +132,11 @@ class RcConfig:
     mode_high_above_us: int = 1700  # above: the high position; between: the middle position
     mode_positions: tuple[Command, Command, Command] = (Command.NULL, Command.VTOL, Command.FORWARD_FLIGHT)
     yaw_center_us: int = 1500
-    yaw_deadband_us: int = 20
+    # the same stick as FC2's yaw setpoint (SPEC section 5): PX4's stick dead zone 0.1 of the half range
+    yaw_deadband_us: int = 50
     yaw_span_us: int = 500  # centre to full deflection
-    yaw_rate_max_rad_s: float = 1.57  # full stick (+ = the rotor's spin direction, body +z)
+    # full stick (+ = the rotor's spin direction, body +z): FC2's MPC_MAN_Y_MAX (90 deg/s), checked at start
+    yaw_rate_max_rad_s: float = 1.5708
     yaw_reversed: bool = False
     valid_min_us: int = 800  # pulses outside [valid_min_us, valid_max_us] (or 0 / 65535: unused) = invalid
     valid_max_us: int = 2200
@@ -362,6 +366,7 @@ class Config:
                 f"at daemon.rpm_hz {self.daemon.rpm_hz:g} ({2.0 * rpm_period_s:g} s): the rotor speed would read as "
                 "stale; raise it or raise daemon.rpm_hz"
             )
+        problems.extend(_yaw_stick_matches_fc2(self))
         p = self.physics
         try:
             drag_decel = p.rotor_drag_torque_n_m(self.control.hover_speed_rad_s) / p.i_rotor_z_kg_m2
@@ -377,3 +382,36 @@ class Config:
 
     def replace(self, **changes: object) -> Config:
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+
+#: how closely the daemon's full-stick yaw rate must equal FC2's MPC_MAN_Y_MAX (rad/s)
+YAW_STICK_MATCH_TOL_RAD_S = 1e-3
+
+
+def _yaw_stick_matches_fc2(cfg: Config) -> list[str]:
+    """The daemon's yaw target and FC2's yaw setpoint integrate the same stick (SPEC section 5): with different
+    full-stick rates they drift apart after every yaw input and the two yaw loops fight (the counterbalances
+    saturate while the quads hold FC2's heading). FC2's rate is its parameter file's MPC_MAN_Y_MAX, which the
+    preflight checks on the board; an unreadable file is named by the preflight, not here."""
+    try:
+        specs = load_params(cfg.px4.param_file(2))
+    except ConfigError:
+        return []
+    fc2 = {spec.name: spec.value for spec in specs}
+    problems: list[str] = []
+    if "MPC_MAN_Y_MAX" in fc2 and math.isfinite(cfg.rc.yaw_rate_max_rad_s):
+        want = math.radians(fc2["MPC_MAN_Y_MAX"])
+        if abs(cfg.rc.yaw_rate_max_rad_s - want) > YAW_STICK_MATCH_TOL_RAD_S:
+            problems.append(
+                f"rc.yaw_rate_max_rad_s: {cfg.rc.yaw_rate_max_rad_s:g} rad/s, but FC2's parameter file sets "
+                f"MPC_MAN_Y_MAX {fc2['MPC_MAN_Y_MAX']:g} deg/s ({want:.4f} rad/s): the daemon's yaw target and FC2's "
+                f"would integrate the stick differently and fight; set rc.yaw_rate_max_rad_s = {want:.4f} or change "
+                "MPC_MAN_Y_MAX in the file and on the board"
+            )
+    if cfg.control.yaw_rate_max_rad_s < cfg.rc.yaw_rate_max_rad_s - YAW_STICK_MATCH_TOL_RAD_S:
+        problems.append(
+            f"control.yaw_rate_max_rad_s: {cfg.control.yaw_rate_max_rad_s:g} rad/s clamps the stick below its full "
+            f"deflection (rc.yaw_rate_max_rad_s {cfg.rc.yaw_rate_max_rad_s:g}): the yaw target would lag FC2's; "
+            f"raise it to at least {cfg.rc.yaw_rate_max_rad_s:g}"
+        )
+    return problems

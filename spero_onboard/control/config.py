@@ -34,7 +34,7 @@ class ControlConfig:
     # --- yaw ---------------------------------------------------------------------------------------
     yaw_gains: str = "default"  # preset "default" | "paper" ...
     yaw_gains_explicit: tuple[float, ...] = ()  # ... or (kp1, ki1, kp2, ki2, kd2): overrides the preset
-    yaw_rate_max_rad_s: float = 1.0  # clamp of the pilot's yaw-rate stick
+    yaw_rate_max_rad_s: float = 1.6  # clamp of the pilot's yaw-rate stick (at or above rc.yaw_rate_max_rad_s)
     yaw_leash_rad: float = 0.5  # the integrated yaw target stays within this of the measured yaw (PX4-like)
     yaw_rate_integrator_limit: float = 1.0  # anti-windup clamp of each integrator (in output units)
     yaw_modulation_max_n_m: float = 0.1  # yaw torque by rotor-speed modulation (DECELERATION_PREPARATION)

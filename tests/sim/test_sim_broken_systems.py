@@ -82,14 +82,15 @@ def test_the_feedforward_only_override_is_a_config_the_daemon_flies() -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="nothing in the paper flight's verdicts separates it from the good daemon yet: FC2's quads hold yaw "
-    "through its MC yaw loop and the daemon's drag and d_yaw feedforward is exact in the sim, so the feedback has "
-    "little left to do. Measured 2026-12-17 under room, seed 1 (PX4's default EKF2_EVP_NOISE): both failed only "
-    "'VTOL hover RMSE y_m' (0.0683 good, 0.0694 feedforward only); hover, mean |yaw torque|: quads 0.013 / "
-    "counterbalances 0.0045 N m with the feedback, 0.0057 / 0.0105 without - the daemon's and FC2's yaw targets "
-    "integrate the stick with different dead zones and scales and drift 0.3 rad apart after a yaw input. Holding "
-    "FC2's yaw setpoint (ATTITUDE_TARGET) instead removed that, but made the fc1-link-loss scenario lose yaw "
-    "control (2.36 rad) when the rotor re-accelerated from a latched reverse brake, so it is not in the tree",
+    reason="nothing in the paper flight's verdicts separates it from the good daemon yet: FC2's quads hold yaw through "
+    "its MC yaw loop (its yaw-rate integrator, MC_YAWRATE_I 0.1, takes up a steady yaw torque faster than the "
+    "daemon's), and the rotor's drag reaction at hover (0.011 N m) is a small fraction of the quads' yaw "
+    "authority (0.016 m per N of thrust), so the daemon's feedback has little left to do. Measured 2026-12-17 "
+    "under room, seed 1, with the daemon's yaw stick matched to FC2's MPC_MAN_Y_MAX: both pass every verdict; "
+    "hover yaw RMSE 0.0090 good / 0.0088 feedforward only, max |yaw error| 0.043 / 0.043 rad; hover mean |yaw "
+    "moment| FC2 commands from the quads 0.0058 / 0.0080, counterbalances 0.0067 / 0.0105 N m. A bound between "
+    "those would be tuned to the result, not read from the paper (its quads make 'minor adjustments', "
+    "unquantified)",
 )
 def test_the_daemons_yaw_feedback_removed_fails_the_paper_flight(good_paper_flight: dict[str, Any]) -> None:
     broken = _report("bidirectional", daemon_overrides=_feedforward_only())

@@ -11,10 +11,11 @@ from typing import Literal
 
 import pytest
 
-from spero_onboard.config import load_config, parse_config
+from spero_onboard.config import load_config, parse_config, parse_config_all
 from spero_onboard.config.loader import parse_into
 from spero_onboard.core.states import Command
 from spero_onboard.errors import ConfigError
+from spero_onboard.px4.params import default_param_file
 from tests.pki import rig_examples
 
 pytestmark = pytest.mark.unit
@@ -304,3 +305,28 @@ def test_partial_sub_table_keeps_the_fields_default_instance() -> None:
     out = parse_into(_Modes, {"spin_up": {"timeout_s": 8}}, "modes", problems)
     assert problems == []
     assert out == _Modes(_Timing(0.5, 8.0), _Timing(0.2, 10.0))  # min_s 0.5 from the field's default, not 0.2
+
+
+def _all_problems(text: str) -> list[str]:
+    return parse_config_all(tomllib.loads(text), "m")[1]
+
+
+def test_the_yaw_stick_must_match_fc2s_parameter_file(tmp_path: Path) -> None:
+    """The daemon's yaw target and FC2's yaw setpoint integrate the same stick: a full-stick rate other than FC2's
+    MPC_MAN_Y_MAX (from the parameter file the preflight checks on the board) is refused, naming the key and the
+    fix; so is a clamp below the full stick."""
+    assert not _all_problems(MINIMAL)  # the defaults match the shipped file
+    problems = _all_problems(MINIMAL + "\n[rc]\nyaw_rate_max_rad_s = 1.0\n")
+    named = [p for p in problems if p.startswith("m: rc.yaw_rate_max_rad_s: 1 rad/s") and "MPC_MAN_Y_MAX 90" in p]
+    assert named, problems
+    assert any("set rc.yaw_rate_max_rad_s = 1.5708" in p for p in problems), problems
+    faster = default_param_file(2).read_text().replace("MPC_MAN_Y_MAX\t90.0", "MPC_MAN_Y_MAX\t57.2958")
+    params = tmp_path / "fc2.params"
+    params.write_text(faster)
+    both = (
+        MINIMAL
+        + f'\n[px4]\nfc2_params = "{params}"\n[rc]\nyaw_rate_max_rad_s = 1.0\n[control]\nyaw_rate_max_rad_s = 1.0\n'
+    )
+    assert not _all_problems(both)  # a file and a config that agree
+    clamp = _all_problems(MINIMAL + "\n[control]\nyaw_rate_max_rad_s = 1.0\n")
+    assert any(p.startswith("m: control.yaw_rate_max_rad_s: 1 rad/s clamps the stick") for p in clamp), clamp

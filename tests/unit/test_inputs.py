@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from spero_onboard.app.inputs import RcMapper, mode_position, yaw_rate_from_stick
@@ -113,3 +115,17 @@ def test_a_transmitter_without_the_thrust_slider_still_flies() -> None:
         out = RcMapper(CFG).map(msg, 0)
         assert out.valid, out.reason
         assert out.forward_thrust == 0.0
+
+
+def test_the_yaw_stick_gives_the_daemon_and_fc2_the_same_rate() -> None:
+    """SPEC section 5: the daemon's yaw target integrates the stick as PX4 does. The emulated FC2 (sim/px4) maps
+    the shipped parameter file's MPC_MAN_Y_MAX and its stick dead zone; the daemon's defaults must give the same
+    rate at every pulse, or the two yaw targets drift apart after each yaw input and the loops fight."""
+    from sim.px4.mc_control import McGains
+    from sim.px4.params import ParamStore, default_params_path, load_params_file
+
+    g = McGains.from_params(ParamStore(load_params_file(default_params_path("fc2"))))
+    for pulse in range(1000, 2001, 5):
+        v = (pulse - 1500) / 500.0
+        v = 0.0 if abs(v) < g.hold_dz else math.copysign((abs(v) - g.hold_dz) / (1.0 - g.hold_dz), v)
+        assert yaw_rate_from_stick(pulse, CFG) == pytest.approx(v * g.man_yaw_max_rad_s, abs=2e-4), pulse
