@@ -237,6 +237,13 @@ class Supervisor:
         self._restart_at = t + self.unit.restart_s
         self.events.append((t, f"exited ({_status(status)}): restart in {self.unit.restart_s:g} s (Restart=always)"))
 
+    def steady_until(self, t: float) -> bool:
+        """Whether systemd leaves the unit alone through ``t``: running, and no watchdog timeout by then (pure; the
+        notifications still to come only postpone it). The runner hands the daemon an arrival early only then."""
+        if self.state is not UnitState.RUNNING:
+            return False
+        return self._watchdog_deadline is None or t < self._watchdog_deadline
+
     def due(self, t: float) -> str | None:
         """What systemd does now: "kill-watchdog", "kill-start-timeout", "start", or None."""
         if self.state is UnitState.RUNNING and self._watchdog_deadline is not None and t >= self._watchdog_deadline:

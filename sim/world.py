@@ -6,7 +6,11 @@ datagram for time t, then the tick ``SPTK(t)``; on ``SPDN(t)`` it collects the d
 order (FC1, FC2). Mocap goes through a ``sim.mocap_link.MocapLink`` (the profile's: WiFi in ``room``, arrival at
 capture time in ``ideal``) and each arrival is delivered at its own time between two ticks: the datagrams,
 then the mark ``SPAT(t_arrival)``; on ``SPAK`` the runner collects the ODOMETRY the daemon relayed, and the
-boards handle it at that arrival time (one more synchronisation per distinct arrival time).
+boards handle it at that arrival time (one more synchronisation per distinct arrival time). The first arrival
+after a tick, when the runner already knows it as it sends that tick (WiFi latency: the frame left the Vicon PC
+before), goes right after ``SPTK`` as ``SPAE``: the daemon handles it after the tick, while the runner steps,
+and its answer ``SPAC`` counts the ODOMETRY it relayed, which the boards collect with the tick's frames and
+stamp with the arrival time (``_send_early_arrival``): the same flight, one round trip fewer per tick.
 
 Pipelined (the default, ``command_delay_ticks=1``): while the daemon computes tick t the
 runner records the row for t, has the boards handle tick t - dt's commands, steps the plant to t + dt
@@ -59,6 +63,7 @@ from sim.scenarios import FaultSpec, Scenario
 from sim.supervisor import UNIT_FILE, RestartBudget, Supervisor, UnitState, read_unit
 from sim.vicon import ViconEmulator, ViconEmulatorConfig, measured_pose_ned
 from spero_onboard import __version__
+from spero_onboard.app.lockstep import parse_counted_ack
 from spero_onboard.config import Config, config_hash, load_config
 from spero_onboard.control.config import ControlConfig
 from spero_onboard.control.stability_cache import CachedStabilityCheck
@@ -70,6 +75,9 @@ TICK = b"SPTK"
 DONE = b"SPDN"
 ARRIVAL = b"SPAT"
 ACK = b"SPAK"
+EARLY_ARRIVAL = b"SPAE"  # an arrival mark sent right after the tick before it (spero_onboard/app/lockstep.py)
+COUNTED_ACK = b"SPAC"
+EARLY_MARGIN_S = 1e-9  # an early arrival is strictly before the next tick (one at the tick goes the usual way)
 PLANT_HZ = 500
 SPIN_S = 0.005  # lockstep: poll for SPDN this long before blocking (the runner has its own core)
 FLIP_RANGE_DEG = 190.0
@@ -313,6 +321,7 @@ class World:
         board_params: Mapping[int, Mapping[str, float]] | None = None,
         transmitter: RcMap | None = None,
         pin_cpus: bool = True,
+        early_arrivals: bool = True,
     ) -> None:
         """``profile``: the world flown (sim/profiles.py; the mocap link is the profile's unless ``mocap_link``
         is given). ``outage``: while no daemon answers, "paced" runs simulated time at real-time pace (SPEC
@@ -321,7 +330,9 @@ class World:
         ``daemon_overrides``: ``{section: {key: value}}`` over the daemon's config (broken systems in tests);
         ``board_params``: parameter overrides per board system id; ``transmitter``: the pilot's channel map
         (default: the daemon's own ``[rc]``). ``pin_cpus``: in lockstep on >= 2 cores, give the daemon a core of
-        its own and poll for its answers (off when several flights share the machine: a campaign)."""
+        its own and poll for its answers (off when several flights share the machine: a campaign).
+        ``early_arrivals``: send the first mocap arrival after a tick with that tick (``SPAE``, see the module's
+        docstring); off, every arrival has its own round trip before its tick (the same flight, slower)."""
         if command_delay_ticks not in (0, 1):
             raise ValueError(f"command_delay_ticks is 0 or 1, got {command_delay_ticks}")
         if outage not in ("paced", "charged"):
@@ -425,6 +436,11 @@ class World:
         self._resume_at: float | None = None  # outage="charged": when the restarted daemon's budget is spent
         self._spin = False  # set when the runner and the daemon have a core each (lockstep, >= 2 cores)
         self._mark_seq = 0  # SPAT sequence numbers
+        self._held_arrivals: list[tuple[float, bytes]] = []  # taken from the link early, delivered the usual way
+        self._answer = b""  # the last answer _wait_answer matched
+        self.early_arrivals = early_arrivals
+        self.early_sent = 0  # arrivals sent as SPAE
+        self.early_split_errors = 0  # SPAC counts that did not match the boards' sockets (never expected)
 
     # ------------------------------------------------------------------ the loop
     def run(self, progress: IO[str] | FlightProgress | None = None) -> SimRecord:
@@ -534,6 +550,16 @@ class World:
                 self._send_tick(t_ns, k)
             else:
                 self._discard_sensors(t)
+            early = None
+            if (
+                self.early_arrivals
+                and ticking
+                and not first_after_restart
+                and k < n_ticks
+                and not pacing
+                and self._steady(t + dt)
+            ):
+                early = self._send_early_arrival(t + dt)
             # while the daemon computes tick k: the row for t, then (pipelined) the step to t + dt
             if not recorded:
                 self._record(t)
@@ -556,7 +582,9 @@ class World:
                     # here, after the boards handled what it sent before it went silent
                     why = "no answer within 1 s (wall)" if self.outage == "paced" else "no answer"
                     self._mark_down(t, f"daemon silent ({why})")
-                if answered or self.outage == "paced":
+                if early is not None and answered:
+                    self._collect_early(t, *early)
+                elif answered or self.outage == "paced":
                     self.fc1.collect()
                     self.fc2.collect()
             self._apply_daemon_faults(t + dt)  # between two ticks, so a kill never lands mid-tick
@@ -581,6 +609,51 @@ class World:
         self._record(t)
         self.fc1.preparse()
         self.fc2.preparse()
+
+    def _steady(self, t_next: float) -> bool:
+        """Nothing but the daemon's own answers can change before ``t_next``: in control, no daemon fault due and
+        systemd leaving the unit alone, so an arrival handed to the daemon early meets the daemon it would meet."""
+        if self._outage_since is not None or self._down or self.realtime:
+            return False
+        events = self._daemon_fault_events
+        if events and events[0][0] <= t_next + 1e-9:
+            return False
+        return self.supervisor.steady_until(t_next)
+
+    def _send_early_arrival(self, t_next: float) -> tuple[float, int] | None:
+        """After ``SPTK``: the first mocap arrival before ``t_next`` that the link already holds, sent with
+        ``SPAE`` (the daemon handles it once the tick is answered); the later ones before ``t_next`` are kept
+        for the usual delivery. Returns (arrival time, mark seq), or None when there is none."""
+        arrivals = self.mocap_link.arrivals_until(t_next - EARLY_MARGIN_S)
+        if not arrivals:
+            return None
+        t_a = arrivals[0][0]
+        sock, addr = self.vicon_sock, self.vicon_addr
+        i, n = 0, len(arrivals)
+        while i < n and arrivals[i][0] == t_a:
+            sock.sendto(arrivals[i][1], addr)
+            i += 1
+        self._held_arrivals = arrivals[i:]
+        self._mark_seq += 1
+        self.tick_sock.sendto(EARLY_ARRIVAL + struct.pack("<QI", round(t_a * 1e9), self._mark_seq), self.tick_addr)
+        self.early_sent += 1
+        return t_a, self._mark_seq
+
+    def _collect_early(self, t: float, t_a: float, seq: int) -> None:
+        """After SPDN: wait for the early arrival's SPAC, then collect the tick's frames and the arrival's ODOMETRY
+        (the last of each board's datagrams, as many as SPAC counts), stamped with the arrival time."""
+        counted = parse_counted_ack(self._answer) if self._wait_answer(COUNTED_ACK, seq, 1.0) else None
+        if counted is None:
+            self.fc1.collect()
+            self.fc2.collect()
+            self._mark_down(t, "daemon silent (no answer to a mocap arrival within 1 s, wall)")
+            return
+        n1, n2 = counted[2]
+        ok1 = self.fc1.collect_split(t_a, n1)
+        ok2 = self.fc2.collect_split(t_a, n2)
+        if not (ok1 and ok2):
+            self.early_split_errors += 1
+            self.record.events.append((t, "sim", f"lockstep: SPAC counts {n1}/{n2} do not match the boards' sockets"))
 
     def _mark_down(self, t: float, why: str) -> None:
         """No daemon in control from ``t``: charged, nothing more goes to it; paced, real-time pacing starts."""
@@ -615,6 +688,7 @@ class World:
     def _discard_sensors(self, t: float) -> None:
         """No daemon to receive them: the mocap arriving by ``t`` and the boards' telemetry are lost."""
         self.mocap_link.arrivals_until(t)
+        self._held_arrivals = []
         self.fc1.discard_queued()
         self.fc2.discard_queued()
 
@@ -624,6 +698,9 @@ class World:
         stamped with that arrival time. ``meanwhile`` runs while the daemon handles the first arrival. Returns
         whether it ran, and whether an SPAK never came (the daemon is lost: the caller marks it down)."""
         arrivals = self.mocap_link.arrivals_until(t)
+        if self._held_arrivals:
+            arrivals = self._held_arrivals + arrivals
+            self._held_arrivals = []
         ran = lost = False
         sock, addr = self.vicon_sock, self.vicon_addr
         i, n = 0, len(arrivals)
@@ -748,6 +825,7 @@ class World:
                 if len(data) >= 16 and data[:4] == magic:
                     _t_ns, got = struct.unpack_from("<QI", data, 4)
                     if got >= seq:
+                        self._answer = data
                         return True
         while True:
             remaining = deadline - time.monotonic()
@@ -763,6 +841,7 @@ class World:
             if len(data) >= 16 and data[:4] == magic:
                 _t_ns, got = struct.unpack_from("<QI", data, 4)
                 if got >= seq:
+                    self._answer = data
                     return True
 
     def _apply_faults(self, t: float) -> None:

@@ -131,6 +131,12 @@ _FAST_TX = FastSend(mavlink.MAVLink(None))
 _UNPARSED: Any = object()  # Px4Board.handle_collected: an inbox entry ``preparse`` did not decode
 
 
+def _is_odometry(data: bytes) -> bool:
+    """One MAVLink 2 frame of ODOMETRY (id 331), as the daemon's relay sends it (unsigned or signed)."""
+    msg_id = int.from_bytes(data[7:10], "little")
+    return len(data) >= 10 and data[0] == 0xFD and msg_id == mavlink.MAVLINK_MSG_ID_ODOMETRY
+
+
 def fast_parse_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
     """The messages of one datagram, exactly as a fresh pymavlink parser's ``parse_buffer`` returns them,
     when the datagram is nothing but whole, unsigned MAVLink 2 frames of known messages with good CRCs;
@@ -461,6 +467,23 @@ class Px4Board:
                 raise
             inbox.append((arrival_s, data, addr))
             n += 1
+
+    def collect_split(self, arrival_s: float, last_n: int) -> bool:
+        """``collect()``, then the last ``last_n`` datagrams collected (and not yet handled) re-stamped as
+        arriving at ``arrival_s``: after the daemon's SPAC, its tick's frames come first and the ODOMETRY it
+        relayed for the mocap arrival last (sim/world.py, the early arrival). False, and nothing re-stamped, when
+        those are not all ODOMETRY (the counts and the socket disagree: the caller says so)."""
+        self.collect()
+        if last_n <= 0:
+            return last_n == 0
+        inbox = self._inbox
+        if last_n > len(inbox):
+            return False
+        tail = inbox[len(inbox) - last_n :]
+        if not all(_is_odometry(entry[1]) for entry in tail):
+            return False
+        inbox[len(inbox) - last_n :] = [(arrival_s, data, addr) for _a, data, addr in tail]
+        return True
 
     def preparse(self) -> None:
         """Decode the collected datagrams ahead of ``handle_collected`` (the fast codec's part only: a pure

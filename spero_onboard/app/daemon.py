@@ -314,6 +314,7 @@ class Daemon:
         logs = self.recorder if isinstance(self.recorder, DeferredLogs) else None
         if logs is not None:
             logs.deferred = True
+        sent = (0, 0)
         try:
             while True:
                 got = await port.next_tick(LOCKSTEP_POLL_S)
@@ -324,20 +325,32 @@ class Daemon:
                 req, addr = got
                 if req.t_ns < clock.monotonic_ns():
                     port.backwards += 1
-                elif req.arrival:  # SPAT: the mocap datagrams the sim just sent arrive now
+                elif req.arrival:  # SPAT (SPAE): the mocap datagrams the sim just sent arrive now
                     clock.set_ns(req.t_ns)
+                    tx0 = self._fc_tx() if req.counted else (0, 0)
                     self._mocap_readable()
+                    if req.counted:  # SPAC says what it sent, so the sim tells it from the tick's frames
+                        tx1 = self._fc_tx()
+                        sent = (tx1[0] - tx0[0], tx1[1] - tx0[1])
                 else:
                     clock.set_ns(req.t_ns)
                     self._one_tick(req.t_ns)
-                port.done(req, addr)
-                if logs is not None and not req.arrival:  # after SPAK the sim sends the tick at once: write then
+                port.done(req, addr, sent)
+                sent = (0, 0)
+                # the logs wait for a moment the sim does not wait for: not after SPAK (the tick follows at once),
+                # not while the sim's SPAE waits behind SPDN (it is answered first)
+                if logs is not None and (req.counted or not (req.arrival or port.pending())):
                     logs.write_deferred()
                 if self._should_stop():
                     return
         finally:
             if logs is not None:
                 logs.deferred = False  # writes anything still queued
+
+    def _fc_tx(self) -> tuple[int, int]:
+        """The datagrams FC1's and FC2's links have sent so far (the sim's SPAC counts)."""
+        core = self.core
+        return int(core.fc1.port.counters().get("tx", 0)), int(core.fc2.port.counters().get("tx", 0))
 
     def _one_tick(self, now_ns: int) -> None:
         core = self.core

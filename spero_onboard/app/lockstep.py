@@ -8,6 +8,13 @@ daemon's mocap socket, then ``b"SPAT" + struct.pack("<QI", t_arrival_ns, seq)``;
 to ``t_arrival_ns``, handles the waiting mocap datagrams exactly as its real-time reader does (one bounded
 read, ``Daemon._mocap_readable``), and replies ``b"SPAK" + struct.pack("<QI", t_arrival_ns, seq)``: the
 ODOMETRY it sent meanwhile is then in the boards' sockets, and the sim hands it to them at that time.
+
+An arrival the sim already knows when it sends a tick (the next one before the next tick) it may send at once
+after that ``SPTK``, marked ``b"SPAE" + struct.pack("<QI", t_arrival_ns, seq)``: the daemon handles it as an
+``SPAT`` once the tick is answered, and replies ``b"SPAC" + struct.pack("<QIII", t_arrival_ns, seq, n_fc1,
+n_fc2)``, with the datagrams each FC link sent while handling it. The sim then collects the tick's frames and the
+arrival's together and tells them apart by those counts (the arrival's come last), so the arrival costs no round
+trip of its own: the daemon handles it while the sim steps (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -24,7 +31,10 @@ TICK_MAGIC = b"SPTK"
 DONE_MAGIC = b"SPDN"
 ARRIVAL_MAGIC = b"SPAT"  # mocap arrival mark
 ACK_MAGIC = b"SPAK"  # its answer
+EARLY_ARRIVAL_MAGIC = b"SPAE"  # an arrival mark sent right after the tick it follows
+COUNTED_ACK_MAGIC = b"SPAC"  # its answer, with the datagrams each FC link sent for it
 _BODY = struct.Struct("<QI")
+_COUNTS = struct.Struct("<II")
 DATAGRAM_LEN = len(TICK_MAGIC) + _BODY.size
 YIELD_EVERY = 8  # ticks between two explicit yields to the event loop
 SPIN_S = 0.002  # on a core of its own, poll this long for the next tick before waiting on the event loop
@@ -32,11 +42,12 @@ SPIN_S = 0.002  # on a core of its own, poll this long for the next tick before 
 
 @dataclass(frozen=True, slots=True)
 class TickRequest:
-    """A tick (``SPTK``), or with ``arrival`` a mocap arrival mark (``SPAT``)."""
+    """A tick (``SPTK``), or with ``arrival`` a mocap arrival mark (``SPAT``; with ``counted`` too: ``SPAE``)."""
 
     t_ns: int
     seq: int
     arrival: bool = False
+    counted: bool = False
 
 
 def parse_tick(data: bytes) -> TickRequest | None:
@@ -44,10 +55,11 @@ def parse_tick(data: bytes) -> TickRequest | None:
     if len(data) != DATAGRAM_LEN:
         return None
     magic = data[: len(TICK_MAGIC)]
-    if magic not in (TICK_MAGIC, ARRIVAL_MAGIC):
+    if magic not in (TICK_MAGIC, ARRIVAL_MAGIC, EARLY_ARRIVAL_MAGIC):
         return None
     t_ns, seq = _BODY.unpack_from(data, len(TICK_MAGIC))
-    return TickRequest(t_ns, seq, magic == ARRIVAL_MAGIC)
+    early = magic == EARLY_ARRIVAL_MAGIC
+    return TickRequest(t_ns, seq, early or magic == ARRIVAL_MAGIC, early)
 
 
 def encode_tick(t_ns: int, seq: int) -> bytes:
@@ -64,6 +76,24 @@ def encode_arrival(t_ns: int, seq: int) -> bytes:
 
 def encode_ack(t_ns: int, seq: int) -> bytes:
     return ACK_MAGIC + _BODY.pack(t_ns, seq)
+
+
+def encode_early_arrival(t_ns: int, seq: int) -> bytes:
+    return EARLY_ARRIVAL_MAGIC + _BODY.pack(t_ns, seq)
+
+
+def encode_counted_ack(t_ns: int, seq: int, sent: tuple[int, int]) -> bytes:
+    """``SPAC``: ``sent`` = the datagrams FC1's and FC2's links sent while the arrival was handled."""
+    return COUNTED_ACK_MAGIC + _BODY.pack(t_ns, seq) + _COUNTS.pack(sent[0] & 0xFFFFFFFF, sent[1] & 0xFFFFFFFF)
+
+
+def parse_counted_ack(data: bytes) -> tuple[int, int, tuple[int, int]] | None:
+    """``(t_ns, seq, (n_fc1, n_fc2))`` of an ``SPAC``, None for anything else."""
+    if len(data) != DATAGRAM_LEN + _COUNTS.size or data[: len(COUNTED_ACK_MAGIC)] != COUNTED_ACK_MAGIC:
+        return None
+    t_ns, seq = _BODY.unpack_from(data, len(COUNTED_ACK_MAGIC))
+    n1, n2 = _COUNTS.unpack_from(data, DATAGRAM_LEN)
+    return t_ns, seq, (n1, n2)
 
 
 class LockstepPort:
@@ -169,10 +199,24 @@ class LockstepPort:
             self._waiter = None
         return True
 
-    def done(self, req: TickRequest, addr: tuple[str, int]) -> None:
-        answer = encode_ack if req.arrival else encode_done
+    def pending(self) -> bool:
+        """Whether a datagram already waits (the sim's next request: the daemon's logs can wait for it)."""
         try:
-            self.sock.sendto(answer(req.t_ns, req.seq), addr)
+            self.sock.recv(1, socket.MSG_PEEK)
+        except (BlockingIOError, InterruptedError):
+            return False
+        except OSError:
+            return True  # an error to read: next_tick sees it
+        return True
+
+    def done(self, req: TickRequest, addr: tuple[str, int], sent: tuple[int, int] = (0, 0)) -> None:
+        """Answer ``req``: SPDN, SPAK, or for an ``SPAE`` an SPAC with ``sent`` (datagrams per FC link)."""
+        if req.counted:
+            answer = encode_counted_ack(req.t_ns, req.seq, sent)
+        else:
+            answer = (encode_ack if req.arrival else encode_done)(req.t_ns, req.seq)
+        try:
+            self.sock.sendto(answer, addr)
         except OSError:
             self.bad_datagrams += 1
         self._done_at = time.monotonic()

@@ -72,3 +72,40 @@ def test_each_frame_is_relayed_and_handled_at_its_own_arrival_time(tmp_path: Pat
     assert link["delivered"] == link["sent"] - 1  # all but the last frame's, due after the flight's end
     _, again = _fly(tmp_path / "b")
     assert again == seen  # deterministic for a seed
+
+
+def test_an_arrival_sent_with_the_tick_before_it_flies_the_same_flight_as_its_own_round_trip(tmp_path: Path) -> None:
+    """The early arrival (``SPAE``/``SPAC``, sim/world.py) is a fast path of the usual ``SPAT``/``SPAK`` round trip:
+    under ``room`` (WiFi latency, jitter, bursts, loss) the same seed flies bit for bit the same flight with it and
+    without it, the boards handle every ODOMETRY at the same arrival time, and the daemon's counts always split
+    the boards' sockets cleanly."""
+    scenario = dataclasses.replace(SCENARIOS["hover"](), duration_s=4.0, faults=())
+    runs = []
+    for early in (True, False):
+        world = World(
+            scenario, seed=7, work_dir=tmp_path / str(early), lift_feedforward=True, profile="room",
+            early_arrivals=early,
+        )  # fmt: skip
+        seen: list[tuple[float, int]] = []
+        for board in (world.fc1, world.fc2):
+            handle: Any = board._on_odometry
+
+            def on_odometry(
+                msg: Any, now_s: float, handle: Any = handle, sysid: int = board.system_id, seen: list[Any] = seen
+            ) -> None:
+                seen.append((now_s, sysid))
+                handle(msg, now_s)
+
+            setattr(board, "_on_odometry", on_odometry)  # noqa: B010 (mypy: a method assigned on the instance)
+        rec = world.run(None)
+        runs.append((world, rec, seen))
+    (fast, fast_rec, fast_seen), (slow, slow_rec, slow_seen) = runs
+    assert fast.early_sent > 100  # most arrivals went with the tick before them
+    assert slow.early_sent == 0
+    assert fast.early_split_errors == 0
+    assert len(fast_seen) > 200
+    assert fast_seen == slow_seen
+    assert any(round(t * 1000) % 10 for t, _ in fast_seen)  # off the tick grid: stamped with the arrival time
+    assert fast_rec.rows == slow_rec.rows
+    assert [e for e in fast_rec.events if "config" not in e[2]] == [e for e in slow_rec.events if "config" not in e[2]]
+    assert fast.mocap_link.counters() == slow.mocap_link.counters()

@@ -10,7 +10,15 @@ import struct
 
 import pytest
 
-from spero_onboard.app.lockstep import LockstepPort, encode_arrival, encode_tick
+from spero_onboard.app.lockstep import (
+    LockstepPort,
+    encode_arrival,
+    encode_counted_ack,
+    encode_early_arrival,
+    encode_tick,
+    parse_counted_ack,
+    parse_tick,
+)
 from spero_onboard.app.telemetry import LINK_KEYS, link_values, named_values
 from spero_onboard.core.messages import ActuatorSetpoint, Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, VtolMode
@@ -131,6 +139,51 @@ def test_an_arrival_mark_is_read_as_such_and_answered_spak() -> None:
     finally:
         sim.close()
         port.close()
+
+
+def test_an_early_arrival_mark_is_answered_spac_with_the_counts_and_waits_behind_its_tick() -> None:
+    """``SPAE`` (the arrival the sim sends right after the tick before it): read as an arrival, answered ``SPAC``
+    with the datagrams per FC link; ``pending`` sees it waiting while the tick is handled (the daemon's logs wait)."""
+    port_no = free_udp_port()
+    port = LockstepPort("127.0.0.1", port_no)
+    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sim.bind(("127.0.0.1", 0))
+    sim.settimeout(2.0)
+    try:
+        assert not port.pending()
+        sim.sendto(encode_tick(10_000_000, 4), ("127.0.0.1", port_no))
+        sim.sendto(encode_early_arrival(14_000_000, 9), ("127.0.0.1", port_no))
+
+        async def go() -> None:
+            got = await port.next_tick(2.0)
+            assert got is not None
+            tick, addr = got
+            assert (tick.arrival, tick.counted) == (False, False)
+            assert port.pending()  # the SPAE waits behind the tick, unread
+            port.done(tick, addr, (5, 6))  # counts belong to SPAC only
+            got = await port.next_tick(2.0)
+            assert got is not None
+            req, addr = got
+            assert (req.t_ns, req.seq, req.arrival, req.counted) == (14_000_000, 9, True, True)
+            assert not port.pending()
+            port.done(req, addr, (2, 1))
+
+        asyncio.run(go())
+        assert sim.recv(64) == b"SPDN" + struct.pack("<QI", 10_000_000, 4)
+        answer = sim.recv(64)
+        assert answer == b"SPAC" + struct.pack("<QIII", 14_000_000, 9, 2, 1)
+        assert parse_counted_ack(answer) == (14_000_000, 9, (2, 1))
+    finally:
+        sim.close()
+        port.close()
+
+
+def test_the_counted_answer_is_never_read_as_a_request_and_parses_only_itself() -> None:
+    spac = encode_counted_ack(1, 2, (3, 4))
+    assert parse_tick(spac) is None
+    assert parse_counted_ack(spac[:-1]) is None
+    assert parse_counted_ack(b"SPAK" + spac[4:]) is None
+    assert parse_counted_ack(encode_early_arrival(1, 2)) is None
 
 
 def test_lockstep_port_waits_on_the_loop_for_a_tick_sent_later_and_times_out_without_one() -> None:

@@ -348,3 +348,29 @@ def test_the_boards_send_the_same_bytes_with_and_without_the_fast_codec(monkeypa
     assert _session(True, monkeypatch, preparse=True) == fast  # decoded ahead or at handling: the same
     ids = {f[7] | f[8] << 8 for f in fast[0] + fast[1]}
     assert {30, 32, 77, 111, 339} <= ids  # ATTITUDE, LOCAL_POSITION_NED, COMMAND_ACK, TIMESYNC, RAW_RPM
+
+
+def test_collect_split_stamps_only_the_trailing_odometry_the_daemon_counted() -> None:
+    """After the daemon's SPAC the board's socket holds the tick's frames, then the arrival's ODOMETRY: the last
+    ``n`` datagrams get the arrival time; counts that would take anything but ODOMETRY change nothing."""
+    daemon = _mav(1, 191)
+    nan21 = [float("nan")] * 21
+    odo = bytes(
+        mavlink.MAVLink_odometry_message(
+            10_000, 1, 12, 1.0, 2.0, -0.8, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, nan21, nan21, 0, 2, 100
+        ).pack(daemon)
+    )
+    held_odo = odo  # the tick's own (held) ODOMETRY looks the same: only the count tells them apart
+    hb = bytes(mavlink.MAVLink_heartbeat_message(18, 8, 0, 5, 4, 3).pack(daemon))
+    addr = ("127.0.0.1", 5000)
+    for board in _boards():
+        board._inbox = [(None, held_odo, addr), (None, hb, addr), (None, odo, addr), (None, odo, addr)]
+        assert board.collect_split(0.014, 2)
+        assert [e[0] for e in board._inbox] == [None, None, 0.014, 0.014]
+        board._inbox = [(None, held_odo, addr), (None, hb, addr), (None, odo, addr)]
+        before = list(board._inbox)
+        assert not board.collect_split(0.014, 2)  # would take the heartbeat
+        assert not board.collect_split(0.014, 4)  # more than collected
+        assert board._inbox == before
+        assert board.collect_split(0.014, 0)
+        assert board._inbox == before
