@@ -120,7 +120,8 @@ def _live(sc: Scenario, seed: int, keep: Path | None) -> tuple[Collected, str, i
             collected, digest, loop_hz = pickle.load(f)
         return collected, digest, loop_hz
     with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
-        live = RecordingWorld(sc, seed=seed, work_dir=Path(tmp), lift_feedforward=True)
+        # the usual SPAT round trip for every arrival: a replay has no daemon to count an early arrival's ODOMETRY
+        live = RecordingWorld(sc, seed=seed, work_dir=Path(tmp), lift_feedforward=True, early_arrivals=False)
         live_rec = live.run(None)
     out = (live.collected, _rows_hash(live_rec), live.loop_hz)
     if saved is not None:
@@ -138,7 +139,7 @@ def run(name: str, repeats: int, seed: int, keep: Path | None = None, cprofile: 
     same = True
     for _ in range(repeats):
         with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
-            w = ReplayWorld(sc, seed=seed, work_dir=Path(tmp), lift_feedforward=True)
+            w = ReplayWorld(sc, seed=seed, work_dir=Path(tmp), lift_feedforward=True, early_arrivals=False)
             c0 = time.process_time()
             wall = w.replay(collected)
             cpu = time.process_time() - c0
@@ -149,7 +150,7 @@ def run(name: str, repeats: int, seed: int, keep: Path | None = None, cprofile: 
         best_wall, best_cpu = min(best_wall, wall), min(best_cpu, cpu)
     if cprofile is not None:
         with tempfile.TemporaryDirectory(prefix="spero-bench-") as tmp:
-            w = ReplayWorld(sc, seed=seed, work_dir=Path(tmp), lift_feedforward=True)
+            w = ReplayWorld(sc, seed=seed, work_dir=Path(tmp), lift_feedforward=True, early_arrivals=False)
             prof = cProfile.Profile()
             prof.runcall(w.replay, collected)
             w.close()
