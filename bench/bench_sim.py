@@ -1,6 +1,7 @@
 """Lockstep speed of `spero-onboard sim`: the whole runner (plant, emulated boards, Vicon) against the daemon
 as its own process, one UDP tick ping-pong per 10 ms tick and one per mocap arrival (SPAT/SPAK; the ideal link:
-one per tick) (docs/ARCHITECTURE.md, "Lockstep").
+one per tick), but for the first arrival after a tick that the link already holds, which goes with that tick
+(SPAE/SPAC: the room link's usual case) (docs/ARCHITECTURE.md, "Lockstep").
 
 Prints, per scenario: simulated seconds, wall seconds of the tick loop (the daemon's start-up excluded),
 the real-time factor, and the per-tick cost of each side:
@@ -13,8 +14,9 @@ the real-time factor, and the per-tick cost of each side:
   tick inside that window, so the round trip is the longer of the two sides plus the hops; with
   ``--command-delay-ticks 0`` (sequential) it is the daemon's tick plus the two datagram hops (the runner
   records its row meanwhile);
-- wait: the runner's wall time per tick spent waiting for SPDN after its own work, and for SPAK (the mocap
-  arrival's round trip, during which the runner records its row).
+- wait: the runner's wall time per tick spent waiting for SPDN after its own work, for SPAK (the mocap
+  arrival's round trip, during which the runner records its row) and for SPAC (an early arrival's answer,
+  after SPDN).
 
 Run: ``.venv/bin/python bench/bench_sim.py`` (hover and a 60 s slice of bidirectional), or
 ``--scenario hover``; ``--repeats N`` keeps the best run; ``--profile room|ideal`` (default room, what
@@ -75,6 +77,7 @@ class TimedWorld(World):
     daemon_cpu_s = 0.0
     sim_cpu_s = 0.0
     ticks = 0
+    spak_waits = 0  # arrivals with a round trip of their own (SPAT/SPAK)
 
     def _send_tick(self, t_ns: int, seq: int) -> None:
         super()._send_tick(t_ns, seq)
@@ -92,7 +95,8 @@ class TimedWorld(World):
     def _wait_answer(self, magic: bytes, seq: int, timeout_s: float) -> bool:
         if magic == b"SPDN":
             return super()._wait_answer(magic, seq, timeout_s)
-        t0 = time.perf_counter()  # SPAK: the mocap arrival's round trip, counted as waiting
+        self.spak_waits += magic == b"SPAK"
+        t0 = time.perf_counter()  # SPAK (SPAC): the mocap arrival's answer, counted as waiting
         try:
             return super()._wait_answer(magic, seq, timeout_s)
         finally:
@@ -155,6 +159,8 @@ def run_once(name: str, seed: int, delay: int = 1, profile: str = "room", whole:
         "rtt_ms": world.rtt_s / n * 1e3,
         "daemon_ms": world.daemon_cpu_s / n * 1e3,
         "restarts": float(rec.daemon_restarts),
+        "spat_per_tick": world.spak_waits / n,
+        "spae_per_tick": world.early_sent / n,
     }
 
 
@@ -198,6 +204,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['sim_cpu_ms']:6.3f} {r['rtt_ms']:15.3f} {r['daemon_ms']:6.3f} {r['wait_ms']:13.3f}"
             + (f"  ({int(r['restarts'])} daemon restarts!)" if r["restarts"] else "")
             + (f"  whole run {r['total_wall_s']:.2f} s: {r['whole_rtf']:.1f}x" if args.whole else "")
+            + f"  arrivals per tick: {r['spat_per_tick']:.2f} SPAT, {r['spae_per_tick']:.2f} SPAE"
         )
         sys.stdout.flush()
     return 0
