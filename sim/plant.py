@@ -23,7 +23,7 @@ from spero_onboard.core.params import GRAVITY_M_S2, PAPER, VehicleParams
 
 _State = tuple[float, float, float, float, float, float, float, float, float, float, float, float, float, float, float]
 _TWO_PI = 2.0 * math.pi
-DISTURB_EVERY = 5  # the rig's slow disturbances (battery, turbulence) update every 5 steps: 10 ms at 500 Hz
+DISTURB_PERIOD_S = 0.01  # the rig's slow disturbances (battery, turbulence, mismatch) update every 10 ms
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 
 
@@ -212,7 +212,8 @@ class Plant:
         self.supply_fraction = 1.0  # the battery's voltage over its full-charge value
         self._xf = (0.0, 0.0, 0.0)  # the disturbances' force (NED, N) and moment (body FRD, N m), held per step
         self._xm = (0.0, 0.0, 0.0)
-        self._dsteps = 0  # steps since the reset (the slow disturbances update every DISTURB_EVERY of them)
+        self._dsteps = 0  # steps since the reset
+        self._dsince = 0.0  # time since the slow disturbances' last update (every DISTURB_PERIOD_S)
         self._dscale = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
         self._last_normal_n = 0.0
         self._diag: tuple[float, ...] = ()
@@ -250,6 +251,26 @@ class Plant:
 
     # ------------------------------------------------------------------------------------------------
     # stepping
+
+    def advance(self, inputs: PlantInputs, dt_s: float) -> int:
+        """Integrate over ``dt_s`` with ``inputs`` held: equal RK4 steps of at most ``cfg.step_contact_s`` while
+        the gear is near a surface (the stiff contact), else of at most ``cfg.step_air_s``. Returns the steps."""
+        cfg = self.cfg
+        near = self.clearance_m() < cfg.contact_margin_m + 2.0 * max(0.0, self._s[5]) * dt_s
+        n = max(1, math.ceil(dt_s / (cfg.step_contact_s if near else cfg.step_air_s) - 1e-9))
+        h = dt_s / n
+        step = self.step
+        for _ in range(n):
+            step(inputs, h)
+        return n
+
+    def clearance_m(self) -> float:
+        """Height of the gear's contact point above the surface under it (the table within its radius, else the
+        floor); negative in contact. The same surfaces as the contact in ``_deriv``."""
+        px, py, pz = self._s[0], self._s[1], self._s[2]
+        zc = pz + self.cfg.cg_height_m
+        over_table = px * px + py * py <= self._table_r2 and zc < self._table_z_near
+        return (self._table_z if over_table else 0.0) - zc
 
     def step(self, inputs: PlantInputs, dt_s: float) -> None:
         if not dt_s > 0.0:
@@ -334,11 +355,13 @@ class Plant:
         tau_cmd, tl, tr, c0, c1, c2, c3, tilt_l, tilt_r, rail, flip = tg
         qmax = p.quad_max_thrust_n
         q = self._quad
-        if self._disturbed:  # battery sag and motor mismatch scale the targets (factors updated every 5 steps)
+        if self._disturbed:  # battery sag and motor mismatch scale the targets (factors updated every 10 ms)
             n = self._dsteps
             self._dsteps = n + 1
-            if n % DISTURB_EVERY == 0:
-                self._disturb_slow(dt * (DISTURB_EVERY if n else 1), qmax)
+            if n == 0 or self._dsince >= DISTURB_PERIOD_S - 1e-9:
+                self._disturb_slow(dt if n == 0 else self._dsince, qmax)
+                self._dsince = 0.0
+            self._dsince += dt
             ks = self._dscale
             self._tau_motor = a * self._tau_motor + b * tau_cmd * ks[0]
             self._cb_thrust_l = a * self._cb_thrust_l + b * tl * ks[1]
@@ -381,7 +404,7 @@ class Plant:
                 tb[i] = ta * tb[i] + sig * g(0.0, 1.0)
 
     def _disturb_slow(self, dt: float, qmax: float) -> None:
-        """The rig's slow disturbances, every DISTURB_EVERY steps (``dt``: the time since the last update):
+        """The rig's slow disturbances, every DISTURB_PERIOD_S (``dt``: the time since the last update):
         battery sag (the load's integral) into the motors' scale factors, and the room's turbulence (a
         first-order Dryden-type filter per axis; its time constant is seconds, 10 ms updates resolve it)."""
         cfg = self.cfg

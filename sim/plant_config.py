@@ -31,6 +31,13 @@ class PlantConfig:
     table_height_m: float = 0.75  # table top above the floor; NED origin is on the floor under its centre
     table_radius_m: float = 1.0  # the table's footprint: support at table height within this radius
     cg_height_m: float = 0.10  # CG above the landing gear's contact point (assumption)
+    # --- integration: RK4 steps of at most these (the stiff ground contact sets the first) -----------
+    step_contact_s: float = 0.002  # while the gear is within contact_margin_m of a surface: 500 Hz
+    step_air_s: float = 0.005  # clear of every surface: 200 Hz (nothing stiff in the air: motor lag 40 ms,
+    # the rotor's once-per-revolution ripple 0.4 rad per step at 80 rad/s)
+    # the contact steps start this far above a surface, plus twice the descent over the interval, so that no
+    # interval integrated with air steps ends in contact
+    contact_margin_m: float = 0.15
     # --- ground contact: stiff damped spring, regularised Coulomb friction -----------------------
     contact_stiffness_n_m: float = 3.0e4  # sqrt(k/m) ~ 105 rad/s: 0.21 rad per 2 ms step, RK4-stable
     contact_damping_n_s_m: float = 600.0  # about critical
@@ -172,6 +179,13 @@ class PlantConfig:
             raise ValueError(f"PlantConfig.table_height_m must be >= 0, got {self.table_height_m!r}")
         if not self.latch_release_deg < self.latch_engage_deg - self.latch_engage_tol_deg:
             raise ValueError("PlantConfig.latch_release_deg must lie below the latch engage window")
+        if not 0.0 < self.step_contact_s <= self.step_air_s <= 0.05:
+            raise ValueError(
+                f"PlantConfig: need 0 < step_contact_s <= step_air_s <= 0.05 s, got {self.step_contact_s!r}, "
+                f"{self.step_air_s!r}"
+            )
+        if not (self.contact_margin_m >= 0.0 and math.isfinite(self.contact_margin_m)):
+            raise ValueError(f"PlantConfig.contact_margin_m must be >= 0 and finite, got {self.contact_margin_m!r}")
 
 
 # --- the boards' IMU (sim/px4/imu.py) ---------------------------------------------------------------------

@@ -10,9 +10,10 @@ boards handle it at that arrival time (one more synchronisation per distinct arr
 
 Pipelined (the default, ``command_delay_ticks=1``): while the daemon computes tick t the
 runner records the row for t, has the boards handle tick t - dt's commands, steps the plant to t + dt
-(zero-order hold, 500 Hz RK4 sub-steps) and builds the sensors of t + dt, so a command computed at t acts
-over [t + dt, t + 2 dt]: the one tick of delay the sampled-stability check assumes. Sequential
-(``command_delay_ticks=0``): the runner waits for tick t's commands before it steps; they act over
+(zero-order hold; RK4 steps of 2 ms near a surface, 5 ms in the air: ``Plant.advance``) and builds the
+sensors of t + dt, so a command computed at t acts over [t + dt, t + 2 dt]: the one tick of delay the
+sampled-stability check assumes. Sequential (``command_delay_ticks=0``): the runner waits for tick t's
+commands before it steps; they act over
 [t, t + dt]. The Vicon emulator's latency (0 frames by default) adds to either.
 
 When the daemon does not answer within ``answer_timeout_s`` of wall time (crashed, hung, restarting),
@@ -70,7 +71,6 @@ TICK = b"SPTK"
 DONE = b"SPDN"
 ARRIVAL = b"SPAT"
 ACK = b"SPAK"
-PLANT_HZ = 500
 SPIN_S = 0.005  # lockstep: poll for SPDN this long before blocking (the runner has its own core)
 FLIP_RANGE_DEG = 190.0
 # outage="charged": how long (wall) a live daemon may take to answer a tick before the runner treats it as hung;
@@ -367,7 +367,6 @@ class World:
         )
         self.loop_hz = self.config.control.loop_hz
         self.dt_s = 1.0 / self.loop_hz
-        self.substeps = max(1, round(PLANT_HZ * self.dt_s))
         real = self.realisation
         self.plant = Plant(self.config.physics, real.plant, seed=seed)
         vicon_cfg = real.vicon_config(ViconEmulatorConfig(rotor_name="SPERO_rotor", wing_name="SPERO_wing"))
@@ -685,10 +684,7 @@ class World:
         (queue, not send) the sensors of ``t``. The boards' outputs change only when they handle commands
         or step, so they are read once."""
         inputs = merge_inputs(self.fc1.outputs(), self.fc2.outputs(), self._flip_target_deg)
-        sub_dt = self.dt_s / self.substeps
-        step = self.plant.step
-        for _ in range(self.substeps):
-            step(inputs, sub_dt)
+        self.plant.advance(inputs, self.dt_s)
         self._apply_faults(t)
         self._build_sensors(t)
 

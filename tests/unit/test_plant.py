@@ -7,6 +7,7 @@ plant's own helpers, so a wrong coefficient or sign in the plant fails a test.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import pytest
 
@@ -469,3 +470,76 @@ def test_bad_config_is_refused_by_name() -> None:
         Plant(cfg=PlantConfig(table_radius_m=0.0))
     with pytest.raises(ValueError, match="dt_s"):
         Plant().step(PlantInputs(), 0.0)
+
+
+def test_advance_takes_air_steps_clear_of_surfaces_and_contact_steps_near_them() -> None:
+    cfg = PlantConfig()
+    u = PlantInputs(quad_throttle=quads(HOVER))
+    assert airborne().advance(u, 0.01) == math.ceil(0.01 / cfg.step_air_s - 1e-9)  # 20 m up: 5 ms steps
+    resting = Plant()  # on the table
+    assert resting.clearance_m() <= 0.0
+    assert resting.advance(u, 0.01) == round(0.01 / cfg.step_contact_s)
+    near = Plant()
+    near.reset_pose((0.0, 0.0, -PlantConfig().table_height_m - cfg.cg_height_m - 0.1))  # gear 0.1 m above the table
+    assert 0.09 < near.clearance_m() < 0.11
+    assert near.advance(u, 0.01) == 5
+    # falling fast from higher up: the margin grows with the descent over the interval
+    falling = Plant()
+    falling.reset_pose((0.0, 0.0, -PlantConfig().table_height_m - cfg.cg_height_m - 0.3), vel_ned_m_s=(0.0, 0.0, 10.0))
+    assert falling.advance(u, 0.01) == 5
+    over_floor = Plant()
+    over_floor.reset_pose((3.0, 0.0, -cfg.cg_height_m - 1.0))  # beside the table, 1 m above the floor
+    assert over_floor.clearance_m() == pytest.approx(1.0)
+
+
+def _room_flight(step_s: float, seconds: float) -> Plant:
+    """The room's disturbances (seed 1), 200 m up, the rotor at 80 rad/s and the quads near hover, open loop;
+    stepped ``step_s`` within 10 ms intervals as the runner does."""
+    from sim.profiles import profile_named
+
+    plant = Plant(PAPER, profile_named("room").realise(1).plant, seed=1)
+    plant.reset_pose((0.0, 0.0, -200.0), rotor_speed_rad_s=80.0)
+    u = PlantInputs(rotor_esc=0.05, quad_throttle=(HOVER * 0.9, HOVER * 0.95, HOVER * 0.9, HOVER * 0.95))
+    n = round(0.01 / step_s)
+    for _ in range(round(seconds / 0.01)):
+        for _ in range(n):
+            plant.step(u, step_s)
+    return plant
+
+
+def test_the_slow_disturbances_update_every_10_ms_of_plant_time_whatever_the_step() -> None:
+    from sim.profiles import profile_named
+
+    for step_s in (0.002, 0.005, 0.01 / 3.0):
+        plant = Plant(PAPER, profile_named("room").realise(1).plant, seed=1)
+        plant.reset_pose((0.0, 0.0, -200.0), rotor_speed_rad_s=80.0)
+        seen: list[float] = []
+        slow = plant._disturb_slow
+
+        def spy(dt: float, qmax: float, slow: Callable[[float, float], None] = slow, seen: list[float] = seen) -> None:
+            seen.append(dt)
+            slow(dt, qmax)
+
+        plant._disturb_slow = spy  # type: ignore[method-assign]
+        u = PlantInputs(quad_throttle=quads(HOVER))
+        for _ in range(100):
+            if step_s == 0.005:
+                plant.advance(u, 0.01)  # 200 m up: the air step
+            else:
+                for _ in range(round(0.01 / step_s)):
+                    plant.step(u, step_s)
+        assert len(seen) == 100, step_s  # the first update at the first step, then one per 10 ms
+        assert seen[1:] == pytest.approx([0.01] * 99, rel=1e-9), step_s
+
+
+def test_air_steps_err_in_proportion_to_the_step_against_a_fine_integration() -> None:
+    """The air step (5 ms) and the contact step (2 ms) against 0.5 ms steps over 1 s of a disturbed open-loop
+    flight. The actuators' lags advance once per step ahead of the RK4 stages (the plant's splitting), so the
+    error is first order in the step: the 5 ms step errs about 2.5 times as much as the 2 ms one did, a few
+    centimetres in 1 s open loop, which the closed loop corrects (about 1.5 ms more of actuator lag)."""
+    ref = _room_flight(0.0005, 1.0).truth()
+    moved = math.dist(ref.pos_ned_m, (0.0, 0.0, -200.0))
+    assert moved > 1.0  # a flight that went somewhere (the throttles do not balance)
+    err = {h: math.dist(_room_flight(h, 1.0).truth().pos_ned_m, ref.pos_ned_m) for h in (0.002, 0.005)}
+    assert err[0.005] < 0.02 * moved
+    assert err[0.002] < err[0.005] < 3.5 * err[0.002]
