@@ -14,9 +14,10 @@ stamp with the arrival time (``_send_early_arrival``): the same flight, one roun
 
 Pipelined (the default, ``command_delay_ticks=1``): while the daemon computes tick t the
 runner records the row for t, has the boards handle tick t - dt's commands, steps the plant to t + dt
-(zero-order hold, 500 Hz RK4 sub-steps) and builds the sensors of t + dt, so a command computed at t acts
-over [t + dt, t + 2 dt]: the one tick of delay the sampled-stability check assumes. Sequential
-(``command_delay_ticks=0``): the runner waits for tick t's commands before it steps; they act over
+(zero-order hold; RK4 steps of 2 ms near a surface, 5 ms in the air: ``Plant.advance``) and builds the
+sensors of t + dt, so a command computed at t acts over [t + dt, t + 2 dt]: the one tick of delay the
+sampled-stability check assumes. Sequential (``command_delay_ticks=0``): the runner waits for tick t's
+commands before it steps; they act over
 [t, t + dt]. The Vicon emulator's latency (0 frames by default) adds to either.
 
 When the daemon does not answer within ``answer_timeout_s`` of wall time (crashed, hung, restarting),
@@ -78,7 +79,6 @@ ACK = b"SPAK"
 EARLY_ARRIVAL = b"SPAE"  # an arrival mark sent right after the tick before it (spero_onboard/app/lockstep.py)
 COUNTED_ACK = b"SPAC"
 EARLY_MARGIN_S = 1e-9  # an early arrival is strictly before the next tick (one at the tick goes the usual way)
-PLANT_HZ = 500
 SPIN_S = 0.005  # lockstep: poll for SPDN this long before blocking (the runner has its own core)
 FLIP_RANGE_DEG = 190.0
 # outage="charged": how long (wall) a live daemon may take to answer a tick before the runner treats it as hung;
@@ -378,7 +378,6 @@ class World:
         )
         self.loop_hz = self.config.control.loop_hz
         self.dt_s = 1.0 / self.loop_hz
-        self.substeps = max(1, round(PLANT_HZ * self.dt_s))
         real = self.realisation
         self.plant = Plant(self.config.physics, real.plant, seed=seed)
         vicon_cfg = real.vicon_config(ViconEmulatorConfig(rotor_name="SPERO_rotor", wing_name="SPERO_wing"))
@@ -762,10 +761,7 @@ class World:
         (queue, not send) the sensors of ``t``. The boards' outputs change only when they handle commands
         or step, so they are read once."""
         inputs = merge_inputs(self.fc1.outputs(), self.fc2.outputs(), self._flip_target_deg)
-        sub_dt = self.dt_s / self.substeps
-        step = self.plant.step
-        for _ in range(self.substeps):
-            step(inputs, sub_dt)
+        self.plant.advance(inputs, self.dt_s)
         self._apply_faults(t)
         self._build_sensors(t)
 
