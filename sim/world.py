@@ -20,10 +20,12 @@ sampled-stability check assumes. Sequential (``command_delay_ticks=0``): the run
 commands before it steps; they act over
 [t, t + dt]. The Vicon emulator's latency (0 frames by default) adds to either.
 
-When the daemon does not answer within ``answer_timeout_s`` of wall time (crashed, hung, restarting),
-simulated time goes on at real-time pace until the daemon's first actuator command after it answers
-again (SPEC section 6), so a restart costs what it would cost in the air. A hung daemon is killed and
-restarted after the unit's ``WatchdogSec``, as systemd would.
+When the daemon is down (its process exited, or the sim stopped it: the daemon-crash and daemon-hang faults,
+a crash of its own), simulated time goes on at real-time pace until the daemon's first actuator command
+after it answers again (SPEC section 6), so a restart costs what it would cost in the air. A hung daemon is
+killed and restarted after the unit's ``WatchdogSec``, as systemd would. A live daemon that is only slow (a
+loaded machine that does not schedule it) is waited for, up to ``CHARGED_ANSWER_TIMEOUT_S`` of wall time: how
+busy the machine is never decides a flight.
 """
 
 from __future__ import annotations
@@ -84,6 +86,7 @@ FLIP_RANGE_DEG = 190.0
 # outage="charged": how long (wall) a live daemon may take to answer a tick before the runner treats it as hung;
 # only a guard against a stuck run, never what decides the flight (a daemon the sim hung is known at once)
 CHARGED_ANSWER_TIMEOUT_S = 30.0
+LIVE_WAIT_SLICE_S = 0.2  # a live daemon's answer is awaited in slices of this (wall), its process checked between
 Outage = Literal["paced", "charged"]
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 DAEMON_FAULTS = frozenset({"daemon-crash", "daemon-hang"})
@@ -576,11 +579,10 @@ class World:
                 elif self.outage == "charged" and not self.realtime:
                     answered = self._wait_done_charged(k)
                 else:
-                    answered = self._wait_done(k, 0.0 if pacing or mocap_lost else 1.0)
+                    answered = self._wait_done(k, 0.0) if pacing or mocap_lost else self._wait_live(DONE, k)
                 if (mocap_lost or not answered) and self._outage_since is None and not self.realtime:
                     # here, after the boards handled what it sent before it went silent
-                    why = "no answer within 1 s (wall)" if self.outage == "paced" else "no answer"
-                    self._mark_down(t, f"daemon silent ({why})")
+                    self._mark_down(t, f"daemon silent ({self._why_silent()})")
                 if early is not None and answered:
                     self._collect_early(t, *early)
                 elif answered or self.outage == "paced":
@@ -641,11 +643,11 @@ class World:
     def _collect_early(self, t: float, t_a: float, seq: int) -> None:
         """After SPDN: wait for the early arrival's SPAC, then collect the tick's frames and the arrival's ODOMETRY
         (the last of each board's datagrams, as many as SPAC counts), stamped with the arrival time."""
-        counted = parse_counted_ack(self._answer) if self._wait_answer(COUNTED_ACK, seq, 1.0) else None
+        counted = parse_counted_ack(self._answer) if self._wait_live(COUNTED_ACK, seq) else None
         if counted is None:
             self.fc1.collect()
             self.fc2.collect()
-            self._mark_down(t, "daemon silent (no answer to a mocap arrival within 1 s, wall)")
+            self._mark_down(t, f"daemon silent after a mocap arrival ({self._why_silent()})")
             return
         n1, n2 = counted[2]
         ok1 = self.fc1.collect_split(t_a, n1)
@@ -664,13 +666,27 @@ class World:
 
     def _wait_done_charged(self, seq: int) -> bool:
         """outage="charged": wait for SPDN(seq) as long as the daemon lives (at most CHARGED_ANSWER_TIMEOUT_S)."""
+        return self._wait_live(DONE, seq)
+
+    def _wait_live(self, magic: bytes, seq: int) -> bool:
+        """Wait (wall clock) for ``magic`` with ``seq`` while the daemon's process runs: False at once when it has
+        exited or the sim stopped it (SIGSTOP), else after CHARGED_ANSWER_TIMEOUT_S, a guard against a daemon
+        stuck in its own code; never because the machine is slow to schedule it."""
         deadline = time.monotonic() + CHARGED_ANSWER_TIMEOUT_S
-        while time.monotonic() < deadline:
-            if self._wait_done(seq, 0.2):
+        while True:
+            if not self.daemon.alive() or self.daemon.stopped:
+                return self._wait_answer(magic, seq, 0.0)  # what it sent before it went
+            if self._wait_answer(magic, seq, LIVE_WAIT_SLICE_S):
                 return True
-            if not self.daemon.alive():
+            if time.monotonic() >= deadline:
                 return False
-        return False
+
+    def _why_silent(self) -> str:
+        if not self.daemon.alive():
+            return "its process exited"
+        if self.daemon.stopped:
+            return "its process is stopped"
+        return f"no answer within {CHARGED_ANSWER_TIMEOUT_S:g} s (wall) from a running process"
 
     def _retry_tick(self, t_ns: int, seq: int) -> bool:
         """The restarted daemon's first tick (outage="charged"): resent on the wall clock until it answers, as at
@@ -713,7 +729,10 @@ class World:
             if not ran:
                 meanwhile()
                 ran = True
-            if not self._wait_answer(ACK, self._mark_seq, 0.0 if pacing or lost else 1.0) and not pacing:
+            answered = (
+                self._wait_answer(ACK, self._mark_seq, 0.0) if pacing or lost else self._wait_live(ACK, self._mark_seq)
+            )
+            if not answered and not pacing:
                 lost = True
             self.fc1.collect(t_a)
             self.fc2.collect(t_a)
