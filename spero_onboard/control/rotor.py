@@ -9,7 +9,11 @@ motor's torque limit).
   beyond the braking distance (profile deceleration down to the homing speed, then the final homing's
   curve), and the rotor follows omega^2 = w_h^2 + 2·a·(s - s_h) (s = angle left, s_h = the homing
   curve's distance, a just under the profile's deceleration) until the final homing takes over;
-- homing to the lock angle (0) at low speed from the rotor body's angle, then holding it (PD);
+- the final homing to the lock angle (0) from the rotor body's angle, from any state below the homing
+  speed (the hand-over, a restart, a crossing too fast to stop): the lock-angle hold (PD) as soon as it can
+  stop the rotor within its linear range of the lock (up to 1.25 rad past it: pulling back is a torque of
+  the brake's sign), else the curve min(w_h, sqrt(2·a·d)) to the lock ahead, re-accelerating to it at a
+  (a small drive, at most homing_max, that the quads hold) rather than creeping;
 - "no spin-up" modes (ramp down, braked deceleration) clip the torque so |omega| can only fall.
 """
 
@@ -58,6 +62,7 @@ class RotorController:
         self._stop_decel_rad_s2 = 0.0
         self._stop_last_angle = 0.0
         self._stop_handed_over = False
+        self._holding = False  # the final homing has handed the rotor to the lock-angle hold
 
     def reset(self, speed_rad_s: float | None) -> None:
         """Start the next profile from the current speed (0 when unknown); clear the integrator."""
@@ -69,6 +74,7 @@ class RotorController:
         self._stop_left_rad = None
         self._stop_decel_rad_s2 = 0.0
         self._stop_handed_over = False
+        self._holding = False
 
     def _planned_stop(self, omega: float, angle: float, dt_s: float) -> tuple[float, float] | None:
         """DECEL_HOME with the angle measured: (torque, alpha) along the planned stop, or None once the
@@ -150,24 +156,63 @@ class RotorController:
         m = self.cfg.homing_max_n_m
         return min(m, max(-m, tau))
 
+    def _loop_delay_s(self) -> float:
+        """From computing a torque to the rotor feeling it: the delay ticks, the actuator decimation and the
+        motor's lag (``motor_time_constant_s``, which the sim gives the main rotor's motor too)."""
+        cfg = self.cfg
+        return cfg.actuator_delay_ticks / cfg.loop_hz + 1.0 / cfg.actuator_hz + self.params.motor_time_constant_s
+
+    def _hold_window(self) -> tuple[float, float]:
+        """(short, reach) of the lock-angle hold (``_home``) in the final homing. Reach: its linear range, past
+        which its P term alone saturates (homing_max / kp, 1.25 rad); it pulls a rotor back from there with at
+        most homing_max, a torque of the brake's sign, which the +z opposite counterbalances balance. Short:
+        where its pull towards the lock from rest is no more than the homing curve's own torque
+        (I_rotor * homing_decel / kp, 0.4 rad), so that short of the lock the curve, not the hold, re-accelerates."""
+        cfg = self.cfg
+        kp = cfg.homing_kp_n_m_per_rad
+        reach = min(math.pi, cfg.homing_max_n_m / kp) if kp > 0.0 else math.pi
+        short = min(reach, self.params.i_rotor_z_kg_m2 * cfg.homing_decel_rad_s2 / kp) if kp > 0.0 else reach
+        return short, reach
+
     def _stop_at_lock(self, omega: float, angle: float, dt_s: float) -> tuple[float, float]:
-        """Decelerate along omega_des = sqrt(2·a·d), d = the forward angle left to the lock; hold there."""
+        """The final homing, from any state below the homing speed (the planned stop's hand-over, a restart, a
+        crossing too fast to stop): the hold (``_home``) once it can stop the rotor within its reach of the
+        lock; before that the homing curve omega_des = min(w_h, sqrt(2·a·d)) to the lock ahead (d the forward
+        angle left), re-accelerating to it at a when behind it, never above the homing speed."""
         cfg, p = self.cfg, self.params
         err = wrap_pi(angle)
-        if abs(err) < 0.2 and abs(omega) < 1.0:  # captured: hold the lock angle
+        short, reach = self._hold_window()
+        if self._holding and abs(err) > reach:
+            self._holding = False  # thrown out of the hold's range: the curve takes the rotor to the next lock
+        if not self._holding:
+            # where the hold, braking at its clamp after the loop's delay, would stop the rotor
+            a_hold = cfg.homing_max_n_m / p.i_rotor_z_kg_m2
+            stop_at = err + omega * self._loop_delay_s() + omega * abs(omega) / (2.0 * a_hold)
+            self._holding = -short <= err <= reach and abs(stop_at) <= reach
+        w_h = cfg.homing_speed_rad_s
+        if self._holding:
             self.ref_rad_s = 0.0
             self.integ_n_m = 0.0
-            return self._home(omega, angle), 0.0
+            tau = self._home(omega, angle)
+            return (self._no_spin_up(tau, omega) if abs(omega) >= w_h else tau), 0.0  # as LOCK
         a = cfg.homing_decel_rad_s2
-        d = (-angle) % (2.0 * math.pi)  # forward distance to the lock
-        w_stop = math.sqrt(2.0 * a * d)
-        # never ask for more than the current speed (no re-acceleration, whose reaction the +z opposite
-        # counterbalances cannot balance) unless the rotor has all but stopped short of the lock
-        w_des = min(cfg.homing_speed_rad_s, w_stop, max(omega, 1.0))
-        alpha = -a if w_stop < max(omega, 1.0) else 0.0
-        self.ref_rad_s = w_des
-        tau = p.i_rotor_z_kg_m2 * alpha + self._drag(omega) + cfg.rotor_kp_n_m_per_rad_s * (w_des - omega)
-        return min(tau, self._drag(omega) + cfg.homing_max_n_m), alpha
+        w_stop = math.sqrt(2.0 * a * ((-angle) % (2.0 * math.pi)))
+        # behind the curve (stopped short, slowed by a late brake, or thrown past the lock): re-accelerate at a,
+        # up to a speed the loop's delay cannot carry past the homing speed (half of it at least, should a
+        # config's delay eat more). Its reaction (I_rotor·a, 0.016 N m; the P term and all clamped at
+        # homing_max, 0.05) is one the +z opposite counterbalances cannot balance: the quads hold it (they carry
+        # the weight here, 6.7 of 10 N each: 4 x 0.016 m x 3.3 N = 0.21 N m of yaw headroom)
+        w_up = min(w_stop, max(w_h - a * self._loop_delay_s(), 0.5 * w_h))
+        if self.ref_rad_s < w_up:
+            self.ref_rad_s = min(w_up, max(self.ref_rad_s, min(omega, w_up)) + a * dt_s)
+            alpha = a if self.ref_rad_s < w_up else 0.0
+        else:
+            self.ref_rad_s = min(w_h, w_stop, self.ref_rad_s)
+            alpha = -a if self.ref_rad_s == w_stop else 0.0
+        drag = self._drag(omega)
+        tau = p.i_rotor_z_kg_m2 * alpha + drag + cfg.rotor_kp_n_m_per_rad_s * (self.ref_rad_s - omega)
+        # drive only below the curve and that ceiling (so never at or above the homing speed), at most homing_max
+        return (min(tau, drag) if omega >= w_up else min(tau, drag + cfg.homing_max_n_m)), alpha
 
     def step(
         self,
