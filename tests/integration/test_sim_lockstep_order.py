@@ -37,6 +37,7 @@ class _NoProcess:
     """Stands in for DaemonProcess: nothing to start, always alive."""
 
     starts = 1
+    stopped = False  # the sim never stops it (DaemonProcess.stopped)
     cpu: int | None = None
     pid: int | None = None
 
