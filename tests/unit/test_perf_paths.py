@@ -4,9 +4,11 @@ digest a log names), the FC-link telemetry subset, and the lockstep port's datag
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import socket
 import struct
+from collections.abc import Iterator
 
 import pytest
 
@@ -92,13 +94,23 @@ def test_only_the_link_keys_go_over_the_fc_links() -> None:
     assert {"rotor_speed_rad_s", "rotor_speed_target_rad_s", "yaw_torque_cmd_n_m"} <= LINK_KEYS
 
 
-def test_lockstep_port_reads_a_waiting_tick_skips_junk_and_answers_the_sender() -> None:
+@contextlib.contextmanager
+def _lockstep_pair() -> Iterator[tuple[LockstepPort, int, socket.socket]]:
+    """The daemon's lockstep port on a free loopback port, and the sim's socket talking to it."""
     port_no = free_udp_port()
     port = LockstepPort("127.0.0.1", port_no)
     sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sim.bind(("127.0.0.1", 0))
-    sim.settimeout(2.0)
     try:
+        sim.bind(("127.0.0.1", 0))
+        sim.settimeout(2.0)
+        yield port, port_no, sim
+    finally:
+        sim.close()
+        port.close()
+
+
+def test_lockstep_port_reads_a_waiting_tick_skips_junk_and_answers_the_sender() -> None:
+    with _lockstep_pair() as (port, port_no, sim):
         sim.sendto(b"junk", ("127.0.0.1", port_no))
         sim.sendto(encode_tick(10_000_000, 1), ("127.0.0.1", port_no))
 
@@ -113,18 +125,10 @@ def test_lockstep_port_reads_a_waiting_tick_skips_junk_and_answers_the_sender() 
         asyncio.run(go())
         data = sim.recv(64)
         assert data[:4] == b"SPDN"
-    finally:
-        sim.close()
-        port.close()
 
 
 def test_an_arrival_mark_is_read_as_such_and_answered_spak() -> None:
-    port_no = free_udp_port()
-    port = LockstepPort("127.0.0.1", port_no)
-    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sim.bind(("127.0.0.1", 0))
-    sim.settimeout(2.0)
-    try:
+    with _lockstep_pair() as (port, port_no, sim):
         sim.sendto(encode_arrival(3_000_000, 9), ("127.0.0.1", port_no))
 
         async def go() -> None:
@@ -136,20 +140,12 @@ def test_an_arrival_mark_is_read_as_such_and_answered_spak() -> None:
 
         asyncio.run(go())
         assert sim.recv(64) == b"SPAK" + struct.pack("<QI", 3_000_000, 9)
-    finally:
-        sim.close()
-        port.close()
 
 
 def test_an_early_arrival_mark_is_answered_spac_with_the_counts_and_waits_behind_its_tick() -> None:
     """``SPAE`` (the arrival the sim sends right after the tick before it): read as an arrival, answered ``SPAC``
     with the datagrams per FC link; ``pending`` sees it waiting while the tick is handled (the daemon's logs wait)."""
-    port_no = free_udp_port()
-    port = LockstepPort("127.0.0.1", port_no)
-    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sim.bind(("127.0.0.1", 0))
-    sim.settimeout(2.0)
-    try:
+    with _lockstep_pair() as (port, port_no, sim):
         assert not port.pending()
         sim.sendto(encode_tick(10_000_000, 4), ("127.0.0.1", port_no))
         sim.sendto(encode_early_arrival(14_000_000, 9), ("127.0.0.1", port_no))
@@ -173,9 +169,6 @@ def test_an_early_arrival_mark_is_answered_spac_with_the_counts_and_waits_behind
         answer = sim.recv(64)
         assert answer == b"SPAC" + struct.pack("<QIII", 14_000_000, 9, 2, 1)
         assert parse_counted_ack(answer) == (14_000_000, 9, (2, 1))
-    finally:
-        sim.close()
-        port.close()
 
 
 def test_the_counted_answer_is_never_read_as_a_request_and_parses_only_itself() -> None:
