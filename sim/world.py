@@ -577,7 +577,7 @@ class World:
                     answered = self._retry_tick(t_ns, k)
                     self._resume_at = None
                 elif self.outage == "charged" and not self.realtime:
-                    answered = self._wait_done_charged(k)
+                    answered = self._wait_live(DONE, k)  # as long as the daemon lives
                 else:
                     answered = self._wait_done(k, 0.0) if pacing or mocap_lost else self._wait_live(DONE, k)
                 if (mocap_lost or not answered) and self._outage_since is None and not self.realtime:
@@ -663,10 +663,6 @@ class World:
             self.record.events.append((t, "sim", why + ("" if self.outage == "charged" else ": real-time pacing")))
         if self.outage == "charged":
             self._down = True
-
-    def _wait_done_charged(self, seq: int) -> bool:
-        """outage="charged": wait for SPDN(seq) as long as the daemon lives (at most CHARGED_ANSWER_TIMEOUT_S)."""
-        return self._wait_live(DONE, seq)
 
     def _wait_live(self, magic: bytes, seq: int) -> bool:
         """Wait (wall clock) for ``magic`` with ``seq`` while the daemon's process runs: False at once when it has
