@@ -27,6 +27,7 @@ FAULTS: dict[str, FaultInfo] = {
     "cb-tilt-stuck": FaultInfo("plant", "both counterbalance tilt servos freeze where they are"),
     "cop-rail-stall": FaultInfo("plant", "the centre-of-pressure rail freezes"),
     "gust": FaultInfo("plant", "a headwind gust profile"),
+    "yaw-load": FaultInfo("plant", "a step of external yaw moment against the counterbalances (the paper's Fig. 4d)"),
     "mocap-dropout": FaultInfo("vicon", "the vehicle is occluded: Vicon sends all-zero poses"),
     "mocap-jump": FaultInfo("vicon", "the mocap pose jumps by 0.5 m (a re-definition of the body)"),
     "fc1-link-loss": FaultInfo("fc1", "FC1's link drops every frame both ways"),

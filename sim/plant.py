@@ -523,6 +523,10 @@ class Plant:
         sl, cl, sr, cr = self._tilt_trig
         self._cb_fwd = self._cb_thrust_l * cl + self._cb_thrust_r * cr
         self._cb_yaw = p.cb_arm_m * (self._cb_thrust_l * sl + self._cb_thrust_r * sr)
+        # the actuators' yaw moment held over the step, and the yaw-load fault's (none: the same bits as before it)
+        self._yaw_held = self._quad_yaw + self._cb_yaw
+        if "yaw-load" in self._faults:
+            self._yaw_held += cfg.yaw_load_n_m
         tau = self._tau_motor
         if "rotor-fails-to-stop" in self._faults and tau < 0.0:
             tau = 0.0  # braking is ineffective: the rotor only coasts on its drag
@@ -665,7 +669,7 @@ class Plant:
             tz += xm[2]
         dp = (self._quad_roll + tx - damp * wp + i_yz * wq * wr - wq * h_rotor) / ixx
         dq = (self._quad_pitch + m_pitch + ty - damp * wq + i_zx * wp * wr + wp * h_rotor) / iyy
-        dr = (self._quad_yaw + self._cb_yaw + tz - damp_yaw * wr - tau_m + i_xy * wp * wq) / izz
+        dr = (self._yaw_held + tz - damp_yaw * wr - tau_m + i_xy * wp * wq) / izz
         domega = (tau_m - rotor_drag) / self._ir  # the rotor: motor torque and air drag only
         if record:
             self._last_normal_n = normal

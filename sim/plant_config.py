@@ -21,6 +21,7 @@ PLANT_FAULTS: tuple[str, ...] = (
     "cb-tilt-stuck",
     "cop-rail-stall",
     "gust",
+    "yaw-load",
 )
 """Fault names ``Plant.set_fault`` accepts (the plant-level subset of the sim's fault list)."""
 
@@ -80,6 +81,15 @@ class PlantConfig:
     gust_period_s: float = 4.0
     gust_turbulence_m_s: float = 0.5  # std-dev of a first-order (Dryden-like) turbulence per axis
     gust_turbulence_time_constant_s: float = 0.5
+    # --- yaw load (the "yaw-load" fault): a step of external yaw moment at the plant's input ------------
+    # The paper's own test of its yaw loop (its Fig. 4d: "a step disturbance at the input to the plant", which the
+    # cascaded PI-PID rejects to a steady value and a single loop does not). Its size is not in the paper; this one
+    # is chosen to test the daemon's loop, not FC2's: larger than the quads' yaw authority in VTOL hover (they carry
+    # about 24.8 of the 26.7 N there, 6.2 of their 10 N each, so their yaw moment, 0.016 m per N of thrust
+    # difference, saturates near 4 x 0.016 x 3.8 = 0.24 N m), far inside the counterbalances' (4.8 N m). Its sense
+    # is the rotor motor's reaction (-yaw, FRD), the one the counterbalances push against (allocation/allocate.py
+    # yaw_to_thrusts: their thrust is never negative).
+    yaw_load_n_m: float = -0.4
     # --- initial state ----------------------------------------------------------------------------
     initial_yaw_rad: float = 0.0
     # --- the rig's disturbances: all off here (the ``ideal`` world); sim/profiles.py's ``room`` profile sets

@@ -313,5 +313,6 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
         max_restarts=1,
     ),
     "gust": _fault("gust", 20.0, S.DISARMED, tuple(PAPER_ORDER[1:])),
+    "yaw-load": _fault("yaw-load", 26.0, S.DISARMED, tuple(PAPER_ORDER[1:]), duration_s=10.0),
     "kill": kill,
 }

@@ -25,8 +25,9 @@ Metrics:
   quads that carry the rotor's drag reaction themselves mean the daemon's yaw loop is not doing its work.
 - ``hover_fc2_yaw_cmd_n_m`` / ``hover_cb_yaw_n_m``: over phase (b), the mean |yaw moment| FC2 commands from the
   quads (its throttles on nominal motors: the room's motor mismatch left out) and the counterbalances' mean
-  |yaw torque|. Reported, not bounded: see tests/sim/test_sim_broken_systems.py for why no bound from the
-  paper's "minor adjustments" separates a good daemon from one without yaw feedback yet.
+  |yaw torque|. Reported, not bounded: the paper's "minor adjustments" gives no figure; the `yaw-load`
+  scenario (the paper's Fig. 4d load) is what separates a good daemon from one without yaw feedback
+  (tests/sim/test_sim_broken_systems.py).
 """
 
 from __future__ import annotations

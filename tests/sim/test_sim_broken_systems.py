@@ -4,7 +4,7 @@
   own kill nor the daemon's acts, the `kill` scenario's bound on motors-off fails;
 - the daemon's yaw feedback removed (feedforward only, through config: gains scaled to 1e-6, since zero gains
   are refused by the daemon's own stability check, with stability_min_decay_per_s and stability_min_damping 0
-  so that it accepts them): it does not fail yet (xfail, strict: the reason says what was measured), and
+  so that it accepts them): it loses the heading under the `yaw-load` scenario's load (the paper's Fig. 4d), and
 - the relay forwarding one pose a second (``[mocap] rate_hz = 1``): FC2 controls on its own EKF, which fuses a
   simulated IMU and dead-reckons between vision fixes with drift, so the hover figures fail.
 
@@ -80,22 +80,20 @@ def test_the_feedforward_only_override_is_a_config_the_daemon_flies() -> None:
         FlightModeCore(ModesConfig(), ControlConfig(yaw_gains_explicit=gains), ActuatorConfig(), PAPER)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="nothing in the paper flight's verdicts separates it from the good daemon yet: FC2's quads hold yaw through "
-    "its MC yaw loop (its yaw-rate integrator, MC_YAWRATE_I 0.1, takes up a steady yaw torque faster than the "
-    "daemon's), and the rotor's drag reaction at hover (0.011 N m) is a small fraction of the quads' yaw "
-    "authority (0.016 m per N of thrust), so the daemon's feedback has little left to do. Measured 2026-12-17 "
-    "under room, seed 1, with the daemon's yaw stick matched to FC2's MPC_MAN_Y_MAX: both pass every verdict; "
-    "hover yaw RMSE 0.0090 good / 0.0088 feedforward only, max |yaw error| 0.043 / 0.043 rad; hover mean |yaw "
-    "moment| FC2 commands from the quads 0.0058 / 0.0080, counterbalances 0.0067 / 0.0105 N m. A bound between "
-    "those would be tuned to the result, not read from the paper (its quads make 'minor adjustments', "
-    "unquantified)",
-)
-def test_the_daemons_yaw_feedback_removed_fails_the_paper_flight(good_paper_flight: dict[str, Any]) -> None:
-    broken = _report("bidirectional", daemon_overrides=_feedforward_only())
-    # a verdict the good daemon passes on the same seed: both failing the same figure proves nothing
-    assert _failed(broken) - _failed(good_paper_flight), broken["expectations"]
+def test_the_daemons_yaw_feedback_removed_fails_the_yaw_load() -> None:
+    """The paper's own test of the yaw loop (its Fig. 4d): a load at the plant's input, here a steady yaw moment
+    beyond the quads' yaw authority (sim/plant_config.py ``yaw_load_n_m``). The good daemon's cascaded loop moves
+    the counterbalances and holds the heading; with feedforward only they give the rotor's modelled reaction and
+    nothing more, the quads saturate and the vehicle turns away (measured seed 1, room: max |yaw error| 0.12 rad
+    good, 3.1 rad feedforward only).
+
+    The paper flight alone cannot tell the two apart: its yaw load at hover is the rotor's drag reaction
+    (0.011 N m), well inside the quads' authority, and FC2's yaw-rate integrator (MC_YAWRATE_I) takes it up as
+    fast as the daemon's loop would (both pass every verdict, hover yaw RMSE 9.0 / 8.8 mrad)."""
+    good = _report("yaw-load")
+    assert good["passed"], _failed(good)
+    broken = _report("yaw-load", daemon_overrides=_feedforward_only())
+    assert "bound: max_yaw_error_rad <= 0.5" in _failed(broken) - _failed(good), broken["expectations"]
 
 
 def test_the_relay_forwarding_one_pose_a_second_fails_the_paper_flight(good_paper_flight: dict[str, Any]) -> None:

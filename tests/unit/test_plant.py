@@ -192,6 +192,23 @@ def test_cb_esc_dead_zeroes_the_right_thrust_only() -> None:
     assert t.cb_thrust_left_n > 0.99 * PAPER.cb_max_thrust_n
 
 
+def test_yaw_load_turns_the_body_at_load_over_inertia_and_only_while_on() -> None:
+    """The yaw-load fault: a steady yaw moment at the plant's input (the paper's Fig. 4d), against the rotor's
+    spin (-yaw), the sense the counterbalances push against; off again, the body keeps its rate."""
+    load = PlantConfig().yaw_load_n_m
+    assert load < 0.0
+    plant = airborne()
+    u = PlantInputs(quad_throttle=quads(HOVER))  # balanced quads, rotor free (ESC neutral), no counterbalance
+    plant.set_fault("yaw-load", True)
+    t = run(plant, u, 0.2)
+    # the free rotor keeps its speed in the air (no drag at rest), so the body alone takes the moment
+    assert t.rates_frd_rad_s[2] == pytest.approx(load / PAPER.i_body_z_kg_m2 * 0.2, rel=1e-3)
+    plant.set_fault("yaw-load", False)
+    r_off = plant.truth().rates_frd_rad_s[2]
+    assert run(plant, u, 0.2).rates_frd_rad_s[2] == pytest.approx(r_off, rel=1e-6)
+    assert plant.faults() == frozenset()
+
+
 # --- quads ----------------------------------------------------------------------------------------
 
 

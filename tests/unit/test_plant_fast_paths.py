@@ -18,7 +18,7 @@ pytestmark = pytest.mark.unit
 
 DT = 0.002
 FAULTS = ["gust", "rotor-fails-to-stop", "cb-esc-dead", "latch-fails", "cb-tilt-stuck", "cop-rail-stall"]
-FAULTS += ["flip-not-done"]
+FAULTS += ["flip-not-done"]  # not "yaw-load": the reference predates it (tests/unit/test_plant.py tests it)
 
 
 def bits(x: float) -> str:
