@@ -53,7 +53,7 @@ from sim.px4.common import (
     mavlink,
 )
 from sim.px4.ekf import euler_to_quat, quat_to_euler
-from sim.px4.mc_control import McController, McGains, McSetpoint
+from sim.px4.mc_control import FLT_EPSILON, STICK_YAW_EXPO, McController, McGains, McSetpoint, expo_deadzone
 from sim.px4.params import ParamStore
 from spero_onboard.core.params import GRAVITY_M_S2, PAPER, VehicleParams
 from spero_onboard.core.states import VtolMode
@@ -194,6 +194,8 @@ class Fc2Board(Px4Board):
         self._pos_sp = [math.nan, math.nan, math.nan]
         self._vel_ff = [0.0, 0.0, 0.0]
         self._yaw_sp = 0.0
+        self._yaw_locked = True  # StickYaw: the heading is held (False while the yaw stick's rate is non-zero)
+        self._yawspeed_f = 0.0  # StickYaw's filtered yaw-rate command (rad/s)
         self._fw_alt_sp: float = 0.0
         self.fw_pitch_setpoint_rad = 0.0
         self.fw_elevator = 0.0
@@ -237,8 +239,11 @@ class Fc2Board(Px4Board):
             ch = int(self.params.get(name, fallback)) or fallback
             raw = rc[ch - 1] if 0 < ch <= len(rc) else 1500
             v = max(-1.0, min(1.0, (raw - 1500) / 500.0))
-            dz = self.gains.hold_dz
-            v = 0.0 if abs(v) < dz else math.copysign((abs(v) - dz) / (1.0 - dz), v)
+            if name == "RC_MAP_YAW":  # PX4 main: Sticks::getYawExpo(), expo_deadzone(yaw, 0.6, MAN_DEADZONE)
+                v = expo_deadzone(v, STICK_YAW_EXPO, self.gains.yaw_deadzone)
+            else:
+                dz = self.gains.hold_dz
+                v = 0.0 if abs(v) < dz else math.copysign((abs(v) - dz) / (1.0 - dz), v)
             out.append(v)
         return (out[0], out[1], out[2], out[3])
 
@@ -420,6 +425,8 @@ class Fc2Board(Px4Board):
         self._pos_sp = [p[0], p[1], p[2]]
         self._vel_ff = [0.0, 0.0, 0.0]
         self._yaw_sp = self._yaw_est()
+        self._yaw_locked = True
+        self._yawspeed_f = 0.0
 
     def _mc_setpoint(self, now_s: float, dt_s: float) -> tuple[McSetpoint, str]:
         g = self.gains
@@ -454,17 +461,32 @@ class Fc2Board(Px4Board):
             if not math.isfinite(self._pos_sp[i]):
                 self._pos_sp[i] = self.ekf.pos_ned_m[i]
             self._pos_sp[i] += self._vel_ff[i] * dt_s
-        self._yaw_sp = _wrap(self._yaw_sp + syaw * g.man_yaw_max_rad_s * dt_s)
+        yawspeed = self._stick_yaw(syaw, yaw, dt_s)
         return (
             McSetpoint(
                 (self._pos_sp[0], self._pos_sp[1], self._pos_sp[2]),
                 (self._vel_ff[0], self._vel_ff[1], self._vel_ff[2]),
                 (acc[0], acc[1], acc[2]),
                 self._yaw_sp,
-                syaw * g.man_yaw_max_rad_s,
+                yawspeed,
             ),
             "position",
         )
+
+    def _stick_yaw(self, stick: float, yaw: float, dt_s: float) -> float:
+        """PX4's StickYaw::generateYawSetpoint and PositionControl's NaN yaw: the stick's rate (MPC_MAN_Y_MAX)
+        through a first-order filter (MPC_MAN_Y_TAU); while that rate is above FLT_EPSILON the heading is free
+        (the setpoint follows the estimate, the rate is fed forward); once it has decayed, the heading locks to
+        the estimate of that moment and is held. Returns the yaw-rate feedforward."""
+        g = self.gains
+        alpha = dt_s / (g.yaw_tau_s + dt_s) if g.yaw_tau_s + dt_s > FLT_EPSILON else 1.0
+        rate = self._yawspeed_f + alpha * (stick * g.man_yaw_max_rad_s - self._yawspeed_f)
+        self._yawspeed_f = rate
+        rotating = abs(rate) > FLT_EPSILON
+        if rotating or not self._yaw_locked:
+            self._yaw_sp = yaw
+        self._yaw_locked = not rotating
+        return rate
 
     def _descend_setpoint(self) -> McSetpoint:
         """PX4's FlightTaskDescend: level, to minimise drift; down at MPC_LAND_SPEED while the vertical velocity

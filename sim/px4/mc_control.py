@@ -39,11 +39,27 @@ PAPER_MC_GAINS: dict[str, float] = {
     "MPC_THR_MAX": 1.0,
     "MPC_MAN_Y_MAX": 150.0,
     "MPC_HOLD_DZ": 0.1,
+    "MAN_DEADZONE": 0.1,
+    "MPC_MAN_Y_TAU": 0.08,
     "MPC_LAND_SPEED": 0.7,
     "MC_ROLL_P": 6.5,
     "MC_PITCH_P": 6.5,
     "MC_YAW_P": 2.8,
 }
+
+
+FLT_EPSILON = 1.1920929e-07  # C's FLT_EPSILON: StickYaw's "no yaw rate commanded" threshold
+STICK_YAW_EXPO = 0.6  # PX4 main: Sticks::getYawExpo()'s default expo (no parameter)
+
+
+def expo_deadzone(value: float, expo: float, deadzone: float) -> float:
+    """PX4's math::expo_deadzone: the dead zone cut out and the rest rescaled to -1..1, then the cubic expo
+    (1 - e) x + e x^3 (both inputs constrained as PX4 does)."""
+    e = min(1.0, max(0.0, expo))
+    dz = min(0.99, max(0.0, deadzone))
+    v = min(1.0, max(-1.0, value))
+    x = (v - math.copysign(dz, v)) / (1.0 - dz) if abs(v) > dz else 0.0
+    return (1.0 - e) * x + e * x * x * x
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,6 +85,8 @@ class McGains:
     hover_thrust: float
     man_yaw_max_rad_s: float
     hold_dz: float
+    yaw_deadzone: float  # MAN_DEADZONE: PX4 main's yaw stick (Sticks::getYawExpo) has its own
+    yaw_tau_s: float  # MPC_MAN_Y_TAU: StickYaw's yaw-rate filter
     land_speed_m_s: float
     att_p: Vec3
     missing: tuple[str, ...] = field(default=())
@@ -107,6 +125,8 @@ class McGains:
             hover_thrust=params.get("MPC_THR_HOVER", hover_default),
             man_yaw_max_rad_s=math.radians(g("MPC_MAN_Y_MAX")),
             hold_dz=g("MPC_HOLD_DZ"),
+            yaw_deadzone=g("MAN_DEADZONE"),
+            yaw_tau_s=g("MPC_MAN_Y_TAU"),
             land_speed_m_s=g("MPC_LAND_SPEED"),
             att_p=(g("MC_ROLL_P"), g("MC_PITCH_P"), g("MC_YAW_P")),
             missing=tuple(missing),

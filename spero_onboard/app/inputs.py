@@ -47,12 +47,16 @@ def mode_position(pulse_us: int, cfg: RcConfig) -> Command:
 
 
 def yaw_rate_from_stick(pulse_us: int, cfg: RcConfig) -> float:
-    """Yaw-rate command (rad/s, + = rotor spin direction) with a deadband, linear to full deflection."""
+    """Yaw-rate command (rad/s, + = rotor spin direction) as PX4 main shapes FC2's yaw stick
+    (``math::expo_deadzone``): the dead zone cut out and the rest rescaled to 0..1, then the expo
+    (1 - e) x + e x^3, times the full-stick rate."""
     offset = pulse_us - cfg.yaw_center_us
     if abs(offset) <= cfg.yaw_deadband_us:
         return 0.0
     span = cfg.yaw_span_us - cfg.yaw_deadband_us
-    mag = min(1.0, (abs(offset) - cfg.yaw_deadband_us) / span)
+    x = min(1.0, (abs(offset) - cfg.yaw_deadband_us) / span)
+    e = cfg.yaw_expo
+    mag = (1.0 - e) * x + e * x * x * x
     rate = mag * cfg.yaw_rate_max_rad_s * (1.0 if offset > 0 else -1.0)
     return -rate if cfg.yaw_reversed else rate
 

@@ -23,6 +23,7 @@ from spero_onboard.errors import ConfigError
 from spero_onboard.ground.config import GroundConfig
 from spero_onboard.mocap.config import MocapConfig
 from spero_onboard.modes.config import ModesConfig
+from spero_onboard.px4 import metadata as px4_metadata
 from spero_onboard.px4.config import Px4Config
 from spero_onboard.px4.params import load_params
 
@@ -132,9 +133,11 @@ class RcConfig:
     mode_high_above_us: int = 1700  # above: the high position; between: the middle position
     mode_positions: tuple[Command, Command, Command] = (Command.NULL, Command.VTOL, Command.FORWARD_FLIGHT)
     yaw_center_us: int = 1500
-    # the same stick as FC2's yaw setpoint (SPEC section 5): PX4's stick dead zone 0.1 of the half range
+    # the same stick as FC2's (SPEC section 5), shaped as PX4 main does (Sticks::getYawExpo): FC2's MAN_DEADZONE
+    # 0.1 of the half range, then PX4's fixed 0.6 expo; checked against FC2's parameter file at start
     yaw_deadband_us: int = 50
     yaw_span_us: int = 500  # centre to full deflection
+    yaw_expo: float = 0.6
     # full stick (+ = the rotor's spin direction, body +z): FC2's MPC_MAN_Y_MAX (90 deg/s), checked at start
     yaw_rate_max_rad_s: float = 1.5708
     yaw_reversed: bool = False
@@ -189,6 +192,7 @@ _RC_RANGES = {
     "yaw_center_us": _PULSE,
     "yaw_deadband_us": Range(0, 200, "us"),
     "yaw_span_us": Range(50, 1000, "us"),
+    "yaw_expo": Range(0.0, 1.0, "", why="PX4's expo: 0 linear, 1 cubic"),
     "yaw_rate_max_rad_s": Range(0.0, 10.0, "rad/s", lo_open=True),
     "valid_min_us": Range(500, 1500, "us"),
     "valid_max_us": Range(1500, 2500, "us"),
@@ -386,32 +390,72 @@ class Config:
 
 #: how closely the daemon's full-stick yaw rate must equal FC2's MPC_MAN_Y_MAX (rad/s)
 YAW_STICK_MATCH_TOL_RAD_S = 1e-3
+#: ... its stick filter's time constant FC2's MPC_MAN_Y_TAU (s), and its dead zone FC2's MAN_DEADZONE (fraction)
+YAW_STICK_TAU_TOL_S = 1e-3
+YAW_DEADZONE_TOL = 2e-3  # one microsecond of the 500 us half range
+#: PX4 main shapes the yaw stick with this fixed expo (Sticks::getYawExpo's default argument)
+PX4_YAW_STICK_EXPO = 0.6
 
 
 def _yaw_stick_matches_fc2(cfg: Config) -> list[str]:
-    """The daemon's yaw target and FC2's yaw setpoint integrate the same stick (SPEC section 5): with different
-    full-stick rates they drift apart after every yaw input and the two yaw loops fight (the counterbalances
-    saturate while the quads hold FC2's heading). FC2's rate is its parameter file's MPC_MAN_Y_MAX, which the
-    preflight checks on the board; an unreadable file is named by the preflight, not here."""
+    """The daemon's yaw target follows FC2's stick the way PX4's StickYaw does (SPEC section 5): the same shaped
+    rate (MAN_DEADZONE, the expo, MPC_MAN_Y_MAX) through the same filter (MPC_MAN_Y_TAU), and the heading locked
+    where the vehicle is once that rate has decayed. With a different shape the two rate feedforwards differ
+    while the stick is deflected, with a different filter the two lock at different moments and then hold
+    different headings, and the two yaw loops fight (the counterbalances saturate while the quads hold FC2's).
+    FC2's values are its parameter file's (the preflight checks them on the board; a name the file does not set
+    is PX4's default, from the metadata); an unreadable file is named by the preflight, not here."""
     try:
         specs = load_params(cfg.px4.param_file(2))
     except ConfigError:
         return []
     fc2 = {spec.name: spec.value for spec in specs}
+
+    def board(name: str) -> float | None:
+        if name in fc2:
+            return fc2[name]
+        meta = px4_metadata.lookup(name)
+        return None if meta is None else meta.default
+
     problems: list[str] = []
-    if "MPC_MAN_Y_MAX" in fc2 and math.isfinite(cfg.rc.yaw_rate_max_rad_s):
-        want = math.radians(fc2["MPC_MAN_Y_MAX"])
+    y_max = board("MPC_MAN_Y_MAX")
+    if y_max is not None and math.isfinite(cfg.rc.yaw_rate_max_rad_s):
+        want = math.radians(y_max)
         if abs(cfg.rc.yaw_rate_max_rad_s - want) > YAW_STICK_MATCH_TOL_RAD_S:
             problems.append(
-                f"rc.yaw_rate_max_rad_s: {cfg.rc.yaw_rate_max_rad_s:g} rad/s, but FC2's parameter file sets "
-                f"MPC_MAN_Y_MAX {fc2['MPC_MAN_Y_MAX']:g} deg/s ({want:.4f} rad/s): the daemon's yaw target and FC2's "
-                f"would integrate the stick differently and fight; set rc.yaw_rate_max_rad_s = {want:.4f} or change "
-                "MPC_MAN_Y_MAX in the file and on the board"
+                f"rc.yaw_rate_max_rad_s: {cfg.rc.yaw_rate_max_rad_s:g} rad/s, but FC2 runs MPC_MAN_Y_MAX {y_max:g} "
+                f"deg/s ({want:.4f} rad/s): the daemon's yaw rate and FC2's would differ for the same stick and the "
+                f"two yaw loops fight; set rc.yaw_rate_max_rad_s = {want:.4f} or change MPC_MAN_Y_MAX in the file "
+                "and on the board"
             )
+    tau = board("MPC_MAN_Y_TAU")
+    if tau is not None and abs(cfg.control.yaw_stick_tau_s - tau) > YAW_STICK_TAU_TOL_S:
+        problems.append(
+            f"control.yaw_stick_tau_s: {cfg.control.yaw_stick_tau_s:g} s, but FC2 runs MPC_MAN_Y_TAU {tau:g} s: the "
+            f"two would lock the heading at different moments and then hold different headings; set "
+            f"control.yaw_stick_tau_s = {tau:g} or change MPC_MAN_Y_TAU in the file and on the board"
+        )
+    dz = board("MAN_DEADZONE")
+    if dz is not None and cfg.rc.yaw_span_us > 0:
+        ours = cfg.rc.yaw_deadband_us / cfg.rc.yaw_span_us
+        if abs(ours - dz) > YAW_DEADZONE_TOL:
+            problems.append(
+                f"rc.yaw_deadband_us: {cfg.rc.yaw_deadband_us} us of rc.yaw_span_us {cfg.rc.yaw_span_us} us is "
+                f"{ours:.3f} of the stick, but FC2 runs MAN_DEADZONE {dz:g}: a small stick would turn one and not "
+                f"the other; set rc.yaw_deadband_us = {round(dz * cfg.rc.yaw_span_us)} or change MAN_DEADZONE"
+            )
+    # PX4 main has no parameter for it (a fixed 0.6); older PX4 had MPC_YAW_EXPO, which a file may still set
+    expo = fc2.get("MPC_YAW_EXPO", PX4_YAW_STICK_EXPO)
+    if abs(cfg.rc.yaw_expo - expo) > 1e-6:
+        source = "MPC_YAW_EXPO in FC2's file" if "MPC_YAW_EXPO" in fc2 else "PX4's fixed yaw-stick expo"
+        problems.append(
+            f"rc.yaw_expo: {cfg.rc.yaw_expo:g}, but FC2 shapes the yaw stick with {source} {expo:g}: the two yaw "
+            f"rates would differ for the same stick; set rc.yaw_expo = {expo:g}"
+        )
     if cfg.control.yaw_rate_max_rad_s < cfg.rc.yaw_rate_max_rad_s - YAW_STICK_MATCH_TOL_RAD_S:
         problems.append(
             f"control.yaw_rate_max_rad_s: {cfg.control.yaw_rate_max_rad_s:g} rad/s clamps the stick below its full "
-            f"deflection (rc.yaw_rate_max_rad_s {cfg.rc.yaw_rate_max_rad_s:g}): the yaw target would lag FC2's; "
+            f"deflection (rc.yaw_rate_max_rad_s {cfg.rc.yaw_rate_max_rad_s:g}): the yaw rate would lag FC2's; "
             f"raise it to at least {cfg.rc.yaw_rate_max_rad_s:g}"
         )
     return problems

@@ -35,7 +35,9 @@ class ControlConfig:
     yaw_gains: str = "default"  # preset "default" | "paper" ...
     yaw_gains_explicit: tuple[float, ...] = ()  # ... or (kp1, ki1, kp2, ki2, kd2): overrides the preset
     yaw_rate_max_rad_s: float = 1.6  # clamp of the pilot's yaw-rate stick (at or above rc.yaw_rate_max_rad_s)
-    yaw_leash_rad: float = 0.5  # the integrated yaw target stays within this of the measured yaw (PX4-like)
+    yaw_leash_rad: float = 0.5  # the held yaw target stays within this of the measured yaw
+    # the stick's rate filter: FC2's MPC_MAN_Y_TAU (PX4's StickYaw), so that the two lock the heading together
+    yaw_stick_tau_s: float = 0.08
     yaw_rate_integrator_limit: float = 1.0  # anti-windup clamp of each integrator (in output units)
     yaw_modulation_max_n_m: float = 0.1  # yaw torque by rotor-speed modulation (DECELERATION_PREPARATION)
     yaw_modulation_band_rad_s: float = 10.0  # rotor speed may leave hover by at most this while modulating
@@ -133,6 +135,7 @@ _RANGES = {
     "yaw_gains_explicit": _GAIN,
     "yaw_rate_max_rad_s": Range(0.0, 10.0, "rad/s", lo_open=True),
     "yaw_leash_rad": Range(0.0, math.pi, "rad", lo_open=True),
+    "yaw_stick_tau_s": Range(0.0, 5.0, "s"),  # MPC_MAN_Y_TAU's range
     "yaw_rate_integrator_limit": Range(0.0, 10.0),
     "yaw_modulation_max_n_m": _TORQUE,
     "yaw_modulation_band_rad_s": Range(0.0, 80.0, "rad/s"),

@@ -4,8 +4,11 @@ configuration, with anti-windup (conditional integration and clamped integrators
 
 The discrete form is exactly the one :mod:`spero_onboard.control.stability` checks: backward-Euler
 integrals including the current error, the derivative as a backward difference of the rate error. The
-yaw target integrates the pilot's yaw-rate stick (PX4-style), kept within a leash of the measured yaw;
-the stick rate is also fed forward into the rate setpoint (no effect on the characteristic polynomial).
+yaw target follows the pilot's yaw-rate stick as FC2's does (PX4's StickYaw, SPEC section 5): the stick's rate
+through a first-order filter (``yaw_stick_tau_s`` = MPC_MAN_Y_TAU) is fed forward into the rate setpoint; while
+that rate is above FLT_EPSILON the heading is free (the target is the measured yaw: no angle error), and once it
+has decayed the target locks to the measured yaw of that moment (PX4 locks to its estimate at the same moment),
+kept within a leash of the measured yaw. The feedforward has no effect on the characteristic polynomial.
 """
 
 from __future__ import annotations
@@ -36,6 +39,9 @@ def cb_torque_limits(config_name: str, params: VehicleParams) -> tuple[float, fl
     return (0.0, 0.0)
 
 
+FLT_EPSILON = 1.1920929e-07  # C's FLT_EPSILON: PX4's StickYaw locks the heading once its rate is below it
+
+
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -55,6 +61,8 @@ class YawController:
         self.gains = gains
         self.cfg = cfg
         self.target_rad: float | None = None
+        self.stick_rate_rad_s = 0.0  # the stick's filtered rate (PX4's StickYaw filter)
+        self._locked = True  # the heading is held (False while the stick's filtered rate is not zero)
         self.i_outer = 0.0
         self.i_inner = 0.0
         self.e2_prev: float | None = None
@@ -63,6 +71,8 @@ class YawController:
     def reset(self, yaw_rad: float | None) -> None:
         """Target = the measured yaw, integrators cleared (landed, or yaw handed to the quads)."""
         self.target_rad = yaw_rad
+        self.stick_rate_rad_s = 0.0
+        self._locked = True
         self.i_outer = 0.0
         self.i_inner = 0.0
         self.e2_prev = None
@@ -88,10 +98,14 @@ class YawController:
         if rate is None or not math.isfinite(rate):
             rate = 0.0 if self._yaw_prev is None else _wrap(yaw_rad - self._yaw_prev) / dt_s
         self._yaw_prev = yaw_rad
-        stick = max(-cfg.yaw_rate_max_rad_s, min(cfg.yaw_rate_max_rad_s, stick_rate_rad_s))
-        if self.target_rad is None:
-            self.target_rad = yaw_rad
-        self.target_rad = _wrap(self.target_rad + stick * dt_s)
+        raw = max(-cfg.yaw_rate_max_rad_s, min(cfg.yaw_rate_max_rad_s, stick_rate_rad_s))
+        tau = cfg.yaw_stick_tau_s
+        stick = self.stick_rate_rad_s + (dt_s / (tau + dt_s)) * (raw - self.stick_rate_rad_s)
+        self.stick_rate_rad_s = stick
+        rotating = abs(stick) > FLT_EPSILON
+        if rotating or not self._locked or self.target_rad is None:
+            self.target_rad = yaw_rad  # rotating: the heading is free; the first step after, it locks here
+        self._locked = not rotating
         e1 = _wrap(self.target_rad - yaw_rad)
         if abs(e1) > cfg.yaw_leash_rad:
             e1 = math.copysign(cfg.yaw_leash_rad, e1)

@@ -312,12 +312,12 @@ def _all_problems(text: str) -> list[str]:
 
 
 def test_the_yaw_stick_must_match_fc2s_parameter_file(tmp_path: Path) -> None:
-    """The daemon's yaw target and FC2's yaw setpoint integrate the same stick: a full-stick rate other than FC2's
+    """The daemon's yaw target and FC2's yaw setpoint follow the same stick: a full-stick rate other than FC2's
     MPC_MAN_Y_MAX (from the parameter file the preflight checks on the board) is refused, naming the key and the
     fix; so is a clamp below the full stick."""
     assert not _all_problems(MINIMAL)  # the defaults match the shipped file
     problems = _all_problems(MINIMAL + "\n[rc]\nyaw_rate_max_rad_s = 1.0\n")
-    named = [p for p in problems if p.startswith("m: rc.yaw_rate_max_rad_s: 1 rad/s") and "MPC_MAN_Y_MAX 90" in p]
+    named = [p for p in problems if p.startswith("m: rc.yaw_rate_max_rad_s: 1 rad/s") and "runs MPC_MAN_Y_MAX 90" in p]
     assert named, problems
     assert any("set rc.yaw_rate_max_rad_s = 1.5708" in p for p in problems), problems
     faster = default_param_file(2).read_text().replace("MPC_MAN_Y_MAX\t90.0", "MPC_MAN_Y_MAX\t57.2958")
@@ -330,3 +330,24 @@ def test_the_yaw_stick_must_match_fc2s_parameter_file(tmp_path: Path) -> None:
     assert not _all_problems(both)  # a file and a config that agree
     clamp = _all_problems(MINIMAL + "\n[control]\nyaw_rate_max_rad_s = 1.0\n")
     assert any(p.startswith("m: control.yaw_rate_max_rad_s: 1 rad/s clamps the stick") for p in clamp), clamp
+
+
+def test_the_yaw_sticks_filter_dead_zone_and_expo_must_match_fc2s(tmp_path: Path) -> None:
+    """PX4's StickYaw locks the heading once the stick's rate, filtered with MPC_MAN_Y_TAU, has decayed; its
+    stick is shaped with MAN_DEADZONE and a fixed 0.6 expo. The daemon mirrors each; a config that differs from
+    FC2's file is refused, naming the key, FC2's parameter and the fix."""
+    tau = _all_problems(MINIMAL + "\n[control]\nyaw_stick_tau_s = 0.2\n")
+    assert any(
+        p.startswith("m: control.yaw_stick_tau_s: 0.2 s") and "MPC_MAN_Y_TAU 0.08" in p and "= 0.08" in p for p in tau
+    ), tau
+    dz = _all_problems(MINIMAL + "\n[rc]\nyaw_deadband_us = 20\n")
+    assert any(p.startswith("m: rc.yaw_deadband_us: 20 us") and "MAN_DEADZONE 0.1" in p and "= 50" in p for p in dz), dz
+    expo = _all_problems(MINIMAL + "\n[rc]\nyaw_expo = 0.0\n")
+    assert any(p.startswith("m: rc.yaw_expo: 0") and "= 0.6" in p for p in expo), expo
+    # a file that sets other values, and a config that follows it
+    text = default_param_file(2).read_text()
+    text = text.replace("MPC_MAN_Y_TAU\t0.08", "MPC_MAN_Y_TAU\t0.2").replace("MAN_DEADZONE\t0.1", "MAN_DEADZONE\t0.04")
+    params = tmp_path / "fc2.params"
+    params.write_text(text)
+    agree = f'\n[px4]\nfc2_params = "{params}"\n[control]\nyaw_stick_tau_s = 0.2\n[rc]\nyaw_deadband_us = 20\n'
+    assert not _all_problems(MINIMAL + agree)

@@ -157,6 +157,43 @@ def test_anti_windup_integrators_do_not_grow_while_saturated() -> None:
     assert ctrl.i_outer <= 1e-12
 
 
+def test_the_yaw_target_follows_the_vehicle_while_the_stick_turns_it_and_locks_where_it_stops() -> None:
+    """PX4's StickYaw (SPEC section 5): the stick's rate through MPC_MAN_Y_TAU's filter is fed forward; while
+    it is above FLT_EPSILON the heading is free (target = measured yaw, no angle error, the outer integrator
+    still); once it has decayed the target locks to the measured yaw of that step and is held."""
+    tau = CFG.yaw_stick_tau_s
+    ctrl = YawController(DEFAULT_YAW_CASCADED, CFG)
+    lo, hi = cb_torque_limits("-z opposite", PAPER)
+    kw = {"dt_s": DT, "lo_n_m": lo, "hi_n_m": hi, "feedforward_n_m": 0.0}
+    yaw, filt = 0.0, 0.0
+    for _ in range(100):  # 1 s at 0.5 rad/s of stick, the vehicle following it
+        cmd = ctrl.step(yaw, 0.5, 0.5, **kw)
+        filt += DT / (tau + DT) * (0.5 - filt)
+        assert cmd.target_rad == yaw
+        assert cmd.error_rad == 0.0
+        assert cmd.rate_sp_rad_s == pytest.approx(filt, abs=1e-12)  # the filtered stick, fed forward
+        yaw += 0.5 * DT
+    assert ctrl.i_outer == 0.0
+    # released: the filtered rate decays; the heading stays free until it is below FLT_EPSILON
+    locked_at = None
+    for k in range(300):
+        cmd = ctrl.step(yaw, 0.0, 0.0, **kw)
+        filt += DT / (tau + DT) * (0.0 - filt)
+        if locked_at is None and abs(filt) <= 1.1920929e-07:
+            locked_at = (k, yaw)
+        if locked_at is None:
+            assert cmd.target_rad == yaw
+        else:
+            assert cmd.target_rad == locked_at[1]  # held where it locked
+        yaw += 0.001  # the vehicle creeps on: once locked, that is an error
+    assert locked_at is not None
+    # about 1.1 s after the release at PX4's 0.08 s: ln(0.5 / FLT_EPSILON) time constants of the filter
+    assert locked_at[0] * DT == pytest.approx(
+        math.log(0.5 / 1.1920929e-07) * -DT / math.log(1 - DT / (tau + DT)), abs=0.02
+    )
+    assert cmd.error_rad == pytest.approx(locked_at[1] - (yaw - 0.001), abs=1e-12)
+
+
 def test_gains_resolve_from_preset_or_explicit() -> None:
     assert resolve_yaw_gains(ControlConfig()) == DEFAULT_YAW_CASCADED
     assert resolve_yaw_gains(ControlConfig(yaw_gains="paper")) == PAPER_YAW_CASCADED

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import pytest
 
 from spero_onboard.app.inputs import RcMapper, mode_position, yaw_rate_from_stick
@@ -59,7 +57,10 @@ def test_yaw_stick_deadband_scaling_and_reverse() -> None:
     assert yaw_rate_from_stick(2000, CFG) == pytest.approx(CFG.yaw_rate_max_rad_s)
     assert yaw_rate_from_stick(1000, CFG) == pytest.approx(-CFG.yaw_rate_max_rad_s)
     half = 1500 + CFG.yaw_deadband_us + (CFG.yaw_span_us - CFG.yaw_deadband_us) // 2
-    assert yaw_rate_from_stick(half, CFG) == pytest.approx(CFG.yaw_rate_max_rad_s / 2, rel=1e-3)
+    # PX4's expo: (1 - e) x + e x^3 of the stick beyond the dead zone (x = 0.5 here), typed out on purpose
+    assert yaw_rate_from_stick(half, CFG) == pytest.approx((0.4 * 0.5 + 0.6 * 0.125) * CFG.yaw_rate_max_rad_s)
+    linear = RcConfig(yaw_expo=0.0)
+    assert yaw_rate_from_stick(half, linear) == pytest.approx(CFG.yaw_rate_max_rad_s / 2, rel=1e-3)
     assert yaw_rate_from_stick(2200, CFG) == pytest.approx(CFG.yaw_rate_max_rad_s)  # clamped
     assert yaw_rate_from_stick(2000, RcConfig(yaw_reversed=True)) == pytest.approx(-CFG.yaw_rate_max_rad_s)
 
@@ -118,14 +119,16 @@ def test_a_transmitter_without_the_thrust_slider_still_flies() -> None:
 
 
 def test_the_yaw_stick_gives_the_daemon_and_fc2_the_same_rate() -> None:
-    """SPEC section 5: the daemon's yaw target integrates the stick as PX4 does. The emulated FC2 (sim/px4) maps
-    the shipped parameter file's MPC_MAN_Y_MAX and its stick dead zone; the daemon's defaults must give the same
-    rate at every pulse, or the two yaw targets drift apart after each yaw input and the loops fight."""
-    from sim.px4.mc_control import McGains
+    """SPEC section 5: the daemon's yaw rate follows the stick as PX4 does. The emulated FC2 (sim/px4) shapes it
+    with the shipped parameter file's MAN_DEADZONE and MPC_MAN_Y_MAX and PX4's fixed expo (its own
+    expo_deadzone, written apart from the daemon's); the daemon's defaults must give the same rate at every
+    pulse, or the two rate feedforwards differ while the stick is deflected and the loops fight."""
+    from sim.px4.mc_control import STICK_YAW_EXPO, McGains, expo_deadzone
     from sim.px4.params import ParamStore, default_params_path, load_params_file
 
     g = McGains.from_params(ParamStore(load_params_file(default_params_path("fc2"))))
+    assert "MAN_DEADZONE" not in g.missing
+    assert "MPC_MAN_Y_MAX" not in g.missing
     for pulse in range(1000, 2001, 5):
-        v = (pulse - 1500) / 500.0
-        v = 0.0 if abs(v) < g.hold_dz else math.copysign((abs(v) - g.hold_dz) / (1.0 - g.hold_dz), v)
-        assert yaw_rate_from_stick(pulse, CFG) == pytest.approx(v * g.man_yaw_max_rad_s, abs=2e-4), pulse
+        want = expo_deadzone((pulse - 1500) / 500.0, STICK_YAW_EXPO, g.yaw_deadzone) * g.man_yaw_max_rad_s
+        assert yaw_rate_from_stick(pulse, CFG) == pytest.approx(want, abs=2e-4), pulse

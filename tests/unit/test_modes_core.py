@@ -246,10 +246,16 @@ def test_rotor_acceleration_after_an_abort_tilts_back_before_spinning_up() -> No
     assert spinning[0] * 0.01 >= 0.3 + ModesConfig().servo_margin_s - 0.02
 
 
-def test_yaw_target_integrates_the_stick() -> None:
+def test_yaw_target_follows_the_measured_yaw_while_the_stick_turns_and_holds_after() -> None:
     c = core(S.VTOL)
-    outs = run(c, replace(BASE, command=C.VTOL, rotor_speed_rad_s=80.0, yaw_rate_stick_rad_s=0.2), 1.0)
-    assert outs[-1].telemetry["yaw_target_rad"] == pytest.approx(0.2, abs=0.01)
+    turning = replace(BASE, command=C.VTOL, rotor_speed_rad_s=80.0, yaw_rate_stick_rad_s=0.2, yaw_rad=0.3)
+    outs = run(c, turning, 1.0)
+    assert outs[-1].telemetry["yaw_target_rad"] == pytest.approx(0.3)  # free: the vehicle's own yaw
+    assert outs[-1].telemetry["yaw_rate_sp_rad_s"] == pytest.approx(0.2, abs=0.01)  # the stick, fed forward
+    held = run(c, replace(turning, yaw_rate_stick_rad_s=0.0), 2.0, t0=1.0)  # locked where it stopped
+    moved = run(c, replace(turning, yaw_rate_stick_rad_s=0.0, yaw_rad=0.5), 0.1, t0=3.0)
+    assert held[-1].telemetry["yaw_target_rad"] == pytest.approx(0.3)
+    assert moved[-1].telemetry["yaw_target_rad"] == pytest.approx(0.3)
 
 
 def test_invalid_config_is_refused_with_every_problem() -> None:

@@ -38,7 +38,7 @@ def test_fixture_names_its_source_version_and_licence() -> None:
 
 def test_every_line_of_both_files_is_within_px4s_declaration() -> None:
     lines = _lines()
-    assert len(lines) == 118  # 40 + 78: every line is checked, none skipped
+    assert len(lines) == 120  # 40 + 80: every line is checked, none skipped
     problems = [f"fc{fc}: {p}" for fc, name, value, ptype in lines for p in md.check_value(name, value, ptype)]
     assert problems == []
 
