@@ -28,7 +28,9 @@ from spero_onboard.errors import StabilityError
 from spero_onboard.modes.config import ModesConfig
 from spero_onboard.modes.core import FlightModeCore
 
-pytestmark = [pytest.mark.sim, pytest.mark.slow]
+#: each test flies two whole flights (the relay one: its own beside the module fixture's), longer than the suite's
+#: default timeout allows on a loaded machine: the long flights' timeout (tests/sim/test_sim_fc1_link_loss.py)
+pytestmark = [pytest.mark.sim, pytest.mark.slow, pytest.mark.timeout(1200)]
 
 
 def _report(name: str, **world: Any) -> dict[str, Any]:

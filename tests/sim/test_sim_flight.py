@@ -31,6 +31,7 @@ def test_bidirectional_flight_meets_the_papers_figures() -> None:
     assert report["transitions"]["backward_s"] == pytest.approx(3.8, rel=0.25)
 
 
+@pytest.mark.timeout(1200)  # three 25 s flights, each with its daemon's start-up: more than one whole hover
 def test_same_seed_same_flight_and_another_seed_differs() -> None:
     # the first 25 s of the hover scenario: arm, spin-up, takeoff, hover with yaw inputs
     scenario = dataclasses.replace(SCENARIOS["hover"](), duration_s=25.0)
