@@ -20,7 +20,7 @@ import json
 import math
 import os
 import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -152,10 +152,18 @@ class CampaignSummary:
         return len(self.passed) / len(self.seeds) if self.seeds else 0.0
 
 
-def summarise(scenario: str, profile: str, reports: dict[int, dict[str, Any]]) -> CampaignSummary:
-    seeds = sorted(reports)
+def summarise(
+    scenario: str, profile: str, reports: dict[int, dict[str, Any]], errors: Mapping[int, str] | None = None
+) -> CampaignSummary:
+    """The campaign's table from each seed's report; a seed in ``errors`` (its flight raised: the text) failed,
+    and counts in every metric as NaN, so that no fraction is one of the surviving flights only."""
+    errors = errors or {}
+    seeds = sorted(set(reports) | set(errors))
     out = CampaignSummary(scenario=scenario, profile=profile, seeds=seeds)
     for s in seeds:
+        if s in errors:
+            out.failed[s] = [errors[s]]
+            continue
         r = reports[s]
         if r.get("passed"):
             out.passed.append(s)
@@ -166,7 +174,7 @@ def summarise(scenario: str, profile: str, reports: dict[int, dict[str, Any]]) -
         vals: list[float] = []
         for s in seeds:
             try:
-                v = get(reports[s])
+                v = None if s in errors else get(reports[s])
             except (KeyError, TypeError):
                 v = None
             vals.append(math.nan if v is None else float(v))
@@ -313,11 +321,7 @@ def run_campaign(
     from sim.scenarios import SCENARIOS
 
     profile = spec.profile or SCENARIOS[spec.scenario]().profile or DEFAULT_PROFILE
-    summary = summarise(spec.scenario, profile, reports)
-    for seed, err in errors.items():
-        summary.seeds.append(seed)
-        summary.failed[seed] = [err]
-    summary.seeds.sort()
+    summary = summarise(spec.scenario, profile, reports, errors)
     summary.wall_time_s = round(time.perf_counter() - wall0, 2)
     summary.workers = f"dask {scheduler}" if scheduler else f"{min(n_workers, len(seeds))} local processes"
     data = {

@@ -9,7 +9,17 @@ from pathlib import Path
 
 import pytest
 
-from sim.campaign import FlightSpec, MetricSummary, fly_seed, parse_seeds, percentile, run_campaign, summarise
+from sim.campaign import (
+    FlightSpec,
+    MetricSummary,
+    fly_seed,
+    parse_seeds,
+    percentile,
+    run_campaign,
+    summarise,
+    table_markdown,
+)
+from sim.report import PAPER_BACKWARD_S, PAPER_FORWARD_S, PAPER_RMSE
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 SHORT_S = 1.5  # the daemon's start, its settle and a disarmed second: what the machinery needs, not a flight
@@ -64,3 +74,49 @@ def test_a_campaign_on_a_dask_cluster(tmp_path: Path) -> None:
     assert summary.workers.startswith("dask tcp://127.0.0.1:")
     assert (tmp_path / "seed-3" / "report.json").exists()
     assert (tmp_path / "seed-4" / "report.json").exists()
+
+
+def _good_report() -> dict[str, object]:
+    """A seed's report as summarise reads it: a flight that passed with every figure within the paper's."""
+    half = {k: v / 2 for k, v in PAPER_RMSE.items()}
+    return {
+        "passed": True,
+        "expectations": [],
+        "transitions": {"forward_s": PAPER_FORWARD_S, "backward_s": PAPER_BACKWARD_S},
+        "paper_rmse": half,
+        "rmse_by_phase": {"b_vtol": half},
+    }
+
+
+def test_a_seed_whose_flight_raised_counts_as_nan_in_every_metric() -> None:
+    """An errored seed is a failed flight and no flight within the paper: the fractions are of every seed
+    flown, not of the flights that survived."""
+    s = summarise("hover", "room", {1: _good_report()}, errors={2: "RuntimeError: the daemon never answered"})
+    assert s.seeds == [1, 2]
+    assert s.passed == [1]
+    assert s.failed == {2: ["RuntimeError: the daemon never answered"]}
+    assert s.fraction_passed == 0.5
+    for m in s.metrics:
+        assert len(m.values) == 2, m.name
+        assert math.isnan(m.values[1]), m.name
+        if m.paper is not None:
+            assert m.within_paper == 0.5, m.name  # seed 1 within, seed 2 not
+    assert "1 passed (50%)" in table_markdown(s)
+
+
+def test_a_campaign_whose_flights_all_raise_has_every_seed_nan_and_none_within_the_paper(tmp_path: Path) -> None:
+    """The campaign itself (worker processes, the errors they send back): a scenario no worker knows."""
+    spec = FlightSpec(scenario="no-such-scenario", out_dir=str(tmp_path), profile="room")
+    summary = run_campaign(spec, [1, 2], workers=1, progress=None)
+    assert summary.seeds == [1, 2]
+    assert summary.passed == []
+    assert set(summary.failed) == {1, 2}
+    assert all("KeyError" in summary.failed[s][0] for s in (1, 2))
+    for m in summary.metrics:
+        assert len(m.values) == 2, m.name
+        assert all(math.isnan(v) for v in m.values), m.name
+        assert m.within_paper in (None, 0.0), m.name
+    assert any(m.within_paper == 0.0 for m in summary.metrics)
+    saved = json.loads((tmp_path / "campaign.json").read_text())
+    assert saved["fraction_passed"] == 0.0
+    assert all(len(m["values"]) == 2 for m in saved["metrics"])
