@@ -500,18 +500,34 @@ def estimator_error(rec: SimRecord, phases: Mapping[str, Sequence[int]] | None =
     return out
 
 
-def format_estimator_error(est: Mapping[str, Mapping[str, Any]]) -> list[str]:
-    """The report table's section on the estimator: RMSE per phase (position, velocity, tilt, yaw)."""
-    lines = ["", "estimator error (FC2's estimate - truth), RMSE"]
+def estimator_error_by_phase(rec: SimRecord) -> dict[str, dict[str, Any]]:
+    """``estimator_error`` per phase (a)-(f) of the paper's error figure (``phase_of_ticks``, the phases of
+    ``rmse_by_phase``), keyed as there; a phase the flight did not fly is left out."""
+    by: dict[str, list[int]] = {}
+    for i, ph in enumerate(phase_of_ticks(rec)):
+        if ph is not None:
+            by.setdefault(ph, []).append(i)
+    return estimator_error(rec, {name: by[name] for name in PHASES if name in by})
+
+
+def _phase_label(name: str) -> str:
+    """ "b_vtol" -> "(b) vtol" (the error table's labels); any other name as it is."""
+    return f"({name[0]}) {name[2:].replace('_', ' ')}" if name in PHASES else name
+
+
+def format_estimator_error(est: Mapping[str, Mapping[str, Any]], per: str = "state") -> list[str]:
+    """The report table's section on the estimator: RMSE per state or per phase (``per``: the column's head) of
+    position, velocity, tilt and yaw."""
+    lines = ["", f"estimator error (FC2's estimate - truth) per {per}, RMSE"]
     head = f"{'xy m':>8s} {'z m':>8s} {'v m/s':>8s} {'tilt rad':>9s} {'yaw rad':>8s} {'valid':>6s}"
-    lines.append(f"{'  phase':28s} {head}")
+    lines.append(f"{'  ' + per:28s} {head}")
     for name, e in est.items():
         r = e["rmse"]
         xy = math.hypot(r["x_m"], r["y_m"])
         v = math.sqrt(r["vx_m_s"] ** 2 + r["vy_m_s"] ** 2 + r["vz_m_s"] ** 2)
         tilt = math.hypot(r["roll_rad"], r["pitch_rad"])
         lines.append(
-            f"{'  ' + name:28s} {xy:>8.4f} {r['z_m']:>8.4f} {v:>8.4f} {tilt:>9.4f} {r['yaw_rad']:>8.4f} "
+            f"{'  ' + _phase_label(name):28s} {xy:>8.4f} {r['z_m']:>8.4f} {v:>8.4f} {tilt:>9.4f} {r['yaw_rad']:>8.4f} "
             f"{e['valid_fraction']:>6.0%}"
         )
     return lines
@@ -548,6 +564,7 @@ def build_report(
         "max_yaw_error_rad": yaw,
         "fc2_vtol_transitions": fc2_transitions,
         "estimator_error": estimator_error(rec),
+        "estimator_error_by_phase": estimator_error_by_phase(rec),
         "faults": rec.faults,
         "fault_metrics": metrics(rec),
         "sim_time_s": round(sim_time_s, 3),
@@ -597,7 +614,7 @@ def format_table(report: dict[str, Any]) -> str:
     lines.append(f"{'RMSE per phase':24s} " + " ".join(f"{k:>9s}" for k in keys) + f" {'s':>6s}")
     for name, row in report.get("rmse_by_phase", {}).items():
         lines.append(
-            f"{'  (' + name[0] + ') ' + name[2:].replace('_', ' '):24s} "
+            f"{'  ' + _phase_label(name):24s} "
             + " ".join(f"{fmt(row.get(k)):>9s}" for k in keys)
             + f" {row.get('duration_s', 0.0):>6.1f}"
         )
@@ -616,6 +633,8 @@ def format_table(report: dict[str, Any]) -> str:
                 f"{'  ' + tr['kind'] + ' at ' + format(tr['t_start_s'], '.1f') + ' s':34s} "
                 f"{tr['max_altitude_drift_m']:>10.3f} {rates:>16s} {tr['duration_s']:>6.1f}"
             )
+    if report.get("estimator_error_by_phase"):
+        lines.extend(format_estimator_error(report["estimator_error_by_phase"], per="phase"))
     if report.get("estimator_error"):
         lines.extend(format_estimator_error(report["estimator_error"]))
     lines.append("")

@@ -1,5 +1,6 @@
-"""The report's estimator section (sim/report.py ``estimator_error``): FC2's estimate against the truth, per
-state or per given phase, on made-up records."""
+"""The report's estimator section (sim/report.py ``estimator_error``, ``estimator_error_by_phase``): FC2's
+estimate against the truth, per state, per phase (a)-(f) of the paper's error figure, or per given span, on
+made-up records."""
 
 from __future__ import annotations
 
@@ -8,7 +9,19 @@ import math
 import pytest
 
 from sim.record import COLUMNS, SimRecord
-from sim.report import estimator_error, format_estimator_error
+from sim.report import (
+    PHASES,
+    build_report,
+    estimator_error,
+    estimator_error_by_phase,
+    format_estimator_error,
+    format_table,
+    phase_of_ticks,
+    rmse_by_phase,
+)
+from sim.scenarios import SCENARIOS
+from spero_onboard.core.states import FlightState
+from tests.unit.test_paper_error import _record as _paper_flight
 
 pytestmark = pytest.mark.unit
 DT = 0.01
@@ -51,3 +64,37 @@ def test_rows_before_the_first_valid_estimate_are_left_out_and_phases_can_be_giv
     assert list(est) == ["(b) VTOL"]
     assert est["(b) VTOL"]["max_abs"]["x_m"] == pytest.approx(0.2)
     assert est["(b) VTOL"]["duration_s"] == pytest.approx(0.9)
+
+
+def _phased_record() -> SimRecord:
+    """tests/unit/test_paper_error.py's flight (lift-off, hover, forward and back, landing), FC2's estimate of x
+    1 cm off the truth, 5 cm in FORWARD_FLIGHT: the per-phase table must put the 5 cm in (d) and only there."""
+    rec = _paper_flight()
+    i_state, i_x, i_valid = COLUMNS.index("state"), COLUMNS.index("est_x_m"), COLUMNS.index("est_xy_valid")
+    rows = []
+    for r in rec.rows:
+        row = list(r)
+        row[i_valid] = 1.0
+        row[i_x] = r[COLUMNS.index("x_m")] + (0.05 if r[i_state] == float(FlightState.FORWARD_FLIGHT) else 0.01)
+        rows.append(tuple(row))
+    rec.rows = rows
+    return rec
+
+
+def test_errors_per_phase_of_the_paper_figure_in_the_report_and_its_table() -> None:
+    rec = _phased_record()
+    est = estimator_error_by_phase(rec)
+    assert list(est) == list(PHASES)  # each phase flown, in the error table's order and keys
+    assert list(est) == list(rmse_by_phase(rec))
+    for name, e in est.items():
+        assert e["rmse"]["x_m"] == pytest.approx(0.05 if name == "d_forward_flight" else 0.01), name
+    ticks = phase_of_ticks(rec)
+    assert est["b_vtol"]["duration_s"] == pytest.approx(ticks.count("b_vtol") * 0.1)
+    report = build_report(rec, SCENARIOS["hover"](), sim_time_s=25.0, no_ff=None, versions={})
+    assert report["estimator_error_by_phase"] == est
+    assert "VTOL" in report["estimator_error"]  # the per-state table stays
+    table = format_table(report).splitlines()
+    section = table[table.index("estimator error (FC2's estimate - truth) per phase, RMSE") :]
+    assert section[2].split()[:4] == ["(a)", "takeoff", "0.0100", "0.0000"]
+    assert next(line for line in section if "(d) forward flight" in line).split()[3] == "0.0500"
+    assert "estimator error (FC2's estimate - truth) per state, RMSE" in table
