@@ -533,6 +533,36 @@ def format_estimator_error(est: Mapping[str, Mapping[str, Any]], per: str = "sta
     return lines
 
 
+#: The fault table of docs/sim-results.md ("Faults: the bounds each must respect"), one row per report
+#: (``fault_table_row``): what bench/scenarios.py prints.
+FAULT_TABLE_HEADER = (
+    "| scenario | result | time without control (s) | excursion (m) / turn (rad) while uncontrolled | restarts | "
+    "max yaw / altitude error (rad / m) | kill to motors off (s) |\n|---|---|---|---|---|---|---|"
+)
+
+
+def fault_table_row(report: Mapping[str, Any]) -> str:
+    """One scenario's row of ``FAULT_TABLE_HEADER``, from its report's ``fault_metrics`` (sim/verdicts.py
+    ``metrics``); the world is named after the scenario when it is not the default profile's."""
+    from sim.profiles import DEFAULT_PROFILE
+
+    m = report["fault_metrics"]
+
+    def num(key: str, digits: int) -> str:
+        v = m.get(key)
+        return "—" if v is None or not math.isfinite(float(v)) else f"{float(v):.{digits}f}"
+
+    profile = (report.get("profile") or {}).get("name")
+    world = f" ({profile})" if profile and profile != DEFAULT_PROFILE else ""
+    restarts = m.get("restarts")
+    return (
+        f"| `{report['scenario']}`{world} | {'PASSED' if report['passed'] else 'FAILED'} | "
+        f"{num('uncontrolled_s', 2)} | {num('uncontrolled_excursion_m', 4)} / "
+        f"{num('uncontrolled_yaw_excursion_rad', 4)} | {'—' if restarts is None else int(restarts)} | "
+        f"{num('max_yaw_error_rad', 4)} / {num('max_altitude_error_m', 4)} | {num('kill_to_motors_off_s', 2)} |"
+    )
+
+
 def build_report(
     rec: SimRecord, scenario: Scenario, *, sim_time_s: float, no_ff: SimRecord | None, versions: dict[str, str]
 ) -> dict[str, Any]:
