@@ -58,7 +58,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME[@T]",
         help="inject a fault by name, optionally at T seconds (repeatable)",
     )
-    parser.add_argument("--out", type=Path, default=None, help="write report.json, flight.tlog and plots here")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="write report.json, flight.tlog and plots here (default: out/SCENARIO for a flight, "
+        "out/campaign-SCENARIO for a campaign, under the working directory)",
+    )
     parser.add_argument(
         "--no-compare",
         action="store_true",
@@ -81,6 +87,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="lockstep: a daemon command computed at t acts from t + 1 tick (1, default: pipelined, as on the "
         "rig) or over the same tick (0: sequential, slower)",
     )
+
+
+def output_dir(args: argparse.Namespace) -> Path:
+    """Where a run writes: ``--out``, else ``out/<scenario>`` for a flight and ``out/campaign-<scenario>`` for a
+    campaign (so that flying another scenario or a campaign never writes over the paper flight's outputs)."""
+    if args.out is not None:
+        return Path(args.out)
+    return Path("out") / (f"campaign-{args.scenario}" if args.seeds is not None else args.scenario)
 
 
 def parse_fault(text: str) -> FaultSpec:
@@ -131,7 +145,7 @@ def _run_campaign(args: argparse.Namespace, extra: tuple[FaultSpec, ...]) -> int
         raise SystemExit(f"spero-onboard sim: {exc}") from None
     if args.realtime:
         raise SystemExit("spero-onboard sim: --seeds flies in lockstep; --realtime is for one flight")
-    out: Path = args.out or Path("out") / f"campaign-{args.scenario}"
+    out = output_dir(args)
     spec = FlightSpec(
         scenario=args.scenario,
         out_dir=str(out),
@@ -162,9 +176,8 @@ def _run(args: argparse.Namespace) -> int:
         return _run_campaign(args, extra)
     if extra:
         scenario = replace(scenario, faults=scenario.faults + extra)
-    out: Path | None = args.out
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(args)
+    out.mkdir(parents=True, exist_ok=True)
     fly = partial(
         run_scenario,
         scenario,
@@ -183,12 +196,11 @@ def _run(args: argparse.Namespace) -> int:
     report = build_report(rec, scenario, sim_time_s=info.sim_time_s, no_ff=no_ff, versions=info.versions)
     print()
     print(format_table(report))
-    if out is not None:
-        (out / "report.json").write_text(json.dumps(report, indent=2))
-        rec.save_trace(out / "trace.json")
-        written = [out / "report.json", out / "trace.json", *info.files]
-        written += write_plots(rec, out)
-        print("\noutputs:")
-        for p in written:
-            print(f"  {p}")
+    (out / "report.json").write_text(json.dumps(report, indent=2))
+    rec.save_trace(out / "trace.json")
+    written = [out / "report.json", out / "trace.json", *info.files]
+    written += write_plots(rec, out)
+    print("\noutputs:")
+    for p in written:
+        print(f"  {p}")
     return 0 if report["passed"] else 1
