@@ -91,7 +91,8 @@ def test_the_daemons_yaw_feedback_removed_fails_the_yaw_load() -> None:
 
     The paper flight alone cannot tell the two apart: its yaw load at hover is the rotor's drag reaction
     (0.011 N m), well inside the quads' authority, and FC2's yaw-rate integrator (MC_YAWRATE_I) takes it up as
-    fast as the daemon's loop would (both pass every verdict, hover yaw RMSE 9.0 / 8.8 mrad)."""
+    fast as the daemon's loop would (both pass every verdict; hover yaw RMSE 1.4 / 1.1 mrad, max yaw error 0.007 /
+    0.015 rad, measured at 0a76533)."""
     good = _report("yaw-load")
     assert good["passed"], _failed(good)
     broken = _report("yaw-load", daemon_overrides=_feedforward_only())
