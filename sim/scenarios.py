@@ -171,9 +171,10 @@ DAEMON_OUTAGE = (
         "yaw must not be lost while the daemon is away (the rotor's latched torque roughly balances its drag)",
     ),
 )
-#: daemon-crash: RestartSec 0.2 s + the restart (1.86 s end to end on the 2-core dev machine, sim/supervisor.py
-#: RestartBudget) + the daemon's settle 0.2 s + its first actuator tick = 2.3 s; 3 s leaves 0.7 s for a slower
-#: machine, and a restart of 3 s fails it. (On the rig the figure to hold is the Pi's restart: the timing bench.)
+#: daemon-crash: RestartSec 0.2 s + the restart (the charged budget, sim/supervisor.py RestartBudget: 1.86 s, the
+#: 2-core dev machine's before the stability cache; paced runs there now take 0.3-0.5 s) + the daemon's first
+#: actuator ticks = about 2.1 s charged (tests/sim/test_sim_restart.py); 3 s leaves 0.9 s for a slower machine,
+#: and a restart of 3 s fails it. (On the rig the figure to hold is the Pi's restart: the timing bench.)
 CRASH_UNCONTROLLED_S = 3.0
 #: daemon-hang: up to WatchdogSec (2 s) from the hang to the kill (the last WATCHDOG=1 is at most half the
 #: interval before it), then what a crash costs.

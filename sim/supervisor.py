@@ -146,8 +146,11 @@ class RestartBudget:
     (AMD EPYC, virtualised) on 2026-12-17: ``python -c pass`` 0.06-0.10 s, ``python -X importtime`` of the
     daemon's modules 0.76 s, and the whole start end to end 1.86 s (the paced daemon-crash scenario at load
     1.5: 2.26 s without control, less RestartSec and the settle); config and links are estimates and the rest
-    of that end-to-end figure is charged as ``rest_s``. A Pi 4 is slower: replace these with the restart
-    bench's figure on the target. The daemon's own settle (``[daemon] settle_s``) is not charged here: it runs
+    of that end-to-end figure is charged as ``rest_s``. Since the sim writes the stability check's pass before
+    exec (docs/performance.md, "Start-up budget") a restart here is faster: the paced daemon-crash scenario at
+    0a76533 had 0.52 s without control, RestartSec 0.2 s included (docs/sim-results.md). The budget keeps the
+    older, slower figure on purpose, as a stand-in for a slower machine: a Pi 4 is slower still (the restart
+    bench's estimate, x5-8); replace these with the restart bench's figure on the target. The daemon's own settle (``[daemon] settle_s``) is not charged here: it runs
     in simulated time once the daemon ticks."""
 
     interpreter_s: float = 0.08  # the Python interpreter's start
