@@ -16,7 +16,9 @@ the real-time factor, and the per-tick cost of each side:
   records its row meanwhile);
 - wait: the runner's wall time per tick spent waiting for SPDN after its own work, for SPAK (the mocap
   arrival's round trip, during which the runner records its row) and for SPAC (an early arrival's answer,
-  after SPDN).
+  after SPDN); in brackets the part spent waiting for SPDN. (Before 2026-12-17 22:30 the waits inside
+  ``World._wait_live``, i.e. for SPDN in control, were counted as the runner's own work and the round trip
+  printed 0.000: figures of that time overstate the sim side by the SPDN wait.)
 
 Run: ``.venv/bin/python bench/bench_sim.py`` (hover and a 60 s slice of bidirectional), or
 ``--scenario hover``; ``--repeats N`` keeps the best run; ``--profile room|ideal`` (default room, what
@@ -68,9 +70,11 @@ def proc_cpu_s(pid: int) -> float:
 
 
 class TimedWorld(World):
-    """The runner, unchanged, with clocks around the loop and around each wait for SPDN."""
+    """The runner, unchanged, with clocks around the loop and around each wait for an answer (SPDN, SPAK, SPAC:
+    every wait goes through ``_wait_answer``, ``_wait_live``'s slices included)."""
 
     wait_s = 0.0
+    done_wait_s = 0.0  # of wait_s, for SPDN (the tick's answer)
     rtt_s = 0.0
     _sent_at = 0.0
     loop_wall_s = 0.0
@@ -83,29 +87,25 @@ class TimedWorld(World):
         super()._send_tick(t_ns, seq)
         self._sent_at = time.perf_counter()
 
-    def _wait_done(self, seq: int, timeout_s: float) -> bool:
+    def _wait_answer(self, magic: bytes, seq: int, timeout_s: float) -> bool:
+        self.spak_waits += magic == b"SPAK"
         t0 = time.perf_counter()
+        ok = False
         try:
-            return super()._wait_done(seq, timeout_s)
+            ok = super()._wait_answer(magic, seq, timeout_s)
+            return ok
         finally:
             t1 = time.perf_counter()
             self.wait_s += t1 - t0
-            self.rtt_s += t1 - self._sent_at
-
-    def _wait_answer(self, magic: bytes, seq: int, timeout_s: float) -> bool:
-        if magic == b"SPDN":
-            return super()._wait_answer(magic, seq, timeout_s)
-        self.spak_waits += magic == b"SPAK"
-        t0 = time.perf_counter()  # SPAK (SPAC): the mocap arrival's answer, counted as waiting
-        try:
-            return super()._wait_answer(magic, seq, timeout_s)
-        finally:
-            self.wait_s += time.perf_counter() - t0
+            if magic == b"SPDN":
+                self.done_wait_s += t1 - t0
+                if ok:
+                    self.rtt_s += t1 - self._sent_at
 
     def _loop(self, progress: object, wall0: float) -> None:
         assert self.daemon.proc is not None
         pid = self.daemon.proc.pid
-        self.wait_s = self.rtt_s = 0.0
+        self.wait_s = self.done_wait_s = self.rtt_s = 0.0
         d0, s0, w0 = proc_cpu_s(pid), time.process_time(), time.perf_counter()
         try:
             super()._loop(None, wall0)
@@ -156,6 +156,7 @@ def run_once(name: str, seed: int, delay: int = 1, profile: str = "room", whole:
         "sim_ms": (world.loop_wall_s - world.wait_s) / n * 1e3,
         "sim_cpu_ms": world.sim_cpu_s / n * 1e3,
         "wait_ms": world.wait_s / n * 1e3,
+        "done_wait_ms": world.done_wait_s / n * 1e3,
         "rtt_ms": world.rtt_s / n * 1e3,
         "daemon_ms": world.daemon_cpu_s / n * 1e3,
         "restarts": float(rec.daemon_restarts),
@@ -202,6 +203,7 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{name:14s} {r['sim_s']:6.1f} {r['wall_s']:7.2f} {r['rtf']:5.1f}x {r['sim_ms']:12.3f} "
             f"{r['sim_cpu_ms']:6.3f} {r['rtt_ms']:15.3f} {r['daemon_ms']:6.3f} {r['wait_ms']:13.3f}"
+            + f" (SPDN {r['done_wait_ms']:.3f})"
             + (f"  ({int(r['restarts'])} daemon restarts!)" if r["restarts"] else "")
             + (f"  whole run {r['total_wall_s']:.2f} s: {r['whole_rtf']:.1f}x" if args.whole else "")
             + f"  arrivals per tick: {r['spat_per_tick']:.2f} SPAT, {r['spae_per_tick']:.2f} SPAE"
