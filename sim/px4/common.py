@@ -137,6 +137,39 @@ def _is_odometry(data: bytes) -> bool:
     return len(data) >= 10 and data[0] == 0xFD and msg_id == mavlink.MAVLINK_MSG_ID_ODOMETRY
 
 
+# Messages both boards take and do nothing with (PX4's receiver turns NAMED_VALUE_FLOAT into a uORB debug topic,
+# nothing the daemon can observe): a datagram of one such frame is counted as pymavlink would decode it, without
+# building the message (the daemon sends its NAMED_VALUE_FLOAT telemetry at ~75 Hz to each board: about half of
+# what the boards receive). Tests: tests/unit/test_px4_fast_codec.py (against decoding and dispatching them).
+_IGNORED_IDS = frozenset({mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT})
+# per ignored id: (its CRC_EXTRA byte, its payload size): a longer frame goes the usual way
+_IGNORED_FRAMES = {
+    i: (bytes((mavlink.mavlink_map[i].crc_extra,)), mavlink.mavlink_map[i].unpacker.size) for i in _IGNORED_IDS
+}
+_SKIP_IGNORED = True  # tests turn it off to compare with decoding and dispatching every frame
+_IGNORED: Any = object()  # handle_collected: a message of _IGNORED_IDS, counted, not decoded nor dispatched
+_IGNORED_ONE = (_IGNORED,)
+
+
+def _ignored_frame(data: bytes) -> bool:
+    """``data`` is exactly one whole unsigned MAVLink 2 frame with a good CRC of a message in ``_IGNORED_IDS``:
+    what ``fast_parse_datagram`` returns as a single message of that type (so pymavlink too)."""
+    n = len(data)
+    if n < 12 or data[0] != _MAVLINK_V2 or data[2] != 0 or data[1] + 12 != n:
+        return False
+    known = _IGNORED_FRAMES.get(data[7] | data[8] << 8 | data[9] << 16)
+    if known is None or data[1] > known[1]:
+        return False
+    return _crc(data[1 : n - 2] + known[0]) == data[n - 2] | data[n - 1] << 8
+
+
+def _parse_for_board(data: bytes) -> Sequence[Any] | None:
+    """``fast_parse_datagram``, but a datagram of one ignored frame is ``_IGNORED_ONE``."""
+    if _SKIP_IGNORED and _FAST_CODEC and _ignored_frame(data):
+        return _IGNORED_ONE
+    return fast_parse_datagram(data)
+
+
 def fast_parse_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
     """The messages of one datagram, exactly as a fresh pymavlink parser's ``parse_buffer`` returns them,
     when the datagram is nothing but whole, unsigned MAVLink 2 frames of known messages with good CRCs;
@@ -328,7 +361,7 @@ class Px4Board:
         # collected datagrams (arrival time or None, bytes, sender), not yet handled
         self._inbox: list[tuple[float | None, bytes, Any]] = []
         # what ``preparse`` made of inbox entries (keyed by the entry's id: alive in the inbox until handled)
-        self._preparsed: dict[int, list[mavlink.MAVLink_message] | None] = {}
+        self._preparsed: dict[int, Sequence[Any] | None] = {}
         # the board's own sensors and estimator: the IMU samples the plant's truth, the EKF sees only the IMU
         # and the relayed vision (sim/px4/imu.py, ekf.py)
         self.imu = Imu(imu, seed=seed)
@@ -494,7 +527,7 @@ class Px4Board:
         for entry in self._inbox:
             key = id(entry)
             if key not in pre:
-                pre[key] = fast_parse_datagram(entry[1])
+                pre[key] = _parse_for_board(entry[1])
 
     def handle_collected(self, now_s: float) -> int:
         """Handle the collected datagrams' messages, each at its arrival time (``now_s`` for those collected
@@ -524,7 +557,7 @@ class Px4Board:
             else:
                 msgs = pre.get(id(entry), _UNPARSED) if pre else _UNPARSED
                 if msgs is _UNPARSED:
-                    msgs = fast_parse_datagram(data)
+                    msgs = _parse_for_board(data)
             if msgs is not None:  # the common case, parsed as pymavlink would (no BAD_DATA); its counters too
                 mav.total_bytes_received += len(data)
                 mav.total_packets_received += len(msgs)
@@ -532,7 +565,8 @@ class Px4Board:
                 for msg in msgs:
                     self.rx_count += 1
                     handled += 1
-                    self._dispatch_safely(msg, at_s, addr)
+                    if msg is not _IGNORED:
+                        self._dispatch_safely(msg, at_s, addr)
                 continue
             try:
                 msgs = mav.parse_buffer(data)

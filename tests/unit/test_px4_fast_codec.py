@@ -374,3 +374,83 @@ def test_collect_split_stamps_only_the_trailing_odometry_the_daemon_counted() ->
         assert board._inbox == before
         assert board.collect_split(0.014, 0)
         assert board._inbox == before
+
+
+def _ignorable(data: st.DataObject) -> bytes:
+    """A datagram the boards may count without decoding (one NAMED_VALUE_FLOAT frame), or one close to it: a
+    flipped byte, a cut, a second frame, another message, signed, MAVLink 1."""
+    nvf = CLASSES["NAMED_VALUE_FLOAT"]
+    msg = nvf(*_hypothesis_args(data, nvf))
+    sender = _mav(data.draw(st.integers(1, 255)), data.draw(st.integers(0, 255)), data.draw(st.integers(0, 255)))
+    how = data.draw(st.sampled_from(["as is", "as is", "flip", "cut", "two", "other", "signed", "v1", "long"]))
+    if how == "signed":
+        sender.signing.secret_key = bytes(range(32))
+        sender.signing.sign_outgoing = True
+    if how == "other":
+        cls = CLASSES[data.draw(st.sampled_from(BOARD_RX))]
+        msg = cls(*_hypothesis_args(data, cls))
+    raw = bytearray(msg.pack(sender, force_mavlink1=how == "v1"))
+    if how == "flip":
+        i = data.draw(st.integers(0, len(raw) - 1))
+        raw[i] ^= data.draw(st.integers(1, 255))
+    elif how == "cut":
+        raw = raw[: data.draw(st.integers(0, len(raw) - 1))]
+    elif how == "two":
+        raw += bytes(nvf(*_hypothesis_args(data, nvf)).pack(sender))
+    elif how == "long":  # a payload longer than the message's (a newer dialect's extension), CRC fixed up
+        extra = data.draw(st.binary(min_size=1, max_size=8))
+        body = bytes(raw[1:-2]) + extra
+        body = bytes((body[0] + len(extra),)) + body[1:]
+        raw = bytearray(b"\xfd" + body + struct.pack("<H", common._crc(body + bytes((nvf.crc_extra,)))))
+    return bytes(raw)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_a_frame_the_boards_ignore_is_one_pymavlink_would_decode_as_such(data: st.DataObject) -> None:
+    """``_ignored_frame`` says yes only for a datagram a fresh pymavlink parser decodes as exactly one message of
+    an ignored type with nothing left over, and the fast parser agrees."""
+    raw = _ignorable(data)
+    if common._ignored_frame(raw):
+        parser = _mav(9)
+        ref = parser.parse_buffer(raw)
+        assert ref is not None
+        assert len(ref) == 1
+        assert parser.buf_len() == 0
+        assert ref[0].get_msgId() in common._IGNORED_IDS
+        fast = fast_parse_datagram(raw)
+        assert fast is not None
+        assert len(fast) == 1
+        assert fast[0].get_msgId() in common._IGNORED_IDS
+
+
+@settings(max_examples=100, deadline=None)
+@given(data=st.data())
+def test_a_board_counts_ignored_frames_as_it_counts_decoded_ones(data: st.DataObject) -> None:
+    """The same datagrams, with other traffic between them: the boards' counters, answers and state are the same
+    whether the frames they ignore are skipped or decoded and dispatched (each board's dispatch does nothing with
+    them: a board that starts handling one fails this)."""
+    daemon = _mav(1, 191)
+    req = bytes(mavlink.MAVLink_param_request_read_message(0, 0, b"MAV_TYPE", -1).pack(daemon))
+    datagrams = [_ignorable(data) for _ in range(data.draw(st.integers(1, 5)))]
+    datagrams.insert(data.draw(st.integers(0, len(datagrams))), req)
+    preparse_first = data.draw(st.integers(0, len(datagrams)))
+    results = []
+    for skip in (True, False):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(common, "_SKIP_IGNORED", skip)
+            results.append([_feed(b, datagrams, preparse_first) for b in _boards()])
+    assert results[0] == results[1]
+
+
+def test_the_ignored_frames_are_skipped_in_the_boards_traffic() -> None:
+    """NAMED_VALUE_FLOAT, as the daemon sends it, is counted without a message object (so the test above
+    compares two different paths)."""
+    frame = bytes(mavlink.MAVLink_named_value_float_message(5, b"rotor_w", 80.0).pack(_mav(1, 191)))
+    assert common._parse_for_board(frame) is common._IGNORED_ONE
+    fc1, _fc2 = _boards()
+    fc1._inbox.append((None, frame, ("127.0.0.1", 5000)))
+    assert fc1.handle_collected(1.0) == 1
+    assert fc1.rx_count == 1
+    assert fc1._mav.total_packets_received == 1
+    assert fc1._mav.total_bytes_received == len(frame)
