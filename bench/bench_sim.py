@@ -16,9 +16,9 @@ the real-time factor, and the per-tick cost of each side:
   records its row meanwhile);
 - wait: the runner's wall time per tick spent waiting for SPDN after its own work, for SPAK (the mocap
   arrival's round trip, during which the runner records its row) and for SPAC (an early arrival's answer,
-  after SPDN); in brackets the part spent waiting for SPDN. (Before 2026-12-17 22:30 the waits inside
-  ``World._wait_live``, i.e. for SPDN in control, were counted as the runner's own work and the round trip
-  printed 0.000: figures of that time overstate the sim side by the SPDN wait.)
+  after SPDN); in brackets the part spent waiting for SPDN. (From 0895792, where the runner began to wait for
+  SPDN through ``World._wait_live``, to fe837ef, those waits were counted as the runner's own work and the round
+  trip printed 0.000: figures of that time overstate the sim side by the SPDN wait.)
 
 Run: ``.venv/bin/python bench/bench_sim.py`` (hover and a 60 s slice of bidirectional), or
 ``--scenario hover``; ``--repeats N`` keeps the best run; ``--profile room|ideal`` (default room, what
