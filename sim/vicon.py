@@ -179,6 +179,28 @@ class ViconEmulatorConfig:
             raise ValueError("ViconEmulatorConfig noise std-devs must be >= 0")
 
 
+def gauss6(rng: random.Random) -> tuple[float, float, float, float, float, float]:
+    """Six ``rng.gauss(0.0, 1.0)`` in a row, the same values and the same generator state afterwards (CPython's
+    ``Random.gauss``: Box-Muller pairs, the second kept in ``gauss_next``), three pairs without six method calls.
+    tests/unit/test_vicon_fast_path.py checks it against ``gauss``."""
+    if getattr(rng, "gauss_next", 0.0) is not None:  # a pair half drawn (or not CPython's Random): the plain calls
+        g = rng.gauss
+        return (g(0.0, 1.0), g(0.0, 1.0), g(0.0, 1.0), g(0.0, 1.0), g(0.0, 1.0), g(0.0, 1.0))
+    rnd = rng.random
+    log, sqrt, cos, sin, tau = math.log, math.sqrt, math.cos, math.sin, math.tau
+    x2pi = rnd() * tau
+    g2rad = sqrt(-2.0 * log(1.0 - rnd()))
+    n0, n1 = cos(x2pi) * g2rad, sin(x2pi) * g2rad
+    x2pi = rnd() * tau
+    g2rad = sqrt(-2.0 * log(1.0 - rnd()))
+    n2, n3 = cos(x2pi) * g2rad, sin(x2pi) * g2rad
+    x2pi = rnd() * tau
+    g2rad = sqrt(-2.0 * log(1.0 - rnd()))
+    n4, n5 = cos(x2pi) * g2rad, sin(x2pi) * g2rad
+    # gauss returns mu + z * sigma: 0.0 + z (a -0.0 comes out as 0.0)
+    return (0.0 + n0, 0.0 + n1, 0.0 + n2, 0.0 + n3, 0.0 + n4, 0.0 + n5)
+
+
 def _in_windows(t: float, windows: Sequence[tuple[float, float]]) -> bool:
     return any(t0 <= t < t1 for t0, t1 in windows)
 
@@ -237,7 +259,6 @@ class ViconEmulator:
     def _measure(self, t_s: float, truth: PlantTruth) -> list[bytes | ViconObject]:
         cfg = self.cfg
         rng = self._rng
-        gauss = rng.gauss
         q_body = truth.q_frd_to_ned_wxyz
         pos = truth.pos_ned_m
         lever = _rotate(q_body, cfg.lever_arm_frd_m)
@@ -255,12 +276,7 @@ class ViconEmulator:
         def make(name: str, p_ned: Vec3, q_ned: Quat) -> bytes | ViconObject:
             # random draws happen in the same order whatever the outcome, so runs stay comparable
             drop = rng.random() < p_drop
-            n0 = gauss(0.0, 1.0)
-            n1 = gauss(0.0, 1.0)
-            n2 = gauss(0.0, 1.0)
-            n3 = gauss(0.0, 1.0)
-            n4 = gauss(0.0, 1.0)
-            n5 = gauss(0.0, 1.0)
+            n0, n1, n2, n3, n4, n5 = gauss6(rng)
             if occluded_all or drop:
                 pos_mm: Vec3 = (0.0, 0.0, 0.0)
                 euler: Vec3 = (0.0, 0.0, 0.0)

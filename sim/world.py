@@ -37,6 +37,7 @@ import json
 import math
 import os
 import secrets
+import select
 import shutil
 import signal
 import socket
@@ -195,6 +196,8 @@ class NotifySocket:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_PASSCRED, 1)
         self.sock.bind("\0" + self.name)
         self.sock.setblocking(False)
+        self._readable = select.poll()  # drain runs every tick and there is rarely anything: ask before reading
+        self._readable.register(self.sock, select.POLLIN)
         self.rejected = 0  # notifications from a process other than the main one
 
     @property
@@ -203,6 +206,8 @@ class NotifySocket:
 
     def drain(self, main_pid: int | None) -> list[dict[str, str]]:
         out: list[dict[str, str]] = []
+        if not self._readable.poll(0):
+            return out
         cred_size = socket.CMSG_SPACE(struct.calcsize("iII"))
         while True:
             try:
@@ -669,6 +674,11 @@ class World:
         exited or the sim stopped it (SIGSTOP), else after CHARGED_ANSWER_TIMEOUT_S, a guard against a daemon
         stuck in its own code; never because the machine is slow to schedule it."""
         deadline = time.monotonic() + CHARGED_ANSWER_TIMEOUT_S
+        # the process is checked (a waitpid) only when the answer is not in within the spin: the common case
+        # costs no system call for it, and a daemon that died is known SPIN_S later, with the same answers read
+        first = min(SPIN_S, LIVE_WAIT_SLICE_S) if self._spin else 0.0
+        if not self.daemon.stopped and self._wait_answer(magic, seq, first):
+            return True
         while True:
             if not self.daemon.alive() or self.daemon.stopped:
                 return self._wait_answer(magic, seq, 0.0)  # what it sent before it went
@@ -787,14 +797,17 @@ class World:
         return FLIP_RANGE_DEG if self._pilot_cmd.flip_same else 0.0
 
     _pilot_cmd: PilotCommand = PilotCommand()
+    _rc_for: PilotCommand | None = None  # the command the boards' RC channels were last set from
     _truth: PlantTruth | None = None  # the plant's truth at the last sensor time (read once per tick)
 
     def _build_sensors(self, t: float) -> None:
         """The pilot's RC, the boards' step and the Vicon frame at ``t``, queued for ``_send_sensors``."""
-        self._pilot_cmd = self.pilot.command(t)
-        channels = self.rcmap.encode(self._pilot_cmd)
-        self.fc1.set_rc(channels)
-        self.fc2.set_rc(channels)
+        cmd = self._pilot_cmd = self.pilot.command(t)
+        if cmd is not self._rc_for:  # the pilot returns the same command while nothing changes: so do the pulses
+            self._rc_for = cmd
+            channels = self.rcmap.encode(cmd)
+            self.fc1.set_rc(channels)
+            self.fc2.set_rc(channels)
         truth = self._truth = self.plant.truth()  # the plant stands still until the next step: read it once
         self.fc1.step(t, truth, send=False)
         self.fc2.step(t, truth, send=False)

@@ -26,6 +26,7 @@ from sim.vicon import (
     encode_frame,
     euler_xyz_from_quat,
     frd_ned_to_flu_room,
+    gauss6,
     ned_to_room,
     quat_mul,
 )
@@ -195,3 +196,22 @@ def test_a_bad_object_name_fails_at_the_same_frame_with_the_same_error() -> None
         with pytest.raises(ValueError, match="vicon object name") as ref_err:
             ref.frame(0.5, truth)
         assert str(fast_err.value) == str(ref_err.value)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**32), calls=st.lists(st.sampled_from(["gauss6", "gauss", "random"]), max_size=12))
+def test_gauss6_draws_what_six_gauss_calls_draw(seed: int, calls: list[str]) -> None:
+    """Six ``gauss(0, 1)`` at once: the same values and the same generator state after, whatever came before (a
+    pair half drawn included)."""
+    fast, ref = random.Random(seed), random.Random(seed)
+    for call in calls:
+        if call == "gauss6":
+            got = gauss6(fast)
+            want = tuple(ref.gauss(0.0, 1.0) for _ in range(6))
+            assert [repr(x) for x in got] == [repr(x) for x in want]
+        elif call == "gauss":
+            assert fast.gauss(0.0, 1.0) == ref.gauss(0.0, 1.0)
+        else:
+            assert fast.random() == ref.random()
+        assert fast.getstate() == ref.getstate()
+        assert fast.gauss_next == ref.gauss_next
