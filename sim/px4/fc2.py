@@ -178,6 +178,8 @@ class Fc2Board(Px4Board):
         self.vehicle = vehicle
         self.gains = McGains.from_params(params, vehicle)
         self.controller = McController(self.gains, vehicle)
+        # sticks(): (channels, params version, gains, result) of the last call
+        self._sticks_for: tuple[tuple[int, ...], int, McGains, tuple[float, float, float, float]] | None = None
         self.control_in_step = control_in_step
         self._last_control_s: float | None = None
         self.airspeed_m_s = 0.0  # the airspeed sensor's last reading
@@ -231,7 +233,10 @@ class Fc2Board(Px4Board):
     def sticks(self) -> tuple[float, float, float, float]:
         """(pitch fwd+, roll right+, throttle up+, yaw right+), each -1..1 with PX4's dead zone applied;
         channels from RC_MAP_PITCH/ROLL/THROTTLE/YAW (fallback 2/1/3/4), 1000..2000 us, centre 1500."""
-        rc = self.rc_channels_us
+        rc, version, gains = self.rc_channels_us, self.params.version, self.gains
+        last = self._sticks_for
+        if last is not None and last[0] is rc and last[1] == version and last[2] is gains:
+            return last[3]  # the channels, the parameters and the gains it was computed from: unchanged
         out: list[float] = []
         for name, fallback in (("RC_MAP_PITCH", 2), ("RC_MAP_ROLL", 1), ("RC_MAP_THROTTLE", 3), ("RC_MAP_YAW", 4)):
             ch = int(self.params.get(name, fallback)) or fallback
@@ -240,7 +245,9 @@ class Fc2Board(Px4Board):
             dz = self.gains.hold_dz
             v = 0.0 if abs(v) < dz else math.copysign((abs(v) - dz) / (1.0 - dz), v)
             out.append(v)
-        return (out[0], out[1], out[2], out[3])
+        result = (out[0], out[1], out[2], out[3])
+        self._sticks_for = (rc, version, gains, result)
+        return result
 
     def control_step(self, now_s: float, dt_s: float, truth: PlantTruth) -> None:
         """One controller update (100-500 Hz; tuned and tested at 100 Hz). Everything it acts on is the board's
