@@ -398,6 +398,9 @@ class Px4Board:
         self._now_s = now_s
         self._truth: PlantTruth | None = None
         self._streams: dict[int, _Stream] = {}
+        # the earliest next_due_s of the streams that are on (-inf: look at every stream at the next step); whatever
+        # changes a stream's interval or due time sets it back
+        self._streams_due_s = -math.inf
         self.custom_main_mode = PX4_CUSTOM_MAIN_MODE_POSCTL
         self._add_stream(mavlink.MAVLINK_MSG_ID_HEARTBEAT, 1.0, self._msg_heartbeat)
         self._add_stream(mavlink.MAVLINK_MSG_ID_TIMESYNC, 0.1, self._msg_timesync)
@@ -470,6 +473,7 @@ class Px4Board:
         self._out.clear()
         for st in self._streams.values():  # message intervals are not persistent in PX4
             st.interval_s = st.boot_interval_s
+        self._streams_due_s = -math.inf
         self._on_reboot()
 
     def receive(self, now_s: float) -> int:
@@ -626,6 +630,7 @@ class Px4Board:
             self._boot_params()
             for s in self._streams.values():
                 s.next_due_s = now_s
+            self._streams_due_s = -math.inf
         self._sense_and_estimate(now_s, truth)
         if self.kill_engaged:
             if self._kill_since_s is None:
@@ -636,13 +641,19 @@ class Px4Board:
         else:
             self._kill_since_s = None
         self._step_board(now_s, truth)
-        for s in self._streams.values():
-            if s.interval_s is not None and now_s >= s.next_due_s - 1e-9:
-                msg = s.build(now_s)
-                if msg is not None:
-                    self._queue(msg)
-                nxt = s.next_due_s + s.interval_s
-                s.next_due_s = nxt if nxt > now_s else now_s + s.interval_s
+        if now_s >= self._streams_due_s - 1e-9:  # else no stream is due (the earliest is later): nothing to look at
+            due = math.inf
+            for s in self._streams.values():
+                if s.interval_s is not None:
+                    if now_s >= s.next_due_s - 1e-9:
+                        msg = s.build(now_s)
+                        if msg is not None:
+                            self._queue(msg)
+                        nxt = s.next_due_s + s.interval_s
+                        s.next_due_s = nxt if nxt > now_s else now_s + s.interval_s
+                    if s.next_due_s < due:  # noqa: PLR1730 (a comparison, not a call to min, on the per-step path)
+                        due = s.next_due_s
+            self._streams_due_s = due
         if send:
             self.flush()
 
@@ -786,6 +797,7 @@ class Px4Board:
     ) -> None:
         boot = default_interval_s if on_at_boot else None
         self._streams[msg_id] = _Stream(default_interval_s, boot, boot, self._now_s, build)
+        self._streams_due_s = -math.inf
 
     def _sendto(self, data: bytes) -> None:
         assert self._remote is not None
@@ -1016,6 +1028,7 @@ class Px4Board:
         else:
             s.interval_s = max(interval_us / 1e6, 0.001)
         s.next_due_s = now_s
+        self._streams_due_s = -math.inf
         return MAV_RESULT_ACCEPTED
 
     def _on_arm_disarm(self, param1: float, param2: float, now_s: float) -> int:

@@ -6,6 +6,7 @@ without the fast path."""
 
 from __future__ import annotations
 
+import math
 import os
 import random
 import struct
@@ -454,3 +455,54 @@ def test_the_ignored_frames_are_skipped_in_the_boards_traffic() -> None:
     assert fc1.rx_count == 1
     assert fc1._mav.total_packets_received == 1
     assert fc1._mav.total_bytes_received == len(frame)
+
+
+def test_a_step_that_skips_the_streams_until_one_is_due_sends_what_looking_at_every_stream_sends(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``Px4Board.step`` looks at its streams only from the earliest due time on: the same frames, in the same
+    order, as a step that looks at every stream every time (message intervals changed, one-shot requests)."""
+    skipping = _session(True, monkeypatch)
+    step = common.Px4Board.step
+
+    def every_stream(self: common.Px4Board, now_s: float, truth: Any, *, send: bool = True) -> None:
+        self._streams_due_s = -math.inf
+        step(self, now_s, truth, send=send)
+
+    monkeypatch.setattr(common.Px4Board, "step", every_stream)
+    assert _session(True, monkeypatch) == skipping
+
+
+def _interval_schedule(every_stream: bool) -> list[list[int]]:
+    """FC1 with only its 1 Hz HEARTBEAT on, then TIMESYNC asked at 100 Hz at 0.305 s and off again at 0.45 s, a
+    reboot from 0.5 to 0.7 s (before the next HEARTBEAT is due): the message ids it queues per step."""
+    board, _ = _boards()
+    truth = static_truth(0.0, (0.0, 0.0, -0.8), rotor_speed_rad_s=80.0, cb_speeds_rad_s=(300.0, 310.0))
+    for mid in list(board._streams):
+        if mid != mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            board._on_set_interval(mid, -1.0, 0.0)
+    sent: list[list[int]] = []
+    for i in range(150):
+        t = i * 0.01
+        if i == 30:
+            board._on_set_interval(mavlink.MAVLINK_MSG_ID_TIMESYNC, 10_000.0, t + 0.005)
+        if i == 45:
+            board._on_set_interval(mavlink.MAVLINK_MSG_ID_TIMESYNC, -1.0, t)
+        if i == 50:
+            board.reboot(t, 0.2)
+        if every_stream:
+            board._streams_due_s = -math.inf
+        board.step(t, truth, send=False)
+        sent.append([f[7] | f[8] << 8 for f in board._out])
+        board._out.clear()
+    return sent
+
+
+def test_streams_skipped_until_due_follow_interval_changes_and_reboots() -> None:
+    sent = _interval_schedule(every_stream=False)
+    assert sent == _interval_schedule(every_stream=True)
+    timesync = [i for i, ids in enumerate(sent) if mavlink.MAVLINK_MSG_ID_TIMESYNC in ids]
+    assert timesync[:14] == list(range(31, 45))  # off at 0.45 s
+    assert timesync[14] == 70  # at its boot rate from the boot on, with every stream
+    assert sent[69] == []
+    assert mavlink.MAVLINK_MSG_ID_HEARTBEAT in sent[70]
