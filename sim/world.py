@@ -647,7 +647,17 @@ class World:
 
     def _collect_early(self, t: float, t_a: float, seq: int) -> None:
         """After SPDN: wait for the early arrival's SPAC, then collect the tick's frames and the arrival's ODOMETRY
-        (the last of each board's datagrams, as many as SPAC counts), stamped with the arrival time."""
+        (the last of each board's datagrams, as many as SPAC counts), stamped with the arrival time.
+
+        While the daemon handles the arrival, the runner collects the tick's frames (all in the boards' sockets at
+        SPDN; the arrival's ODOMETRY may follow them at any moment: ``collect_split`` tells them apart by position)
+        and sends the boards' telemetry for the next tick, which the daemon reads only in that tick (an arrival
+        reads the mocap socket alone): both off the path from SPAC to the next SPTK. Only here, where ``_steady``
+        held: nothing will discard that telemetry before the next tick."""
+        fc1, fc2 = self.fc1, self.fc2
+        fc1.collect()
+        fc2.collect()
+        self._send_sensors()
         counted = parse_counted_ack(self._answer) if self._wait_live(COUNTED_ACK, seq) else None
         if counted is None:
             self.fc1.collect()
