@@ -653,10 +653,10 @@ class World:
         SPDN; the arrival's ODOMETRY may follow them at any moment: ``collect_split`` tells them apart by position)
         and sends the boards' telemetry for the next tick, which the daemon reads only in that tick (an arrival
         reads the mocap socket alone): both off the path from SPAC to the next SPTK. Only here, where ``_steady``
-        held: nothing will discard that telemetry before the next tick."""
-        fc1, fc2 = self.fc1, self.fc2
-        fc1.collect()
-        fc2.collect()
+        held, so nothing but a daemon that fails now (no SPAC, or an exit seen by ``_supervise``) would have had that
+        telemetry discarded: it then sits unread in the dead or silent daemon's socket."""
+        self.fc1.collect()
+        self.fc2.collect()
         self._send_sensors()
         counted = parse_counted_ack(self._answer) if self._wait_live(COUNTED_ACK, seq) else None
         if counted is None:
