@@ -137,10 +137,11 @@ def _is_odometry(data: bytes) -> bool:
     return len(data) >= 10 and data[0] == 0xFD and msg_id == mavlink.MAVLINK_MSG_ID_ODOMETRY
 
 
-# Messages both boards take and do nothing with (PX4's receiver turns NAMED_VALUE_FLOAT into a uORB debug topic,
-# nothing the daemon can observe): a datagram of one such frame is counted as pymavlink would decode it, without
-# building the message (the daemon sends its NAMED_VALUE_FLOAT telemetry at ~75 Hz to each board: about half of
-# what the boards receive). Tests: tests/unit/test_px4_fast_codec.py (against decoding and dispatching them).
+# Messages both boards take and do nothing with: a datagram of one such frame is counted as pymavlink would decode
+# it, without building the message (the daemon sends its NAMED_VALUE_FLOAT telemetry at ~75 Hz to each board: about
+# half of what the boards receive). PX4's receiver publishes NAMED_VALUE_FLOAT as debug_key_value, which its
+# onboard-mode NAMED_VALUE_FLOAT stream sends back at up to 10 Hz (mavlink_main.cpp); the boards have never
+# emulated that echo (sim/px4/README.md). Tests: tests/unit/test_px4_fast_codec.py (against decoding and dispatching).
 _IGNORED_IDS = frozenset({mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT})
 # per ignored id: (its CRC_EXTRA byte, its payload size): a longer frame goes the usual way
 _IGNORED_FRAMES = {
