@@ -137,6 +137,40 @@ def _is_odometry(data: bytes) -> bool:
     return len(data) >= 10 and data[0] == 0xFD and msg_id == mavlink.MAVLINK_MSG_ID_ODOMETRY
 
 
+# Messages both boards take and do nothing with: a datagram of one such frame is counted as pymavlink would decode
+# it, without building the message (the daemon sends its NAMED_VALUE_FLOAT telemetry at ~75 Hz to each board: about
+# half of what the boards receive). PX4's receiver publishes NAMED_VALUE_FLOAT as debug_key_value, which its
+# onboard-mode NAMED_VALUE_FLOAT stream sends back at up to 10 Hz (mavlink_main.cpp); the boards have never
+# emulated that echo (sim/px4/README.md). Tests: tests/unit/test_px4_fast_codec.py (against decoding and dispatching).
+_IGNORED_IDS = frozenset({mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT})
+# per ignored id: (its CRC_EXTRA byte, its payload size): a longer frame goes the usual way
+_IGNORED_FRAMES = {
+    i: (bytes((mavlink.mavlink_map[i].crc_extra,)), mavlink.mavlink_map[i].unpacker.size) for i in _IGNORED_IDS
+}
+_SKIP_IGNORED = True  # tests turn it off to compare with decoding and dispatching every frame
+_IGNORED: Any = object()  # handle_collected: a message of _IGNORED_IDS, counted, not decoded nor dispatched
+_IGNORED_ONE = (_IGNORED,)
+
+
+def _ignored_frame(data: bytes) -> bool:
+    """``data`` is exactly one whole unsigned MAVLink 2 frame with a good CRC of a message in ``_IGNORED_IDS``:
+    what ``fast_parse_datagram`` returns as a single message of that type (so pymavlink too)."""
+    n = len(data)
+    if n < 12 or data[0] != _MAVLINK_V2 or data[2] != 0 or data[1] + 12 != n:
+        return False
+    known = _IGNORED_FRAMES.get(data[7] | data[8] << 8 | data[9] << 16)
+    if known is None or data[1] > known[1]:
+        return False
+    return _crc(data[1 : n - 2] + known[0]) == data[n - 2] | data[n - 1] << 8
+
+
+def _parse_for_board(data: bytes) -> Sequence[Any] | None:
+    """``fast_parse_datagram``, but a datagram of one ignored frame is ``_IGNORED_ONE``."""
+    if _SKIP_IGNORED and _FAST_CODEC and _ignored_frame(data):
+        return _IGNORED_ONE
+    return fast_parse_datagram(data)
+
+
 def fast_parse_datagram(data: bytes) -> list[mavlink.MAVLink_message] | None:
     """The messages of one datagram, exactly as a fresh pymavlink parser's ``parse_buffer`` returns them,
     when the datagram is nothing but whole, unsigned MAVLink 2 frames of known messages with good CRCs;
@@ -328,7 +362,7 @@ class Px4Board:
         # collected datagrams (arrival time or None, bytes, sender), not yet handled
         self._inbox: list[tuple[float | None, bytes, Any]] = []
         # what ``preparse`` made of inbox entries (keyed by the entry's id: alive in the inbox until handled)
-        self._preparsed: dict[int, list[mavlink.MAVLink_message] | None] = {}
+        self._preparsed: dict[int, Sequence[Any] | None] = {}
         # the board's own sensors and estimator: the IMU samples the plant's truth, the EKF sees only the IMU
         # and the relayed vision (sim/px4/imu.py, ekf.py)
         self.imu = Imu(imu, seed=seed)
@@ -365,6 +399,9 @@ class Px4Board:
         self._now_s = now_s
         self._truth: PlantTruth | None = None
         self._streams: dict[int, _Stream] = {}
+        # the earliest next_due_s of the streams that are on (-inf: look at every stream at the next step); whatever
+        # changes a stream's interval or due time sets it back
+        self._streams_due_s = -math.inf
         self.custom_main_mode = PX4_CUSTOM_MAIN_MODE_POSCTL
         self._add_stream(mavlink.MAVLINK_MSG_ID_HEARTBEAT, 1.0, self._msg_heartbeat)
         self._add_stream(mavlink.MAVLINK_MSG_ID_TIMESYNC, 0.1, self._msg_timesync)
@@ -437,6 +474,7 @@ class Px4Board:
         self._out.clear()
         for st in self._streams.values():  # message intervals are not persistent in PX4
             st.interval_s = st.boot_interval_s
+        self._streams_due_s = -math.inf
         self._on_reboot()
 
     def receive(self, now_s: float) -> int:
@@ -494,7 +532,7 @@ class Px4Board:
         for entry in self._inbox:
             key = id(entry)
             if key not in pre:
-                pre[key] = fast_parse_datagram(entry[1])
+                pre[key] = _parse_for_board(entry[1])
 
     def handle_collected(self, now_s: float) -> int:
         """Handle the collected datagrams' messages, each at its arrival time (``now_s`` for those collected
@@ -524,7 +562,7 @@ class Px4Board:
             else:
                 msgs = pre.get(id(entry), _UNPARSED) if pre else _UNPARSED
                 if msgs is _UNPARSED:
-                    msgs = fast_parse_datagram(data)
+                    msgs = _parse_for_board(data)
             if msgs is not None:  # the common case, parsed as pymavlink would (no BAD_DATA); its counters too
                 mav.total_bytes_received += len(data)
                 mav.total_packets_received += len(msgs)
@@ -532,7 +570,8 @@ class Px4Board:
                 for msg in msgs:
                     self.rx_count += 1
                     handled += 1
-                    self._dispatch_safely(msg, at_s, addr)
+                    if msg is not _IGNORED:
+                        self._dispatch_safely(msg, at_s, addr)
                 continue
             try:
                 msgs = mav.parse_buffer(data)
@@ -592,6 +631,7 @@ class Px4Board:
             self._boot_params()
             for s in self._streams.values():
                 s.next_due_s = now_s
+            self._streams_due_s = -math.inf
         self._sense_and_estimate(now_s, truth)
         if self.kill_engaged:
             if self._kill_since_s is None:
@@ -602,13 +642,19 @@ class Px4Board:
         else:
             self._kill_since_s = None
         self._step_board(now_s, truth)
-        for s in self._streams.values():
-            if s.interval_s is not None and now_s >= s.next_due_s - 1e-9:
-                msg = s.build(now_s)
-                if msg is not None:
-                    self._queue(msg)
-                nxt = s.next_due_s + s.interval_s
-                s.next_due_s = nxt if nxt > now_s else now_s + s.interval_s
+        if now_s >= self._streams_due_s - 1e-9:  # else no stream is due (the earliest is later): nothing to look at
+            due = math.inf
+            for s in self._streams.values():
+                if s.interval_s is not None:
+                    if now_s >= s.next_due_s - 1e-9:
+                        msg = s.build(now_s)
+                        if msg is not None:
+                            self._queue(msg)
+                        nxt = s.next_due_s + s.interval_s
+                        s.next_due_s = nxt if nxt > now_s else now_s + s.interval_s
+                    if s.next_due_s < due:  # noqa: PLR1730 (a comparison, not a call to min, on the per-step path)
+                        due = s.next_due_s
+            self._streams_due_s = due
         if send:
             self.flush()
 
@@ -752,6 +798,7 @@ class Px4Board:
     ) -> None:
         boot = default_interval_s if on_at_boot else None
         self._streams[msg_id] = _Stream(default_interval_s, boot, boot, self._now_s, build)
+        self._streams_due_s = -math.inf
 
     def _sendto(self, data: bytes) -> None:
         assert self._remote is not None
@@ -982,6 +1029,7 @@ class Px4Board:
         else:
             s.interval_s = max(interval_us / 1e6, 0.001)
         s.next_due_s = now_s
+        self._streams_due_s = -math.inf
         return MAV_RESULT_ACCEPTED
 
     def _on_arm_disarm(self, param1: float, param2: float, now_s: float) -> int:

@@ -6,6 +6,7 @@ without the fast path."""
 
 from __future__ import annotations
 
+import math
 import os
 import random
 import struct
@@ -374,3 +375,134 @@ def test_collect_split_stamps_only_the_trailing_odometry_the_daemon_counted() ->
         assert board._inbox == before
         assert board.collect_split(0.014, 0)
         assert board._inbox == before
+
+
+def _ignorable(data: st.DataObject) -> bytes:
+    """A datagram the boards may count without decoding (one NAMED_VALUE_FLOAT frame), or one close to it: a
+    flipped byte, a cut, a second frame, another message, signed, MAVLink 1."""
+    nvf = CLASSES["NAMED_VALUE_FLOAT"]
+    msg = nvf(*_hypothesis_args(data, nvf))
+    sender = _mav(data.draw(st.integers(1, 255)), data.draw(st.integers(0, 255)), data.draw(st.integers(0, 255)))
+    how = data.draw(st.sampled_from(["as is", "as is", "flip", "cut", "two", "other", "signed", "v1", "long"]))
+    if how == "signed":
+        sender.signing.secret_key = bytes(range(32))
+        sender.signing.sign_outgoing = True
+    if how == "other":
+        cls = CLASSES[data.draw(st.sampled_from(BOARD_RX))]
+        msg = cls(*_hypothesis_args(data, cls))
+    raw = bytearray(msg.pack(sender, force_mavlink1=how == "v1"))
+    if how == "flip":
+        i = data.draw(st.integers(0, len(raw) - 1))
+        raw[i] ^= data.draw(st.integers(1, 255))
+    elif how == "cut":
+        raw = raw[: data.draw(st.integers(0, len(raw) - 1))]
+    elif how == "two":
+        raw += bytes(nvf(*_hypothesis_args(data, nvf)).pack(sender))
+    elif how == "long":  # a payload longer than the message's (a newer dialect's extension), CRC fixed up
+        extra = data.draw(st.binary(min_size=1, max_size=8))
+        body = bytes(raw[1:-2]) + extra
+        body = bytes((body[0] + len(extra),)) + body[1:]
+        raw = bytearray(b"\xfd" + body + struct.pack("<H", common._crc(body + bytes((nvf.crc_extra,)))))
+    return bytes(raw)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_a_frame_the_boards_ignore_is_one_pymavlink_would_decode_as_such(data: st.DataObject) -> None:
+    """``_ignored_frame`` says yes only for a datagram a fresh pymavlink parser decodes as exactly one message of
+    an ignored type with nothing left over, and the fast parser agrees."""
+    raw = _ignorable(data)
+    if common._ignored_frame(raw):
+        parser = _mav(9)
+        ref = parser.parse_buffer(raw)
+        assert ref is not None
+        assert len(ref) == 1
+        assert parser.buf_len() == 0
+        assert ref[0].get_msgId() in common._IGNORED_IDS
+        fast = fast_parse_datagram(raw)
+        assert fast is not None
+        assert len(fast) == 1
+        assert fast[0].get_msgId() in common._IGNORED_IDS
+
+
+@settings(max_examples=100, deadline=None)
+@given(data=st.data())
+def test_a_board_counts_ignored_frames_as_it_counts_decoded_ones(data: st.DataObject) -> None:
+    """The same datagrams, with other traffic between them: the boards' counters, answers and state are the same
+    whether the frames they ignore are skipped or decoded and dispatched (each board's dispatch does nothing with
+    them: a board that starts handling one fails this)."""
+    daemon = _mav(1, 191)
+    req = bytes(mavlink.MAVLink_param_request_read_message(0, 0, b"MAV_TYPE", -1).pack(daemon))
+    datagrams = [_ignorable(data) for _ in range(data.draw(st.integers(1, 5)))]
+    datagrams.insert(data.draw(st.integers(0, len(datagrams))), req)
+    preparse_first = data.draw(st.integers(0, len(datagrams)))
+    results = []
+    for skip in (True, False):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(common, "_SKIP_IGNORED", skip)
+            results.append([_feed(b, datagrams, preparse_first) for b in _boards()])
+    assert results[0] == results[1]
+
+
+def test_the_ignored_frames_are_skipped_in_the_boards_traffic() -> None:
+    """NAMED_VALUE_FLOAT, as the daemon sends it, is counted without a message object (so the test above
+    compares two different paths)."""
+    frame = bytes(mavlink.MAVLink_named_value_float_message(5, b"rotor_w", 80.0).pack(_mav(1, 191)))
+    assert common._parse_for_board(frame) is common._IGNORED_ONE
+    fc1, _fc2 = _boards()
+    fc1._inbox.append((None, frame, ("127.0.0.1", 5000)))
+    assert fc1.handle_collected(1.0) == 1
+    assert fc1.rx_count == 1
+    assert fc1._mav.total_packets_received == 1
+    assert fc1._mav.total_bytes_received == len(frame)
+
+
+def test_a_step_that_skips_the_streams_until_one_is_due_sends_what_looking_at_every_stream_sends(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``Px4Board.step`` looks at its streams only from the earliest due time on: the same frames, in the same
+    order, as a step that looks at every stream every time (message intervals changed, one-shot requests)."""
+    skipping = _session(True, monkeypatch)
+    step = common.Px4Board.step
+
+    def every_stream(self: common.Px4Board, now_s: float, truth: Any, *, send: bool = True) -> None:
+        self._streams_due_s = -math.inf
+        step(self, now_s, truth, send=send)
+
+    monkeypatch.setattr(common.Px4Board, "step", every_stream)
+    assert _session(True, monkeypatch) == skipping
+
+
+def _interval_schedule(every_stream: bool) -> list[list[int]]:
+    """FC1 with only its 1 Hz HEARTBEAT on, then TIMESYNC asked at 100 Hz at 0.305 s and off again at 0.45 s, a
+    reboot from 0.5 to 0.7 s (before the next HEARTBEAT is due): the message ids it queues per step."""
+    board, _ = _boards()
+    truth = static_truth(0.0, (0.0, 0.0, -0.8), rotor_speed_rad_s=80.0, cb_speeds_rad_s=(300.0, 310.0))
+    for mid in list(board._streams):
+        if mid != mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            board._on_set_interval(mid, -1.0, 0.0)
+    sent: list[list[int]] = []
+    for i in range(150):
+        t = i * 0.01
+        if i == 30:
+            board._on_set_interval(mavlink.MAVLINK_MSG_ID_TIMESYNC, 10_000.0, t + 0.005)
+        if i == 45:
+            board._on_set_interval(mavlink.MAVLINK_MSG_ID_TIMESYNC, -1.0, t)
+        if i == 50:
+            board.reboot(t, 0.2)
+        if every_stream:
+            board._streams_due_s = -math.inf
+        board.step(t, truth, send=False)
+        sent.append([f[7] | f[8] << 8 for f in board._out])
+        board._out.clear()
+    return sent
+
+
+def test_streams_skipped_until_due_follow_interval_changes_and_reboots() -> None:
+    sent = _interval_schedule(every_stream=False)
+    assert sent == _interval_schedule(every_stream=True)
+    timesync = [i for i, ids in enumerate(sent) if mavlink.MAVLINK_MSG_ID_TIMESYNC in ids]
+    assert timesync[:14] == list(range(31, 45))  # off at 0.45 s
+    assert timesync[14] == 70  # at its boot rate from the boot on, with every stream
+    assert sent[69] == []
+    assert mavlink.MAVLINK_MSG_ID_HEARTBEAT in sent[70]
