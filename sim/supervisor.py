@@ -150,8 +150,8 @@ class RestartBudget:
     exec (docs/performance.md, "Start-up budget") a restart here is faster: the paced daemon-crash scenario at
     0a76533 had 0.52 s without control, RestartSec 0.2 s included (docs/sim-results.md). The budget keeps the
     older, slower figure on purpose, as a stand-in for a slower machine: a Pi 4 is slower still (the restart
-    bench's estimate, x5-8); replace these with the restart bench's figure on the target. The daemon's own settle (``[daemon] settle_s``) is not charged here: it runs
-    in simulated time once the daemon ticks."""
+    bench's estimate, x5-8); replace these with the restart bench's figure on the target. The daemon's own
+    settle (``[daemon] settle_s``) is not charged here: it runs in simulated time once the daemon ticks."""
 
     interpreter_s: float = 0.08  # the Python interpreter's start
     imports_s: float = 0.76  # importing spero_onboard's daemon modules (pymavlink, zenoh, numpy)
