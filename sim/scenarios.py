@@ -257,7 +257,21 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     ),
     "cop-rail-stall": _fault("cop-rail-stall", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),
     "mocap-dropout": _fault("mocap-dropout", 41.5, S.DISARMED, (S.DECELERATION_PREPARATION,), duration_s=1.0),
-    "mocap-jump": _fault("mocap-jump", 41.5, S.DISARMED, (S.DECELERATION_PREPARATION,)),
+    "mocap-jump": _fault(
+        "mocap-jump",
+        41.5,
+        S.DISARMED,
+        (S.DECELERATION_PREPARATION,),
+        bounds=(
+            *CONTROL,
+            Bound(
+                "fault_excursion_m",
+                0.25,
+                "the body's re-definition moves the mocap frame, not the vehicle: half the 0.5 m jump, so a system "
+                "that flies the jump (a hold or setpoint left in the old frame) fails",
+            ),
+        ),
+    ),
     "fc1-link-loss": _fault(
         "fc1-link-loss",
         41.5,

@@ -15,6 +15,8 @@ Metrics:
 - ``restarts``: the daemon's restarts by the supervisor; ``supervisor_gave_up``: 1 when systemd gave up.
 - ``max_altitude_error_m`` / ``max_yaw_error_rad`` / ``max_position_error_m``: the true pose against FC2's
   setpoint, airborne (position: horizontal).
+- ``fault_excursion_m``: how far the vehicle's true position moved (3-D) from where it was at the fault, over the
+  ``FAULT_EXCURSION_WINDOW_S`` after it (a fault in the measurement, not the vehicle, must not move it).
 - ``kill_to_motors_off_s``: from the pilot's kill switch to every motor's thrust below 2 % of its maximum and
   the rotor motor's torque below 2 % of its limit (NaN: never).
 - ``ends_safe``: 1 when the flight ends disarmed on the ground or with the daemon back in control (a state
@@ -41,6 +43,7 @@ from spero_onboard.core.params import PAPER
 from spero_onboard.core.states import FlightState
 
 MOTOR_OFF_FRACTION = 0.02
+FAULT_EXCURSION_WINDOW_S = 5.0
 BACK_IN_CONTROL_WINDOW_S = 0.5
 
 
@@ -100,6 +103,17 @@ def uncontrolled(rec: SimRecord, start: int) -> dict[str, float]:
     }
 
 
+def fault_excursion(rec: SimRecord, start: int, window_s: float = FAULT_EXCURSION_WINDOW_S) -> float:
+    """The true position's largest distance (3-D, m) from where it was at tick ``start``, over ``window_s``."""
+    t = rec.column("t_s")
+    if start >= len(t):
+        return math.nan
+    x, y, z = rec.column("x_m"), rec.column("y_m"), rec.column("z_m")
+    p0 = (x[start], y[start], z[start])
+    end = t[start] + window_s
+    return round(max(math.dist((x[i], y[i], z[i]), p0) for i in range(start, len(t)) if t[i] <= end), 4)
+
+
 def kill_to_motors_off(rec: SimRecord, start: int) -> float:
     t = rec.column("t_s")
     kill = rec.column("kill_switch")
@@ -151,6 +165,7 @@ def metrics(rec: SimRecord) -> dict[str, Any]:
     out["max_altitude_error_m"] = round(max((abs(z[i] - sz[i]) for i in air), default=0.0), 4)
     out["max_yaw_error_rad"] = round(max((abs(_wrap(yaw[i] - syaw[i])) for i in air), default=0.0), 4)
     out["max_position_error_m"] = round(max((math.hypot(x[i] - sx[i], y[i] - sy[i]) for i in air), default=0.0), 4)
+    out["fault_excursion_m"] = fault_excursion(rec, start)
     out["kill_to_motors_off_s"] = kill_to_motors_off(rec, start)
     out["ends_safe"] = ends_safe(rec)
     out["hover_quad_yaw_n_m"] = hover_quad_yaw(rec)

@@ -279,6 +279,14 @@ class EkfStandIn:
         self.noise_std_m = noise_std_m  # a test hook: gaussian noise added to each vision position
         self._rng = random.Random(seed)
         self.counters = EkfCounters()
+        # PX4's vehicle_local_position reset counters and the last reset's step (what the flight tasks read to
+        # move their setpoints with a reset, FlightTask::_checkEkfResetCounters); monotonic across reboots here
+        self.xy_reset_counter = 0
+        self.delta_xy = (0.0, 0.0)
+        self.z_reset_counter = 0
+        self.delta_z = 0.0
+        self.heading_reset_counter = 0
+        self.delta_heading = 0.0
         self.reset()
 
     # --- state -----------------------------------------------------------------------------------------
@@ -660,6 +668,8 @@ class EkfStandIn:
         p = self._p
         dn, de = s.pos[0] - p[0], s.pos[1] - p[1]
         p[0], p[1] = s.pos[0], s.pos[1]
+        self.xy_reset_counter += 1
+        self.delta_xy = (dn, de)
         h = self._h
         h[0] = max(s.pos_var[0], s.pos_var[1])
         h[1] = h[2] = h[3] = 0.0
@@ -707,6 +717,8 @@ class EkfStandIn:
     def _reset_hgt(self, s: _EvSample) -> None:
         dz = s.pos[2] - self._p[2]
         self._p[2] = s.pos[2]
+        self.z_reset_counter += 1
+        self.delta_z = dz
         a = self._vz
         a[0] = s.pos_var[2]
         a[1] = a[2] = 0.0
@@ -743,6 +755,8 @@ class EkfStandIn:
         q_new = euler_to_quat(r, p, s.yaw)
         w, x, y, z = self._q
         dq = _qnorm(quat_mul(q_new, (w, -x, -y, -z)))
+        self.heading_reset_counter += 1
+        self.delta_heading = _wrap(s.yaw - _yaw(self._q))
         self._q = q_new
         self._yw[0] = s.yaw_var
         self._yw[1] = 0.0

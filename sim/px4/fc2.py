@@ -198,6 +198,7 @@ class Fc2Board(Px4Board):
         self._yaw_sp = 0.0
         self._yaw_locked = True  # StickYaw: the heading is held (False while the yaw stick's rate is non-zero)
         self._yawspeed_f = 0.0  # StickYaw's filtered yaw-rate command (rad/s)
+        self._ekf_resets_seen = (0, 0, 0)  # the EKF's xy, z and heading reset counters at the last control step
         self._fw_alt_sp: float = 0.0
         self.fw_pitch_setpoint_rad = 0.0
         self.fw_elevator = 0.0
@@ -260,6 +261,7 @@ class Fc2Board(Px4Board):
         sensor (the only thing read from ``truth``, see ``_sense_airspeed``)."""
         self.airspeed_m_s = self._sense_airspeed(truth)
         self._last_control_s = now_s
+        self._on_ekf_resets()
         dt_s = max(0.0, min(dt_s, 0.05))
         if not self.armed or self.kill_engaged or self.rebooting or self.terminated:
             self._quad = (0.0, 0.0, 0.0, 0.0)
@@ -479,6 +481,25 @@ class Fc2Board(Px4Board):
             ),
             "position",
         )
+
+    def _on_ekf_resets(self) -> None:
+        """PX4's flight tasks on an estimator reset (FlightTask::_checkEkfResetCounters, the smooth-velocity
+        task's handlers): a position reset puts the position setpoint where the estimate now is
+        (setCurrentPosition), so the vehicle does not fly the reset's step; a heading reset turns the yaw
+        setpoint with it (FlightTaskManualAltitude::_ekfResetHandlerHeading)."""
+        ekf = self.ekf
+        seen = (ekf.xy_reset_counter, ekf.z_reset_counter, ekf.heading_reset_counter)
+        if seen == self._ekf_resets_seen:
+            return
+        xy, z, heading = self._ekf_resets_seen
+        p = ekf.pos_ned_m
+        if seen[0] != xy and math.isfinite(self._pos_sp[0]):
+            self._pos_sp[0], self._pos_sp[1] = p[0], p[1]
+        if seen[1] != z and math.isfinite(self._pos_sp[2]):
+            self._pos_sp[2] = p[2]
+        if seen[2] != heading:
+            self._yaw_sp = _wrap(self._yaw_sp + ekf.delta_heading)
+        self._ekf_resets_seen = seen
 
     def _stick_yaw(self, stick: float, yaw: float, dt_s: float) -> float:
         """PX4's StickYaw::generateYawSetpoint and PositionControl's NaN yaw: the stick's rate (MPC_MAN_Y_MAX)

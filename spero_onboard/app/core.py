@@ -184,6 +184,7 @@ class DaemonCore:
     fence: FenceStatus | None = None
     rc_mapper: RcMapper = field(init=False)
     lift_ff: LiftFeedforward | None = field(init=False, default=None)
+    _jumps_seen: int = field(init=False, default=0)  # the relay's vehicle pose jumps the offboard hold has followed
     _actuator_state: FlightState | None = field(init=False, default=None)
     origin: dict[str, OriginManager] = field(init=False)
     _persisted: PersistedState | None = None
@@ -760,6 +761,10 @@ class DaemonCore:
     def _lift_feedforward(self, now_ns: int, inputs: ModeInputs, out: ModeOutput) -> None:
         """[control] lift_feedforward: FC2 in offboard through the transitions (spero_onboard/app/lift_ff.py)."""
         assert self.lift_ff is not None
+        relay = self.relay
+        if relay.vehicle_jumps != self._jumps_seen:
+            self._jumps_seen = relay.vehicle_jumps
+            self.lift_ff.shift_hold(relay.vehicle_jump_ned_m)
         fc2 = self.fc2
         if self.dry_run or out.state is FlightState.KILL or not fc2.link_up(now_ns):
             return

@@ -74,6 +74,14 @@ class LiftFeedforward:
         """Lift lost since the transition began (negative when it came back)."""
         return self._lift_ref_n - self.lift_n(rotor_speed_rad_s)
 
+    def shift_hold(self, delta_ned_m: tuple[float, float, float]) -> None:
+        """The mocap frame moved under the vehicle (the relay accepted a pose jump, and FC2's EKF resets to it):
+        move the held position with it, as PX4's own position mode moves its setpoint on an estimator reset,
+        or FC2 would fly the vehicle the jump's length to the old place's new coordinates."""
+        if self.hold_ned_m is not None:
+            h = self.hold_ned_m
+            self.hold_ned_m = (h[0] + delta_ned_m[0], h[1] + delta_ned_m[1], h[2] + delta_ned_m[2])
+
     def update(
         self,
         state: FlightState,

@@ -17,6 +17,9 @@ from spero_onboard.relay.messages import BodyPose, MocapHealth, OdometryOut
 class RelayPort(Protocol):
     """``spero_onboard.relay.MocapRelay``."""
 
+    vehicle_jumps: int  # the vehicle's accepted pose jumps (re-definitions of the body) so far
+    vehicle_jump_ned_m: tuple[float, float, float]  # the last one's step
+
     def ingest(self, samples: Sequence[MocapSample], now_ns: int) -> list[OdometryOut]: ...
 
     def health(self, now_ns: int) -> MocapHealth: ...

@@ -107,6 +107,9 @@ class MocapRelay:
         self._counters.update(accepted=0, sent=0, jumps_accepted=0, reacquired=0)
         self._events: list[Event] = []
         self._reset_counter = 0
+        # the vehicle's accepted pose jumps (a re-definition of the body): how many, and the last one's step (NED, m)
+        self.vehicle_jumps = 0
+        self.vehicle_jump_ned_m = (0.0, 0.0, 0.0)
         self._ever_sent = False
         self._last_sent_cap: int | None = None
         self._last_send_now: int | None = None
@@ -253,6 +256,10 @@ class MocapRelay:
                 jump_m = _dist(last.pos_ned_m, pose.pos_ned_m)
                 jump_rad = quat_angle_rad(last.q, pose.q)
                 self._counters["jumps_accepted"] += 1
+                if tr.is_vehicle:
+                    lp, pp = last.pos_ned_m, pose.pos_ned_m
+                    self.vehicle_jumps += 1
+                    self.vehicle_jump_ned_m = (pp[0] - lp[0], pp[1] - lp[1], pp[2] - lp[2])
                 self._accept(tr, pose, reset=True)
                 self._events.append(
                     Event(

@@ -5,6 +5,8 @@
 - the daemon's yaw feedback removed (feedforward only, through config: gains scaled to 1e-6, since zero gains
   are refused by the daemon's own stability check, with stability_min_decay_per_s and stability_min_damping 0
   so that it accepts them): it loses the heading under the `yaw-load` scenario's load (the paper's Fig. 4d), and
+- a relay without the jump gate: it passes a re-defined mocap body as motion, and the vehicle is flown the jump
+  (the `mocap-jump` scenario's bound on the vehicle's true excursion fails);
 - the relay forwarding one pose a second (``[mocap] rate_hz = 1``): FC2 controls on its own EKF, which fuses a
   simulated IMU and dead-reckons between vision fixes with drift, so the hover figures fail.
 
@@ -97,6 +99,19 @@ def test_the_daemons_yaw_feedback_removed_fails_the_yaw_load() -> None:
     assert good["passed"], _failed(good)
     broken = _report("yaw-load", daemon_overrides=_feedforward_only())
     assert "bound: max_yaw_error_rad <= 0.5" in _failed(broken) - _failed(good), broken["expectations"]
+
+
+def test_a_relay_that_passes_a_mocap_jump_as_motion_fails_the_mocap_jump() -> None:
+    """A re-defined mocap body (the pose jumps 0.5 m, the vehicle does not move). The good relay holds the jump
+    until 5 samples agree, then passes it with a new reset_counter: FC2's EKF resets, PX4 moves its setpoints and
+    the daemon moves its offboard hold (lift feedforward) with it, and the vehicle stays (0.06 m measured at seed
+    1; 0.56 m before the hold followed the jump). A relay without the jump gate (a speed gate of 1000 m/s and one
+    agreeing sample) passes it as motion, without a reset: FC2's EKF comes to the new frame on its own and the
+    daemon's hold, which knows of no jump, is flown to (0.39 m within 5 s)."""
+    good = _report("mocap-jump")
+    assert good["passed"], _failed(good)
+    broken = _report("mocap-jump", daemon_overrides={"mocap": {"reacquire_samples": 1, "max_speed_m_s": 1000.0}})
+    assert "bound: fault_excursion_m <= 0.25" in _failed(broken) - _failed(good), broken["expectations"]
 
 
 def test_the_relay_forwarding_one_pose_a_second_fails_the_paper_flight(good_paper_flight: dict[str, Any]) -> None:

@@ -72,3 +72,16 @@ def test_setpoints_stream_at_the_configured_rate() -> None:
         for k in range(100)
     ]
     assert sum(sent) == 20  # 1 s at 100 Hz ticks -> 20 setpoints
+
+
+def test_a_mocap_jump_moves_the_hold_with_the_frame() -> None:
+    """The relay accepted a re-definition of the body (FC2's EKF resets to it): the hold moves by the jump, so
+    FC2 holds the same place in the room; without a hold (outside the transitions) nothing happens."""
+    ff = LiftFeedforward(PAPER, 80.0)
+    ff.shift_hold((0.5, 0.0, 0.0))
+    assert ff.hold_ned_m is None
+    ff.update(S.DECELERATION_PREPARATION, 80.0, POS, 0.3, fc2_offboard=True, now_ns=0)
+    ff.shift_hold((0.5, -0.25, 0.0))
+    act = ff.update(S.ROTOR_DECELERATION, 80.0, POS, 0.3, fc2_offboard=True, now_ns=100 * MS)
+    assert act.setpoint is not None
+    assert act.setpoint.pos_ned_m == pytest.approx((1.5, 1.75, -1.5))

@@ -166,6 +166,10 @@ def test_jump_accepted_after_n_agreeing_samples_raises_reset_counter() -> None:
     events = relay.drain_events()
     assert any("pose jump of 1.23 m" in e.text and "5 agreeing samples" in e.text for e in events)
     assert relay.health(150 * MS).counters["jumps_accepted"] == 1
+    # the jump's step, for whoever holds a position in the mocap frame (the daemon's offboard hold)
+    assert relay.vehicle_jumps == 1
+    step = relay.vehicle_jump_ned_m
+    assert math.dist(step, (0.0, 0.0, 0.0)) == pytest.approx(1.23, abs=2e-3)
     later = run(relay, range(15, 20), pos=new)
     assert later
     assert all(o.reset_counter == 1 for o in later)

@@ -1,11 +1,14 @@
-"""The daemon's yaw target and the emulated FC2's yaw setpoint (PX4's StickYaw) lock the heading together.
+"""The emulated FC2's setpoints as PX4 makes them, against the daemon where the two must agree.
 
-A real FC2 (PX4 main) takes no yaw setpoint while the yaw stick's filtered rate is above FLT_EPSILON (its
-PositionControl holds the current estimate instead) and locks to its yaw estimate once the rate has decayed,
-about a second after the stick is centred. If the daemon locked at another moment (its own stick integration,
-the tree before), the two would hold different headings after every yaw input and the loops would fight. The
-board here is the emulated FC2 (sim/px4/fc2.py, written from PX4's StickYaw.cpp), on a loopback port it never
-uses: the stick path is called directly with the pulses RC_CHANNELS carries."""
+- The yaw stick (PX4's StickYaw): a real FC2 (PX4 main) takes no yaw setpoint while the yaw stick's filtered
+  rate is above FLT_EPSILON (its PositionControl holds the current estimate instead) and locks to its yaw
+  estimate once the rate has decayed, about a second after the stick is centred. If the daemon locked at another
+  moment (its own stick integration, the tree before), the two would hold different headings after every yaw
+  input and the loops would fight.
+- An estimator reset: PX4's flight tasks move their setpoints with it.
+
+The board is the emulated FC2 (sim/px4/fc2.py, written from PX4's source), on a loopback port it never uses:
+its stick and reset paths are called directly."""
 
 from __future__ import annotations
 
@@ -47,5 +50,31 @@ def test_the_daemon_and_fc2_free_and_lock_the_heading_on_the_same_tick(pulse: in
         lock = daemon_free.index(False)
         assert 150 < lock < 400  # locked a while after the release (the filter's decay), not at it
         assert fc2._yaw_sp == pytest.approx(cmd.target_rad, abs=1e-12)  # the same held heading
+    finally:
+        fc2.close()
+
+
+def test_fc2s_position_and_yaw_setpoints_move_with_an_estimator_reset() -> None:
+    """PX4's flight tasks on an EKF reset (FlightTask::_checkEkfResetCounters): the smooth-velocity task puts its
+    position setpoint where the estimate now is, and the heading setpoint turns by the reset's step; without that
+    a vision reset (a re-defined mocap body) would fly the vehicle the reset's length."""
+    fc2 = Fc2Board(port=0, params=ParamStore(load_params_file(default_params_path("fc2"))))
+    try:
+        fc2._pos_sp = [1.0, 2.0, -1.0]
+        fc2._yaw_sp = 0.2
+        fc2._on_ekf_resets()
+        assert fc2._pos_sp == [1.0, 2.0, -1.0]  # no reset: nothing moves
+        ekf = fc2.ekf
+        ekf.xy_reset_counter += 1
+        ekf.heading_reset_counter += 1
+        ekf.delta_heading = 0.1
+        fc2._on_ekf_resets()
+        p = ekf.pos_ned_m
+        assert fc2._pos_sp[:2] == [p[0], p[1]]
+        assert fc2._pos_sp[2] == -1.0  # no height reset
+        assert fc2._yaw_sp == pytest.approx(0.3)
+        ekf.z_reset_counter += 1
+        fc2._on_ekf_resets()
+        assert fc2._pos_sp[2] == p[2]
     finally:
         fc2.close()
