@@ -104,8 +104,8 @@ def test_the_daemons_yaw_feedback_removed_fails_the_yaw_load() -> None:
 def test_a_relay_that_passes_a_mocap_jump_as_motion_fails_the_mocap_jump() -> None:
     """A re-defined mocap body (the pose jumps 0.5 m, the vehicle does not move). The good relay holds the jump
     until 5 samples agree, then passes it with a new reset_counter: FC2's EKF resets, PX4 moves its setpoints and
-    the daemon moves its offboard hold (lift feedforward) with it, and the vehicle stays (0.06 m measured at seed
-    1; 0.56 m before the hold followed the jump). A relay without the jump gate (a speed gate of 1000 m/s and one
+    the daemon moves its offboard hold (lift feedforward) with it, and the vehicle stays (0.116 m within 5 s at seed
+    1; 0.62 m before the hold followed the jump). A relay without the jump gate (a speed gate of 1000 m/s and one
     agreeing sample) passes it as motion, without a reset: FC2's EKF comes to the new frame on its own and the
     daemon's hold, which knows of no jump, is flown to (0.39 m within 5 s)."""
     good = _report("mocap-jump")
