@@ -144,6 +144,15 @@ def test_datagrams_of_the_boards_traffic_match_pymavlink(data: st.DataObject) ->
     assert len(got) == len(frames)
 
 
+def _flip_or_cut(data: st.DataObject, raw: bytearray, how: str) -> bytearray:
+    """One byte flipped (``how == "flip"``) or the datagram cut short (``"cut"``)."""
+    if how == "flip":
+        i = data.draw(st.integers(0, len(raw) - 1))
+        raw[i] ^= data.draw(st.integers(1, 255))
+        return raw
+    return raw[: data.draw(st.integers(0, len(raw) - 1))]
+
+
 @settings(max_examples=200, deadline=None)
 @given(data=st.data())
 def test_damaged_datagrams_go_to_pymavlink(data: st.DataObject) -> None:
@@ -155,11 +164,8 @@ def test_damaged_datagrams_go_to_pymavlink(data: st.DataObject) -> None:
         frames.append(_check_pack(cls, _hypothesis_args(data, cls), seq=0))
     raw = bytearray(b"".join(frames))
     how = data.draw(st.sampled_from(["flip", "cut", "prefix", "suffix"]))
-    if how == "flip":
-        i = data.draw(st.integers(0, len(raw) - 1))
-        raw[i] ^= data.draw(st.integers(1, 255))
-    elif how == "cut":
-        raw = raw[: data.draw(st.integers(0, len(raw) - 1))]
+    if how in ("flip", "cut"):
+        raw = _flip_or_cut(data, raw, how)
     elif how == "prefix":
         raw = bytearray(data.draw(st.binary(min_size=1, max_size=20))) + raw
     else:
@@ -391,11 +397,8 @@ def _ignorable(data: st.DataObject) -> bytes:
         cls = CLASSES[data.draw(st.sampled_from(BOARD_RX))]
         msg = cls(*_hypothesis_args(data, cls))
     raw = bytearray(msg.pack(sender, force_mavlink1=how == "v1"))
-    if how == "flip":
-        i = data.draw(st.integers(0, len(raw) - 1))
-        raw[i] ^= data.draw(st.integers(1, 255))
-    elif how == "cut":
-        raw = raw[: data.draw(st.integers(0, len(raw) - 1))]
+    if how in ("flip", "cut"):
+        raw = _flip_or_cut(data, raw, how)
     elif how == "two":
         raw += bytes(nvf(*_hypothesis_args(data, nvf)).pack(sender))
     elif how == "long":  # a payload longer than the message's (a newer dialect's extension), CRC fixed up
