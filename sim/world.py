@@ -87,6 +87,8 @@ FLIP_RANGE_DEG = 190.0
 # outage="charged": how long (wall) a live daemon may take to answer a tick before the runner treats it as hung;
 # only a guard against a stuck run, never what decides the flight (a daemon the sim hung is known at once)
 CHARGED_ANSWER_TIMEOUT_S = 30.0
+FIRST_TICK_RETRY_S = 0.01  # a starting daemon's first tick is resent this often (wall) until it answers: a copy
+# that waited in its socket is answered again, not ticked twice (spero_onboard/app/daemon.py)
 LIVE_WAIT_SLICE_S = 0.2  # a live daemon's answer is awaited in slices of this (wall), its process checked between
 Outage = Literal["paced", "charged"]
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
@@ -497,7 +499,7 @@ class World:
             if not self.daemon.alive():
                 raise RuntimeError(f"the daemon exited at start-up; see {self.work_dir / 'daemon.log'}")
             self._send_tick(0, 0)
-            if self._wait_done(0, 0.2):
+            if self._wait_done(0, FIRST_TICK_RETRY_S):
                 self.fc1.collect()
                 self.fc2.collect()
                 return
@@ -709,7 +711,7 @@ class World:
         start-up; simulated time waits. False if it exits first or stays silent CHARGED_ANSWER_TIMEOUT_S."""
         deadline = time.monotonic() + CHARGED_ANSWER_TIMEOUT_S
         while time.monotonic() < deadline:
-            if self._wait_done(seq, 0.2):
+            if self._wait_done(seq, FIRST_TICK_RETRY_S):
                 return True
             if not self.daemon.alive():
                 return False

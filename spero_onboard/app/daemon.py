@@ -31,7 +31,7 @@ from spero_onboard import __version__
 from spero_onboard.app import startup_phases
 from spero_onboard.app.build import build_core
 from spero_onboard.app.core import DaemonCore
-from spero_onboard.app.lockstep import LockstepPort
+from spero_onboard.app.lockstep import LockstepPort, TickRequest
 from spero_onboard.app.notify import Notifier
 from spero_onboard.app.ports import InputRecorder, NullRecorder
 from spero_onboard.app.preflight import LoopHealth
@@ -185,6 +185,7 @@ class Daemon:
                 host, port_no = cfg.sim.lockstep_address() or ("127.0.0.1", 0)
                 lockstep_port = LockstepPort(host, port_no)
                 stack.callback(lockstep_port.close)
+                stack.callback(self._say_lockstep, lockstep_port)
             async with asyncio.TaskGroup() as tg:
                 # each FC link is kept open by its own task (``_keep_link``), created before the tick so
                 # the first open happens before the first tick: a link that fails is reopened alone, while
@@ -315,6 +316,7 @@ class Daemon:
         if logs is not None:
             logs.deferred = True
         sent = (0, 0)
+        last_tick: TickRequest | None = None
         try:
             while True:
                 got = await port.next_tick(LOCKSTEP_POLL_S)
@@ -323,7 +325,11 @@ class Daemon:
                         return
                     continue
                 req, addr = got
-                if req.t_ns < clock.monotonic_ns():
+                if req == last_tick:
+                    # the sim resends its first tick until it is answered: a copy that waited in the socket is
+                    # answered again, not ticked twice
+                    port.repeats += 1
+                elif req.t_ns < clock.monotonic_ns():
                     port.backwards += 1
                 elif req.arrival:  # SPAT (SPAE): the mocap datagrams the sim just sent arrive now
                     clock.set_ns(req.t_ns)
@@ -335,6 +341,7 @@ class Daemon:
                 else:
                     clock.set_ns(req.t_ns)
                     self._one_tick(req.t_ns)
+                    last_tick = req
                 port.done(req, addr, sent)
                 sent = (0, 0)
                 # the logs wait for a moment the sim does not wait for: not after SPAK (the tick follows at once),
@@ -413,6 +420,10 @@ class Daemon:
             self.core.safe_stop(now_ns)
         except Exception:
             log.exception("could not drive the actuators to their safe values")
+
+    def _say_lockstep(self, port: LockstepPort) -> None:
+        log.info("lockstep: %d ticks run, %d repeated ticks answered again, %d ticks backwards, %d bad datagrams",
+                 self.core.counters.ticks, port.repeats, port.backwards, port.bad_datagrams)  # fmt: skip
 
     def _shutdown(self) -> None:
         now = self.clock.monotonic_ns()

@@ -108,6 +108,7 @@ class LockstepPort:
         self.sock.bind((host, port))
         self.bad_datagrams = 0
         self.backwards = 0
+        self.repeats = 0  # a tick received again (the sim's start-up retries): answered, not run again
         self._loop: asyncio.AbstractEventLoop | None = None
         self._waiter: asyncio.Future[None] | None = None
         self._spin: bool | None = None  # decided at the first wait (see _may_spin)

@@ -236,3 +236,42 @@ def test_lockstep_ticks_on_the_sims_clock(tmp_path: Path, boards: tuple[Peer, Pe
         sim.close()
         code, err = stop(proc, boards)
     assert code == 0, err
+
+
+def test_lockstep_answers_a_repeated_tick_without_running_it_again(tmp_path: Path, boards: tuple[Peer, Peer]) -> None:
+    """The sim resends its first tick every few ms until the daemon answers (sim/world.py FIRST_TICK_RETRY_S), so
+    copies can wait in the socket: each is answered SPDN again, none is a second tick at the same time (which would
+    send that tick's commands twice); an older tick is still refused as going backwards."""
+    p1, p2 = boards
+    tick_port = free_udp_port()
+    proc = start(write_config(tmp_path, _port(p1), _port(p2), f'[sim]\nlockstep = "127.0.0.1:{tick_port}"'))
+    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sim.bind(("127.0.0.1", 0))
+    sim.settimeout(0.05)
+
+    def tick(t_ns: int, seq: int) -> bool:
+        sim.sendto(b"SPTK" + struct.pack("<QI", t_ns, seq), ("127.0.0.1", tick_port))
+        try:
+            data, _ = sim.recvfrom(64)
+        except TimeoutError:
+            return False
+        assert data == b"SPDN" + struct.pack("<QI", t_ns, seq)
+        return True
+
+    try:
+        deadline = time.monotonic() + 20.0
+        while not tick(1_000_000_000, 0):  # until the daemon is up
+            assert time.monotonic() < deadline, "the daemon never answered"
+            for p in boards:
+                p.heartbeat_if_due()
+                p.pump()
+        for _ in range(3):  # the same tick again: answered each time
+            assert tick(1_000_000_000, 0)
+        assert tick(1_010_000_000, 1)
+        assert tick(1_000_000_000, 0)  # now it is old: answered, counted as going backwards, not run
+        assert tick(1_020_000_000, 2)
+    finally:
+        sim.close()
+        code, err = stop(proc, boards)
+    assert code == 0, err
+    assert "lockstep: 3 ticks run, 3 repeated ticks answered again, 1 ticks backwards" in err
