@@ -176,13 +176,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="room", choices=("room", "ideal"))
     ap.add_argument("--whole", action="store_true", help="the whole scenario; also the whole run's real-time factor")
     ap.add_argument("--campaign", type=int, default=0, metavar="N", help="a campaign of N seeds (local processes)")
+    ap.add_argument("--workers", type=int, default=None, help="campaign: local workers (default: the CPU count)")
     ap.add_argument("--startup", type=int, default=0, metavar="N", help="time N start-ups alone")
     args = ap.parse_args(argv)
     names = args.scenario or list(DEFAULT)
     if args.startup:
         return startup(names[0], args.startup, args.seed, args.profile)
     if args.campaign:
-        return campaign(names[0], args.campaign, args.profile)
+        return campaign(names[0], args.campaign, args.profile, args.workers)
     print(
         f"machine: nproc {os.cpu_count()}, {cpu_model()}, Python {platform.python_version()}, "
         f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, "
@@ -212,13 +213,16 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def campaign(name: str, n: int, profile: str) -> int:
+def campaign(name: str, n: int, profile: str, workers: int | None) -> int:
     from sim.campaign import FlightSpec, run_campaign
 
     cores = os.cpu_count() or 1
     with tempfile.TemporaryDirectory(prefix="spero-bench-campaign-") as tmp:
         summary = run_campaign(
-            FlightSpec(scenario=name, out_dir=tmp, profile=profile), list(range(1, n + 1)), progress=None
+            FlightSpec(scenario=name, out_dir=tmp, profile=profile),
+            list(range(1, n + 1)),
+            workers=workers,
+            progress=None,
         )
     target = n * SCENARIOS[name]().duration_s / 20.0 / cores
     print(

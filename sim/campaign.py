@@ -58,7 +58,7 @@ class FlightSpec:
     outage: str = "paced"
     command_delay_ticks: int = 1
     faults: tuple[tuple[str, float], ...] = ()
-    pin_cpus: bool = False  # flights share the machine's cores: none takes one for its daemon
+    pin_cpus: bool = True  # local workers: two cores of their own for each flight where there are (core_pairs)
     duration_s: float | None = None  # None: the scenario's own (tests fly the machinery on a short flight)
 
 
@@ -87,7 +87,8 @@ def fly_seed(spec: FlightSpec, seed: int) -> dict[str, Any]:
         command_delay_ticks=spec.command_delay_ticks,
         profile=spec.profile,
         outage=spec.outage,
-        pin_cpus=spec.pin_cpus,
+        pin_cpus=False,  # a flight never takes cores of its own choosing: the worker's pair, if it has one
+        cpus=_WORKER_CPUS,
     )
     report = build_report(rec, scenario, sim_time_s=info.sim_time_s, no_ff=None, versions=info.versions)
     (out / "report.json").write_text(json.dumps(report, indent=2))
@@ -256,10 +257,37 @@ def write_distributions(summary: CampaignSummary, path: Path) -> Path:
     return path
 
 
+_WORKER_CPUS: tuple[int, int] | None = None  # a local worker's (runner, daemon) cores, when it has two of its own
+
+
+def _take_cores(slots: Any) -> None:
+    """A local worker's initializer: the next pair of cores from ``slots`` (see ``core_pairs``)."""
+    global _WORKER_CPUS  # noqa: PLW0603 - one value per worker process, set once before its first flight
+    pair = slots.get()
+    _WORKER_CPUS = (int(pair[0]), int(pair[1]))
+
+
+def core_pairs(cores: Sequence[int], workers: int) -> list[tuple[int, int]]:
+    """Two cores of its own for each worker's flight (the runner's, the daemon's: each polls for the other as a
+    lone ``spero-onboard sim`` does, so no tick waits for a scheduler wake-up), when the machine has them; else
+    none, and the flights share every core."""
+    if workers < 1 or len(cores) < 2 * workers:
+        return []
+    return [(cores[2 * i], cores[2 * i + 1]) for i in range(workers)]
+
+
 def _local_results(
-    spec: FlightSpec, seeds: Sequence[int], workers: int
+    spec: FlightSpec, seeds: Sequence[int], workers: int, pairs: Sequence[tuple[int, int]] = ()
 ) -> Iterable[tuple[int, dict[str, Any] | BaseException]]:
-    pool = ProcessPoolExecutor(max_workers=workers)
+    import multiprocessing
+
+    if pairs:
+        slots = multiprocessing.get_context().Queue()
+        for pair in pairs:
+            slots.put(pair)
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_take_cores, initargs=(slots,))
+    else:
+        pool = ProcessPoolExecutor(max_workers=workers)
     try:
         futures = {pool.submit(fly_seed, spec, s): s for s in seeds}
         for fut in as_completed(futures):
@@ -296,10 +324,10 @@ def run_campaign(
 
     out = Path(spec.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    n_workers = workers or os.cpu_count() or 1
-    results = (
-        _dask_results(spec, seeds, scheduler) if scheduler else _local_results(spec, seeds, min(n_workers, len(seeds)))
-    )
+    n_workers = min(workers or os.cpu_count() or 1, len(seeds))
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    pairs = core_pairs(cores, n_workers) if spec.pin_cpus and not scheduler else []
+    results = _dask_results(spec, seeds, scheduler) if scheduler else _local_results(spec, seeds, n_workers, pairs)
     reports: dict[int, dict[str, Any]] = {}
     errors: dict[int, str] = {}
     wall0 = time.perf_counter()
@@ -323,7 +351,9 @@ def run_campaign(
     profile = spec.profile or SCENARIOS[spec.scenario]().profile or DEFAULT_PROFILE
     summary = summarise(spec.scenario, profile, reports, errors)
     summary.wall_time_s = round(time.perf_counter() - wall0, 2)
-    summary.workers = f"dask {scheduler}" if scheduler else f"{min(n_workers, len(seeds))} local processes"
+    summary.workers = f"dask {scheduler}" if scheduler else f"{n_workers} local processes"
+    if pairs:
+        summary.workers += ", each flight's runner and daemon on cores of their own " + ", ".join(map(str, pairs))
     data = {
         "scenario": summary.scenario,
         "profile": summary.profile,

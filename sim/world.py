@@ -331,6 +331,7 @@ class World:
         board_params: Mapping[int, Mapping[str, float]] | None = None,
         transmitter: RcMap | None = None,
         pin_cpus: bool = True,
+        cpus: tuple[int, int] | None = None,
         early_arrivals: bool = True,
     ) -> None:
         """``profile``: the world flown (sim/profiles.py; the mocap link is the profile's unless ``mocap_link``
@@ -340,7 +341,9 @@ class World:
         ``daemon_overrides``: ``{section: {key: value}}`` over the daemon's config (broken systems in tests);
         ``board_params``: parameter overrides per board system id; ``transmitter``: the pilot's channel map
         (default: the daemon's own ``[rc]``). ``pin_cpus``: in lockstep on >= 2 cores, give the daemon a core of
-        its own and poll for its answers (off when several flights share the machine: a campaign).
+        its own and poll for its answers (off when several flights share the machine: a campaign). ``cpus``:
+        (the runner's core, the daemon's core), shared with other flights' processes (a campaign's worker): both
+        processes poll for each other's answers, yielding the core to whoever else is runnable on it.
         ``early_arrivals``: send the first mocap arrival after a tick with that tick (``SPAE``, see the module's
         docstring); off, every arrival has its own round trip before its tick (the same flight, slower)."""
         if command_delay_ticks not in (0, 1):
@@ -349,6 +352,7 @@ class World:
             raise ValueError(f"outage is 'paced' or 'charged', got {outage!r}")
         self.outage: Outage = outage
         self.pin_cpus = pin_cpus
+        self.cpus = cpus
         self.restart_budget = restart_budget or RestartBudget()
         if profile is None:
             profile = scenario.profile or DEFAULT_PROFILE
@@ -456,7 +460,11 @@ class World:
         wall0 = time.perf_counter()
         cpus = _cpus()
         affinity = set(cpus) if cpus else None
-        if not self.realtime and len(cpus) >= 2 and self.pin_cpus:
+        if not self.realtime and self.cpus is not None and set(self.cpus) <= set(cpus):
+            self.daemon.cpu = self.cpus[1]
+            os.sched_setaffinity(0, {self.cpus[0]})
+            self._spin = True
+        elif not self.realtime and len(cpus) >= 2 and self.pin_cpus:
             self.daemon.cpu = cpus[-1]
             os.sched_setaffinity(0, set(cpus[:-1]))
             self._spin = True

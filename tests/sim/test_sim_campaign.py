@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,7 @@ import pytest
 from sim.campaign import (
     FlightSpec,
     MetricSummary,
+    core_pairs,
     fly_seed,
     parse_seeds,
     percentile,
@@ -49,8 +51,20 @@ def _spec(tmp_path: Path) -> FlightSpec:
     return FlightSpec(scenario="hover", out_dir=str(tmp_path), duration_s=SHORT_S)
 
 
-def test_a_local_campaign_flies_each_seed_as_it_flies_alone(tmp_path: Path) -> None:
-    summary = run_campaign(_spec(tmp_path / "c"), [1, 2], workers=2, progress=None)
+def test_core_pairs() -> None:
+    assert core_pairs([0, 1], 1) == [(0, 1)]
+    assert core_pairs([0, 1], 2) == []  # two flights on two cores share them
+    assert core_pairs([2, 3, 5, 7, 8], 2) == [(2, 3), (5, 7)]
+    assert core_pairs([0], 1) == []
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_local_campaign_flies_each_seed_as_it_flies_alone(tmp_path: Path, workers: int) -> None:
+    """With one worker on this >= 2-core machine its flights get two cores of their own (both processes poll);
+    with two they share the cores: the same flights either way."""
+    summary = run_campaign(_spec(tmp_path / "c"), [1, 2], workers=workers, progress=None)
+    pairs = core_pairs(sorted(os.sched_getaffinity(0)), workers)
+    assert (", each flight's runner and daemon on cores of their own" in summary.workers) == bool(pairs)
     assert summary.seeds == [1, 2]
     assert (tmp_path / "c" / "campaign.md").read_text().startswith("2 flights of `hover` under `room`")
     assert (tmp_path / "c" / "distributions.png").stat().st_size > 0
