@@ -342,8 +342,8 @@ class World:
         ``board_params``: parameter overrides per board system id; ``transmitter``: the pilot's channel map
         (default: the daemon's own ``[rc]``). ``pin_cpus``: in lockstep on >= 2 cores, give the daemon a core of
         its own and poll for its answers (off when several flights share the machine: a campaign). ``cpus``:
-        (the runner's core, the daemon's core), shared with other flights' processes (a campaign's worker): both
-        processes poll for each other's answers, yielding the core to whoever else is runnable on it.
+        (the runner's core, the daemon's core) chosen by the caller (a campaign's worker with a pair of its own):
+        the flight runs on those two as ``pin_cpus`` would, both processes polling for each other's answers.
         ``early_arrivals``: send the first mocap arrival after a tick with that tick (``SPAE``, see the module's
         docstring); off, every arrival has its own round trip before its tick (the same flight, slower)."""
         if command_delay_ticks not in (0, 1):
