@@ -222,9 +222,20 @@ class SegmentedFile:
         if self.closed:
             self.write_errors += 1
             return
-        if self.size + len(data) > self.max_file_bytes and self.size > self._head_len:
+        n = len(data)
+        if self.size + n > self.max_file_bytes and self.size > self._head_len:
             self._open_next()
-        self._raw_write(data)
+        if self._fd is None:
+            self._raw_write(data)  # counted as lost there
+            return
+        # _raw_write inlined: the logs write ~17 records per 10 ms tick
+        buf = self._buf
+        buf += data
+        self._buf_records += 1
+        self.size += n
+        self.bytes_written += n
+        if len(buf) >= BUFFER_BYTES:
+            self._drain()
 
     def flush(self) -> None:
         self._drain()

@@ -68,6 +68,7 @@ KIND_GROUND = 5
 KIND_EVENT = 6
 KIND_RESULT = 7
 KIND_MOCAP_DATAGRAM = 8
+_FC_KINDS = {"fc1": KIND_FC1, "fc2": KIND_FC2}
 
 _REC = struct.Struct("<BQI")
 _CRC = struct.Struct("<I")
@@ -110,24 +111,22 @@ def _converter(t: type) -> Callable[[Any], object]:
     plain = _PLAIN_TYPES
     if issubclass(t, enum.Enum):
         enum_name = t.__name__
-        return lambda v: (enum_name, v.value)
+        members = {m: (enum_name, m.value) for m in t}  # each member's plain form, made once (``.value`` is slow)
+
+        def from_member(v: Any) -> object:
+            got = members.get(v)
+            return got if got is not None else (enum_name, v.value)  # a Flag's combination: not a listed member
+
+        return from_member
     names = tuple(f.name for f in dataclasses.fields(t)) if dataclasses.is_dataclass(t) else ()
     if names:
-        get = operator.attrgetter(*names)
-        name = t.__name__
-        if len(names) == 1:
-            return lambda v: (name, _plain(get(v)))
-
-        def from_fields(v: Any) -> object:
-            return (name, *[x if type(x) in plain else _plain(x) for x in get(v)])
-
-        return from_fields
+        return _fields_converter(t.__name__, names)
     if t is tuple or t is list:
         return lambda v: tuple([x if type(x) in plain else _plain(x) for x in v])
     if t is dict:
 
         def from_dict(d: Any) -> object:
-            if all(type(x) in plain for x in d.values()):
+            if plain.issuperset(map(type, d.values())):
                 return d
             return {k: _plain(x) for k, x in d.items()}
 
@@ -137,6 +136,21 @@ def _converter(t: type) -> Callable[[Any], object]:
         raise ValueError(f"no plain form for {t.__name__}")
 
     return refuse
+
+
+def _fields_converter(name: str, names: tuple[str, ...]) -> Callable[[Any], object]:
+    """``(name, *plain fields)`` for a dataclass: its fields read with one ``attrgetter`` and each field's test
+    written out (no loop, no list: the raw log digests ModeInputs' 27 fields every tick). The field names go
+    into the generated code only as ``f0, f1, ...`` positions, never as text."""
+    get = operator.attrgetter(*names)
+    if len(names) == 1:
+        return lambda v: (name, _plain(get(v)))
+    args = [f"f{i}" for i in range(len(names))]
+    items = ", ".join(f"{a} if type({a}) in plain else _plain({a})" for a in args)
+    src = f"def from_fields(v):\n    {', '.join(args)} = get(v)\n    return (name, {items})\n"
+    scope: dict[str, Any] = {"get": get, "name": name, "plain": _PLAIN_TYPES, "_plain": _plain}
+    exec(compile(src, f"<rawlog plain form of {name}>", "exec"), scope)
+    return cast(Callable[[Any], object], scope["from_fields"])
 
 
 def digest(obj: object) -> bytes:
@@ -164,8 +178,8 @@ def digest_for(header: Mapping[str, Any]) -> Callable[[object], bytes]:
 
 # --- codecs (pure) -------------------------------------------------------------------------------
 def encode_record(kind: int, t_ns: int, payload: bytes) -> bytes:
-    head = _REC.pack(kind, t_ns, len(payload))
-    return head + payload + _CRC.pack(zlib.crc32(head + payload))
+    record = _REC.pack(kind, t_ns, len(payload)) + payload
+    return record + _CRC.pack(zlib.crc32(record))
 
 
 def encode_mocap(s: MocapSample) -> bytes:
@@ -334,7 +348,10 @@ class RawLogWriter:
                 log.warning("%s", self.last_error)
 
     def _record(self, kind: str, t_ns: int, item: object) -> None:
-        if kind == "tick":
+        fc = _FC_KINDS.get(kind)
+        if fc is not None:  # the most frequent records first (~5 a tick)
+            self._write(fc, t_ns, bytes(item.get_msgbuf()))  # type: ignore[attr-defined]
+        elif kind == "tick":
             assert isinstance(item, LoopHealth)
             self.end_tick()
             self.tick.start()
@@ -349,9 +366,6 @@ class RawLogWriter:
         elif kind == "mocap":
             assert isinstance(item, MocapSample)
             self._write(KIND_MOCAP, t_ns, encode_mocap(item))
-        elif kind in ("fc1", "fc2"):
-            raw = bytes(item.get_msgbuf())  # type: ignore[attr-defined]
-            self._write(KIND_FC1 if kind == "fc1" else KIND_FC2, t_ns, raw)
         elif kind == "ground":
             assert isinstance(item, GroundCommand)
             self._write(KIND_GROUND, t_ns, encode_ground(item))

@@ -24,6 +24,8 @@ from spero_onboard.logs.files import FlushTimer, SegmentedFile
 _STAMP = struct.Struct(">Q")
 MAVLINK1_MAGIC = 0xFE
 MAVLINK2_MAGIC = 0xFD
+_MAGICS = frozenset((MAVLINK1_MAGIC, MAVLINK2_MAGIC))
+_KEYS: dict[tuple[str, str], str] = {}  # (link, direction) -> its ``frames`` key, made once
 
 
 class TlogWriter:
@@ -62,15 +64,19 @@ class TlogWriter:
             self._record(direction, link, t_ns, raw)
 
     def _record(self, direction: str, link: str, t_ns: int, raw: bytes) -> None:
-        if not raw or raw[0] not in (MAVLINK1_MAGIC, MAVLINK2_MAGIC):
+        if not raw or raw[0] not in _MAGICS:
             self.rejected += 1
             self.last_error = f"{link} {direction}: not a MAVLink frame ({raw[:4].hex()}...), not logged"
             return
         stamp_us = max(0, (t_ns + self.epoch_offset_ns) // 1000)
-        self.file.write(_STAMP.pack(stamp_us) + bytes(raw))
-        key = f"{link}_{direction}"
-        self.frames[key] = self.frames.get(key, 0) + 1
-        self.maybe_flush(t_ns)
+        self.file.write(_STAMP.pack(stamp_us) + raw)
+        key = _KEYS.get((link, direction))
+        if key is None:
+            key = _KEYS[(link, direction)] = f"{link}_{direction}"
+        frames = self.frames
+        frames[key] = frames.get(key, 0) + 1
+        if self._timer.due(t_ns):
+            self.flush()
 
     def maybe_flush(self, t_ns: int) -> None:
         if self._timer.due(t_ns):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from spero_onboard.allocation.allocate import (
     ActuatorDemand,
@@ -141,6 +141,9 @@ class FlightModeCore:
         self.modes = modes
         self.control = control
         self.actuators = actuators
+        # the servo positions the geometry status looks for, per configuration (fixed by the actuator config)
+        self._tilt_targets = tuple((c, tilt_pair(actuators, c)) for c in CbConfig)
+        self._rail_targets = tuple((where, cop_value(actuators, where)) for where in ("forward", "aft"))
         self.params = params
         self.gains = resolve_yaw_gains(control)
         # refuses (StabilityError naming the inequality or root) gains that fail either check
@@ -233,7 +236,9 @@ class FlightModeCore:
             rail_slew_per_s=self.modes.rail_slew_per_s,
         )
         status = self._geometry_status(now_s)
-        self._mem = replace(mem, geometry=status)
+        self._mem = ModeMemory(  # dataclasses.replace(mem, geometry=status), at half its cost (machine.transition)
+            mem.state, mem.entered_s, mem.timers, mem.progress_ref, mem.notices, mem.timed_out, status, mem.retry_block
+        )
         tel.update(
             state=float(mem.state),
             state_time_s=now_s - mem.entered_s,
@@ -406,16 +411,16 @@ class FlightModeCore:
         tol = self.modes.servo_reached_tol
         margin = self.modes.servo_margin_s
         tilt: CbConfig | None = None
-        for c in CbConfig:
-            if self._geo.tilt_at(tilt_pair(self.actuators, c), tol):
+        for c, pair in self._tilt_targets:
+            if self._geo.tilt_at(pair, tol):
                 since = self._tilt_since.setdefault(c, now_s)
                 if now_s - since >= margin - 1e-9:
                     tilt = c
             else:
                 self._tilt_since.pop(c, None)
         rail: str | None = None
-        for where in ("forward", "aft"):
-            if self._geo.rail_at(cop_value(self.actuators, where), tol):
+        for where, value in self._rail_targets:
+            if self._geo.rail_at(value, tol):
                 since = self._rail_since.setdefault(where, now_s)
                 if now_s - since >= margin - 1e-9:
                     rail = where

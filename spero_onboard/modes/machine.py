@@ -12,7 +12,7 @@ core's servo model; the wing flip and every speed come from ``ModeInputs``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 from spero_onboard.core.messages import Event, ModeInputs
 from spero_onboard.core.states import CbConfig, Command, FlightState
@@ -206,12 +206,16 @@ def transition(
         if text not in mem.notices:
             events.append(Event(sev, f"{mem.state.name}: {text}"))
     progress_ref = _progress(mem, inputs, now_s, cfg, hover_rad_s)
-    new_mem = replace(
-        mem,
+    # every field written out (``dataclasses.replace`` costs twice as much, every tick): a new ModeMemory field
+    # must be added here and in FlightModeCore.step (tests/unit/test_perf_paths.py names them)
+    new_mem = ModeMemory(
+        state=mem.state,
+        entered_s=mem.entered_s,
         timers=tuple(sorted(ctx.new.items())),
-        notices=active,
         progress_ref=progress_ref,
+        notices=active,
         timed_out=mem.timed_out or _is_timed_out(mem, now_s, cfg),
+        geometry=mem.geometry,
         retry_block=ctx.block,
     )
     return Transition(state=mem.state, reason="", memory=new_mem, events=tuple(events))

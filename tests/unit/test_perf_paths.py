@@ -5,12 +5,18 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
+import enum
+import hashlib
+import marshal
 import math
 import socket
 import struct
 from collections.abc import Iterator
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from spero_onboard.app.lockstep import (
     LockstepPort,
@@ -24,6 +30,7 @@ from spero_onboard.app.lockstep import (
 from spero_onboard.app.telemetry import LINK_KEYS, link_values, named_values
 from spero_onboard.core.messages import ActuatorSetpoint, Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, VtolMode
+from spero_onboard.logs import rawlog
 from spero_onboard.logs.rawlog import (
     DIGEST_MARSHAL,
     DIGEST_REPR,
@@ -32,6 +39,7 @@ from spero_onboard.logs.rawlog import (
     digest_for,
     repr_digest,
 )
+from spero_onboard.modes.machine import ModeMemory
 from tests.conftest import free_udp_port
 
 pytestmark = pytest.mark.unit
@@ -226,3 +234,64 @@ def test_lockstep_port_lets_the_event_loop_run_while_ticks_keep_coming() -> None
     finally:
         sim.close()
         port.close()
+
+
+def _reference_plain(v: object) -> object:
+    """The plain form as ``rawlog._plain`` documents it, walked field by field (the slow, obvious way)."""
+    if type(v) in (float, int, bool, str, bytes, type(None)):
+        return v
+    if isinstance(v, enum.Enum):
+        return (type(v).__name__, v.value)
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return (type(v).__name__, *[_reference_plain(getattr(v, f.name)) for f in dataclasses.fields(v)])
+    if type(v) in (tuple, list):
+        return tuple(_reference_plain(x) for x in v)  # type: ignore[attr-defined]
+    if type(v) is dict:
+        return {k: _reference_plain(x) for k, x in v.items()}  # type: ignore[attr-defined]
+    raise ValueError(type(v).__name__)
+
+
+_floats = st.none() | st.floats(allow_nan=True, allow_infinity=True) | st.integers(-5, 5)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data())
+def test_the_digest_fast_path_gives_the_plain_form_of_the_field_by_field_walk(data: st.DataObject) -> None:
+    """``rawlog._plain`` (generated per-class converters, enum members' forms made once, the dict test in C)
+    against the walk it replaces: the same marshal bytes, so the same RESULT digests as every recorded log."""
+    inputs = ModeInputs(
+        **{
+            f.name: data.draw(
+                st.sampled_from(list(Command)) if f.name == "command"
+                else st.sampled_from(list(VtolMode)) if f.name == "vtol_state"
+                else st.booleans() | _floats if f.type in ("bool",)
+                else st.text(max_size=8) if f.type == "str"
+                else _floats
+            )
+            for f in dataclasses.fields(ModeInputs)
+        }
+    )  # fmt: skip
+    tel = data.draw(st.dictionaries(st.text(max_size=4), _floats | st.sampled_from(list(FlightState)), max_size=4))
+    events = tuple(Event("info", t) for t in data.draw(st.lists(st.text(max_size=4), max_size=2)))
+    out = ModeOutput(
+        data.draw(st.sampled_from(list(FlightState))),
+        data.draw(st.text(max_size=6)),
+        ActuatorSetpoint(*[data.draw(_floats) for _ in range(6)]),  # type: ignore[arg-type]
+        data.draw(st.none() | st.sampled_from(list(VtolMode))),
+        data.draw(st.booleans()),
+        data.draw(st.booleans()),
+        data.draw(st.booleans()),
+        events,
+        tel,  # type: ignore[arg-type]
+    )
+    for value in (inputs, out, [inputs, (out,)]):
+        assert marshal.dumps(rawlog._plain(value), 2) == marshal.dumps(_reference_plain(value), 2)  # type: ignore[arg-type]
+        assert digest(value) == hashlib.blake2b(marshal.dumps(_reference_plain(value), 2), digest_size=8).digest()  # type: ignore[arg-type]
+
+
+def test_the_mode_memory_is_built_field_by_field_in_two_places() -> None:
+    """machine.transition and FlightModeCore.step build ModeMemory with every field written out (cheaper than
+    ``dataclasses.replace``): a field added to ModeMemory must be added there too, then here."""
+    assert [f.name for f in dataclasses.fields(ModeMemory)] == [
+        "state", "entered_s", "timers", "progress_ref", "notices", "timed_out", "geometry", "retry_block",
+    ]  # fmt: skip
