@@ -17,6 +17,7 @@ import os
 
 os.environ["MAVLINK20"] = "1"
 
+import operator
 import struct
 import sys
 from typing import Any
@@ -33,7 +34,7 @@ _HEADER = struct.Struct("<BBBBBBBHB")  # marker, len, incompat, compat, seq, sys
 class _Plan:
     """How pymavlink's ``decode`` turns one message type's payload into constructor arguments."""
 
-    __slots__ = ("arrays", "bytes_idx", "cls", "csize", "extra", "orders", "unpack")
+    __slots__ = ("arrays", "bytes_idx", "cls", "csize", "extra", "orders", "pick", "unpack")
 
     def __init__(self, cls: Any) -> None:
         self.cls = cls
@@ -43,16 +44,22 @@ class _Plan:
         lengths = list(cls.lengths)
         self.orders: tuple[int, ...] | None = None
         self.arrays: tuple[tuple[int, int], ...] | None = None
-        if sum(lengths) == len(lengths):  # no arrays: the fields in constructor order
+        # no arrays: the fields in constructor order, picked from the unpacked tuple by one itemgetter
+        self.pick: Any = None
+        if sum(lengths) == len(lengths):
             self.orders = tuple(cls.orders)
+            if len(self.orders) > 1:
+                self.pick = operator.itemgetter(*self.orders)
         else:
             self.arrays = tuple((sum(lengths[: int(o)]), lengths[o]) for o in cls.orders)
         # which constructor arguments are bytes (NUL-stripped): fixed by the struct format, so found on
         # the first decode of the type (None until then)
         self.bytes_idx: tuple[int, ...] | None = None
 
-    def fields(self, payload: bytes) -> list[Any]:
+    def fields(self, payload: bytes) -> list[Any] | tuple[Any, ...]:
         t = self.unpack(payload)
+        if self.pick is not None and self.bytes_idx == ():  # the usual case: numbers only, no arrays
+            return self.pick(t)  # type: ignore[no-any-return]
         if self.orders is not None:
             fields: list[Any] = [t[i] for i in self.orders]
         else:
@@ -170,6 +177,13 @@ def parse_datagram(
         if off == len(data):
             return out
         chunk = data[off:]
+    return parse_rest(mav, chunk, budget, out)
+
+
+def parse_rest(mav: Any, chunk: bytes, budget: SlowBudget | None, out: list[tuple[Any, int]]) -> list[tuple[Any, int]]:
+    """The part of ``parse_datagram`` after the fast path: ``chunk`` (what the fast path did not take) through
+    pymavlink's ``parse_char``, appended to ``out``."""
+    signing = mav.signing
     if budget is not None:
         if len(chunk) > budget.bytes_left:
             budget.refused += 1

@@ -34,7 +34,7 @@ from typing import Any
 
 from spero_onboard.errors import ConfigError, LinkError
 from spero_onboard.links.lean_mavutil import mavutil
-from spero_onboard.links.mav2_fast import FastMav2, SlowBudget, parse_datagram
+from spero_onboard.links.mav2_fast import FastMav2, SlowBudget, parse_datagram, parse_rest
 from spero_onboard.links.mav2_pack import FastSend
 from spero_onboard.links.port import FrameLog, NullFrameLog
 
@@ -202,6 +202,7 @@ class MavlinkPort:
         mav = conn.mav
         fast = self._fast
         budget = SlowBudget(SLOW_BYTES_PER_DRAIN)
+        counters, record, name = self._counters, self._log.record, self.name
         read = foreign = 0
         while read < MAX_DATAGRAMS_PER_DRAIN and foreign < MAX_FOREIGN_DATAGRAMS_PER_DRAIN:
             if (read or foreign) and self._poller is not None and not self._poller.poll(0):
@@ -222,7 +223,21 @@ class MavlinkPort:
             read += 1
             if conn.first_byte:
                 conn.auto_mavlink_version(data)
-            for msg, badsig_before in parse_datagram(mav, data, fast, budget):
+            if fast is not None and fast.usable(mav):
+                # parse_datagram's fast path, inline: the usual datagram is whole unsigned frames that it takes
+                # entirely (decoded messages, never BAD_DATA; the parser's buffer stays empty)
+                msgs, off = fast.decode_prefix(mav, data)
+                if off == len(data):
+                    counters["rx"] += len(msgs)
+                    for msg in msgs:
+                        record("in", name, now_ns, bytes(msg.get_msgbuf()))
+                    out += msgs
+                    continue
+                badsig = mav.signing.badsig_count
+                parsed = parse_rest(mav, data[off:], budget, [(m, badsig) for m in msgs])
+            else:
+                parsed = parse_datagram(mav, data, fast, budget)
+            for msg, badsig_before in parsed:
                 if msg is None:  # pymavlink MAVError on a malformed frame: count it, never crash the loop
                     self._counters["bad_data"] += 1
                 else:
