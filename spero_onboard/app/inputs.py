@@ -107,8 +107,14 @@ class RcMapper:
         self._last_valid: RcInput = NO_RC
         self.losses = 0
         self._was_valid = False
+        self._mapped: RcChannels | None = None  # the RC_CHANNELS that gave ``_last_valid``, while still valid
 
     def map(self, rc: RcChannels | None, now_ns: int) -> RcInput:
+        # the same RC_CHANNELS as the last valid mapping (RC comes at ~20 Hz, the tick at 100 Hz) and not yet
+        # stale: the same result (every other check of _invalid_reason depends on rc and cfg alone)
+        if rc is not None and rc is self._mapped and not (now_ns - rc.t_ns) / 1e9 > self.cfg.loss_timeout_s:
+            return self._last_valid
+        self._mapped = None
         reason = _invalid_reason(rc, self.cfg, now_ns)
         if reason or rc is None:
             if self._was_valid:
@@ -128,4 +134,5 @@ class RcMapper:
         )
         self._last_valid = result
         self._was_valid = True
+        self._mapped = rc
         return result

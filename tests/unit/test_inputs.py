@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from spero_onboard.app.inputs import RcMapper, mode_position, yaw_rate_from_stick
+from spero_onboard.app.inputs import RcInput, RcMapper, mode_position, yaw_rate_from_stick
 from spero_onboard.config.schema import RcConfig
 from spero_onboard.core.states import Command
 from spero_onboard.links.telemetry import RcChannels
@@ -132,3 +134,31 @@ def test_the_yaw_stick_gives_the_daemon_and_fc2_the_same_rate() -> None:
     for pulse in range(1000, 2001, 5):
         want = expo_deadzone((pulse - 1500) / 500.0, STICK_YAW_EXPO, g.yaw_deadzone) * g.man_yaw_max_rad_s
         assert yaw_rate_from_stick(pulse, CFG) == pytest.approx(want, abs=2e-4), pulse
+
+
+class _Uncached(RcMapper):
+    """The mapping computed from the RC_CHANNELS every call (what ``map`` did before it kept the last one)."""
+
+    def map(self, rc: RcChannels | None, now_ns: int) -> RcInput:
+        self._mapped = None
+        return super().map(rc, now_ns)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data())
+def test_the_mapping_kept_for_the_same_rc_channels_is_the_one_computed_again(data: st.DataObject) -> None:
+    """``RcMapper.map`` returns its last valid mapping again for the same RC_CHANNELS while it is fresh: over any
+    sequence of RC messages (valid, out-of-range pulses, too few channels), repeats and times (losses by age
+    included) the same inputs and loss counts as computing every mapping again."""
+    pulses = st.sampled_from([900, 1000, 1300, 1500, 1800, 2000, 2200])
+    msgs = [
+        rc(t * S // 20, data.draw(st.sampled_from([4, 8])), ch5=data.draw(pulses), ch7=data.draw(pulses))
+        for t in range(data.draw(st.integers(1, 4)))
+    ]
+    cached, fresh = RcMapper(CFG), _Uncached(CFG)
+    now = 0
+    for _ in range(data.draw(st.integers(1, 30))):
+        now += data.draw(st.sampled_from([0, S // 100, S // 10, S // 2, 2 * S]))
+        msg = data.draw(st.none() | st.sampled_from(msgs))
+        assert cached.map(msg, now) == fresh.map(msg, now)
+        assert cached.losses == fresh.losses
