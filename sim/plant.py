@@ -48,6 +48,8 @@ _DIAG_NAMES = (
     "angular_momentum_z_kg_m2_s",
 )
 """Keys of ``PlantTruth.extras``, in the order ``_deriv`` records them."""
+LIGHT_DIAG_NAMES = ("rotor_motor_torque_n_m", "cb_yaw_torque_n_m", "quad_yaw_torque_n_m", "contact_normal_n")
+"""The keys of ``truth(diagnostics=False).extras``."""
 
 
 def _clip(x: float, lo: float, hi: float) -> float:
@@ -708,15 +710,29 @@ class Plant:
     # ------------------------------------------------------------------------------------------------
     # observation
 
-    def truth(self) -> PlantTruth:
-        if self._dirty:
-            self._deriv(self._s, record=True)
-            self._dirty = False
+    def truth(self, diagnostics: bool = True) -> PlantTruth:
+        """The state now. ``diagnostics`` False: ``extras`` holds only ``LIGHT_DIAG_NAMES`` (the values the full
+        diagnostics would give, from the step's held constants and the contact at the state), without a
+        derivative evaluation: what a runner reads every tick (tests/unit/test_plant_fast_paths.py)."""
         s = self._s
+        if diagnostics:
+            if self._dirty:
+                self._deriv(s, record=True)
+                self._dirty = False
+            normal = self._last_normal_n
+            extras = dict(zip(_DIAG_NAMES, self._diag, strict=True))
+        else:
+            normal = self._last_normal_n if not self._dirty else self._contact_normal(s)
+            extras = {
+                "rotor_motor_torque_n_m": self._tau_eff,
+                "cb_yaw_torque_n_m": self._cb_yaw,
+                "quad_yaw_torque_n_m": self._quad_yaw,
+                "contact_normal_n": normal,
+            }
         wn, we, wd = self._wind_now
         an, ae, ad = s[3] - wn, s[4] - we, s[5] - wd
         k = self._cb_speed_k
-        landed = self._last_normal_n > 0.0 and abs(s[5]) < 0.2
+        landed = normal > 0.0 and abs(s[5]) < 0.2
         return PlantTruth(
             t_s=self._t,
             pos_ned_m=(s[0], s[1], s[2]),
@@ -738,5 +754,18 @@ class Plant:
             quad_thrust_n=(self._quad[0], self._quad[1], self._quad[2], self._quad[3]),
             landed=landed,
             airspeed_m_s=math.sqrt(an * an + ae * ae + ad * ad),
-            extras=dict(zip(_DIAG_NAMES, self._diag, strict=True)),
+            extras=extras,
         )
+
+    def _contact_normal(self, s: _State) -> float:
+        """The contact's normal force at ``s`` (N, 0 clear of every surface): ``_deriv``'s, the same operations."""
+        cfg = self.cfg
+        px, py, pz = s[0], s[1], s[2]
+        zc = pz + cfg.cg_height_m
+        zs = self._table_z if (px * px + py * py <= self._table_r2 and zc < self._table_z_near) else 0.0
+        pen = zc - zs
+        if pen > 0.0:
+            normal = cfg.contact_stiffness_n_m * pen + cfg.contact_damping_n_s_m * s[5]
+            if normal > 0.0:
+                return normal
+        return 0.0

@@ -683,12 +683,12 @@ class World:
         """Wait (wall clock) for ``magic`` with ``seq`` while the daemon's process runs: False at once when it has
         exited or the sim stopped it (SIGSTOP), else after CHARGED_ANSWER_TIMEOUT_S, a guard against a daemon
         stuck in its own code; never because the machine is slow to schedule it."""
-        deadline = time.monotonic() + CHARGED_ANSWER_TIMEOUT_S
         # the process is checked (a waitpid) only when the answer is not in within the spin: the common case
         # costs no system call for it, and a daemon that died is known SPIN_S later, with the same answers read
         first = min(SPIN_S, LIVE_WAIT_SLICE_S) if self._spin else 0.0
         if not self.daemon.stopped and self._wait_answer(magic, seq, first):
             return True
+        deadline = time.monotonic() + CHARGED_ANSWER_TIMEOUT_S  # from here: the spin above is a few ms at most
         while True:
             if not self.daemon.alive() or self.daemon.stopped:
                 return self._wait_answer(magic, seq, 0.0)  # what it sent before it went
@@ -818,7 +818,8 @@ class World:
             channels = self.rcmap.encode(cmd)
             self.fc1.set_rc(channels)
             self.fc2.set_rc(channels)
-        truth = self._truth = self.plant.truth()  # the plant stands still until the next step: read it once
+        # the plant stands still until the next step: read it once, without the diagnostics the row does not use
+        truth = self._truth = self.plant.truth(diagnostics=False)
         self.fc1.step(t, truth, send=False)
         self.fc2.step(t, truth, send=False)
         # the frame leaves the Vicon PC at its capture time; the link says when it reaches the Pi

@@ -390,6 +390,8 @@ class Px4Board:
         self.rc_channels_us: tuple[int, ...] = ()
         self._kill_ch = 0  # RC_MAP_KILL_SW, read again when the parameters change
         self._kill_ch_version = -1
+        self._lndmc_version = -1  # the params version _lndmc was read at: LNDMC_Z_VEL_MAX, _XY_VEL_MAX, _TRIG_TIME
+        self._lndmc = (0.0, 0.0, 0.0)
         self._boot_s = now_s
         self._reboot_until_s: float | None = None
         self.reboot_count = 0
@@ -685,15 +687,21 @@ class Px4Board:
             return
         v = self.ekf.vel_ned_m_s
         p = self.params
-        still = abs(v[2]) <= p.get("LNDMC_Z_VEL_MAX", LNDMC_Z_VEL_MAX_M_S) and math.hypot(v[0], v[1]) <= p.get(
-            "LNDMC_XY_VEL_MAX", LNDMC_XY_VEL_MAX_M_S
-        )
+        if self._lndmc_version != p.version:  # the detector's parameters, read again only when one changed
+            self._lndmc_version = p.version
+            self._lndmc = (
+                p.get("LNDMC_Z_VEL_MAX", LNDMC_Z_VEL_MAX_M_S),
+                p.get("LNDMC_XY_VEL_MAX", LNDMC_XY_VEL_MAX_M_S),
+                p.get("LNDMC_TRIG_TIME", LNDMC_TRIG_TIME_S),
+            )
+        z_max, xy_max, trig_s = self._lndmc
+        still = abs(v[2]) <= z_max and math.hypot(v[0], v[1]) <= xy_max
         if not still:
             self._land_detected = False
             self._still_since_s = None
         elif self._still_since_s is None:
             self._still_since_s = now_s
-        elif now_s - self._still_since_s >= p.get("LNDMC_TRIG_TIME", LNDMC_TRIG_TIME_S):
+        elif now_s - self._still_since_s >= trig_s:
             self._land_detected = True
 
     def discard_queued(self) -> None:

@@ -296,6 +296,8 @@ class EkfStandIn:
         self._n_buf = max(2, math.ceil(prm.delay_max_s / prm.predict_s - 1e-9))
         self._imu_buf: deque[ImuSample] = deque()
         self._out = _Output()
+        self._euler_for: Quat | None = None  # the output attitude euler_rad() last converted, and its angles
+        self._euler: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._ev_buf: list[_EvSample] = []
         self._ev_last_push_t: float | None = None  # the newest buffered sample's time ("too fast" check)
         self._ev_last_push_arrival_s = -math.inf
@@ -422,7 +424,8 @@ class EkfStandIn:
             return False
         yaw = math.nan if yaw_rad is None else yaw_rad
         if q_wxyz is not None:
-            n = math.sqrt(sum(c * c for c in q_wxyz))
+            qw, qx, qy, qz = q_wxyz
+            n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)  # the sum in order, as sum() did (Python 3.11)
             if not math.isfinite(n) or abs(1.0 - n) > QUAT_NORM_TOL:
                 d["bad_quaternion"] += 1
                 return False
@@ -441,7 +444,13 @@ class EkfStandIn:
             s = self.noise_std_m
             x, y, z = x + g(0.0, s), y + g(0.0, s), z + g(0.0, s)
         pmin = prm.evp_noise_m**2
-        if prm.ev_noise_md == 0 and pos_var_m2 is not None and all(math.isfinite(v) for v in pos_var_m2):
+        if (
+            prm.ev_noise_md == 0
+            and pos_var_m2 is not None
+            and math.isfinite(pos_var_m2[0])
+            and math.isfinite(pos_var_m2[1])
+            and math.isfinite(pos_var_m2[2])
+        ):
             pv: Vec3 = (max(pmin, pos_var_m2[0]), max(pmin, pos_var_m2[1]), max(pmin, pos_var_m2[2]))
         else:
             pv = (pmin, pmin, pmin)
@@ -582,11 +591,14 @@ class EkfStandIn:
     def _fuse_vision(self, t_d: float) -> bool:
         """Pop and fuse the newest vision sample older than ``t_d`` (EKF2's controlExternalVisionFusion)."""
         buf = self._ev_buf
-        idx = -1
-        for i in range(len(buf) - 1, -1, -1):
-            if buf[i].t_s <= t_d + 1e-9:
-                idx = i
-                break
+        # the buffer is in time order (``on_vision`` pushes only samples at least EV_MIN_INTERVAL_S after the
+        # newest one): the newest due sample ends the due prefix, found from the oldest end (most steps: none due)
+        lim = t_d + 1e-9
+        n = len(buf)
+        i = 0
+        while i < n and buf[i].t_s <= lim:
+            i += 1
+        idx = i - 1
         if idx < 0:
             if (self._ev_pos or self._ev_hgt or self._ev_yaw) and t_d - self._ev_prev_t > EV_TIMEOUT_S:
                 self._ev_pos = self._ev_hgt = self._ev_yaw = False  # "vision data stopped"
@@ -958,7 +970,12 @@ class EkfStandIn:
         return self._baz
 
     def euler_rad(self) -> tuple[float, float, float]:
-        return quat_to_euler(self._out.q)
+        """``quat_to_euler`` of the output attitude, converted once per attitude (read several times a step)."""
+        q = self._out.q
+        if q is not self._euler_for:  # a new tuple at every change; the one held here stays alive, so ``is`` holds
+            self._euler_for = q
+            self._euler = quat_to_euler(q)
+        return self._euler
 
 
 def quat_to_euler(q: tuple[float, float, float, float]) -> tuple[float, float, float]:

@@ -330,7 +330,7 @@ class Fc2Board(Px4Board):
         return truth.airspeed_m_s
 
     def _yaw_est(self) -> float:
-        return quat_to_euler(self.ekf.q_wxyz)[2]
+        return self.ekf.euler_rad()[2]
 
     def _mc_weight(self, now_s: float) -> float:
         """PX4 standard VTOL's MC share (its mc weight: MC thrust and torques x w, FW torques x (1 - w)).

@@ -263,74 +263,90 @@ class McController:
     def update(
         self, dt_s: float, sp: McSetpoint, *, pos: Vec3, vel: Vec3, q: Quat, rates: Vec3, thrust_scale: float = 1.0
     ) -> McOutput:
+        # each axis written out (the loops of tests/unit/test_px4_mc_fast.py's reference, the same operations in the
+        # same order: the same doubles)
         g = self.gains
+        isfinite = math.isfinite
         # --- position P -> velocity setpoint (PX4: P + feedforward, constrained) ---
-        vsp = [0.0, 0.0, 0.0]
-        for i in range(3):
-            ff = sp.vel_ff_ned_m_s[i]
-            p = sp.pos_ned_m[i]
-            kp = g.z_p if i == 2 else g.xy_p
-            vsp[i] = ff + (kp * (p - pos[i]) if math.isfinite(p) else 0.0)
-        hn = math.hypot(vsp[0], vsp[1])
+        ff = sp.vel_ff_ned_m_s
+        p0, p1, p2 = sp.pos_ned_m
+        kp = g.xy_p
+        v0 = ff[0] + (kp * (p0 - pos[0]) if isfinite(p0) else 0.0)
+        v1 = ff[1] + (kp * (p1 - pos[1]) if isfinite(p1) else 0.0)
+        v2 = ff[2] + (g.z_p * (p2 - pos[2]) if isfinite(p2) else 0.0)
+        hn = math.hypot(v0, v1)
         if hn > g.xy_vel_max_m_s:
-            vsp[0] *= g.xy_vel_max_m_s / hn
-            vsp[1] *= g.xy_vel_max_m_s / hn
-        vsp[2] = _clamp(vsp[2], -g.vel_max_up_m_s, g.vel_max_dn_m_s)
+            v0 *= g.xy_vel_max_m_s / hn
+            v1 *= g.xy_vel_max_m_s / hn
+        lo, hi = -g.vel_max_up_m_s, g.vel_max_dn_m_s
+        v2 = lo if v2 < lo else (hi if v2 > hi else v2)
         # --- velocity PID -> acceleration (m/s^2) ---
-        if self._last_vel is not None and dt_s > 0.0:
+        vd = self._vel_dot
+        last = self._last_vel
+        if last is not None and dt_s > 0.0:
             a = min(1.0, dt_s / 0.02)  # light low-pass on the velocity derivative
-            for i in range(3):
-                self._vel_dot[i] += a * ((vel[i] - self._last_vel[i]) / dt_s - self._vel_dot[i])
+            vd[0] += a * ((vel[0] - last[0]) / dt_s - vd[0])
+            vd[1] += a * ((vel[1] - last[1]) / dt_s - vd[1])
+            vd[2] += a * ((vel[2] - last[2]) / dt_s - vd[2])
         self._last_vel = vel
-        acc = [0.0, 0.0, 0.0]
-        for i in range(3):
-            if i == 2:
-                kp, ki, kd = g.z_vel_p, g.z_vel_i, g.z_vel_d
-            else:
-                kp, ki, kd = g.xy_vel_p, g.xy_vel_i, g.xy_vel_d
-            err = vsp[i] - vel[i]
-            acc[i] = sp.acc_ff_ned_m_s2[i] + kp * err + self._vel_int[i] - kd * self._vel_dot[i]
-            if i < 2:
-                self._vel_int[i] = _clamp(self._vel_int[i] + ki * err * dt_s, -GRAVITY_M_S2 * 0.5, GRAVITY_M_S2 * 0.5)
+        vi = self._vel_int
+        aff = sp.acc_ff_ned_m_s2
+        kp, ki, kd = g.xy_vel_p, g.xy_vel_i, g.xy_vel_d
+        lim = GRAVITY_M_S2 * 0.5
+        err = v0 - vel[0]
+        acc0 = aff[0] + kp * err + vi[0] - kd * vd[0]
+        w = vi[0] + ki * err * dt_s
+        vi[0] = -lim if w < -lim else (lim if w > lim else w)
+        err = v1 - vel[1]
+        acc1 = aff[1] + kp * err + vi[1] - kd * vd[1]
+        w = vi[1] + ki * err * dt_s
+        vi[1] = -lim if w < -lim else (lim if w > lim else w)
+        acc2 = aff[2] + g.z_vel_p * (v2 - vel[2]) + vi[2] - g.z_vel_d * vd[2]
         if sp.level_xy:
-            acc[0], acc[1] = sp.acc_ff_ned_m_s2[0], sp.acc_ff_ned_m_s2[1]
-            self._vel_int[0] = self._vel_int[1] = 0.0
+            acc0, acc1 = aff[0], aff[1]
+            vi[0] = vi[1] = 0.0
         # --- acceleration -> tilt + collective thrust (PX4's _accelerationControl) ---
-        bz = [-acc[0], -acc[1], GRAVITY_M_S2]
-        n = math.sqrt(bz[0] ** 2 + bz[1] ** 2 + bz[2] ** 2)
-        bz = [bz[0] / n, bz[1] / n, bz[2] / n]
-        tilt = math.acos(_clamp(bz[2], -1.0, 1.0))
+        b0, b1, b2 = -acc0, -acc1, GRAVITY_M_S2
+        n = math.sqrt(b0**2 + b1**2 + b2**2)
+        b0, b1, b2 = b0 / n, b1 / n, b2 / n
+        tilt = math.acos(-1.0 if b2 < -1.0 else (1.0 if b2 > 1.0 else b2))
         if tilt > g.tilt_max_rad:
-            s = math.sin(g.tilt_max_rad) / max(1e-9, math.hypot(bz[0], bz[1]))
-            bz = [bz[0] * s, bz[1] * s, math.cos(g.tilt_max_rad)]
+            s = math.sin(g.tilt_max_rad) / max(1e-9, math.hypot(b0, b1))
+            b0, b1, b2 = b0 * s, b1 * s, math.cos(g.tilt_max_rad)
         if sp.accel_z:
-            acc[2] = sp.acc_ff_ned_m_s2[2]
+            acc2 = aff[2]
         hover = g.hover_thrust
-        coll = (acc[2] * (hover / GRAVITY_M_S2) - hover) / max(0.1, bz[2])
+        coll = (acc2 * (hover / GRAVITY_M_S2) - hover) / max(0.1, b2)
         # PX4's vertical anti-windup: no integration while the thrust is saturated in the error's direction;
         # the integral is limited to g (PositionControl::_velocityControl)
-        ez = vsp[2] - vel[2]
+        ez = v2 - vel[2]
         if sp.accel_z:
             pass
         elif not ((coll >= -g.thr_min and ez >= 0.0) or (coll <= -g.thr_max and ez <= 0.0)):
-            self._vel_int[2] = _clamp(self._vel_int[2] + g.z_vel_i * ez * dt_s, -GRAVITY_M_S2, GRAVITY_M_S2)
+            vi[2] = _clamp(vi[2] + g.z_vel_i * ez * dt_s, -GRAVITY_M_S2, GRAVITY_M_S2)
         coll = _clamp(coll, -g.thr_max, -g.thr_min)  # negative: up in NED
         thrust_norm = -coll
-        q_sp = body_z_to_quat((bz[0], bz[1], bz[2]), sp.yaw_rad)
+        q_sp = body_z_to_quat((b0, b1, b2), sp.yaw_rad)
         tau = self.attitude(dt_s, q, q_sp, rates, sp.yaw_rate_ff_rad_s)
         thr = self.mixer.mix(thrust_norm * self._full_thrust_n * thrust_scale, tau)
-        return McOutput(thr, q_sp, thrust_norm, (acc[0], acc[1], acc[2]))
+        return McOutput(thr, q_sp, thrust_norm, (acc0, acc1, acc2))
 
     def attitude(self, dt_s: float, q: Quat, q_sp: Quat, rates: Vec3, yaw_rate_ff: float) -> Vec3:
         """Quaternion-error P -> body rate setpoint -> rate P+I -> torque (N m)."""
-        qi = (q[0], -q[1], -q[2], -q[3])
-        qe = quat_mul(qi, q_sp)
+        qe = quat_mul((q[0], -q[1], -q[2], -q[3]), q_sp)
         sgn = 1.0 if qe[0] >= 0.0 else -1.0
         kp = self.gains.att_p
-        rate_sp = [2.0 * sgn * qe[1] * kp[0], 2.0 * sgn * qe[2] * kp[1], 2.0 * sgn * qe[3] * kp[2] + yaw_rate_ff]
-        tau = [0.0, 0.0, 0.0]
-        for i in range(3):
-            err = rate_sp[i] - rates[i]
-            self._rate_int[i] = _clamp(self._rate_int[i] + self.RATE_I[i] * err * dt_s, -5.0, 5.0)
-            tau[i] = self._inertia[i] * (self.RATE_BANDWIDTH_RAD_S[i] * err + self._rate_int[i])
-        return (tau[0], tau[1], tau[2])
+        ri, bw, ki, inertia = self._rate_int, self.RATE_BANDWIDTH_RAD_S, self.RATE_I, self._inertia
+        err = 2.0 * sgn * qe[1] * kp[0] - rates[0]
+        w = ri[0] + ki[0] * err * dt_s
+        i0 = ri[0] = -5.0 if w < -5.0 else (5.0 if w > 5.0 else w)
+        t0 = inertia[0] * (bw[0] * err + i0)
+        err = 2.0 * sgn * qe[2] * kp[1] - rates[1]
+        w = ri[1] + ki[1] * err * dt_s
+        i1 = ri[1] = -5.0 if w < -5.0 else (5.0 if w > 5.0 else w)
+        t1 = inertia[1] * (bw[1] * err + i1)
+        err = 2.0 * sgn * qe[3] * kp[2] + yaw_rate_ff - rates[2]
+        w = ri[2] + ki[2] * err * dt_s
+        i2 = ri[2] = -5.0 if w < -5.0 else (5.0 if w > 5.0 else w)
+        t2 = inertia[2] * (bw[2] * err + i2)
+        return (t0, t1, t2)

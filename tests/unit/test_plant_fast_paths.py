@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim.interfaces import PlantInputs
+from sim.interfaces import PlantInputs, PlantTruth
 from sim.plant import Plant
 from tests.unit import plant_reference
 
@@ -125,3 +125,35 @@ def test_fast_plant_matches_the_reference_around_the_table_top(x: float, depth: 
         fast.step(u, DT)
         ref.step(u, DT)
     assert_same(fast, ref)
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_the_light_truth_is_the_full_truth_without_the_other_diagnostics(data: st.DataObject) -> None:
+    """``truth(diagnostics=False)`` (what the runner reads every tick) against ``truth()``: every field the same,
+    its extras the full diagnostics' values for its keys, in the air, on the table and on the floor, in the room
+    (disturbed) and the ideal world, read before and after a full truth at the same state."""
+    from sim.plant import LIGHT_DIAG_NAMES
+    from sim.profiles import ROOM
+
+    u = data.draw(inputs)
+    x = data.draw(st.sampled_from([0.0, 0.5, 2.0]))  # over the table, at its edge region, over the floor
+    depth = data.draw(st.floats(-0.3, 0.05))  # gear above (<0) or into (>0) the surface below
+    vz = data.draw(st.floats(-2.0, 2.0))
+    room = data.draw(st.booleans())
+    cfg = ROOM.realise(1).plant if room else None
+    plant, twin = Plant(cfg=cfg, seed=2), Plant(cfg=cfg, seed=2)
+    surface = -plant.cfg.table_height_m if x < 1.0 else 0.0
+    for p in (plant, twin):
+        p.reset_pose((x, 0.0, surface - p.cfg.cg_height_m + depth), vel_ned_m_s=(0.1, -0.2, vz))
+    for _ in range(data.draw(st.integers(0, 12))):
+        for p in (plant, twin):
+            p.advance(u, 0.01)
+    light, full = plant.truth(diagnostics=False), twin.truth()
+    assert set(light.extras) == set(LIGHT_DIAG_NAMES)
+    assert {k: bits(v) for k, v in light.extras.items()} == {k: bits(full.extras[k]) for k in LIGHT_DIAG_NAMES}
+    names = [n for n in PlantTruth.__slots__ if n != "extras"]
+    assert repr([getattr(light, n) for n in names]) == repr([getattr(full, n) for n in names])
+    assert repr(plant.truth(diagnostics=False)) == repr(light)  # again at the same state: unchanged
+    assert repr(plant.truth()) == repr(full)  # the full truth after a light one: the same as without it
+    assert repr(plant.truth(diagnostics=False)) == repr(light)  # and a light one after a full one
