@@ -33,6 +33,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from sim import native
 from sim.px4.common import Px4Board
 from sim.record import SimRecord
 from sim.scenarios import SCENARIOS, Scenario
@@ -178,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         f"machine: nproc {os.cpu_count()}, {platform.processor() or platform.machine()}, "
         f"Python {platform.python_version()}, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}"
     )
+    print(f"sim modules: {native.status()}")  # compiled or the Python sources (sim/native.py)
     print(f"{'scenario':14s} {'sim s':>6s} {'runner us/tick':>15s} {'wall us/tick':>13s} {'cpu us/tick':>12s}  record")
     for name in args.scenario or ["hover", "bidirectional"]:
         r = run(name, max(1, args.repeats), args.seed, args.keep, args.cprofile)

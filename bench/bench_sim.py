@@ -42,6 +42,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from sim import native
 from sim.scenarios import SCENARIOS
 from sim.world import World
 
@@ -189,6 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         f"command delay {args.command_delay_ticks} tick ({'pipelined' if args.command_delay_ticks else 'sequential'}), "
         f"profile {args.profile}"
     )
+    print(f"sim modules: {native.status()}")  # compiled or the Python sources (sim/native.py)
     header = (
         f"{'scenario':14s} {'sim s':>6s} {'wall s':>7s} {'RTF':>6s} {'sim ms/tick':>12s} "
         f"{'(cpu)':>6s} {'daemon ms/tick':>15s} {'(cpu)':>6s} {'wait ms/tick':>13s}"

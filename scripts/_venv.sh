@@ -18,3 +18,6 @@ fi
 # machine sets PYTHONDONTWRITEBYTECODE, so nothing is cached at import: without this every `spero-onboard run`
 # compiles the whole daemon again (start-up, docs/performance.md). Up to date it only compares mtimes.
 python -m compileall -q "$_root/spero_onboard" "$_root/sim" >/dev/null || true
+# The sim's arithmetic-heavy modules compiled with mypyc (sim/native.py), rebuilt only when a source changed; without
+# a compiler the sim runs its Python sources (the same flights, about a third slower per tick).
+python "$_root/scripts/build_sim_native.py" --if-stale || echo "warning: the sim's native modules were not built" >&2

@@ -6,8 +6,8 @@ plant's own helpers, so a wrong coefficient or sign in the plant fails a test.
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Callable
 
 import pytest
 
@@ -525,28 +525,29 @@ def _room_flight(step_s: float, seconds: float) -> Plant:
 
 
 def test_the_slow_disturbances_update_every_10_ms_of_plant_time_whatever_the_step() -> None:
+    """Seen from outside (no spy: sim/plant.py may be compiled, sim/native.py): the room's turbulence state draws
+    new values only in the slow update, so it changes once per 10 ms of plant time, at the first step of each."""
     from sim.profiles import profile_named
 
     for step_s in (0.002, 0.005, 0.01 / 3.0):
         plant = Plant(PAPER, profile_named("room").realise(1).plant, seed=1)
         plant.reset_pose((0.0, 0.0, -200.0), rotor_speed_rad_s=80.0)
-        seen: list[float] = []
-        slow = plant._disturb_slow
-
-        def spy(dt: float, qmax: float, slow: Callable[[float, float], None] = slow, seen: list[float] = seen) -> None:
-            seen.append(dt)
-            slow(dt, qmax)
-
-        plant._disturb_slow = spy  # type: ignore[method-assign]
         u = PlantInputs(quad_throttle=quads(HOVER))
+        changed_at: list[float] = []  # plant time at the start of each step (or advance) that updated
         for _ in range(100):
-            if step_s == 0.005:
-                plant.advance(u, 0.01)  # 200 m up: the air step
+            if step_s == 0.005:  # 200 m up: the air step, two steps per advance
+                before, t0 = list(plant._room_turb), plant.t_s
+                plant.advance(u, 0.01)
+                if list(plant._room_turb) != before:
+                    changed_at.append(t0)
             else:
                 for _ in range(round(0.01 / step_s)):
+                    before, t0 = list(plant._room_turb), plant.t_s
                     plant.step(u, step_s)
-        assert len(seen) == 100, step_s  # the first update at the first step, then one per 10 ms
-        assert seen[1:] == pytest.approx([0.01] * 99, rel=1e-9), step_s
+                    if list(plant._room_turb) != before:
+                        changed_at.append(t0)
+        assert len(changed_at) == 100, step_s  # the first update at the first step, then one per 10 ms
+        assert [b - a for a, b in itertools.pairwise(changed_at)] == pytest.approx([0.01] * 99), step_s
 
 
 def test_air_steps_err_in_proportion_to_the_step_against_a_fine_integration() -> None:

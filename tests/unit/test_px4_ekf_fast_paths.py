@@ -85,6 +85,6 @@ def test_euler_rad_is_quat_to_euler_of_the_output_attitude_at_every_step() -> No
         prev = tr
         first = ekf.euler_rad()
         assert first == quat_to_euler(ekf.q_wxyz)
-        assert ekf.euler_rad() is first  # the same attitude: converted once
+        assert ekf.euler_rad() == first  # read again at the same attitude
         seen.add(first)
     assert len(seen) > 100  # the attitude moved (the IMU's noise): the cache followed it

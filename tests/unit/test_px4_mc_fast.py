@@ -17,6 +17,7 @@ from sim.px4.mc_control import (
     McGains,
     McOutput,
     McSetpoint,
+    QuadXMixer,
     Quat,
     Vec3,
     _clamp,
@@ -24,13 +25,27 @@ from sim.px4.mc_control import (
     quat_mul,
 )
 from sim.px4.params import ParamStore, default_params_path, load_params_file
-from spero_onboard.core.params import GRAVITY_M_S2
+from spero_onboard.core.params import GRAVITY_M_S2, PAPER, VehicleParams
 
 pytestmark = pytest.mark.unit
 
 
-class _LoopController(McController):
-    """The controller's update and attitude as they were, per-axis loops (the reference)."""
+class _LoopController:
+    """The controller's update and attitude as they were, per-axis loops (the reference; plain Python, not a
+    subclass: sim/px4/mc_control.py may be compiled, sim/native.py)."""
+
+    RATE_BANDWIDTH_RAD_S = (25.0, 25.0, 8.0)  # McController's, copied with the rest
+    RATE_I = (10.0, 10.0, 2.0)
+
+    def __init__(self, gains: McGains, vehicle: VehicleParams = PAPER) -> None:
+        self.gains = gains
+        self.mixer = QuadXMixer(vehicle)
+        self._inertia = (vehicle.i_xx_kg_m2, vehicle.i_yy_kg_m2, vehicle.i_body_z_kg_m2)
+        self._full_thrust_n = 4.0 * vehicle.quad_max_thrust_n
+        self._vel_int = [0.0, 0.0, 0.0]
+        self._rate_int = [0.0, 0.0, 0.0]
+        self._last_vel: Vec3 | None = None
+        self._vel_dot = [0.0, 0.0, 0.0]
 
     def update(
         self, dt_s: float, sp: McSetpoint, *, pos: Vec3, vel: Vec3, q: Quat, rates: Vec3, thrust_scale: float = 1.0
@@ -120,7 +135,7 @@ def bits(x: object) -> object:
     return x
 
 
-def state(c: McController) -> object:
+def state(c: McController | _LoopController) -> object:
     return bits([c._vel_int, c._vel_dot, c._rate_int, c._last_vel])
 
 
