@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import platform
 import sys
 from pathlib import Path
 
@@ -38,7 +39,7 @@ def source_hashes() -> dict[str, str]:
 
 
 def interpreter_tag() -> str:
-    return f"{sys.implementation.cache_tag}-{sys.platform}"
+    return f"{sys.implementation.cache_tag}-{sys.platform}-{platform.machine()}"
 
 
 def _check() -> str:
