@@ -568,6 +568,7 @@ class World:
             else:
                 self._discard_sensors(t)
             early = None
+            supervised = False  # systemd already saw this tick (in the early arrival's SPAC wait)
             if (
                 self.early_arrivals
                 and ticking
@@ -599,12 +600,13 @@ class World:
                     # here, after the boards handled what it sent before it went silent
                     self._mark_down(t, f"daemon silent ({self._why_silent()})")
                 if early is not None and answered:
-                    self._collect_early(t, *early)
+                    supervised = self._collect_early(t, *early)
                 elif answered or self.outage == "paced":
                     self.fc1.collect()
                     self.fc2.collect()
             self._apply_daemon_faults(t + dt)  # between two ticks, so a kill never lands mid-tick
-            self._supervise(t)
+            if not supervised:
+                self._supervise(t)
             if self._outage_since is not None and self.fc1.actuator_commands > self._outage_since[1]:
                 self.record.events.append((t, "sim", "daemon back in control" + (": lockstep resumed" * pacing)))
                 self._outage_since = None
@@ -655,7 +657,7 @@ class World:
         self.early_sent += 1
         return t_a, self._mark_seq
 
-    def _collect_early(self, t: float, t_a: float, seq: int) -> None:
+    def _collect_early(self, t: float, t_a: float, seq: int) -> bool:
         """After SPDN: wait for the early arrival's SPAC, then collect the tick's frames and the arrival's ODOMETRY
         (the last of each board's datagrams, as many as SPAC counts), stamped with the arrival time.
 
@@ -664,22 +666,29 @@ class World:
         and sends the boards' telemetry for the next tick, which the daemon reads only in that tick (an arrival
         reads the mocap socket alone): both off the path from SPAC to the next SPTK. Only here, where ``_steady``
         held, so nothing but a daemon that fails now (no SPAC, or an exit seen by ``_supervise``) would have had that
-        telemetry discarded: it then sits unread in the dead or silent daemon's socket."""
+        telemetry discarded: it then sits unread in the dead or silent daemon's socket.
+
+        systemd (``_supervise``) sees the tick here too, before the SPAC wait rather than after it: the daemon's
+        notifications of the tick are all in before its SPDN (it sends none for an arrival), and ``_steady`` held,
+        so nothing is due before the next tick. True when it did and the SPAC came; False (SPAC missing) and the
+        loop supervises after it as usual, where the daemon's exit is seen."""
         self.fc1.collect()
         self.fc2.collect()
         self._send_sensors()
+        self._supervise(t)
         counted = parse_counted_ack(self._answer) if self._wait_live(COUNTED_ACK, seq) else None
         if counted is None:
             self.fc1.collect()
             self.fc2.collect()
             self._mark_down(t, f"daemon silent after a mocap arrival ({self._why_silent()})")
-            return
+            return False
         n1, n2 = counted[2]
         ok1 = self.fc1.collect_split(t_a, n1)
         ok2 = self.fc2.collect_split(t_a, n2)
         if not (ok1 and ok2):
             self.early_split_errors += 1
             self.record.events.append((t, "sim", f"lockstep: SPAC counts {n1}/{n2} do not match the boards' sockets"))
+        return True
 
     def _mark_down(self, t: float, why: str) -> None:
         """No daemon in control from ``t``: charged, nothing more goes to it; paced, real-time pacing starts."""
