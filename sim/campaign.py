@@ -2,7 +2,8 @@
 
 ``spero-onboard sim --seeds 1-20`` (sim/cli.py) flies each seed exactly as ``spero-onboard sim --seed N``
 would (same world, same scenario, same settings: a seed's flight is reproducible alone), in local worker
-processes by default (``--workers``, default the CPU count), or on an existing Dask cluster
+processes by default (``--workers``, default the CPU count; a worker with two cores of its own pins its
+flight's runner and daemon to them: ``core_pairs``), or on an existing Dask cluster
 (``--scheduler tcp://HOST:PORT``: ``dask.distributed``; every worker starts its own daemon on its own
 loopback ports, so the workers must run on machines that have this package installed). Each flight's
 ``report.json`` and ``trace.json`` go to ``OUT/seed-N/``; the summary to ``OUT/campaign.json``,
