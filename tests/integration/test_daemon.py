@@ -198,13 +198,20 @@ def test_invalid_config_exits_2_naming_every_problem(tmp_path: Path) -> None:
     assert "fc2: required table missing" in done.stderr
 
 
-def test_lockstep_ticks_on_the_sims_clock(tmp_path: Path, boards: tuple[Peer, Peer]) -> None:
+def _lockstep_daemon(tmp_path: Path, boards: tuple[Peer, Peer]) -> tuple[subprocess.Popen[str], socket.socket, int]:
+    """The daemon in lockstep on a free port, and the sim's end: a UDP socket with a 50 ms receive timeout."""
     p1, p2 = boards
     tick_port = free_udp_port()
     proc = start(write_config(tmp_path, _port(p1), _port(p2), f'[sim]\nlockstep = "127.0.0.1:{tick_port}"'))
     sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sim.bind(("127.0.0.1", 0))
     sim.settimeout(0.05)
+    return proc, sim, tick_port
+
+
+def test_lockstep_ticks_on_the_sims_clock(tmp_path: Path, boards: tuple[Peer, Peer]) -> None:
+    p1, p2 = boards
+    proc, sim, tick_port = _lockstep_daemon(tmp_path, boards)
     try:
         t_ns = 5_000_000_000
         seq = 0
@@ -242,12 +249,7 @@ def test_lockstep_answers_a_repeated_tick_without_running_it_again(tmp_path: Pat
     """The sim resends its first tick every few ms until the daemon answers (sim/world.py FIRST_TICK_RETRY_S), so
     copies can wait in the socket: each is answered SPDN again, none is a second tick at the same time (which would
     send that tick's commands twice); an older tick is still refused as going backwards."""
-    p1, p2 = boards
-    tick_port = free_udp_port()
-    proc = start(write_config(tmp_path, _port(p1), _port(p2), f'[sim]\nlockstep = "127.0.0.1:{tick_port}"'))
-    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sim.bind(("127.0.0.1", 0))
-    sim.settimeout(0.05)
+    proc, sim, tick_port = _lockstep_daemon(tmp_path, boards)
 
     def tick(t_ns: int, seq: int) -> bool:
         sim.sendto(b"SPTK" + struct.pack("<QI", t_ns, seq), ("127.0.0.1", tick_port))
