@@ -82,6 +82,11 @@ def run_info(
     )
 
 
+#: the kinds ``FlightLogs._record`` only hands to the raw log (the frames, the mocap datagrams, the inputs: ~7 of a
+#: tick's ~9 items); every other kind goes through ``_record``
+_RAW_ONLY = frozenset({"fc1", "fc2", "mocap_datagram", "mocap", "inputs", "ground"})
+
+
 class FlightLogs:
     """The three logs of one run. ``frame_log`` is the links' FrameLog; ``record`` is the core's InputRecorder.
 
@@ -170,8 +175,12 @@ class FlightLogs:
         """Write what was queued while ``deferred`` (the tlog's frames, then the core's records)."""
         self.tlog.write_deferred()
         pending, self._pending = self._pending, []
-        for kind, t_ns, item in pending:
-            self._record(kind, t_ns, item)
+        raw = self.raw.record
+        for kind, t_ns, item in pending:  # ``_record`` for each, the raw log's own kinds without the extra call
+            if kind in _RAW_ONLY:
+                raw(kind, t_ns, item)
+            else:
+                self._record(kind, t_ns, item)
 
     def _record(self, kind: str, t_ns: int, item: object) -> None:
         self.raw.record(kind, t_ns, item)

@@ -335,12 +335,21 @@ class RawLogWriter:
         return FILE_HEAD + encode_record(KIND_HEADER, 0, json.dumps(head, sort_keys=True).encode())
 
     def _write(self, kind: int, t_ns: int, payload: bytes) -> None:
-        self.file.write(encode_record(kind, t_ns, payload))
+        record = _REC.pack(kind, t_ns, len(payload)) + payload  # encode_record, inlined
+        self.file.write(record + _CRC.pack(zlib.crc32(record)))
         self.counters.records += 1
 
     def record(self, kind: str, t_ns: int, item: object) -> None:
         try:
-            self._record(kind, t_ns, item)
+            fc = _FC_KINDS.get(kind)
+            if fc is None:
+                self._record(kind, t_ns, item)
+                return
+            # the most frequent records (~5 a tick), ``_write(fc, ...)`` inlined: the same bytes, one call
+            payload = bytes(item.get_msgbuf())  # type: ignore[attr-defined]
+            head = _REC.pack(fc, t_ns, len(payload)) + payload
+            self.file.write(head + _CRC.pack(zlib.crc32(head)))
+            self.counters.records += 1
         except Exception as exc:  # a bad item must never stop the tick: count it and say it once
             self.counters.bad_items += 1
             self.last_error = f"raw log: cannot record {kind!r} item {type(item).__name__}: {exc}"
@@ -348,10 +357,8 @@ class RawLogWriter:
                 log.warning("%s", self.last_error)
 
     def _record(self, kind: str, t_ns: int, item: object) -> None:
-        fc = _FC_KINDS.get(kind)
-        if fc is not None:  # the most frequent records first (~5 a tick)
-            self._write(fc, t_ns, bytes(item.get_msgbuf()))  # type: ignore[attr-defined]
-        elif kind == "tick":
+        """Every kind but the FC frames (``record`` writes those itself)."""
+        if kind == "tick":
             assert isinstance(item, LoopHealth)
             self.end_tick()
             self.tick.start()
@@ -363,6 +370,12 @@ class RawLogWriter:
         elif kind == "mocap_datagram":
             assert isinstance(item, bytes)
             self._write(KIND_MOCAP_DATAGRAM, t_ns, encode_mocap_datagram(item))
+        elif kind == "inputs":
+            assert isinstance(item, ModeInputs)
+            self.tick.inputs = item
+        elif kind == "output":
+            assert isinstance(item, ModeOutput)
+            self.tick.output = item
         elif kind == "mocap":
             assert isinstance(item, MocapSample)
             self._write(KIND_MOCAP, t_ns, encode_mocap(item))
@@ -372,12 +385,6 @@ class RawLogWriter:
         elif kind == "event":
             assert isinstance(item, Event)
             self._write(KIND_EVENT, t_ns, json.dumps({"severity": item.severity, "text": item.text}).encode())
-        elif kind == "inputs":
-            assert isinstance(item, ModeInputs)
-            self.tick.inputs = item
-        elif kind == "output":
-            assert isinstance(item, ModeOutput)
-            self.tick.output = item
         elif kind == "dry_run_actuators":
             pass  # an output, not an input (the events log keeps it; replay computes it again)
         else:

@@ -58,10 +58,40 @@ class TlogWriter:
         self._record(direction, link, t_ns, raw)
 
     def write_deferred(self) -> None:
-        """Write the frames queued while ``deferred``, in order."""
+        """Write the frames queued while ``deferred``, in order: what ``_record`` does for each, in one loop
+        (~10 frames a tick in lockstep; the per-frame calls and lookups were most of their cost), the flush
+        timer's deadline held in a local and each frame tested against it, so the flushes fall on the same
+        frames (tests/unit/test_perf_paths.py checks it against ``_record`` frame by frame)."""
         pending, self._pending = self._pending, []
-        for direction, link, t_ns, raw in pending:
-            self._record(direction, link, t_ns, raw)
+        if not pending:
+            return
+        write = self.file.write
+        pack = _STAMP.pack
+        offset = self.epoch_offset_ns
+        frames = self.frames
+        keys = _KEYS
+        magics = _MAGICS
+        timer = self._timer
+        interval = timer.interval_ns
+        nxt = timer._next_ns  # FlushTimer.due, inlined: the same deadline, the same tests
+        try:
+            for direction, link, t_ns, raw in pending:
+                if not raw or raw[0] not in magics:
+                    self._record(direction, link, t_ns, raw)  # counted and skipped there
+                    continue
+                stamp_us = (t_ns + offset) // 1000
+                write(pack(stamp_us if stamp_us > 0 else 0) + raw)
+                key = keys.get((link, direction))
+                if key is None:
+                    key = keys[(link, direction)] = f"{link}_{direction}"
+                frames[key] = frames.get(key, 0) + 1
+                if nxt is None:
+                    nxt = t_ns + interval
+                elif t_ns >= nxt or t_ns < nxt - interval:
+                    nxt = t_ns + interval
+                    self.file.flush()
+        finally:
+            timer._next_ns = nxt
 
     def _record(self, direction: str, link: str, t_ns: int, raw: bytes) -> None:
         if not raw or raw[0] not in _MAGICS:

@@ -295,3 +295,167 @@ def test_the_mode_memory_is_built_field_by_field_in_two_places() -> None:
     assert [f.name for f in dataclasses.fields(ModeMemory)] == [
         "state", "entered_s", "timers", "progress_ref", "notices", "timed_out", "geometry", "retry_block",
     ]  # fmt: skip
+
+
+# --- the deferred flight logs' batch loops (issue 18) --------------------------------------------------------
+class _ReferenceRawLog(rawlog.RawLogWriter):
+    """The raw log's writer as it was before its fast path: every item through the one dispatch, every record
+    through ``encode_record`` (the straightforward version the inlined ``record`` / ``_write`` must equal)."""
+
+    def _write(self, kind: int, t_ns: int, payload: bytes) -> None:
+        self.file.write(rawlog.encode_record(kind, t_ns, payload))
+        self.counters.records += 1
+
+    def record(self, kind: str, t_ns: int, item: object) -> None:
+        try:
+            fc = rawlog._FC_KINDS.get(kind)
+            if fc is not None:
+                self._write(fc, t_ns, bytes(item.get_msgbuf()))  # type: ignore[attr-defined]
+            else:
+                self._record(kind, t_ns, item)
+        except Exception as exc:
+            self.counters.bad_items += 1
+            self.last_error = f"raw log: cannot record {kind!r} item {type(item).__name__}: {exc}"
+
+
+class _NoMsgbuf:
+    """An FC item that is not a MAVLink message (a bad item: counted, never raised into the tick)."""
+
+
+def _mav_frames() -> list[object]:
+    from pymavlink.dialects.v20 import common as mav2
+
+    enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    msgs: list[object] = [
+        mav2.MAVLink_heartbeat_message(2, 12, 129, 0, 4, 3),
+        mav2.MAVLink_raw_rpm_message(0, 7000.0),
+        mav2.MAVLink_attitude_message(10, 0.1, -0.2, 0.3, 0.0, 0.01, -0.02),
+    ]
+    for m in msgs:
+        m.pack(enc)  # type: ignore[attr-defined]
+    return msgs
+
+
+_MSGS = _mav_frames()
+_STATES = [FlightState.ARMED, FlightState.VTOL, FlightState.KILL]
+_ITEM_KINDS = ["fc1", "fc2", "fc1", "mocap_datagram", "event", "dry_run_actuators", "ground", "nonsense", "bad_fc"]
+
+
+def _tick_items(
+    data: st.DataObject, t_ns: int, n: int
+) -> tuple[list[tuple[str, str, int, bytes]], list[tuple[str, int, object]]]:
+    from spero_onboard.app.preflight import LoopHealth
+    from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind
+
+    frames: list[tuple[str, str, int, bytes]] = []
+    for _ in range(data.draw(st.integers(0, 6))):
+        raw = bytes(data.draw(st.sampled_from(_MSGS)).get_msgbuf())  # type: ignore[attr-defined]
+        raw = data.draw(st.sampled_from([raw, raw, raw, b"", b"\x01" + raw[1:]]))  # some not MAVLink: rejected
+        frames.append(
+            (data.draw(st.sampled_from(["in", "out"])), data.draw(st.sampled_from(["fc1", "fc2"])), t_ns, raw)
+        )
+    items: list[tuple[str, int, object]] = [("tick", t_ns, LoopHealth(n, 0, 0, 0.0))]
+    for _ in range(data.draw(st.integers(0, 5))):
+        kind = data.draw(st.sampled_from(_ITEM_KINDS))
+        item: object
+        if kind in ("fc1", "fc2"):
+            item = data.draw(st.sampled_from(_MSGS))
+        elif kind == "bad_fc":
+            kind, item = "fc2", _NoMsgbuf()
+        elif kind == "mocap_datagram":
+            item = data.draw(st.binary(max_size=40)) + bytes(data.draw(st.integers(0, 8)))
+        elif kind == "event":
+            item = Event(data.draw(st.sampled_from(["info", "warning", "critical"])), data.draw(st.text(max_size=6)))
+        elif kind == "dry_run_actuators":
+            item = (0.1, 0.2)
+        elif kind == "ground":
+            item = GroundCommand(GroundCommandKind.ARM, "k1", t_ns, "c")
+        else:
+            item = object()
+        items.append((kind, t_ns, item))
+    items.append(("inputs", t_ns, ModeInputs(yaw_rad=data.draw(_floats))))
+    state = data.draw(st.sampled_from(_STATES))
+    items.append(("output", t_ns, ModeOutput(state, data.draw(st.sampled_from(["", "r"])), ActuatorSetpoint(0.1))))
+    return frames, items
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_the_deferred_logs_write_what_the_item_by_item_logs_write(data: st.DataObject) -> None:
+    """``FlightLogs.write_deferred`` (its raw-only kinds straight to the raw log, the raw log's FC records and
+    ``_write`` inlined, the tlog's frames in one loop with the flush timer's deadline in a local) against the
+    straightforward logs (each item through ``FlightLogs._record``, each frame through ``TlogWriter._record``,
+    ``_ReferenceRawLog``): the same files byte for byte, the same drains of each file's buffer (flush points and
+    full buffers: which file, how many bytes and records), the same counters, and under a full disk (``/dev/full``
+    put under one file's descriptor at the same tick in both) the same errors and lost records."""
+    import os
+    import tempfile
+    from pathlib import Path
+    from unittest import mock
+
+    from spero_onboard.logs import flight
+    from spero_onboard.logs.files import LogLimits, SegmentedFile
+    from spero_onboard.logs.flight import FlightLogs, RunInfo
+
+    info = RunInfo("v", "h", "cfg", "c.toml", "p1", "p2", None, 0, False, False)
+    limits = LogLimits(
+        max_file_bytes=4096,
+        max_total_bytes=1 << 30,
+        flush_interval_ns=data.draw(st.sampled_from([5, 20, 50])) * 1_000_000,
+    )
+    ticks = []
+    t_ns = 10**12  # the daemon clock: never negative, however far the jumps back go
+    for n in range(data.draw(st.integers(1, 60))):
+        t_ns += data.draw(st.sampled_from([10_000_000] * 8 + [0, 1, 300_000_000, -200_000_000]))
+        ticks.append(_tick_items(data, t_ns, n))
+    full_at = data.draw(st.none() | st.tuples(st.integers(0, len(ticks)), st.sampled_from(["tlog", "raw", "events"])))
+    drains: list[tuple[str, int, int, int]] = []
+    original_drain = SegmentedFile._drain
+
+    def logged_drain(self: SegmentedFile) -> None:
+        drains.append((self.stem, self.segment, len(self._buf), self._buf_records))
+        original_drain(self)
+
+    def fill_disk(logs: FlightLogs, n: int) -> None:
+        if full_at is not None and full_at[0] == n:
+            f = getattr(logs, full_at[1]).file
+            full = os.open("/dev/full", os.O_WRONLY)
+            os.dup2(full, f._fd)
+            os.close(full)
+
+    def run(root: Path, deferred: bool) -> tuple[object, ...]:
+        drains.clear()
+        raw_cls = rawlog.RawLogWriter if deferred else _ReferenceRawLog
+        with (
+            mock.patch.object(SegmentedFile, "_drain", logged_drain),
+            mock.patch.object(flight, "RawLogWriter", raw_cls),
+        ):
+            logs = FlightLogs(root, info, clock_now_ns=0, wall_now_ns=1_766_000_000 * 10**9, limits=limits)
+            logs.deferred = deferred
+            for n, (frames, items) in enumerate(ticks):
+                fill_disk(logs, n)
+                for d, link, t, raw in frames:
+                    logs.tlog.record(d, link, t, raw)
+                for kind, t, item in items:
+                    logs.record(kind, t, item)
+                if deferred:
+                    logs.write_deferred()
+            status = logs.storage_status()
+            logs.close()
+        files = {p.name: p.read_bytes() for p in sorted(logs.run_dir.iterdir())}
+        return (
+            files,
+            list(drains),
+            dataclasses.replace(status, last_error=status.last_error.replace(str(root), "ROOT")),
+            dataclasses.astuple(logs.raw.counters),
+            logs.raw.last_error,
+            dict(logs.tlog.frames),
+            logs.tlog.rejected,
+            logs.tlog.last_error,
+            [(w.file.lost_records, w.file.write_errors, w.file.bytes_written, w.file.segment) for w in logs._writers()],
+        )
+
+    with tempfile.TemporaryDirectory() as d:
+        got = run(Path(d) / "fast", deferred=True)
+        want = run(Path(d) / "reference", deferred=False)
+    assert got == want
