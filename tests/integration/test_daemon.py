@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import select
 
 os.environ["MAVLINK20"] = "1"
@@ -252,21 +253,28 @@ def test_lockstep_answers_a_repeated_tick_without_running_it_again(tmp_path: Pat
     proc, sim, tick_port = _lockstep_daemon(tmp_path, boards)
 
     def tick(t_ns: int, seq: int) -> bool:
+        """Send SPTK(t_ns, seq); True once its SPDN is in (answers to earlier copies are skipped), False on the
+        socket's timeout."""
+        want = b"SPDN" + struct.pack("<QI", t_ns, seq)
         sim.sendto(b"SPTK" + struct.pack("<QI", t_ns, seq), ("127.0.0.1", tick_port))
-        try:
-            data, _ = sim.recvfrom(64)
-        except TimeoutError:
-            return False
-        assert data == b"SPDN" + struct.pack("<QI", t_ns, seq)
-        return True
+        while True:
+            try:
+                data, _ = sim.recvfrom(64)
+            except TimeoutError:
+                return False
+            assert data[:4] == b"SPDN"
+            if data == want:
+                return True
 
     try:
         deadline = time.monotonic() + 20.0
-        while not tick(1_000_000_000, 0):  # until the daemon is up
+        # until the daemon is up: the copies it receives before it answers the first are repeats too
+        while not tick(1_000_000_000, 0):
             assert time.monotonic() < deadline, "the daemon never answered"
             for p in boards:
                 p.heartbeat_if_due()
                 p.pump()
+        sim.settimeout(30.0)  # up: every tick is answered (a bound on a stuck daemon, not a timing)
         for _ in range(3):  # the same tick again: answered each time
             assert tick(1_000_000_000, 0)
         assert tick(1_010_000_000, 1)
@@ -276,4 +284,9 @@ def test_lockstep_answers_a_repeated_tick_without_running_it_again(tmp_path: Pat
         sim.close()
         code, err = stop(proc, boards)
     assert code == 0, err
-    assert "lockstep: 3 ticks run, 3 repeated ticks answered again, 1 ticks backwards" in err
+    counts = re.search(r"lockstep: (\d+) ticks run, (\d+) repeated ticks answered again, (\d+) ticks backwards", err)
+    assert counts is not None, err
+    ran, repeats, backwards = map(int, counts.groups())
+    assert ran == 3  # t = 1.00, 1.01, 1.02 s: each once, however many copies of the first came
+    assert repeats >= 3
+    assert backwards == 1
