@@ -102,10 +102,17 @@ class RunInfo:
     versions: dict[str, str] = field(default_factory=dict)
 
 
-def _free_port(kind: int) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+def _free_udp_ports(names: tuple[str, ...]) -> dict[str, int]:
+    """Free loopback UDP ports, one per name and all different: every socket is held until the last is bound
+    (ports taken one at a time and released can come back twice: a board and the Vicon stand-in once drew the
+    same port, EADDRINUSE)."""
+    with contextlib.ExitStack() as stack:
+        ports: dict[str, int] = {}
+        for name in names:
+            s = stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
+            s.bind(("127.0.0.1", 0))
+            ports[name] = int(s.getsockname()[1])
+        return ports
 
 
 def _euler_zyx(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
@@ -365,12 +372,7 @@ class World:
         self.seed = seed
         self.realtime = realtime
         self.work_dir = work_dir
-        ports = {
-            "vicon_port": _free_port(socket.SOCK_DGRAM),
-            "fc1_port": _free_port(socket.SOCK_DGRAM),
-            "fc2_port": _free_port(socket.SOCK_DGRAM),
-            "lockstep_port": _free_port(socket.SOCK_DGRAM),
-        }
+        ports = _free_udp_ports(("vicon_port", "fc1_port", "fc2_port", "lockstep_port"))
         (work_dir / "logs").mkdir(parents=True, exist_ok=True)
         self.config_path = work_dir / "daemon.toml"
         text = DAEMON_TOML.format(
