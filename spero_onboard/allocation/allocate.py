@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 from spero_onboard.allocation.config import ActuatorCal, ActuatorConfig
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.messages import ActuatorSetpoint
 from spero_onboard.core.params import VehicleParams
 from spero_onboard.core.states import CbConfig
@@ -21,6 +22,7 @@ from spero_onboard.core.states import CbConfig
 NAN = math.nan
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ActuatorDemand:
     """What the controllers want, in physical / logical terms."""

@@ -11,8 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from spero_onboard.config.schema import GeofenceConfig
+from spero_onboard.core.frozen import fast_init
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class FenceStatus:
     inside: bool

@@ -15,10 +15,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from spero_onboard.config.schema import RcConfig
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.states import Command
 from spero_onboard.links.telemetry import RcChannels
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class RcInput:
     kill: bool

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.params import VehicleParams
 from spero_onboard.core.states import FlightState
 
@@ -45,6 +46,7 @@ class OffboardSetpoint:
     yaw_rad: float
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class LiftFfActions:
     setpoint: OffboardSetpoint | None = None

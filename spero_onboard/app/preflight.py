@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from spero_onboard.config.schema import PreflightConfig
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.messages import Event
 from spero_onboard.links.session import FcSession
 from spero_onboard.px4.board import BoardIdentity, identity_from, kind_of
@@ -35,6 +36,7 @@ class LoopHealth:
     recent_overrun_fraction: float = 0.0
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class PreflightResult:
     ok: bool

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 from spero_onboard.control.config import ControlConfig
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.params import VehicleParams
 
 
@@ -37,6 +38,7 @@ class RotorMode(Enum):
     LOCK = "lock"  # stopped: hold the lock angle (PD) if the angle is measured; at or above the homing speed brake only
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class RotorCommand:
     esc: float  # set 1 value before calibration, in [-1, 1]

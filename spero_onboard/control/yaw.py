@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 from spero_onboard.control.config import ControlConfig
 from spero_onboard.control.gains import PRESETS, CascadedGains
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.params import VehicleParams
 
 
@@ -46,6 +47,7 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class YawCommand:
     torque_n_m: float  # tau_u after saturation

@@ -7,11 +7,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.states import Command, FlightState, VtolMode
 
 NAN = math.nan
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ModeInputs:
     """Everything the state machine and the controllers see in one tick. ``None`` = not measured / stale."""
@@ -48,6 +50,7 @@ class ModeInputs:
     inside_geofence: bool = True
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ActuatorSetpoint:
     """FC1's six actuator sets in [-1, 1] (SPEC section 3); NaN = leave unchanged (PX4 keeps the last)."""
@@ -79,6 +82,7 @@ class Event:
     text: str
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ModeOutput:
     state: FlightState

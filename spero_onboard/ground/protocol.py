@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.states import Command
 
 SCHEMA_VERSION = 1  # telemetry and replies
@@ -337,6 +338,7 @@ class CommandVerifier:
 # ---- arbitration ----------------------------------------------------------------------------------
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class RcSwitches:
     """The pilot's switches this tick. ``valid`` false = no fresh RC_CHANNELS (absent or lost)."""
@@ -347,6 +349,7 @@ class RcSwitches:
     valid: bool = True
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Decision:
     """The inputs the state machine takes this tick, and the answer to the ground command.

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from spero_onboard.core.frozen import fast_init
+
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_TEMPORARILY_REJECTED = 1
 MAV_RESULT_DENIED = 2
@@ -20,6 +22,7 @@ MAV_RESULT_IN_PROGRESS = 5
 RESULT_NAMES = {0: "accepted", 1: "temporarily rejected", 2: "denied", 3: "unsupported", 4: "failed", 5: "in progress"}
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class CommandRequest:
     command: int
@@ -27,6 +30,7 @@ class CommandRequest:
     confirmation: int = 0
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class CommandOutcome:
     command: int

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.states import VtolMode
 
 MAV_MODE_FLAG_SAFETY_ARMED = 128
@@ -29,6 +30,7 @@ class FcHeartbeat:
     t_ns: int
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class RcChannels:
     channels_us: tuple[int, ...]  # 18 channels, 1-based channel n is index n-1; 0/65535 = unused
@@ -37,6 +39,7 @@ class RcChannels:
     t_ns: int
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ExtendedSysState:
     vtol_state: VtolMode
@@ -48,6 +51,7 @@ class ExtendedSysState:
         return self.landed_state == MAV_LANDED_STATE_ON_GROUND
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class LocalPositionNed:
     pos_ned_m: tuple[float, float, float]
@@ -56,6 +60,7 @@ class LocalPositionNed:
     t_ns: int
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Attitude:
     roll_rad: float
@@ -65,6 +70,7 @@ class Attitude:
     t_ns: int
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Battery:
     voltage_v: float  # NaN when the board does not know
@@ -72,6 +78,7 @@ class Battery:
     t_ns: int
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class CommandAck:
     command: int
@@ -79,6 +86,7 @@ class CommandAck:
     t_ns: int
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class RpmSample:
     speed_rad_s: float

@@ -46,6 +46,7 @@ from pathlib import Path
 from typing import Any, cast
 
 from spero_onboard.app.preflight import LoopHealth
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import FlightState
 from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind
@@ -247,6 +248,7 @@ def decode_loop(p: bytes) -> LoopHealth:
     return LoopHealth(int(ticks), int(overruns), int(late), float(frac))
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class TickResult:
     """What one tick produced: the state (None = still settling), reason, inputs/output digests."""

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from spero_onboard.core.frozen import fast_init
 
+
+@fast_init
 @dataclass(frozen=True, slots=True)
 class MocapSample:
     """One rigid body in one mocap frame, in the room frame (Z-up, FLU axes: x forward, y left, z up).

@@ -24,6 +24,7 @@ from spero_onboard.allocation.config import ActuatorConfig
 from spero_onboard.control.config import ControlConfig
 from spero_onboard.control.rotor import RotorCommand, RotorController, RotorMode
 from spero_onboard.control.yaw import YawCommand, YawController, cb_torque_limits, resolve_yaw_gains
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.messages import ActuatorSetpoint, Event, ModeInputs, ModeOutput
 from spero_onboard.core.params import VehicleParams
 from spero_onboard.core.states import CbConfig, Command, FlightState, VtolMode
@@ -110,6 +111,7 @@ def forward_thrust_n(stick: float, speed_m_s: float | None, control: ControlConf
     return max(0.0, min(demand, cap))
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class _Drive:
     rotor: RotorMode

@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from spero_onboard.core.frozen import fast_init
+
 
 def _step_one(pos: float, cmd: float, slew_per_s: float, dt_s: float) -> float:
     if math.isnan(cmd):  # hold: the servo keeps its last command
@@ -23,6 +25,7 @@ def _step_one(pos: float, cmd: float, slew_per_s: float, dt_s: float) -> float:
     return pos + math.copysign(step, cmd - pos)
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class GeometryEstimate:
     """Model positions of the two tilt servos and the rail; NaN = unknown."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.messages import Event, ModeInputs
 from spero_onboard.core.states import CbConfig, Command, FlightState
 from spero_onboard.modes.config import ModesConfig, StateTiming
@@ -51,6 +52,7 @@ FLIP_TO_OPPOSITE = "flip wing to OPPOSITE"
 DISARM_IN_AIR = "disarm refused: airborne, disarm in the air only through kill"
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class GeometryStatus:
     """Model-reached geometry (from the core's servo model, after its margin): None = between / unknown."""
@@ -59,6 +61,7 @@ class GeometryStatus:
     rail: str | None = None  # "forward" | "aft"
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ModeMemory:
     state: FlightState = S.DISARMED
@@ -78,6 +81,7 @@ class ModeMemory:
     retry_block: tuple[Command, str] | None = None
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Transition:
     state: FlightState

@@ -6,6 +6,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from spero_onboard.core.frozen import fast_init
+
 NAN = math.nan
 NAN3 = (NAN, NAN, NAN)
 MAV_ESTIMATOR_TYPE_VISION = 2  # MAVLink MAV_ESTIMATOR_TYPE_VISION (3 is VIO)
@@ -13,6 +15,7 @@ MAV_FRAME_LOCAL_NED = 1
 MAV_FRAME_BODY_FRD = 12
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class OdometryOut:
     """One ODOMETRY (#331) for both FCs, per SPEC section 3."""
@@ -31,6 +34,7 @@ class OdometryOut:
     frame_number: int = 0  # the source's frame number (for logs; not sent)
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class BodyPose:
     """Latest validated pose of a tracked body, in NED (world) / FRD (body)."""
@@ -44,6 +48,7 @@ class BodyPose:
     vel_ned_m_s: tuple[float, float, float] | None = None  # when velocity estimation is on and settled
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class MocapHealth:
     healthy: bool

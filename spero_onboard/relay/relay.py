@@ -28,6 +28,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.messages import Event
 from spero_onboard.frames.rotations import Quat, Vec3, quat_angle_rad, quat_norm, quat_normalise
 from spero_onboard.frames.transforms import apply_lever_arm, room_to_ned, vector_ned_to_frd
@@ -56,6 +57,7 @@ REASONS = (
 FLOAT32_MAX = 3.4028234663852886e38
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class _Pose:
     source: str

@@ -1,0 +1,96 @@
+"""``fast_init``: a frozen, slotted dataclass built at close to the cost of a mutable one.
+
+A frozen dataclass's generated ``__init__`` writes each field with ``object.__setattr__(self, name, value)``
+(the class's own ``__setattr__`` refuses every write): a call through a wrapper descriptor and a name lookup per
+field, ~140 ns a field on CPython 3.11 against ~10 ns for a plain slot store. The daemon builds ~30 such messages
+(~200 fields) every tick, ~8 % of its tick (py-spy on ``spero-onboard sim``; docs/performance.md).
+
+``@fast_init`` (above ``@dataclass(frozen=True, slots=True)``) replaces the generated ``__init__`` by one with the
+same signature, defaults, default factories and ``__post_init__`` call, which writes the slots without that call:
+
+- five fields or more, and a class whose only base is ``object``: the instance is switched to a mutable twin of
+  the class (the same ``__slots__``, so the same memory layout: CPython allows ``__class__`` assignment between
+  such types), its fields are stored as plain slot stores, and it is switched back before ``__post_init__``;
+- otherwise each slot is written through its own member descriptor (``Cls.name.__set__``, what
+  ``object.__setattr__`` ends up calling), without the name lookup.
+
+Everything else is the dataclass's own: equality, hash, repr, ``replace``, pickling and the frozen ``__setattr__``
+(an object is frozen from the moment ``__init__`` returns, and ``__post_init__`` runs on the frozen class as
+before). Classes with ``InitVar`` or ``init=False`` fields are refused (the generated code does not handle them).
+tests/unit/test_frozen.py checks every decorated class of the package against the standard ``__init__`` it
+replaces (kept as ``STANDARD_INITS[cls]``): the same signature, the same field values to the object, fresh
+default factories, frozen after construction.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import types
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+SWAP_MIN_FIELDS = 5  # below this the descriptor writes are cheaper than the two class switches (measured on 3.11)
+
+STANDARD_INITS: dict[type, Callable[..., None]] = {}  # decorated class -> the dataclass's own __init__ (tests)
+
+
+def fast_init(cls: type[T]) -> type[T]:
+    """Replace a frozen, slotted dataclass's ``__init__`` by an equivalent without per-field ``object.__setattr__``."""
+    params = getattr(cls, "__dataclass_params__", None)
+    if params is None or not params.frozen or "__slots__" not in cls.__dict__:
+        raise TypeError(f"fast_init: {cls.__qualname__} is not a @dataclass(frozen=True, slots=True)")
+    fields = dataclasses.fields(cls)  # type: ignore[arg-type]  # checked to be a dataclass above
+    std_init: Callable[..., None] = cls.__dict__["__init__"]
+    sig = inspect.signature(std_init)
+    names = [p for p in sig.parameters if p != "self"]
+    if any(not f.init for f in fields) or names != [f.name for f in fields]:
+        raise TypeError(f"fast_init: {cls.__qualname__} has init=False or InitVar fields (not supported)")
+
+    env: dict[str, Any] = {"_Cls": cls, "_os": object.__setattr__}
+    swap = len(fields) >= SWAP_MIN_FIELDS and cls.__bases__ == (object,)
+    if swap:
+        slots = cls.__dict__["__slots__"]
+        env["_Mut"] = type(cls.__name__, (), {"__slots__": slots, "__module__": cls.__module__})
+    args: list[str] = []
+    kw_only = False
+    body: list[str] = ["    _os(self, '__class__', _Mut)"] if swap else []
+    for f in fields:
+        p = sig.parameters[f.name]
+        if p.kind is inspect.Parameter.KEYWORD_ONLY and not kw_only:
+            args.append("*")
+            kw_only = True
+        args.append(f.name)
+        value = f.name
+        if f.default_factory is not dataclasses.MISSING:
+            env[f"_factory_{f.name}"] = f.default_factory
+            env[f"_has_factory_{f.name}"] = p.default  # the dataclass's own sentinel for "not given"
+            value = f"_factory_{f.name}() if {f.name} is _has_factory_{f.name} else {f.name}"
+        if swap:
+            body.append(f"    self.{f.name} = {value}")
+        else:
+            slot = inspect.getattr_static(cls, f.name, None)
+            if not isinstance(slot, types.MemberDescriptorType):
+                raise TypeError(f"fast_init: {cls.__qualname__}.{f.name} is not a slot (a base without slots?)")
+            env[f"_set_{f.name}"] = slot.__set__
+            body.append(f"    _set_{f.name}(self, {value})")
+    if swap:
+        body.append("    self.__class__ = _Cls")
+    if hasattr(cls, "__post_init__"):
+        body.append("    self.__post_init__()")
+    if not body:
+        body.append("    pass")
+    src = f"def __init__(self, {', '.join(args)}) -> None:\n" + "\n".join(body) + "\n"
+    exec(src, env)  # generated from the class's own field names, as dataclasses itself does
+    init = env["__init__"]
+    init.__defaults__ = std_init.__defaults__
+    init.__kwdefaults__ = std_init.__kwdefaults__
+    init.__annotations__ = dict(std_init.__annotations__)
+    init.__qualname__ = f"{cls.__qualname__}.__init__"
+    init.__module__ = cls.__module__
+    init.__doc__ = std_init.__doc__
+    STANDARD_INITS[cls] = std_init
+    type.__setattr__(cls, "__init__", init)
+    return cls
