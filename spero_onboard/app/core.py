@@ -74,7 +74,7 @@ from spero_onboard.mocap.source import MocapDecoder, MocapSource, open_decoder
 from spero_onboard.mocap.types import MocapSample
 from spero_onboard.modes.core import ResumeObservation
 from spero_onboard.px4.origin import OriginManager
-from spero_onboard.relay.odometry import odometry_message
+from spero_onboard.relay.odometry import odometry_fields
 
 if TYPE_CHECKING:
     from spero_onboard.ground.link import GroundPort  # the port only; zenoh is imported when a link is opened
@@ -291,12 +291,10 @@ class DaemonCore:
         """Samples into the relay; what it makes due to both FCs. A bad input is dropped, counted and said
         (``_contained``); what goes wrong outside an input's own handling is a bug: app/daemon.py stops safely."""
         for odo in self._contained("mocap", now_ns, self.relay.ingest, samples, now_ns) or []:
-            # one message, framed by each link (its id and seq)
-            msg = self._contained("odometry", now_ns, odometry_message, self.fc1.port.mav, odo)
-            if msg is None:
-                continue
+            # one message's fields, framed by each link (its id and seq)
+            fields = odometry_fields(odo)
             for s in (self.fc1, self.fc2):
-                self._contained("odometry", now_ns, s.send_message, msg, now_ns)
+                self._contained("odometry", now_ns, s.send_fields, "odometry", fields, now_ns)
             self.counters.odometry_sent += 1
 
     # --- the tick ---------------------------------------------------------------------------------

@@ -5,6 +5,12 @@ done here with one precompiled header struct, ``bytes.rstrip`` and fastcrc: the 
 ``_msgbuf``/``_payload``/``_header``/``_crc`` on the message, the same ``seq`` and counters on the parser.
 Signed links, a send callback or a non-2.0 wire protocol use pymavlink's ``send`` unchanged.
 tests/unit/test_links_mav2_pack.py checks it byte for byte against pymavlink over random messages.
+
+``FastSend.send_fields(mav, name, fields)`` is ``mav.send(mav.<name>_encode(*fields))`` without the message
+object: the payload packed by a function generated from the type's own metadata (its wire order, array lengths
+and payload ``struct``, as the type's ``pack`` reads them) and framed as above; the daemon's frequent sends
+(ODOMETRY, NAMED_VALUE_FLOAT, COMMAND_LONG, TIMESYNC) go this way, ~3x cheaper than building and packing the
+message. The same test compares it with pymavlink for every message type of the dialect.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ os.environ["MAVLINK20"] = "1"
 import struct
 import sys
 import types
+from collections.abc import Callable
 from typing import Any
 
 from fastcrc import crc16
@@ -32,6 +39,8 @@ class FastSend:
         self._header_cls: Any = module.MAVLink_header
         self._base_pack: Any = module.MAVLink_message._pack
         self._v2 = float(module.WIRE_PROTOCOL_VERSION) == 2.0
+        self._module = module
+        self._encoders: dict[str, Callable[..., tuple[bytes, int, bytes]]] = {}
 
     def usable(self, mav: Any) -> bool:
         return self._v2 and not mav.signing.sign_outgoing and mav.send_callback is None
@@ -56,6 +65,29 @@ class FastSend:
         mav.total_bytes_sent += len(buf)
         return buf
 
+    def send_fields(self, mav: Any, name: str, fields: tuple[Any, ...]) -> bytes:
+        """``mav.send(mav.<name>_encode(*fields))`` (``name`` lower case, e.g. "named_value_float"): the same
+        bytes written, the same ``seq`` and counters; returns the frame."""
+        if not self.usable(mav):
+            msg = getattr(mav, f"{name}_encode")(*fields)
+            mav.send(msg)
+            return bytes(msg.get_msgbuf())
+        encode = self._encoders.get(name)
+        if encode is None:
+            encode = self._encoders[name] = _payload_encoder(getattr(self._module, f"MAVLink_{name}_message"))
+        payload, msg_id, crc_extra = encode(*fields)
+        body = payload.rstrip(b"\x00") or payload[:1]
+        plen = len(body)
+        seq = mav.seq
+        frame = _HEADER.pack(253, plen, 0, 0, seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16)
+        frame += body
+        frame += _mcrf4xx(crc_extra, _mcrf4xx(frame[1:], 0xFFFF)).to_bytes(2, "little")
+        mav.file.write(frame)
+        mav.seq = (seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(frame)
+        return frame
+
     def _pack(self, msg: Any, mav: Any, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
         if force_mavlink1 or not payload:
             return bytes(self._base_pack(msg, mav, crc_extra, payload, force_mavlink1))
@@ -71,3 +103,26 @@ class FastSend:
         frame += crc.to_bytes(2, "little")
         msg._msgbuf = bytearray(frame)
         return frame
+
+
+def _payload_encoder(cls: Any) -> Callable[..., tuple[bytes, int, bytes]]:
+    """``encode(*fields) -> (payload, msg_id, crc_extra byte)`` for one pymavlink message class: its fields in
+    the encode function's order (``fieldnames``, the class's own defaults for the extensions), packed in wire
+    order (``ordered_fieldnames``) with the class's ``unpacker`` struct, arrays element by element and char
+    arrays as their raw bytes, as the class's generated ``pack`` does."""
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+    kinds = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+    values: list[str] = []
+    for name in cls.ordered_fieldnames:
+        n = lengths[name]
+        if n and kinds[name] != "char":
+            values.extend(f"{name}[{i}]" for i in range(n))
+        else:
+            values.append(name)
+    env: dict[str, Any] = {"_pack": cls.unpacker.pack, "_id": cls.id, "_crc_extra": bytes((cls.crc_extra,))}
+    src = f"def encode({', '.join(cls.fieldnames)}):\n    return _pack({', '.join(values)}), _id, _crc_extra\n"
+    exec(src, env)  # generated from pymavlink's own field names, as pymavlink generates its pack
+    encode: Callable[..., tuple[bytes, int, bytes]] = env["encode"]
+    encode.__defaults__ = cls.__init__.__defaults__  # the extensions' defaults (reset_counter=0, ...)
+    encode.__qualname__ = f"encode_{cls.msgname}"
+    return encode

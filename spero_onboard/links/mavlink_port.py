@@ -288,6 +288,16 @@ class MavlinkPort:
         self._counters["tx"] += 1
         self._log.record("out", self.name, now_ns, raw)
 
+    def send_fields(self, name: str, fields: tuple[Any, ...], now_ns: int) -> None:
+        """``send(mav.<name>_encode(*fields))`` without the message object (links/mav2_pack.py: the same frame)."""
+        try:
+            raw = self._sender.send_fields(self._conn.mav, name, fields)
+        except OSError:
+            self._counters["send_errors"] += 1
+            return
+        self._counters["tx"] += 1
+        self._log.record("out", self.name, now_ns, raw)
+
     def counters(self) -> Mapping[str, int]:
         return dict(self._counters)
 

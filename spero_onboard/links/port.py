@@ -27,7 +27,8 @@ class FcPort(Protocol):
     """One FC's MAVLink link: non-blocking reads and writes of decoded pymavlink messages.
 
     ``mav`` is the pymavlink ``MAVLink`` encoder of this link (source system = the FC's id, component 191):
-    callers build messages with ``mav.<name>_encode(...)`` and hand them to ``send``.
+    callers build messages with ``mav.<name>_encode(...)`` and hand them to ``send``, or hand the encode's
+    fields to ``send_fields`` (the same frame; the real edge packs it without the message object).
     """
 
     @property
@@ -38,6 +39,10 @@ class FcPort(Protocol):
         ...
 
     def send(self, msg: Any, now_ns: int) -> None: ...
+
+    def send_fields(self, name: str, fields: tuple[Any, ...], now_ns: int) -> None:
+        """``send(mav.<name>_encode(*fields), now_ns)``; ``name`` lower case ("named_value_float")."""
+        ...
 
     def counters(self) -> Mapping[str, int]: ...
 
@@ -64,6 +69,9 @@ class ClosedPort:
         return []
 
     def send(self, msg: object, now_ns: int) -> None:
+        self.dropped += 1
+
+    def send_fields(self, name: str, fields: tuple[Any, ...], now_ns: int) -> None:
         self.dropped += 1
 
     def counters(self) -> dict[str, int]:

@@ -110,7 +110,7 @@ class FcSession:
             if kind == "TIMESYNC" and self.telemetry.accepts(msg):
                 reply = timesync_reply(int(msg.tc1), int(msg.ts1), now_ns)
                 if reply is not None:
-                    self.port.send(self.port.mav.timesync_encode(reply[0], reply[1]), now_ns)
+                    self.port.send_fields("timesync", reply, now_ns)
                     self.counters.timesync_answered += 1
         for ack in self.telemetry.take_acks():
             outcome = self._tracker.on_ack(ack.command, ack.result, now_ns / 1e9)
@@ -166,10 +166,8 @@ class FcSession:
         return self._tracker.pending(command)
 
     def _send_command_long(self, command: int, p: Params7, confirmation: int, now_ns: int) -> None:
-        msg = self.port.mav.command_long_encode(
-            self.system_id, self.target_component, command, confirmation, p[0], p[1], p[2], p[3], p[4], p[5], p[6]
-        )
-        self.port.send(msg, now_ns)
+        fields = (self.system_id, self.target_component, command, confirmation, *p)
+        self.port.send_fields("command_long", fields, now_ns)
         self.counters.commands_sent += 1
 
     def set_actuators(self, values: tuple[float, float, float, float, float, float], now_ns: int) -> None:
@@ -192,10 +190,14 @@ class FcSession:
         if not math.isfinite(value):
             return
         raw = name.encode("ascii", "replace")[:10]
-        self.port.send(self.port.mav.named_value_float_encode(time_boot_ms & 0xFFFFFFFF, raw, value), now_ns)
+        self.port.send_fields("named_value_float", (time_boot_ms & 0xFFFFFFFF, raw, value), now_ns)
 
     def send_message(self, msg: Any, now_ns: int) -> None:
         self.port.send(msg, now_ns)
+
+    def send_fields(self, name: str, fields: tuple[Any, ...], now_ns: int) -> None:
+        """``send_message(mav.<name>_encode(*fields))`` (links/port.py ``FcPort.send_fields``)."""
+        self.port.send_fields(name, fields, now_ns)
 
     def request_message(self, msg_id: int, now_ns: int) -> None:
         """MAV_CMD_REQUEST_MESSAGE: ask the FC for one ``msg_id`` now (a read; nothing is actuated)."""

@@ -220,6 +220,9 @@ class ReplayFcPort:
         self._mav.send(msg)
         self.sent += 1
 
+    def send_fields(self, name: str, fields: tuple[Any, ...], now_ns: int) -> None:
+        self.send(getattr(self._mav, f"{name}_encode")(*fields), now_ns)
+
     def counters(self) -> Mapping[str, int]:
         return {"replay_sent": self.sent, "replay_undecodable": self.undecodable}
 

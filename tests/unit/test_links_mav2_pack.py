@@ -10,6 +10,7 @@ import os
 os.environ["MAVLINK20"] = "1"
 
 import math
+import struct
 from typing import Any
 
 import pytest
@@ -18,6 +19,8 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common
 
 from spero_onboard.links.mav2_pack import FastSend
+from spero_onboard.relay.messages import OdometryOut
+from spero_onboard.relay.odometry import odometry_fields
 
 pytestmark = pytest.mark.unit
 
@@ -99,6 +102,44 @@ def test_same_bytes_message_and_counters_as_pymavlink(
     )
 
 
+def _name(cls: type) -> str:
+    return str(cls.msgname).lower()  # type: ignore[attr-defined]
+
+
+@settings(max_examples=600, deadline=None)
+@given(messages(), st.integers(0, 255), st.integers(1, 255), st.integers(1, 3), st.booleans())
+def test_send_fields_writes_what_pymavlink_writes(
+    msg: tuple[type, list[Any]], seq: int, sysid: int, n: int, defaults: bool
+) -> None:
+    cls, values = msg
+    n_defaults = len(vars(cls)["__init__"].__defaults__ or ())
+    if defaults and n_defaults:  # the extensions left to the encode function's defaults
+        values = values[: len(values) - n_defaults]
+    ref, new = _mav(seq, sysid), _mav(seq, sysid)
+    fast = FastSend(new)
+    for _ in range(n):
+        ref.send(getattr(ref, f"{_name(cls)}_encode")(*values))
+        got = fast.send_fields(new, _name(cls), tuple(values))
+        assert got == ref.file.out[-1]
+        assert new.file.out == ref.file.out
+    assert (new.seq, new.total_packets_sent, new.total_bytes_sent) == (
+        ref.seq,
+        ref.total_packets_sent,
+        ref.total_bytes_sent,
+    )
+
+
+def test_send_fields_refuses_what_pymavlink_refuses() -> None:
+    fast = FastSend(_mav(0, 1))
+    for bad in ((1, b"x"), (1, b"x", 1.0, 2), (2**32, b"x", 1.0), (1, "text", 1.0)):
+        with pytest.raises((TypeError, struct.error)):
+            _mav(0, 1).send(_mav(0, 1).named_value_float_encode(*bad))
+        new = _mav(0, 1)
+        with pytest.raises((TypeError, struct.error)):
+            fast.send_fields(new, "named_value_float", bad)
+        assert (new.seq, new.file.out) == (0, [])  # nothing written, the sequence not stepped
+
+
 def test_odometry_as_the_relay_sends_it() -> None:
     ref, new = _mav(254, 1), _mav(254, 1)
     fast = FastSend(new)
@@ -110,6 +151,13 @@ def test_odometry_as_the_relay_sends_it() -> None:
         fast.send(new, new.odometry_encode(*args))
     assert new.file.out == ref.file.out
     assert new.seq == ref.seq == 1  # wrapped
+    fields = _mav(254, 1)
+    for i in range(3):
+        odo = OdometryOut(time_usec=1000 * i, pos_ned_m=(1.0, -2.0, -0.5), q_frd_to_ned_wxyz=(1.0, 0.0, 0.0, 0.0),
+                          vel_frd_m_s=(math.nan,) * 3, pose_covariance=tuple(cov), velocity_covariance=tuple(cov),
+                          reset_counter=i, quality=0, estimator_type=2, frame_id=1, child_frame_id=12)  # fmt: skip
+        FastSend(fields).send_fields(fields, "odometry", odometry_fields(odo))
+    assert fields.file.out == ref.file.out
 
 
 def test_signed_link_uses_pymavlink() -> None:
@@ -126,3 +174,7 @@ def test_signed_link_uses_pymavlink() -> None:
     raw = fast.send(new, new.heartbeat_encode(18, 8, 0, 3, 4))
     assert raw == ref.file.out[-1]
     assert len(raw) == 12 + 9 + 13  # signed: the 13-byte signature block
+    ref.send(ref.heartbeat_encode(18, 8, 0, 3, 4))
+    raw = fast.send_fields(new, "heartbeat", (18, 8, 0, 3, 4))
+    assert raw == ref.file.out[-1]
+    assert len(raw) == 12 + 9 + 13

@@ -55,6 +55,9 @@ class FakePort:
             self.sent.append(decoded)
             self.sent_t_ns.append(now_ns)
 
+    def send_fields(self, name: str, fields: tuple[Any, ...], now_ns: int) -> None:
+        self.send(getattr(self._mav, f"{name}_encode")(*fields), now_ns)
+
     def counters(self) -> dict[str, int]:
         return {"tx": len(self.sent)}
 
