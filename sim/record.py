@@ -88,10 +88,22 @@ class SimRecord:
     outage: str = "paced"  # how a daemon outage was timed: "paced" (real time) or "charged" (restart budget)
     restart_budget: dict[str, float] = field(default_factory=dict)  # outage="charged": the budget per phase
     config_hash: str = ""  # sha256 of the daemon's config file as the sim wrote it for this flight
+    _columns: dict[str, list[float]] = field(default_factory=dict, repr=False, compare=False)  # column()'s
+    _columns_of: tuple[object, int] = field(default=(None, -1), repr=False, compare=False)  # (rows, len) they are of
 
     def column(self, name: str) -> list[float]:
-        i = COLUMNS.index(name)
-        return [r[i] for r in self.rows]
+        """One column of ``rows`` (a new list each call). The report and the verdicts ask for the same columns
+        many times (~1 s of a flight's report): each is taken from the rows once while ``rows`` is the same list
+        of the same length (rows are only appended, or the list replaced), then copied."""
+        rows = self.rows
+        if self._columns_of[0] is not rows or self._columns_of[1] != len(rows):
+            self._columns.clear()
+            self._columns_of = (rows, len(rows))
+        col = self._columns.get(name)
+        if col is None:
+            i = COLUMNS.index(name)
+            col = self._columns[name] = [r[i] for r in rows]
+        return list(col)
 
     def state_sequence(self) -> list[tuple[FlightState, float, float]]:
         """(state, t_enter_s, t_exit_s) for every state entered, in order."""

@@ -44,7 +44,7 @@ import struct
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 from spero_onboard.app.geofence import FenceStatus, check_geofence
 from spero_onboard.app.inputs import RcInput, RcMapper
@@ -210,6 +210,7 @@ class DaemonCore:
     _state_retry_ns: int = 0
     _next_storage_check_ns: int = 0
     _storage_ok: dict[str, bool] = field(default_factory=dict)
+    _storage_recorder: tuple[object, bool] = field(init=False, default=(None, False))  # (recorder, has storage_status)
     input_errors: dict[str, int] = field(default_factory=dict)  # bad inputs dropped, by source
     _input_error_said_ns: dict[str, int] = field(default_factory=dict)
     _next_rejection_check_ns: int = 0
@@ -406,8 +407,11 @@ class DaemonCore:
         sf = self.state_file
         if sf is not None and sf.path is not None:
             out["state_file"] = {"ok": not sf.failing, "write_errors": sf.write_errors, "last_error": sf.last_error}
-        if isinstance(self.recorder, StorageHealth):
-            st = self.recorder.storage_status()
+        recorder = self.recorder
+        if recorder is not self._storage_recorder[0]:  # a runtime Protocol check costs ~10 us: once per recorder
+            self._storage_recorder = (recorder, isinstance(recorder, StorageHealth))
+        if self._storage_recorder[1]:
+            st = cast(StorageHealth, recorder).storage_status()
             out["logs"] = {"ok": st.ok, "write_errors": st.write_errors, "lost_records": st.lost_records,
                            "last_error": st.last_error}  # fmt: skip
         return out
