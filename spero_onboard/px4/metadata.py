@@ -19,11 +19,10 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from functools import cache
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from spero_onboard.px4.params import ParamType
+from spero_onboard.px4.params import DATA_DIR, ParamType
 
 METADATA_FILE = "px4_metadata.json"
 
@@ -96,7 +95,7 @@ def _meta_from(name: str, d: Mapping[str, Any]) -> ParamMeta:
 
 @cache
 def _load() -> tuple[dict[str, Any], dict[str, ParamMeta]]:
-    path = resources.files("spero_onboard.px4").joinpath("data").joinpath(METADATA_FILE)
+    path = DATA_DIR / METADATA_FILE
     doc = json.loads(path.read_text(encoding="utf-8"))
     table = {name: _meta_from(name, d) for name, d in doc["parameters"].items()}
     return doc, table

@@ -23,7 +23,6 @@ import struct
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from enum import IntEnum
-from importlib import resources
 from pathlib import Path
 
 from spero_onboard.errors import ConfigError
@@ -51,13 +50,16 @@ class ParamSpec:
 
 _DOC_RE = re.compile(r"^#\s*([A-Z][A-Z0-9_]*)\s*(\(essential\))?\s*:\s*(.*)$")
 _MAX_NAME_LEN = 16  # MAVLink param_id is char[16]
+# the package's data folder (a plain directory in every install: importlib.resources would cost the daemon's
+# start-up its tempfile and shutil imports, ~5 ms, for the same path)
+DATA_DIR = Path(__file__).resolve().parent / "data"
 
 
 def default_param_file(fc: int) -> Path:
     """The shipped parameter file of FC1 (stop-rotor board) or FC2 (standard VTOL)."""
     if fc not in (1, 2):
         raise ValueError(f"fc must be 1 or 2, got {fc!r}")
-    return Path(str(resources.files("spero_onboard.px4").joinpath("data").joinpath(f"fc{fc}.params")))
+    return DATA_DIR / f"fc{fc}.params"
 
 
 def parse_params(text: str, source: str = "<text>") -> list[ParamSpec]:
