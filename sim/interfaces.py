@@ -11,7 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from spero_onboard.core.frozen import fast_init
 
+
+@fast_init
 @dataclass(frozen=True, slots=True)
 class PlantInputs:
     # FC1 outputs (PX4 "Peripheral via Actuator Set 1..6"), in the [-1, 1] actuator space, already

@@ -32,6 +32,7 @@ from sim.px4.common import (
     mavlink,
 )
 from sim.px4.params import ParamStore
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.px4.board import BoardKind
 
 MAV_CMD_DO_SET_ACTUATOR = 187
@@ -50,6 +51,7 @@ _PWM_DEFAULTS = (
 )
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Fc1Outputs:
     """What FC1's outputs do to the plant, in the actuator space of ``PlantInputs``."""

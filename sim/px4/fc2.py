@@ -55,6 +55,7 @@ from sim.px4.common import (
 from sim.px4.ekf import euler_to_quat, quat_to_euler
 from sim.px4.mc_control import FLT_EPSILON, STICK_YAW_EXPO, McController, McGains, McSetpoint, expo_deadzone
 from sim.px4.params import ParamStore
+from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.params import GRAVITY_M_S2, PAPER, VehicleParams
 from spero_onboard.core.states import VtolMode
 from spero_onboard.px4.board import BoardKind
@@ -101,6 +102,7 @@ _MASK_YAW_RATE = 1 << 11
 Vec3 = tuple[float, float, float]
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Fc2Setpoint:
     """What FC2's controller is holding, in its local NED frame (the EKF's: includes any origin z offset)."""
@@ -113,6 +115,7 @@ class Fc2Setpoint:
     mode: str  # "position" | "offboard" | "failsafe_descend" | "transition" | "fw" | "idle"
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Fc2Outputs:
     quad_throttle: tuple[float, float, float, float]  # PX4 quad-x order FR, RL, FL, RR, 0..1

@@ -21,11 +21,15 @@ import spero_onboard
 from spero_onboard.core import frozen
 from spero_onboard.core.frozen import STANDARD_INITS, fast_init
 
+SIM_MODULES = ("sim.interfaces", "sim.px4.fc1", "sim.px4.fc2")  # the runner's per-tick messages
+
 
 def _import_all() -> None:
     for mod in pkgutil.walk_packages(spero_onboard.__path__, "spero_onboard."):
         if not mod.name.endswith("__main__"):  # the command line itself
             importlib.import_module(mod.name)
+    for name in SIM_MODULES:
+        importlib.import_module(name)
 
 
 _import_all()
@@ -55,6 +59,7 @@ def _fields(obj: Any) -> dict[str, Any]:
 def test_the_per_tick_messages_are_decorated() -> None:
     names = {c.__qualname__ for c in DECORATED}
     assert {"ModeInputs", "ModeOutput", "MocapSample", "BodyPose", "ModeMemory", "Transition"} <= names
+    assert {"PlantInputs", "Fc1Outputs", "Fc2Outputs", "Fc2Setpoint"} <= names
 
 
 @pytest.mark.parametrize("cls", DECORATED, ids=lambda c: c.__qualname__)
