@@ -10,7 +10,8 @@ same signature, defaults, default factories and ``__post_init__`` call, which wr
 
 - five fields or more, and a class whose only base is ``object``: the instance is switched to a mutable twin of
   the class (the same ``__slots__``, so the same memory layout: CPython allows ``__class__`` assignment between
-  such types), its fields are stored as plain slot stores, and it is switched back before ``__post_init__``;
+  such types), its fields are stored as plain slot stores, and it is switched back before ``__post_init__``
+  (an instance of a subclass, another layout, takes the standard ``__init__``);
 - otherwise each slot is written through its own member descriptor (``Cls.name.__set__``, what
   ``object.__setattr__`` ends up calling), without the name lookup.
 
@@ -56,7 +57,13 @@ def fast_init(cls: type[T]) -> type[T]:
         env["_Mut"] = type(cls.__name__, (), {"__slots__": slots, "__module__": cls.__module__})
     args: list[str] = []
     kw_only = False
-    body: list[str] = ["    _os(self, '__class__', _Mut)"] if swap else []
+    body: list[str] = []
+    if swap:  # a subclass (another layout, another class to end as) takes the standard path
+        env["_std"] = std_init
+        body.append(
+            f"    if self.__class__ is not _Cls:\n        return _std(self, {', '.join(f.name for f in fields)})"
+        )
+        body.append("    _os(self, '__class__', _Mut)")
     for f in fields:
         p = sig.parameters[f.name]
         if p.kind is inspect.Parameter.KEYWORD_ONLY and not kw_only:

@@ -163,6 +163,33 @@ def test_kw_only_and_inherited_fields() -> None:
         Child(1, 2)  # type: ignore[call-arg]  # keyword-only, as the standard __init__
 
 
+def test_a_subclass_stays_itself() -> None:
+    @fast_init
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Base:
+        a: int
+        b: int
+        c: int
+        d: int
+        e: int
+
+    class Plain(Base):  # a __dict__ of its own: another layout than the mutable twin's
+        pass
+
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Child(Base):
+        f: int = 6
+
+    for cls, args in ((Plain, (1, 2, 3, 4, 5)), (Child, (1, 2, 3, 4, 5, 6))):
+        obj = cls(*args)
+        assert type(obj) is cls
+        assert tuple(getattr(obj, f.name) for f in dataclasses.fields(obj)) == args
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            obj.a = 0  # type: ignore[misc]
+    plain = Plain(1, 2, 3, 4, 5)
+    plain.__dict__["x"] = 1  # a plain subclass keeps its own __dict__
+
+
 def test_refuses_what_it_cannot_build() -> None:
     @dataclasses.dataclass(slots=True)
     class Mutable:
