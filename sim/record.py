@@ -88,21 +88,24 @@ class SimRecord:
     outage: str = "paced"  # how a daemon outage was timed: "paced" (real time) or "charged" (restart budget)
     restart_budget: dict[str, float] = field(default_factory=dict)  # outage="charged": the budget per phase
     config_hash: str = ""  # sha256 of the daemon's config file as the sim wrote it for this flight
-    _columns: dict[str, list[float]] = field(default_factory=dict, repr=False, compare=False)  # column()'s
-    _columns_of: tuple[object, int] = field(default=(None, -1), repr=False, compare=False)  # (rows, len) they are of
+    # column()'s: (the rows they are of, their length then, the columns); never set from outside
+    _column_cache: tuple[object, int, dict[str, list[float]]] = field(
+        default=(None, -1, {}), init=False, repr=False, compare=False
+    )
 
     def column(self, name: str) -> list[float]:
         """One column of ``rows`` (a new list each call). The report and the verdicts ask for the same columns
         many times (~1 s of a flight's report): each is taken from the rows once while ``rows`` is the same list
-        of the same length (rows are only appended, or the list replaced), then copied."""
+        of the same length (rows are only appended, or the list replaced: a row replaced in place would not be
+        seen), then copied."""
         rows = self.rows
-        if self._columns_of[0] is not rows or self._columns_of[1] != len(rows):
-            self._columns.clear()
-            self._columns_of = (rows, len(rows))
-        col = self._columns.get(name)
+        cache = self._column_cache
+        if cache[0] is not rows or cache[1] != len(rows):
+            cache = self._column_cache = (rows, len(rows), {})  # a new dict: a copy of the record keeps its own
+        col = cache[2].get(name)
         if col is None:
             i = COLUMNS.index(name)
-            col = self._columns[name] = [r[i] for r in rows]
+            col = cache[2][name] = [r[i] for r in rows]
         return list(col)
 
     def state_sequence(self) -> list[tuple[FlightState, float, float]]:

@@ -293,7 +293,9 @@ class DaemonCore:
         (``_contained``); what goes wrong outside an input's own handling is a bug: app/daemon.py stops safely."""
         for odo in self._contained("mocap", now_ns, self.relay.ingest, samples, now_ns) or []:
             # one message's fields, framed by each link (its id and seq)
-            fields = odometry_fields(odo)
+            fields = self._contained("odometry", now_ns, odometry_fields, odo)
+            if fields is None:
+                continue
             for s in (self.fc1, self.fc2):
                 self._contained("odometry", now_ns, s.send_fields, "odometry", fields, now_ns)
             self.counters.odometry_sent += 1

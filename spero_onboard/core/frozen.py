@@ -11,13 +11,15 @@ same signature, defaults, default factories and ``__post_init__`` call, which wr
 - five fields or more, and a class whose only base is ``object``: the instance is switched to a mutable twin of
   the class (the same ``__slots__``, so the same memory layout: CPython allows ``__class__`` assignment between
   such types), its fields are stored as plain slot stores, and it is switched back before ``__post_init__``
-  (an instance of a subclass, another layout, takes the standard ``__init__``);
+  (the default factories run before the switch, so nothing raises in between; an instance of a subclass, another
+  layout, takes the standard ``__init__``, as does a class with a ``__weakref__`` slot);
 - otherwise each slot is written through its own member descriptor (``Cls.name.__set__``, what
   ``object.__setattr__`` ends up calling), without the name lookup.
 
 Everything else is the dataclass's own: equality, hash, repr, ``replace``, pickling and the frozen ``__setattr__``
 (an object is frozen from the moment ``__init__`` returns, and ``__post_init__`` runs on the frozen class as
-before). Classes with ``InitVar`` or ``init=False`` fields are refused (the generated code does not handle them).
+before). Classes with ``InitVar`` or ``init=False`` fields are refused (the generated code does not handle them), as
+are field names starting with ``__fast_init_`` (the generated code's own).
 tests/unit/test_frozen.py checks every decorated class of the package against the standard ``__init__`` it
 replaces (kept as ``STANDARD_INITS[cls]``): the same signature, the same field values to the object, fresh
 default factories, frozen after construction.
@@ -35,6 +37,7 @@ T = TypeVar("T")
 
 SWAP_MIN_FIELDS = 5  # below this the descriptor writes are cheaper than the two class switches (measured on 3.11)
 
+_PREFIX = "__fast_init_"  # the generated code's own names (a field may not start with it)
 STANDARD_INITS: dict[type, Callable[..., None]] = {}  # decorated class -> the dataclass's own __init__ (tests)
 
 
@@ -50,41 +53,39 @@ def fast_init(cls: type[T]) -> type[T]:
     if any(not f.init for f in fields) or names != [f.name for f in fields]:
         raise TypeError(f"fast_init: {cls.__qualname__} has init=False or InitVar fields (not supported)")
 
-    env: dict[str, Any] = {"_Cls": cls, "_os": object.__setattr__}
-    swap = len(fields) >= SWAP_MIN_FIELDS and cls.__bases__ == (object,)
-    if swap:
-        slots = cls.__dict__["__slots__"]
-        env["_Mut"] = type(cls.__name__, (), {"__slots__": slots, "__module__": cls.__module__})
+    if any(f.name.startswith(_PREFIX) for f in fields):
+        raise TypeError(f"fast_init: {cls.__qualname__} has a field named {_PREFIX}* (the generated code's own names)")
+    slots = cls.__dict__["__slots__"]
+    env: dict[str, Any] = {f"{_PREFIX}Cls": cls, f"{_PREFIX}os": object.__setattr__, f"{_PREFIX}std": std_init}
+    swap = len(fields) >= SWAP_MIN_FIELDS and cls.__bases__ == (object,) and "__weakref__" not in slots
     args: list[str] = []
     kw_only = False
     body: list[str] = []
     if swap:  # a subclass (another layout, another class to end as) takes the standard path
-        env["_std"] = std_init
-        body.append(
-            f"    if self.__class__ is not _Cls:\n        return _std(self, {', '.join(f.name for f in fields)})"
-        )
-        body.append("    _os(self, '__class__', _Mut)")
-    for f in fields:
+        given = ", ".join(f"{f.name}={f.name}" for f in fields)
+        body.append(f"    if self.__class__ is not {_PREFIX}Cls:\n        return {_PREFIX}std(self, {given})")
+        env[f"{_PREFIX}Mut"] = type(cls.__name__, (), {"__slots__": slots, "__module__": cls.__module__})
+    for f in fields:  # the default factories first: nothing can raise between the two class switches
         p = sig.parameters[f.name]
         if p.kind is inspect.Parameter.KEYWORD_ONLY and not kw_only:
             args.append("*")
             kw_only = True
         args.append(f.name)
-        value = f.name
         if f.default_factory is not dataclasses.MISSING:
-            env[f"_factory_{f.name}"] = f.default_factory
-            env[f"_has_factory_{f.name}"] = p.default  # the dataclass's own sentinel for "not given"
-            value = f"_factory_{f.name}() if {f.name} is _has_factory_{f.name} else {f.name}"
-        if swap:
-            body.append(f"    self.{f.name} = {value}")
-        else:
+            env[f"{_PREFIX}factory_{f.name}"] = f.default_factory
+            env[f"{_PREFIX}has_{f.name}"] = p.default  # the dataclass's own sentinel for "not given"
+            body.append(f"    if {f.name} is {_PREFIX}has_{f.name}:\n        {f.name} = {_PREFIX}factory_{f.name}()")
+    if swap:
+        body.append(f"    {_PREFIX}os(self, '__class__', {_PREFIX}Mut)")
+        body.extend(f"    self.{f.name} = {f.name}" for f in fields)
+        body.append(f"    self.__class__ = {_PREFIX}Cls")
+    else:
+        for f in fields:
             slot = inspect.getattr_static(cls, f.name, None)
             if not isinstance(slot, types.MemberDescriptorType):
                 raise TypeError(f"fast_init: {cls.__qualname__}.{f.name} is not a slot (a base without slots?)")
-            env[f"_set_{f.name}"] = slot.__set__
-            body.append(f"    _set_{f.name}(self, {value})")
-    if swap:
-        body.append("    self.__class__ = _Cls")
+            env[f"{_PREFIX}set_{f.name}"] = slot.__set__
+            body.append(f"    {_PREFIX}set_{f.name}(self, {f.name})")
     if hasattr(cls, "__post_init__"):
         body.append("    self.__post_init__()")
     if not body:

@@ -74,7 +74,8 @@ class FastSend:
             return bytes(msg.get_msgbuf())
         encode = self._encoders.get(name)
         if encode is None:
-            encode = self._encoders[name] = _payload_encoder(getattr(self._module, f"MAVLink_{name}_message"))
+            cls = getattr(self._module, f"MAVLink_{name}_message")
+            encode = self._encoders[name] = _payload_encoder(cls, getattr(self._module.MAVLink, f"{name}_encode"))
         payload, msg_id, crc_extra = encode(*fields)
         body = payload.rstrip(b"\x00") or payload[:1]
         plen = len(body)
@@ -105,9 +106,10 @@ class FastSend:
         return frame
 
 
-def _payload_encoder(cls: Any) -> Callable[..., tuple[bytes, int, bytes]]:
+def _payload_encoder(cls: Any, encode_fn: Any) -> Callable[..., tuple[bytes, int, bytes]]:
     """``encode(*fields) -> (payload, msg_id, crc_extra byte)`` for one pymavlink message class: its fields in
-    the encode function's order (``fieldnames``, the class's own defaults for the extensions), packed in wire
+    the encode function's order (``fieldnames``; ``encode_fn``'s defaults, ``MAVLink.<name>_encode``'s: its own
+    can differ from the class's, HEARTBEAT's ``mavlink_version=3``), packed in wire
     order (``ordered_fieldnames``) with the class's ``unpacker`` struct, arrays element by element and char
     arrays as their raw bytes, as the class's generated ``pack`` does."""
     lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
@@ -123,6 +125,6 @@ def _payload_encoder(cls: Any) -> Callable[..., tuple[bytes, int, bytes]]:
     src = f"def encode({', '.join(cls.fieldnames)}):\n    return _pack({', '.join(values)}), _id, _crc_extra\n"
     exec(src, env)  # generated from pymavlink's own field names, as pymavlink generates its pack
     encode: Callable[..., tuple[bytes, int, bytes]] = env["encode"]
-    encode.__defaults__ = cls.__init__.__defaults__  # the extensions' defaults (reset_counter=0, ...)
+    encode.__defaults__ = encode_fn.__defaults__  # what mav.<name>_encode fills in (extensions, mavlink_version)
     encode.__qualname__ = f"encode_{cls.msgname}"
     return encode

@@ -190,6 +190,56 @@ def test_a_subclass_stays_itself() -> None:
     plain.__dict__["x"] = 1  # a plain subclass keeps its own __dict__
 
 
+def test_keyword_only_subclass_names_and_weakref() -> None:
+    @fast_init
+    @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
+    class Kw:
+        a: int
+        b: int
+        c: int
+        d: int
+        _os: int = 5  # a name the generated code could have used
+
+    class Sub(Kw):
+        pass
+
+    assert (Sub(a=1, b=2, c=3, d=4)._os, type(Sub(a=1, b=2, c=3, d=4))) == (5, Sub)
+    assert Kw(a=1, b=2, c=3, d=4, _os=9)._os == 9
+
+    @fast_init
+    @dataclasses.dataclass(frozen=True, slots=True, weakref_slot=True)
+    class Weak:
+        a: int
+        b: int
+        c: int
+        d: int
+        e: int
+
+    import weakref
+
+    w = Weak(1, 2, 3, 4, 5)
+    assert weakref.ref(w)() is w
+    assert (w.a, w.e) == (1, 5)
+
+
+def test_a_raising_factory_raises() -> None:
+    def boom() -> list[int]:
+        raise ValueError("factory")
+
+    @fast_init
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class F:
+        a: int
+        b: int
+        c: int
+        d: int
+        e: list[int] = dataclasses.field(default_factory=boom)
+
+    with pytest.raises(ValueError, match="factory"):
+        F(1, 2, 3, 4)
+    assert F(1, 2, 3, 4, [7]).e == [7]
+
+
 def test_refuses_what_it_cannot_build() -> None:
     @dataclasses.dataclass(slots=True)
     class Mutable:
@@ -209,6 +259,9 @@ def test_refuses_what_it_cannot_build() -> None:
         a: int
         b: dataclasses.InitVar[int]
 
-    for cls in (Mutable, NoSlots, NotInit, WithInitVar):
+    # a field named with the generated code's prefix (make_dataclass: a class body would mangle the name)
+    OwnName = dataclasses.make_dataclass("OwnName", [("__fast_init_x", int)], frozen=True, slots=True)
+
+    for cls in (Mutable, NoSlots, NotInit, WithInitVar, OwnName):
         with pytest.raises(TypeError, match="fast_init"):
             fast_init(cls)

@@ -112,7 +112,7 @@ def test_send_fields_writes_what_pymavlink_writes(
     msg: tuple[type, list[Any]], seq: int, sysid: int, n: int, defaults: bool
 ) -> None:
     cls, values = msg
-    n_defaults = len(vars(cls)["__init__"].__defaults__ or ())
+    n_defaults = len(getattr(common.MAVLink, f"{_name(cls)}_encode").__defaults__ or ())  # what encode fills in
     if defaults and n_defaults:  # the extensions left to the encode function's defaults
         values = values[: len(values) - n_defaults]
     ref, new = _mav(seq, sysid), _mav(seq, sysid)
@@ -127,6 +127,13 @@ def test_send_fields_writes_what_pymavlink_writes(
         ref.total_packets_sent,
         ref.total_bytes_sent,
     )
+
+
+def test_send_fields_fills_in_what_the_encode_function_does() -> None:
+    ref, new = _mav(7, 1), _mav(7, 1)
+    ref.send(ref.heartbeat_encode(18, 8, 0, 3, 4))  # mavlink_version=3: the encode function's, not the class's
+    FastSend(new).send_fields(new, "heartbeat", (18, 8, 0, 3, 4))
+    assert new.file.out == ref.file.out
 
 
 def test_send_fields_refuses_what_pymavlink_refuses() -> None:
@@ -175,6 +182,6 @@ def test_signed_link_uses_pymavlink() -> None:
     assert raw == ref.file.out[-1]
     assert len(raw) == 12 + 9 + 13  # signed: the 13-byte signature block
     ref.send(ref.heartbeat_encode(18, 8, 0, 3, 4))
-    raw = fast.send_fields(new, "heartbeat", (18, 8, 0, 3, 4))
+    raw = fast.send_fields(new, "heartbeat", (18, 8, 0, 3, 4))  # mavlink_version: the encode function's default
     assert raw == ref.file.out[-1]
     assert len(raw) == 12 + 9 + 13

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+
 from sim.record import COLUMNS, SimRecord
 
 
@@ -30,3 +33,17 @@ def test_a_caller_may_change_its_copy() -> None:
     first[0] = -1.0
     assert rec.column("x_m") == [r[COLUMNS.index("x_m")] for r in rec.rows]
     assert rec.column("x_m") is not rec.column("x_m")
+
+
+def test_a_copy_keeps_its_own_columns() -> None:
+    a = SimRecord(scenario="hover", seed=1)
+    a.rows = [_row(0.0), _row(1.0), _row(2.0)]
+    assert len(a.column("t_s")) == 3
+    b = copy.copy(a)
+    b.rows = [_row(5.0), _row(6.0), _row(7.0)]
+    t = COLUMNS.index("t_s")
+    assert b.column("t_s") == [50.0 + t, 60.0 + t, 70.0 + t]
+    assert a.column("t_s") == [t, 10.0 + t, 20.0 + t]
+    c = dataclasses.replace(a, rows=[_row(9.0)])
+    assert c.column("t_s") == [90.0 + t]
+    assert a.column("t_s") == [t, 10.0 + t, 20.0 + t]
