@@ -9,8 +9,8 @@ tests/unit/test_links_mav2_pack.py checks it byte for byte against pymavlink ove
 ``FastSend.send_fields(mav, name, fields)`` is ``mav.send(mav.<name>_encode(*fields))`` without the message
 object: the payload packed by a function generated from the type's own metadata (its wire order, array lengths
 and payload ``struct``, as the type's ``pack`` reads them) and framed as above; the daemon's frequent sends
-(ODOMETRY, NAMED_VALUE_FLOAT, COMMAND_LONG, TIMESYNC) go this way, ~3x cheaper than building and packing the
-message. The same test compares it with pymavlink for every message type of the dialect.
+(ODOMETRY, NAMED_VALUE_FLOAT, COMMAND_LONG, TIMESYNC) go this way, 2-3x cheaper than building and packing the
+message (docs/performance.md, round 6). The same test compares it with pymavlink for every message type of the dialect.
 """
 
 from __future__ import annotations
