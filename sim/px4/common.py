@@ -28,7 +28,7 @@ from sim.px4.imu import Imu, ImuSample
 from sim.px4.params import ParamEntry, ParamStore, decode_bytewise, encode_bytewise
 from spero_onboard.core.params import GRAVITY_M_S2
 from spero_onboard.links.mav2_fast import FastMav2
-from spero_onboard.links.mav2_pack import FastSend
+from spero_onboard.links.mav2_pack import FastSend, frame_v2
 from spero_onboard.px4.board import (
     PIXHAWK_6X_PRODUCT_ID,
     PIXHAWK_6X_VENDOR_ID,
@@ -111,8 +111,6 @@ MAV_COMP_ID_ONBOARD_COMPUTER = 191
 # its error handling and counting stay exactly as they were. The parsing and the framing are the daemon's
 # (spero_onboard/links); TxFrame, below, is the boards' own. Tests: tests/unit/test_px4_fast_codec.py.
 _MAVLINK_V2 = 0xFD
-_HEADER_V2 = struct.Struct("<BBBBBBBHB")
-_CRC16 = struct.Struct("<H")
 _MCRF4XX: Callable[[bytes, int], int] | None = getattr(mavlink, "mcrf4xx", None)
 _FAST_CODEC = _MCRF4XX is not None and not mavlink.MAVLINK_IGNORE_CRC
 
@@ -196,21 +194,15 @@ class TxFrame:
     returns on an unsigned MAVLink 2 link, byte for byte (tests/unit/test_px4_fast_codec.py). For the
     boards' most frequent telemetry; ``Px4Board._fast_tx`` says when it may be used."""
 
-    __slots__ = ("crc_extra", "id_high", "id_low", "pack")
+    __slots__ = ("crc_extra", "msg_id", "pack")
 
     def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:
         self.pack: Callable[..., bytes] = cls.unpacker.pack
         self.crc_extra = bytes((cls.crc_extra,))
-        self.id_low, self.id_high = cls.id & 0xFFFF, cls.id >> 16
+        self.msg_id: int = cls.id
 
     def frame(self, mav: mavlink.MAVLink, *wire_values: Any) -> bytes:
-        payload = self.pack(*wire_values)
-        body = payload.rstrip(b"\x00") or payload[:1]
-        head = _HEADER_V2.pack(
-            _MAVLINK_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, self.id_low, self.id_high
-        )
-        frame = head + body
-        return frame + _CRC16.pack(_crc(frame[1:] + self.crc_extra))
+        return frame_v2(mav, self.pack(*wire_values), self.msg_id, self.crc_extra)
 
 
 TX_ATTITUDE = TxFrame(mavlink.MAVLink_attitude_message)

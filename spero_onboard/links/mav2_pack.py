@@ -31,6 +31,16 @@ _mcrf4xx = crc16.mcrf4xx
 _HEADER = struct.Struct("<BBBBBBBHB")
 
 
+def frame_v2(mav: Any, payload: bytes, msg_id: int, crc_extra: bytes) -> bytes:
+    """An unsigned MAVLink 2 frame of ``payload`` from ``mav`` (its ``seq`` and ids; ``crc_extra``: the type's CRC
+    extra byte), trailing zeros cut, one byte kept, as pymavlink's ``_pack`` does: the framing of ``FastSend`` and
+    of the emulated boards' ``TxFrame``."""
+    body = payload.rstrip(b"\x00") or payload[:1]
+    head = _HEADER.pack(253, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16)
+    frame = head + body
+    return frame + _mcrf4xx(crc_extra, _mcrf4xx(frame[1:], 0xFFFF)).to_bytes(2, "little")
+
+
 class FastSend:
     """``send(mav, msg) -> bytes``: what ``mav.send(msg)`` does and writes, returning the frame."""
 
@@ -77,14 +87,9 @@ class FastSend:
             cls = getattr(self._module, f"MAVLink_{name}_message")
             encode = self._encoders[name] = _payload_encoder(cls, getattr(self._module.MAVLink, f"{name}_encode"))
         payload, msg_id, crc_extra = encode(*fields)
-        body = payload.rstrip(b"\x00") or payload[:1]
-        plen = len(body)
-        seq = mav.seq
-        frame = _HEADER.pack(253, plen, 0, 0, seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16)
-        frame += body
-        frame += _mcrf4xx(crc_extra, _mcrf4xx(frame[1:], 0xFFFF)).to_bytes(2, "little")
+        frame = frame_v2(mav, payload, msg_id, crc_extra)
         mav.file.write(frame)
-        mav.seq = (seq + 1) % 256
+        mav.seq = (mav.seq + 1) % 256
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(frame)
         return frame
@@ -92,16 +97,12 @@ class FastSend:
     def _pack(self, msg: Any, mav: Any, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
         if force_mavlink1 or not payload:
             return bytes(self._base_pack(msg, mav, crc_extra, payload, force_mavlink1))
-        body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 cuts trailing zeros, keeping one byte
-        plen = len(body)
         msg_id = msg._header.msgId
-        seq, sysid, compid = mav.seq, mav.srcSystem, mav.srcComponent
+        frame = frame_v2(mav, payload, msg_id, bytes((crc_extra,)))
+        body = frame[10:-2]  # what the header and the CRC frame: the payload without its trailing zeros
         msg._payload = body
-        msg._header = self._header_cls(msg_id, 0, 0, plen, seq, sysid, compid)
-        frame = _HEADER.pack(253, plen, 0, 0, seq, sysid, compid, msg_id & 0xFFFF, msg_id >> 16) + body
-        crc = _mcrf4xx(bytes((crc_extra,)), _mcrf4xx(frame[1:], 0xFFFF))
-        msg._crc = crc
-        frame += crc.to_bytes(2, "little")
+        msg._header = self._header_cls(msg_id, 0, 0, len(body), mav.seq, mav.srcSystem, mav.srcComponent)
+        msg._crc = int.from_bytes(frame[-2:], "little")
         msg._msgbuf = bytearray(frame)
         return frame
 
