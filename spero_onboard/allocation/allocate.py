@@ -17,7 +17,7 @@ from spero_onboard.allocation.config import ActuatorCal, ActuatorConfig
 from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.messages import ActuatorSetpoint
 from spero_onboard.core.params import VehicleParams
-from spero_onboard.core.states import CbConfig
+from spero_onboard.core.states import CbConfig, CbConfigs  # CbConfigs: the members, fast (core/states.py)
 
 NAN = math.nan
 
@@ -51,9 +51,9 @@ def _servo(value: float | None, cal: ActuatorCal) -> float:
 
 
 def tilt_pair(cfg: ActuatorConfig, config: CbConfig) -> tuple[float, float]:
-    if config == CbConfig.Z_NEG_OPPOSITE:
+    if config == CbConfigs.Z_NEG_OPPOSITE:
         return cfg.z_neg_opposite
-    if config == CbConfig.Z_POS_OPPOSITE:
+    if config == CbConfigs.Z_POS_OPPOSITE:
         return cfg.z_pos_opposite
     return cfg.forward
 
@@ -71,9 +71,9 @@ def thrust_to_throttle(thrust_n: float, cfg: ActuatorConfig, params: VehiclePara
 def yaw_to_thrusts(tau_u_n_m: float, config: CbConfig, params: VehicleParams) -> tuple[float, float]:
     """Counterbalance torque -> (left, right) thrust for a configuration: shared equally, never negative."""
     per = tau_u_n_m / (2.0 * params.cb_arm_m)
-    if config == CbConfig.Z_NEG_OPPOSITE:
+    if config == CbConfigs.Z_NEG_OPPOSITE:
         t = max(0.0, per)
-    elif config == CbConfig.Z_POS_OPPOSITE:
+    elif config == CbConfigs.Z_POS_OPPOSITE:
         t = max(0.0, -per)
     else:
         t = 0.0

@@ -55,7 +55,7 @@ from spero_onboard.app.state_file import PersistedState, StateFile
 from spero_onboard.app.telemetry import DRY_RUN_NAMES, hash_number, link_values, named_values, version_number
 from spero_onboard.config.schema import Config
 from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
-from spero_onboard.core.states import Command, FlightState, VtolMode
+from spero_onboard.core.states import Command, FlightState, FlightStates, VtolMode, VtolModes  # *s: the members, fast
 from spero_onboard.errors import ProtocolError
 from spero_onboard.frames.rotations import quat_conj, quat_mul, yaw_rad
 from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind, RcSwitches, arbitrate
@@ -110,6 +110,8 @@ _PREFLIGHT_TYPES = frozenset({"PARAM_VALUE", "PARAM_ERROR", "AUTOPILOT_VERSION"}
 INPUT_ERRORS: tuple[type[Exception], ...] = (ProtocolError, ValueError, TypeError, ArithmeticError, LookupError,
                                              AttributeError, struct.error)  # fmt: skip
 _T = TypeVar("_T")
+_GROUNDED = frozenset({FlightState.DISARMED, FlightState.ARMED})  # the heartbeat's MAV_STATE_STANDBY
+_IDLE = frozenset({FlightState.DISARMED, FlightState.KILL})  # never MAV_STATE_CRITICAL for a lost input
 
 
 def _rotation_about(q: tuple[float, float, float, float], axis: int) -> float:
@@ -297,7 +299,10 @@ class DaemonCore:
             if fields is None:
                 continue
             for s in (self.fc1, self.fc2):
-                self._contained("odometry", now_ns, s.send_fields, "odometry", fields, now_ns)
+                try:  # _contained("odometry", ...) written out
+                    s.send_fields("odometry", fields, now_ns)
+                except INPUT_ERRORS as exc:
+                    self._input_error("odometry", now_ns, exc)
             self.counters.odometry_sent += 1
 
     # --- the tick ---------------------------------------------------------------------------------
@@ -315,7 +320,10 @@ class DaemonCore:
             for msg in s.poll(now_ns):
                 self.recorder.record(s.name, now_ns, msg)
                 if s.telemetry.accepts(msg):  # another system or component: recorded, never acted on
-                    self._contained(s.name, now_ns, self._on_fc_message, s, msg, now_s)
+                    try:  # _contained(s.name, ...) written out: ~5 messages a tick
+                        self._on_fc_message(s, msg, now_s)
+                    except INPUT_ERRORS as exc:
+                        self._input_error(s.name, now_ns, exc)
         # 3. ground
         ground = self.ground
         # kills first, parsed off the tick (ground/link.py)
@@ -452,13 +460,17 @@ class DaemonCore:
         try:
             return fn(*args)
         except INPUT_ERRORS as exc:
-            n = self.input_errors[source] = self.input_errors.get(source, 0) + 1
-            self.counters.input_errors += 1
-            if now_ns >= self._input_error_said_ns.get(source, -(10**18)) + 1_000_000_000:
-                self._input_error_said_ns[source] = now_ns
-                text = f"{source}: bad input dropped ({type(exc).__name__}: {str(exc)[:80]}); {n} so far"
-                self._event(now_ns, Event("warning", text))
+            self._input_error(source, now_ns, exc)
             return None
+
+    def _input_error(self, source: str, now_ns: int, exc: Exception) -> None:
+        """One input of ``source`` dropped for ``exc`` (``_contained``, and the loops that write it out)."""
+        n = self.input_errors[source] = self.input_errors.get(source, 0) + 1
+        self.counters.input_errors += 1
+        if now_ns >= self._input_error_said_ns.get(source, -(10**18)) + 1_000_000_000:
+            self._input_error_said_ns[source] = now_ns
+            text = f"{source}: bad input dropped ({type(exc).__name__}: {str(exc)[:80]}); {n} so far"
+            self._event(now_ns, Event("warning", text))
 
     def rejected_inputs(self) -> dict[str, dict[str, int]]:
         """Inputs the edges refused, by source and cause, since the start (the health record's ``rejected``):
@@ -603,17 +615,16 @@ class DaemonCore:
         rotor = self.relay.body(cfg.mocap.rotor_body) if cfg.mocap.rotor_body else None
         wing = self.relay.body(cfg.mocap.wing_body) if cfg.mocap.wing_body else None
         fresh_ns = round(cfg.mocap.timeout_s * 1e9)
-
-        def fresh(p: Any) -> bool:
-            return p is not None and now_ns - p.capture_ns <= fresh_ns
-
+        vehicle_fresh = vehicle is not None and now_ns - vehicle.capture_ns <= fresh_ns
+        rotor_fresh = rotor is not None and now_ns - rotor.capture_ns <= fresh_ns
+        wing_fresh = wing is not None and now_ns - wing.capture_ns <= fresh_ns
         rotor_angle = None
-        if fresh(vehicle) and fresh(rotor):
+        if vehicle_fresh and rotor_fresh:
             assert vehicle is not None
             assert rotor is not None
             rotor_angle = rotor_angle_rad(vehicle.q_frd_to_ned_wxyz, rotor.q_frd_to_ned_wxyz)
         flip = None
-        if fresh(rotor) and fresh(wing):
+        if rotor_fresh and wing_fresh:
             assert rotor is not None
             assert wing is not None
             flip = wing_flip_deg(rotor.q_frd_to_ned_wxyz, wing.q_frd_to_ned_wxyz)
@@ -621,7 +632,7 @@ class DaemonCore:
         lp_fresh = lp is not None and (now_ns - lp.t_ns) <= HORIZONTAL_SPEED_MAX_AGE_S * 1e9
         yaw = height = hspeed = None
         pos = None
-        if fresh(vehicle):
+        if vehicle_fresh:
             assert vehicle is not None
             pos = vehicle.pos_ned_m
             yaw = yaw_rad(vehicle.q_frd_to_ned_wxyz)
@@ -677,8 +688,7 @@ class DaemonCore:
 
     # --- outputs ------------------------------------------------------------------------------
     def _send_outputs(self, now_ns: int, inputs: ModeInputs, out: ModeOutput) -> None:
-        values = out.actuators.as_params()
-        killing = out.force_disarm or out.state is FlightState.KILL
+        killing = out.force_disarm or out.state is FlightStates.KILL
         # at most at actuator_hz, and at once on a state change (the kill values go out on the tick KILL is
         # entered); sent when they changed, after FC1 rebooted, or unchanged every ACTUATOR_KEEPALIVE_S
         changed_state = out.state != self._actuator_state
@@ -686,6 +696,7 @@ class DaemonCore:
             self._actuator_state = out.state
             period = round(1e9 / self.cfg.control.actuator_hz)
             self._next_actuator_ns = max(self._next_actuator_ns + period, now_ns + period // 2)
+            values = out.actuators.as_params()
             if not all(math.isnan(v) for v in values):
                 key = (_SIX_DOUBLES.pack(*values), self.fc1.telemetry.reboots)
                 due = (
@@ -726,18 +737,18 @@ class DaemonCore:
             self._last_arm_ns[s.name] = now_ns
             self.counters.arm_requests += 1
         req = out.fc2_vtol_request
-        if req is None and out.state is FlightState.DISARMED:
-            req = VtolMode.MC  # on the ground FC2 must be MC (PX4 accepts FW there and switches at once)
+        if req is None and out.state is FlightStates.DISARMED:
+            req = VtolModes.MC  # on the ground FC2 must be MC (PX4 accepts FW there and switches at once)
         self._vtol_check(now_ns, req, inputs.vtol_state, out.state)
         if req is not None and not killing and self.fc2.link_up(now_ns) and not self.dry_run:
             current = inputs.vtol_state
-            done = current == req or (req is VtolMode.FW and current is VtolMode.TRANSITION_TO_FW)
-            done = done or (req is VtolMode.MC and current is VtolMode.TRANSITION_TO_MC)
-            if req is VtolMode.FW and not inputs.inside_geofence:
+            done = current == req or (req is VtolModes.FW and current is VtolModes.TRANSITION_TO_FW)
+            done = done or (req is VtolModes.MC and current is VtolModes.TRANSITION_TO_MC)
+            if req is VtolModes.FW and not inputs.inside_geofence:
                 done = True  # outside the fence: no transitions
             if (
                 not done
-                and req in (VtolMode.MC, VtolMode.FW)
+                and req in (VtolModes.MC, VtolModes.FW)
                 and not self.fc2.command_pending(MAV_CMD_DO_VTOL_TRANSITION)
                 and now_ns - self._last_vtol_ns >= VTOL_RETRY_S * 1e9
             ):
@@ -748,9 +759,9 @@ class DaemonCore:
     def _vtol_check(self, now_ns: int, required: VtolMode | None, reported: VtolMode, state: FlightState) -> None:
         """FC2's EXTENDED_SYS_STATE against what the state needs: a disagreement is an event (once, and its end);
         the command that corrects it goes out in the same tick (_send_outputs, right after)."""
-        settled = (VtolMode.MC, VtolMode.TRANSITION_TO_MC) if required is VtolMode.MC else (VtolMode.FW,)
-        transient = required is VtolMode.FW and reported is VtolMode.TRANSITION_TO_FW
-        wrong = required is not None and reported is not VtolMode.UNDEFINED and reported not in settled
+        settled = (VtolModes.MC, VtolModes.TRANSITION_TO_MC) if required is VtolModes.MC else (VtolModes.FW,)
+        transient = required is VtolModes.FW and reported is VtolModes.TRANSITION_TO_FW
+        wrong = required is not None and reported is not VtolModes.UNDEFINED and reported not in settled
         key = (reported, required) if wrong and not transient and required is not None else None
         if key == self._vtol_disagreement:
             return
@@ -770,7 +781,7 @@ class DaemonCore:
             self._jumps_seen = relay.vehicle_jumps
             self.lift_ff.shift_hold(relay.vehicle_jump_ned_m)
         fc2 = self.fc2
-        if self.dry_run or out.state is FlightState.KILL or not fc2.link_up(now_ns):
+        if self.dry_run or out.state is FlightStates.KILL or not fc2.link_up(now_ns):
             return
         lp = fc2.telemetry.local_position
         hb = fc2.telemetry.heartbeat
@@ -794,13 +805,13 @@ class DaemonCore:
         status = MAV_STATE_STANDBY
         if booting:
             status = MAV_STATE_BOOT
-        elif state is FlightState.KILL:
+        elif state is FlightStates.KILL:
             status = MAV_STATE_EMERGENCY
-        elif state not in (FlightState.DISARMED, FlightState.ARMED):
+        elif state not in _GROUNDED:
             status = MAV_STATE_ACTIVE
         inputs = self.last_inputs
         healthy = inputs is not None and inputs.mocap_healthy and inputs.fc1_link_up and inputs.fc2_link_up
-        if not booting and inputs is not None and state not in (FlightState.DISARMED, FlightState.KILL) and not healthy:
+        if not booting and inputs is not None and state not in _IDLE and not healthy:
             status = MAV_STATE_CRITICAL
         for s in (self.fc1, self.fc2):
             s.service(now_ns, int(state), status)

@@ -99,6 +99,7 @@ class Daemon:
     stop: StopControl = field(default_factory=StopControl)
     reconnects: int = 0
     _durations: deque[bool] = field(default_factory=lambda: deque(maxlen=OVERRUN_WINDOW))
+    _recent_overruns: int = 0  # sum(_durations), kept as ticks enter and leave the window (_note_duration)
     _overruns: int = 0
     _late: int = 0
     _ready_sent: bool = False
@@ -302,7 +303,7 @@ class Daemon:
             end = self.clock.monotonic_ns()
             overran = end - start > period_ns
             self._overruns += overran
-            self._durations.append(overran)
+            self._note_duration(overran)
             next_ns += period_ns
             self._tick_due_ns = next_ns
             await asyncio.sleep(max(0.0, (next_ns - self.clock.monotonic_ns()) / 1e9))
@@ -359,9 +360,19 @@ class Daemon:
         core = self.core
         return int(core.fc1.port.counters().get("tx", 0)), int(core.fc2.port.counters().get("tx", 0))
 
+    def _note_duration(self, overran: bool) -> None:
+        """One tick into the recent-overrun window (the oldest leaves it once full): the count kept, not summed
+        over the OVERRUN_WINDOW ticks at every tick."""
+        durations = self._durations
+        if len(durations) == durations.maxlen:
+            self._recent_overruns -= durations[0]
+        durations.append(overran)
+        self._recent_overruns += overran
+
     def _one_tick(self, now_ns: int) -> None:
         core = self.core
-        recent = sum(self._durations) / len(self._durations) if self._durations else 0.0
+        durations = self._durations
+        recent = self._recent_overruns / len(durations) if durations else 0.0
         core.loop = LoopHealth(core.counters.ticks, self._overruns, self._late, recent)
         if self._fatal is not None:
             raise self._fatal  # a bug in the mocap callback: already driven to the safe values there

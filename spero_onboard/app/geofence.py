@@ -25,11 +25,20 @@ class FenceStatus:
     reason: str
 
 
+_INSIDE = FenceStatus(True, False, False, 0.0, True, "")  # what the loop below finds for any pose inside the box
+
+
 def check_geofence(pos_ned_m: tuple[float, float, float] | None, cfg: GeofenceConfig) -> FenceStatus:
     if not cfg.enabled:
         return FenceStatus(True, False, False, 0.0, pos_ned_m is not None, "geofence disabled")
     if pos_ned_m is None:
         return FenceStatus(True, False, False, 0.0, False, "no pose")
+    # every tick, nearly always inside: three comparisons per axis instead of the loop's max() and tuples
+    # (tests/unit/test_core_fast_paths.py checks it against the loop: a NaN or a pose outside takes the loop)
+    mn, mx = cfg.min_ned_m, cfg.max_ned_m
+    x, y, z = pos_ned_m
+    if mn[0] <= x <= mx[0] and mn[1] <= y <= mx[1] and mn[2] <= z <= mx[2]:
+        return _INSIDE
     worst = 0.0
     worst_axis = ""
     for axis, v, lo, hi in zip("NED", pos_ned_m, cfg.min_ned_m, cfg.max_ned_m, strict=True):

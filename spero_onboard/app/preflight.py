@@ -21,13 +21,14 @@ from spero_onboard.core.messages import Event
 from spero_onboard.links.session import FcSession
 from spero_onboard.px4.board import BoardIdentity, identity_from, kind_of
 from spero_onboard.px4.params import ParamSpec
-from spero_onboard.px4.preflight import FetchState, ParamFetch, ParamReport, check_params
+from spero_onboard.px4.preflight import FetchStates, ParamFetch, ParamReport, check_params
 from spero_onboard.relay.messages import MocapHealth
 
 MSG_ID_AUTOPILOT_VERSION = 148
 IDENTITY_REQUEST_INTERVAL_NS = 1_000_000_000
 
 
+@fast_init  # built every tick (Daemon._one_tick)
 @dataclass(frozen=True, slots=True)
 class LoopHealth:
     ticks: int = 0
@@ -99,7 +100,7 @@ class Preflight:
             board.last_identity_request_ns = now_ns
         for name in board.fetch.due(now_s):
             session.request_param(name, now_ns)
-        if board.fetch.state is not FetchState.RUNNING and board.report is None:
+        if board.fetch.state is not FetchStates.RUNNING and board.report is None:
             f = board.fetch
             board.report = check_params(
                 board.specs, f.values, board.fc, board=kind_of(board.identity), unknown=f.unknown

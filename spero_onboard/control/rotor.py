@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
+from typing import Final
 
 from spero_onboard.control.config import ControlConfig
 from spero_onboard.core.frozen import fast_init
@@ -36,6 +37,20 @@ class RotorMode(Enum):
     MODULATE = "modulate"  # hold the reference (P only) minus a yaw torque: yaw by rotor-speed modulation
     DECEL_HOME = "decel_home"  # braked constant deceleration to 0, then home to the lock angle
     LOCK = "lock"  # stopped: hold the lock angle (PD) if the angle is measured; at or above the homing speed brake only
+
+
+class RotorModes:
+    """``RotorMode``'s members as plain class attributes: on CPython 3.11 ``RotorMode.HOLD`` goes through the
+    enum metaclass's ``__getattr__`` hook (~0.15 us; ``step`` compares the mode up to eight times a tick). The same
+    objects (tests/unit/test_core_fast_paths.py)."""
+
+    NEUTRAL: Final = RotorMode.NEUTRAL
+    RAMP_DOWN: Final = RotorMode.RAMP_DOWN
+    SPIN_UP: Final = RotorMode.SPIN_UP
+    HOLD: Final = RotorMode.HOLD
+    MODULATE: Final = RotorMode.MODULATE
+    DECEL_HOME: Final = RotorMode.DECEL_HOME
+    LOCK: Final = RotorMode.LOCK
 
 
 @fast_init
@@ -230,17 +245,17 @@ class RotorController:
         alpha = 0.0
         homing = False
         hover = cfg.hover_speed_rad_s
-        if mode != RotorMode.DECEL_HOME:
+        if mode != RotorModes.DECEL_HOME:
             self._clear_stop_plan()
         planned: tuple[float, float] | None = None
-        if mode == RotorMode.DECEL_HOME and omega is not None and angle_rad is not None and math.isfinite(angle_rad):
+        if mode == RotorModes.DECEL_HOME and omega is not None and angle_rad is not None and math.isfinite(angle_rad):
             planned = self._planned_stop(omega, angle_rad, dt_s)
         if planned is not None:
             tau, alpha = planned
-        elif mode == RotorMode.NEUTRAL:
+        elif mode == RotorModes.NEUTRAL:
             self.reset(omega)
             tau = 0.0
-        elif mode == RotorMode.RAMP_DOWN:
+        elif mode == RotorModes.RAMP_DOWN:
             alpha = self._ramp(0.0, cfg.rotor_decel_rad_s2, dt_s)
             if self.ref_rad_s == 0.0:  # at the end: P braking to rest (coasting on drag alone takes minutes)
                 self.integ_n_m = 0.0
@@ -248,13 +263,13 @@ class RotorController:
             else:
                 tau = self._pi(omega, p.i_rotor_z_kg_m2 * alpha + self._drag(self.ref_rad_s), dt_s)
             tau = self._no_spin_up(tau, omega)
-        elif mode in (RotorMode.SPIN_UP, RotorMode.HOLD):
-            if mode == RotorMode.SPIN_UP:
+        elif mode in (RotorModes.SPIN_UP, RotorModes.HOLD):
+            if mode == RotorModes.SPIN_UP:
                 alpha = self._ramp(hover, cfg.rotor_alpha_rad_s2, dt_s)
             else:
                 alpha = self._ramp(hover, cfg.rotor_alpha_rad_s2, dt_s)  # a hold from off-speed ramps back first
             tau = self._pi(omega, p.i_rotor_z_kg_m2 * alpha + self._drag(self.ref_rad_s), dt_s)
-        elif mode == RotorMode.MODULATE:
+        elif mode == RotorModes.MODULATE:
             ref = self.ref_rad_s  # hold the speed the profile left (hover in DECELERATION_PREPARATION)
             w = ref if omega is None else omega
             hold = self._drag(w) + cfg.rotor_kp_n_m_per_rad_s * (ref - w)
@@ -265,7 +280,7 @@ class RotorController:
                 tau = max(tau, self._drag(w))
             elif w > ref + band:
                 tau = min(tau, self._drag(w))
-        elif mode == RotorMode.DECEL_HOME:
+        elif mode == RotorModes.DECEL_HOME:
             # braked ramp down to the homing speed, then brake so the rotor stops AT the lock angle:
             # braking only (negative motor torque), which the +z opposite counterbalances can balance
             floor = cfg.homing_speed_rad_s if angle_rad is not None and math.isfinite(angle_rad) else 0.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from enum import Enum, IntEnum
+from typing import Final
 
 
 class FlightState(IntEnum):
@@ -52,3 +53,52 @@ class VtolMode(IntEnum):
     TRANSITION_TO_MC = 2
     MC = 3
     FW = 4
+
+
+# --- the members as plain class attributes, for the per-tick code ------------------------------------
+# On CPython 3.11 every member read off an enum class (``FlightState.VTOL``) goes through the enum metaclass's
+# ``__getattr__`` hook: ~0.15 us a lookup against ~0.02 us for a plain class attribute, and the flight-mode core,
+# the state machine and the daemon's outputs do ~50 a tick. These hold the very same member objects
+# (tests/unit/test_core_fast_paths.py checks every member of each enum is here, by identity).
+
+
+class FlightStates:
+    """``FlightState``'s members (``S.VTOL`` in modes/: the same object as ``FlightState.VTOL``)."""
+
+    DISARMED: Final = FlightState.DISARMED
+    ARMED: Final = FlightState.ARMED
+    ROTOR_SPIN_UP: Final = FlightState.ROTOR_SPIN_UP
+    VTOL: Final = FlightState.VTOL
+    DECELERATION_PREPARATION: Final = FlightState.DECELERATION_PREPARATION
+    ROTOR_DECELERATION: Final = FlightState.ROTOR_DECELERATION
+    FORWARD_FLIGHT_INITIATION: Final = FlightState.FORWARD_FLIGHT_INITIATION
+    FORWARD_FLIGHT: Final = FlightState.FORWARD_FLIGHT
+    VTOL_INITIATION: Final = FlightState.VTOL_INITIATION
+    ROTOR_ACCELERATION: Final = FlightState.ROTOR_ACCELERATION
+    KILL: Final = FlightState.KILL
+
+
+class Commands:
+    """``Command``'s members."""
+
+    NULL: Final = Command.NULL
+    VTOL: Final = Command.VTOL
+    FORWARD_FLIGHT: Final = Command.FORWARD_FLIGHT
+
+
+class CbConfigs:
+    """``CbConfig``'s members."""
+
+    Z_NEG_OPPOSITE: Final = CbConfig.Z_NEG_OPPOSITE
+    Z_POS_OPPOSITE: Final = CbConfig.Z_POS_OPPOSITE
+    FORWARD: Final = CbConfig.FORWARD
+
+
+class VtolModes:
+    """``VtolMode``'s members."""
+
+    UNDEFINED: Final = VtolMode.UNDEFINED
+    TRANSITION_TO_FW: Final = VtolMode.TRANSITION_TO_FW
+    TRANSITION_TO_MC: Final = VtolMode.TRANSITION_TO_MC
+    MC: Final = VtolMode.MC
+    FW: Final = VtolMode.FW

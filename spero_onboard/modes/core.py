@@ -27,13 +27,22 @@ from spero_onboard.control.yaw import YawCommand, YawController, cb_torque_limit
 from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.messages import ActuatorSetpoint, Event, ModeInputs, ModeOutput
 from spero_onboard.core.params import VehicleParams
-from spero_onboard.core.states import CbConfig, Command, FlightState, VtolMode
+from spero_onboard.core.states import (
+    CbConfig,
+    CbConfigs,
+    Command,
+    Commands,
+    FlightState,
+    FlightStates,
+    VtolMode,
+    VtolModes,
+)
 from spero_onboard.errors import ConfigError
 from spero_onboard.modes.config import ModesConfig
 from spero_onboard.modes.geometry import GeometryEstimate
 from spero_onboard.modes.machine import GeometryStatus, ModeMemory, transition
 
-S = FlightState
+S = FlightStates  # the members as plain class attributes (core/states.py: ~0.15 us less a lookup)
 
 ROTOR_STATES = frozenset(
     {S.ROTOR_SPIN_UP, S.VTOL, S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION}
@@ -123,6 +132,29 @@ class _Drive:
     armed: bool
 
 
+_MC, _FW = VtolMode.MC, VtolMode.FW
+_NEG, _POS, _FWD = CbConfig.Z_NEG_OPPOSITE, CbConfig.Z_POS_OPPOSITE, CbConfig.FORWARD
+#: what each state drives (SPEC section 4's second table), one frozen instance each: built once, not every tick
+_DRIVES: dict[FlightState, _Drive] = {
+    S.DISARMED: _Drive(RotorMode.NEUTRAL, None, None, True, None, None, False),
+    S.KILL: _Drive(RotorMode.NEUTRAL, None, None, True, None, None, False),
+    S.ARMED: _Drive(RotorMode.RAMP_DOWN, "cb", _NEG, False, "forward", _MC, True),
+    S.ROTOR_SPIN_UP: _Drive(RotorMode.SPIN_UP, "cb", _NEG, False, "forward", _MC, True),
+    S.VTOL: _Drive(RotorMode.HOLD, "cb", _NEG, False, "forward", _MC, True),
+    S.DECELERATION_PREPARATION: _Drive(RotorMode.MODULATE, "modulate", _POS, True, "forward", _MC, True),
+    S.ROTOR_DECELERATION: _Drive(RotorMode.DECEL_HOME, "cb", _POS, False, "forward", _MC, True),
+    S.FORWARD_FLIGHT_INITIATION: _Drive(RotorMode.LOCK, None, _FWD, True, "aft", _MC, True),
+    S.VTOL_INITIATION: _Drive(RotorMode.LOCK, None, _NEG, True, "forward", _MC, True),
+}
+# FORWARD_FLIGHT: FC2's mode by the speed (_fc2_forward); ROTOR_ACCELERATION: its three phases
+_DRIVE_FORWARD_MC = _Drive(RotorMode.LOCK, None, _FWD, False, "aft", _MC, True)
+_DRIVE_FORWARD_FW = _Drive(RotorMode.LOCK, None, _FWD, False, "aft", _FW, True)
+_DRIVE_ACCEL_SPIN = _Drive(RotorMode.SPIN_UP, "cb", _NEG, False, "forward", _MC, True)
+_DRIVE_ACCEL_MODULATE = _Drive(RotorMode.MODULATE, "modulate", _NEG, True, "forward", _MC, True)
+_DRIVE_ACCEL_LOCKED = _Drive(RotorMode.LOCK, None, _NEG, True, "forward", _MC, True)
+_OFF = frozenset({FlightState.KILL, FlightState.DISARMED})  # the kill setpoint, no control
+
+
 class FlightModeCore:
     def __init__(  # noqa: PLR0917 - the agreed signature (modes, control, actuators, params, initial, now_s)
         self,
@@ -146,6 +178,11 @@ class FlightModeCore:
         # the servo positions the geometry status looks for, per configuration (fixed by the actuator config)
         self._tilt_targets = tuple((c, tilt_pair(actuators, c)) for c in CbConfig)
         self._rail_targets = tuple((where, cop_value(actuators, where)) for where in ("forward", "aft"))
+        # the last geometry status: the same instance while the geometry stays (step keeps its ModeMemory then)
+        self._status = GeometryStatus()
+        self._kill_setpoint = kill_setpoint(actuators)  # fixed by the actuator config
+        # the counterbalances' one-sided yaw torque range per configuration (fixed by the vehicle)
+        self._cb_limits = {c: cb_torque_limits(c.value, params) for c in CbConfig}
         self.params = params
         self.gains = resolve_yaw_gains(control)
         # refuses (StabilityError naming the inequality or root) gains that fail either check
@@ -221,15 +258,17 @@ class FlightModeCore:
         mem = tr.memory
         drive = self._drive(mem, inputs)
         tel: dict[str, float] = {}
-        if mem.state in (S.KILL, S.DISARMED):
-            act = kill_setpoint(self.actuators)
+        if mem.state in _OFF:
+            act = self._kill_setpoint
             self.rotor.reset(inputs.rotor_speed_rad_s)
             self._yaw_active = False
-            tel.update(rotor_speed_target_rad_s=0.0, rotor_torque_cmd_n_m=0.0, yaw_torque_cmd_n_m=0.0)
+            tel["rotor_speed_target_rad_s"] = 0.0
+            tel["rotor_torque_cmd_n_m"] = 0.0
+            tel["yaw_torque_cmd_n_m"] = 0.0
         else:
             act = self._control(drive, inputs, dt, tel)
         # the servo model follows what is sent
-        self._geo = self._geo.step(
+        geo = self._geo = self._geo.step(
             act.cb_tilt_left,
             act.cb_tilt_right,
             act.cop_rail,
@@ -238,16 +277,18 @@ class FlightModeCore:
             rail_slew_per_s=self.modes.rail_slew_per_s,
         )
         status = self._geometry_status(now_s)
-        self._mem = ModeMemory(  # dataclasses.replace(mem, geometry=status), at half its cost (machine.transition)
-            mem.state, mem.entered_s, mem.timers, mem.progress_ref, mem.notices, mem.timed_out, status, mem.retry_block
-        )
-        tel.update(
-            state=float(mem.state),
-            state_time_s=now_s - mem.entered_s,
-            tilt_model_left=self._geo.tilt_left,
-            tilt_model_right=self._geo.tilt_right,
-            rail_model=self._geo.rail,
-        )
+        if status is not mem.geometry:  # else mem as it is (_geometry_status: the same instance while unchanged)
+            # dataclasses.replace(mem, geometry=status), at half its cost (machine.transition)
+            mem = ModeMemory(
+                mem.state, mem.entered_s, mem.timers, mem.progress_ref, mem.notices, mem.timed_out, status,
+                mem.retry_block,
+            )  # fmt: skip
+        self._mem = mem
+        tel["state"] = float(mem.state)
+        tel["state_time_s"] = now_s - mem.entered_s
+        tel["tilt_model_left"] = geo.tilt_left
+        tel["tilt_model_right"] = geo.tilt_right
+        tel["rail_model"] = geo.rail
         killing = mem.state == S.KILL
         return ModeOutput(
             state=mem.state,
@@ -278,34 +319,20 @@ class FlightModeCore:
 
     def _drive(self, mem: ModeMemory, i: ModeInputs) -> _Drive:
         st = mem.state
-        mc = VtolMode.MC
-        if st in (S.DISARMED, S.KILL):
-            return _Drive(RotorMode.NEUTRAL, None, None, True, None, None, False)
-        if st == S.ARMED:
-            return _Drive(RotorMode.RAMP_DOWN, "cb", CbConfig.Z_NEG_OPPOSITE, False, "forward", mc, True)
-        if st == S.ROTOR_SPIN_UP:
-            return _Drive(RotorMode.SPIN_UP, "cb", CbConfig.Z_NEG_OPPOSITE, False, "forward", mc, True)
-        if st == S.VTOL:
-            return _Drive(RotorMode.HOLD, "cb", CbConfig.Z_NEG_OPPOSITE, False, "forward", mc, True)
-        if st == S.DECELERATION_PREPARATION:
-            return _Drive(RotorMode.MODULATE, "modulate", CbConfig.Z_POS_OPPOSITE, True, "forward", mc, True)
-        if st == S.ROTOR_DECELERATION:
-            return _Drive(RotorMode.DECEL_HOME, "cb", CbConfig.Z_POS_OPPOSITE, False, "forward", mc, True)
-        if st == S.FORWARD_FLIGHT_INITIATION:
-            return _Drive(RotorMode.LOCK, None, CbConfig.FORWARD, True, "aft", mc, True)
+        fixed = _DRIVES.get(st)
+        if fixed is not None:
+            return fixed
         if st == S.FORWARD_FLIGHT:
-            return _Drive(RotorMode.LOCK, None, CbConfig.FORWARD, False, "aft", self._fc2_forward(i), True)
-        if st == S.VTOL_INITIATION:
-            return _Drive(RotorMode.LOCK, None, CbConfig.Z_NEG_OPPOSITE, True, "forward", mc, True)
+            return _DRIVE_FORWARD_FW if self._fc2_forward(i) == VtolModes.FW else _DRIVE_FORWARD_MC
         # ROTOR_ACCELERATION: first the counterbalances back to -z opposite, then spin up
-        if not self._accel_spinning and mem.geometry.tilt == CbConfig.Z_NEG_OPPOSITE:
+        if not self._accel_spinning and mem.geometry.tilt == CbConfigs.Z_NEG_OPPOSITE:
             self._accel_spinning = True
             self.rotor.reset(i.rotor_speed_rad_s)
         if self._accel_spinning:
-            return _Drive(RotorMode.SPIN_UP, "cb", CbConfig.Z_NEG_OPPOSITE, False, "forward", mc, True)
+            return _DRIVE_ACCEL_SPIN
         if self._accel_modulating:
-            return _Drive(RotorMode.MODULATE, "modulate", CbConfig.Z_NEG_OPPOSITE, True, "forward", mc, True)
-        return _Drive(RotorMode.LOCK, None, CbConfig.Z_NEG_OPPOSITE, True, "forward", mc, True)
+            return _DRIVE_ACCEL_MODULATE
+        return _DRIVE_ACCEL_LOCKED
 
     def _fc2_forward(self, i: ModeInputs) -> VtolMode:
         """FW requested from ``fw_request_speed_m_s`` (the paper's hybrid limit), MC below it - hysteresis; MC on
@@ -319,17 +346,17 @@ class FlightModeCore:
         at MPC_VEL_MANUAL."""
         v = i.horizontal_speed_m_s
         m = self.modes
-        if i.command != Command.FORWARD_FLIGHT or v is None or not math.isfinite(v):
+        if i.command != Commands.FORWARD_FLIGHT or v is None or not math.isfinite(v):
             self._fw = False
-        elif i.vtol_state == VtolMode.FW and v < m.fw_trim_speed_m_s - m.fw_trim_hysteresis_m_s:
+        elif i.vtol_state == VtolModes.FW and v < m.fw_trim_speed_m_s - m.fw_trim_hysteresis_m_s:
             self._fw = False  # FC2 flies on the wing alone but it no longer carries the weight: the quads back
-        elif i.vtol_state == VtolMode.TRANSITION_TO_MC and not self._fw:
+        elif i.vtol_state == VtolModes.TRANSITION_TO_MC and not self._fw:
             pass  # that return to the quads runs to its end before FW is asked for again
         elif v >= m.fw_request_speed_m_s:
             self._fw = True
         elif v < m.fw_request_speed_m_s - m.fw_trim_hysteresis_m_s:
             self._fw = False
-        return VtolMode.FW if self._fw else VtolMode.MC
+        return VtolModes.FW if self._fw else VtolModes.MC
 
     def _control(self, d: _Drive, i: ModeInputs, dt: float, tel: dict[str, float]) -> ActuatorSetpoint:
         p = self.params
@@ -362,7 +389,7 @@ class FlightModeCore:
             thrusts = (0.0, 0.0)
             if d.yaw == "cb" and d.cb is not None:
                 w = i.rotor_speed_rad_s if i.rotor_speed_rad_s is not None else rcmd.speed_ref_rad_s
-                lo, hi = cb_torque_limits(d.cb.value, p)
+                lo, hi = self._cb_limits[d.cb]
                 ycmd = self.yaw.step(
                     i.yaw_rad,
                     i.yaw_rate_rad_s,
@@ -374,8 +401,8 @@ class FlightModeCore:
                     integrate=airborne,
                 )
                 thrusts = yaw_to_thrusts(ycmd.torque_n_m, d.cb, p)
-            elif d.cb == CbConfig.FORWARD and not d.cbs_stopped:
-                slowing = i.command != Command.FORWARD_FLIGHT
+            elif d.cb == CbConfigs.FORWARD and not d.cbs_stopped:
+                slowing = i.command != Commands.FORWARD_FLIGHT
                 total = (
                     0.0
                     if slowing
@@ -391,22 +418,18 @@ class FlightModeCore:
             tilt=d.cb,
             cop=d.cop,
         )
-        tel.update(
-            rotor_speed_target_rad_s=rcmd.speed_ref_rad_s,
-            rotor_alpha_target_rad_s2=rcmd.alpha_ref_rad_s2,
-            rotor_torque_cmd_n_m=rcmd.torque_n_m,
-            rotor_homing=1.0 if rcmd.homing else 0.0,
-            cb_thrust_left_n=thrusts[0],
-            cb_thrust_right_n=thrusts[1],
-        )
+        tel["rotor_speed_target_rad_s"] = rcmd.speed_ref_rad_s
+        tel["rotor_alpha_target_rad_s2"] = rcmd.alpha_ref_rad_s2
+        tel["rotor_torque_cmd_n_m"] = rcmd.torque_n_m
+        tel["rotor_homing"] = 1.0 if rcmd.homing else 0.0
+        tel["cb_thrust_left_n"] = thrusts[0]
+        tel["cb_thrust_right_n"] = thrusts[1]
         if ycmd is not None:
-            tel.update(
-                yaw_error_rad=ycmd.error_rad,
-                yaw_target_rad=ycmd.target_rad,
-                yaw_rate_sp_rad_s=ycmd.rate_sp_rad_s,
-                yaw_torque_cmd_n_m=ycmd.torque_n_m,
-                yaw_feedforward_n_m=ycmd.feedforward_n_m,
-            )
+            tel["yaw_error_rad"] = ycmd.error_rad
+            tel["yaw_target_rad"] = ycmd.target_rad
+            tel["yaw_rate_sp_rad_s"] = ycmd.rate_sp_rad_s
+            tel["yaw_torque_cmd_n_m"] = ycmd.torque_n_m
+            tel["yaw_feedforward_n_m"] = ycmd.feedforward_n_m
         return allocate(demand, self.actuators, p)
 
     def _geometry_status(self, now_s: float) -> GeometryStatus:
@@ -428,4 +451,8 @@ class FlightModeCore:
                     rail = where
             else:
                 self._rail_since.pop(where, None)
-        return GeometryStatus(tilt=tilt, rail=rail)
+        last = self._status
+        if last.tilt is tilt and last.rail == rail:
+            return last
+        self._status = GeometryStatus(tilt=tilt, rail=rail)
+        return self._status

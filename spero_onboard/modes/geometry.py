@@ -44,11 +44,12 @@ class GeometryEstimate:
         tilt_slew_per_s: float,
         rail_slew_per_s: float,
     ) -> GeometryEstimate:
-        return GeometryEstimate(
-            tilt_left=_step_one(self.tilt_left, cmd_tilt_left, tilt_slew_per_s, dt_s),
-            tilt_right=_step_one(self.tilt_right, cmd_tilt_right, tilt_slew_per_s, dt_s),
-            rail=_step_one(self.rail, cmd_rail, rail_slew_per_s, dt_s),
-        )
+        left = _step_one(self.tilt_left, cmd_tilt_left, tilt_slew_per_s, dt_s)
+        right = _step_one(self.tilt_right, cmd_tilt_right, tilt_slew_per_s, dt_s)
+        rail = _step_one(self.rail, cmd_rail, rail_slew_per_s, dt_s)
+        if left is self.tilt_left and right is self.tilt_right and rail is self.rail:
+            return self  # the very same floats (held, or at the commanded values again): nothing moved
+        return GeometryEstimate(tilt_left=left, tilt_right=right, rail=rail)
 
     def tilt_at(self, pair: tuple[float, float], tol: float) -> bool:
         """Both tilt servos (model) within ``tol`` of the calibrated pair."""

@@ -16,10 +16,10 @@ from dataclasses import dataclass, field
 
 from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.messages import Event, ModeInputs
-from spero_onboard.core.states import CbConfig, Command, FlightState
+from spero_onboard.core.states import CbConfig, CbConfigs, Command, Commands, FlightState, FlightStates
 from spero_onboard.modes.config import ModesConfig, StateTiming
 
-S = FlightState
+S = FlightStates  # the members as plain class attributes (core/states.py: ~0.15 us less a lookup)
 
 ALLOWED_SUCCESSORS: dict[FlightState, frozenset[FlightState]] = {
     S.DISARMED: frozenset({S.ARMED, S.KILL}),
@@ -46,6 +46,22 @@ TRANSITIONAL: frozenset[FlightState] = frozenset(
         S.ROTOR_ACCELERATION,
     }
 )
+
+#: the states that fly: disarm only through kill there
+FLYING: frozenset[FlightState] = frozenset(
+    {
+        S.ROTOR_SPIN_UP,
+        S.VTOL,
+        S.DECELERATION_PREPARATION,
+        S.ROTOR_DECELERATION,
+        S.FORWARD_FLIGHT_INITIATION,
+        S.FORWARD_FLIGHT,
+        S.VTOL_INITIATION,
+        S.ROTOR_ACCELERATION,
+    }
+)
+#: each transitional state's name (``ModesConfig.timing``'s key), read once: ``.name`` is a Python-level property
+_TIMING_NAMES: dict[FlightState, str] = {st: st.name for st in TRANSITIONAL}
 
 FLIP_TO_SAME = "flip wing to SAME"
 FLIP_TO_OPPOSITE = "flip wing to OPPOSITE"
@@ -187,7 +203,8 @@ def transition(
 ) -> Transition:
     """One tick of the state machine. ``hover_rad_s`` is the controller's hover speed."""
     ctx = _Ctx(mem, now_s, cfg, inputs.command)
-    nxt, reason, severity = _decide(mem, inputs, ctx, hover_rad_s)
+    timing = _timing(mem.state, cfg)  # once a tick, for _decide, _progress and the timeout
+    nxt, reason, severity = _decide(mem, inputs, ctx, hover_rad_s, timing)
     events: list[Event] = []
     if nxt is not None and nxt != mem.state:
         events.append(Event(severity, f"{mem.state.name} -> {nxt.name}: {reason}"))
@@ -209,7 +226,7 @@ def transition(
     for sev, text in ctx.notices:
         if text not in mem.notices:
             events.append(Event(sev, f"{mem.state.name}: {text}"))
-    progress_ref = _progress(mem, inputs, now_s, cfg, hover_rad_s)
+    progress_ref = _progress(mem, inputs, now_s, timing, hover_rad_s)
     # every field written out (``dataclasses.replace`` costs twice as much, every tick): a new ModeMemory field
     # must be added here and in FlightModeCore.step (tests/unit/test_perf_paths.py names them)
     new_mem = ModeMemory(
@@ -218,7 +235,7 @@ def transition(
         timers=tuple(sorted(ctx.new.items())),
         progress_ref=progress_ref,
         notices=active,
-        timed_out=mem.timed_out or _is_timed_out(mem, now_s, cfg),
+        timed_out=mem.timed_out or (timing is not None and now_s - mem.entered_s > timing.timeout_s),
         geometry=mem.geometry,
         retry_block=ctx.block,
     )
@@ -226,18 +243,14 @@ def transition(
 
 
 def _timing(state: FlightState, cfg: ModesConfig) -> StateTiming | None:
-    return cfg.timing(state.name) if state in TRANSITIONAL else None
-
-
-def _is_timed_out(mem: ModeMemory, now_s: float, cfg: ModesConfig) -> bool:
-    t = _timing(mem.state, cfg)
-    return t is not None and now_s - mem.entered_s > t.timeout_s
+    name = _TIMING_NAMES.get(state)
+    return cfg.timing(name) if name is not None else None
 
 
 def _progress_error(mem: ModeMemory, i: ModeInputs, hover_rad_s: float) -> float | None:
     """The driven quantity's distance to its target, for the progress check (rotor states only)."""
     if mem.state in (S.ROTOR_SPIN_UP, S.ROTOR_ACCELERATION):
-        if mem.state == S.ROTOR_ACCELERATION and mem.geometry.tilt != CbConfig.Z_NEG_OPPOSITE:
+        if mem.state == S.ROTOR_ACCELERATION and mem.geometry.tilt != CbConfigs.Z_NEG_OPPOSITE:
             return None  # still tilting the counterbalances back first
         return hover_error(i, hover_rad_s)
     if mem.state == S.ROTOR_DECELERATION:
@@ -247,9 +260,8 @@ def _progress_error(mem: ModeMemory, i: ModeInputs, hover_rad_s: float) -> float
 
 
 def _progress(
-    mem: ModeMemory, i: ModeInputs, now_s: float, cfg: ModesConfig, hover_rad_s: float
+    mem: ModeMemory, i: ModeInputs, now_s: float, t: StateTiming | None, hover_rad_s: float
 ) -> tuple[float, float] | None:
-    t = _timing(mem.state, cfg)
     if t is None or t.progress_window_s <= 0.0:
         return None
     err = _progress_error(mem, i, hover_rad_s)
@@ -260,9 +272,8 @@ def _progress(
     return mem.progress_ref
 
 
-def _stalled(mem: ModeMemory, i: ModeInputs, now_s: float, cfg: ModesConfig, hover_rad_s: float) -> bool:
+def _stalled(mem: ModeMemory, i: ModeInputs, now_s: float, t: StateTiming | None, hover_rad_s: float) -> bool:
     """Progress check: over a full window the error shrank by less than progress_min (and is not small)."""
-    t = _timing(mem.state, cfg)
     if t is None or t.progress_window_s <= 0.0 or mem.progress_ref is None:
         return False
     t0, e0 = mem.progress_ref
@@ -274,17 +285,18 @@ def _stalled(mem: ModeMemory, i: ModeInputs, now_s: float, cfg: ModesConfig, hov
     return (e0 - err) < t.progress_min and err > t.progress_min
 
 
-def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tuple[FlightState | None, str, str]:
-    """(next state or None to stay, reason, severity of the state-change event)."""
+def _decide(
+    mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float, timing: StateTiming | None
+) -> tuple[FlightState | None, str, str]:
+    """(next state or None to stay, reason, severity of the state-change event); ``timing``: the state's."""
     cfg = ctx.cfg
     st = mem.state
     now_s = ctx.now_s
     cmd = i.command
     t_in = now_s - mem.entered_s
-    timing = _timing(st, cfg)
     min_done = timing is None or t_in >= timing.min_s - 1e-9
     timed_out = timing is not None and t_in > timing.timeout_s
-    stalled = _stalled(mem, i, now_s, cfg, hover_rad_s)
+    stalled = _stalled(mem, i, now_s, timing, hover_rad_s)
     lost = health_problems(i)
 
     # any | kill | KILL, the same tick
@@ -294,17 +306,7 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         return S.KILL, "kill", "critical"
 
     # disarm in the air only through kill
-    flying_states = (
-        S.ROTOR_SPIN_UP,
-        S.VTOL,
-        S.DECELERATION_PREPARATION,
-        S.ROTOR_DECELERATION,
-        S.FORWARD_FLIGHT_INITIATION,
-        S.FORWARD_FLIGHT,
-        S.VTOL_INITIATION,
-        S.ROTOR_ACCELERATION,
-    )
-    if st in flying_states and not i.arm:
+    if st in FLYING and not i.arm:
         if i.landed and st in (S.ROTOR_SPIN_UP, S.VTOL, S.VTOL_INITIATION, S.ROTOR_ACCELERATION):
             return S.ARMED, "arm switch off, landed: ramping the rotor down before disarming", "notice"
         ctx.notice(DISARM_IN_AIR, "critical")
@@ -312,7 +314,7 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
     if st == S.DISARMED:
         if not i.arm:
             return None, "", ""
-        if cmd != Command.NULL:
+        if cmd != Commands.NULL:
             ctx.notice("arming refused: mode switch to NULL first")
             return None, "", ""
         if not i.preflight_ok:
@@ -329,10 +331,10 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
                 return S.DISARMED, "arm off, rotor stopped", "info"
             ctx.notice("disarm waits for the rotor to stop", "info")
             return None, "", ""
-        if cmd == Command.FORWARD_FLIGHT:
+        if cmd == Commands.FORWARD_FLIGHT:
             ctx.notice("refused: VTOL first")
             return None, "", ""
-        if cmd == Command.VTOL:
+        if cmd == Commands.VTOL:
             if not i.landed:
                 ctx.notice("spin-up refused: not landed")
                 return None, "", ""
@@ -340,7 +342,7 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
                 ctx.notice(f"spin-up refused: preflight: {i.preflight_reason}")
                 return None, "", ""
             # ROTOR_SPIN_UP aborts on any loss: entering it lost would abort on the next tick, forever
-            why = ctx.blocked(Command.VTOL) or ", ".join(lost)
+            why = ctx.blocked(Commands.VTOL) or ", ".join(lost)
             if why:
                 ctx.notice("spin-up refused: " + why)
                 return None, "", ""
@@ -348,13 +350,13 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         return None, "", ""
 
     if st == S.ROTOR_SPIN_UP:
-        if cmd == Command.NULL:
+        if cmd == Commands.NULL:
             return S.ARMED, "command NULL during spin-up: ramping down", "notice"
         why = _abort_reason(lost, timed_out, stalled, timing)
         if why:
             ctx.abort(cmd, "spin-up " + why)
             return S.ARMED, "spin-up aborted: " + why, "warning"
-        if cmd == Command.FORWARD_FLIGHT:
+        if cmd == Commands.FORWARD_FLIGHT:
             ctx.notice("refused: finish spin-up")
         err = hover_error(i, hover_rad_s)
         at_hover = err is not None and err <= cfg.hover_speed_tol_rad_s
@@ -365,13 +367,13 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
     if st == S.VTOL:
         if lost:
             ctx.notice("WARNING " + ", ".join(lost) + ": no transitions until healthy")
-        if cmd == Command.NULL:
+        if cmd == Commands.NULL:
             if i.landed:
                 return S.ARMED, "command NULL, landed: rotor ramps down", "info"
             ctx.notice("refused: land first")
             return None, "", ""
-        if cmd == Command.FORWARD_FLIGHT:
-            why = ctx.blocked(Command.FORWARD_FLIGHT) or _forward_preconditions(i, ctx, hover_rad_s)
+        if cmd == Commands.FORWARD_FLIGHT:
+            why = ctx.blocked(Commands.FORWARD_FLIGHT) or _forward_preconditions(i, ctx, hover_rad_s)
             if why:
                 ctx.notice("forward transition refused: " + why)
                 return None, "", ""
@@ -380,7 +382,7 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
 
     if st in (S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION):
         label = "deceleration preparation" if st == S.DECELERATION_PREPARATION else "rotor deceleration"
-        if cmd != Command.FORWARD_FLIGHT:
+        if cmd != Commands.FORWARD_FLIGHT:
             return S.ROTOR_ACCELERATION, f"{label} aborted: command {cmd.name}", "warning"
         why = _abort_reason(lost, timed_out, stalled, timing)
         if not why and ctx.held("yaw_runaway", _yaw_runaway(i, cfg), cfg.yaw_runaway_settle_s):
@@ -390,7 +392,7 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
             ctx.abort(cmd, f"{label} {why}")
             return S.ROTOR_ACCELERATION, f"{label} aborted: {why}", "warning"
         if st == S.DECELERATION_PREPARATION:
-            ok = _cbs_stopped(i, cfg) and mem.geometry.tilt == CbConfig.Z_POS_OPPOSITE
+            ok = _cbs_stopped(i, cfg) and mem.geometry.tilt == CbConfigs.Z_POS_OPPOSITE
             if ctx.held("cb_ready", ok) and min_done:
                 return S.ROTOR_DECELERATION, "counterbalances stopped and tilted to +z opposite", "info"
         else:
@@ -400,21 +402,21 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         return None, "", ""
 
     if st == S.FORWARD_FLIGHT_INITIATION:
-        if cmd != Command.FORWARD_FLIGHT:
+        if cmd != Commands.FORWARD_FLIGHT:
             return S.VTOL_INITIATION, f"forward flight initiation aborted: command {cmd.name}", "warning"
         why = _abort_reason(lost, timed_out, False, timing)
         if why:
             ctx.abort(cmd, "forward flight initiation " + why)
             return S.VTOL_INITIATION, "forward flight initiation aborted: " + why, "warning"
         wing = ctx.held("wing_same", _near(i.wing_flip_deg, cfg.flip_same_deg, cfg.flip_tol_deg))
-        geo = mem.geometry.tilt == CbConfig.FORWARD and mem.geometry.rail == "aft"
+        geo = mem.geometry.tilt == CbConfigs.FORWARD and mem.geometry.rail == "aft"
         if wing and geo and min_done:
             return S.FORWARD_FLIGHT, "wing same and latched, counterbalances forward, CoP aft", "info"
         return None, "", ""
 
     if st == S.FORWARD_FLIGHT:
         problems = health_problems(i)
-        wants_vtol = cmd != Command.FORWARD_FLIGHT
+        wants_vtol = cmd != Commands.FORWARD_FLIGHT
         if problems:
             ctx.notice("WARNING " + ", ".join(problems) + ": back transition as for a VTOL command")
             wants_vtol = True
@@ -426,7 +428,7 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         slow = v is not None and math.isfinite(v) and v < cfg.back_transition_speed_m_s
         if ctx.held("slow", slow):
             why = "command " + cmd.name if not problems else ", ".join(problems)
-            if problems and cmd == Command.FORWARD_FLIGHT:
+            if problems and cmd == Commands.FORWARD_FLIGHT:
                 ctx.abort(cmd, "forward flight " + why)
             return (
                 S.VTOL_INITIATION,
@@ -440,13 +442,13 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         return None, "", ""
 
     if st in (S.VTOL_INITIATION, S.ROTOR_ACCELERATION):
-        if cmd == Command.NULL and i.landed:
+        if cmd == Commands.NULL and i.landed:
             return S.ARMED, "command NULL, landed", "info"
-        if cmd == Command.FORWARD_FLIGHT:
+        if cmd == Commands.FORWARD_FLIGHT:
             if st == S.VTOL_INITIATION:
                 # towards forward flight again: the forward preconditions (FORWARD_FLIGHT_INITIATION aborts
                 # on any loss, so entering it without them would flip back and forth every tick)
-                why = ctx.blocked(Command.FORWARD_FLIGHT) or _forward_preconditions(i, ctx, None)
+                why = ctx.blocked(Commands.FORWARD_FLIGHT) or _forward_preconditions(i, ctx, None)
                 if not why:
                     return (
                         S.FORWARD_FLIGHT_INITIATION,
@@ -465,7 +467,7 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
             ctx.notice("WARNING no progress: staying on the quads, land")
         if st == S.VTOL_INITIATION:
             wing = ctx.held("wing_opposite", _near(i.wing_flip_deg, cfg.flip_opposite_deg, cfg.flip_tol_deg))
-            geo = mem.geometry.tilt == CbConfig.Z_NEG_OPPOSITE and mem.geometry.rail == "forward"
+            geo = mem.geometry.tilt == CbConfigs.Z_NEG_OPPOSITE and mem.geometry.rail == "forward"
             if wing and geo and _cbs_stopped(i, cfg) and min_done:
                 return (
                     S.ROTOR_ACCELERATION,
@@ -475,13 +477,13 @@ def _decide(mem: ModeMemory, i: ModeInputs, ctx: _Ctx, hover_rad_s: float) -> tu
         else:
             err = hover_error(i, hover_rad_s)
             at_hover = err is not None and err <= cfg.hover_speed_tol_rad_s
-            geo = mem.geometry.tilt == CbConfig.Z_NEG_OPPOSITE
+            geo = mem.geometry.tilt == CbConfigs.Z_NEG_OPPOSITE
             if ctx.held("at_hover", at_hover and geo) and min_done:
                 return S.VTOL, "rotor at hover speed", "info"
         return None, "", ""
 
     # KILL
-    if not i.kill and not i.arm and cmd == Command.NULL:
+    if not i.kill and not i.arm and cmd == Commands.NULL:
         return S.DISARMED, "kill released, arm off, command NULL", "notice"
     ctx.notice("to leave KILL: release kill, arm switch off, command NULL", "notice")
     return None, "", ""

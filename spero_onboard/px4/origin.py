@@ -90,7 +90,8 @@ class OriginManager:
     # ---- inputs -------------------------------------------------------------------------------
     def on_relayed_pose(self, pos_ned_m: Vec3, now_s: float) -> None:
         """A pose the relay sent to this FC (same NED frame as its LOCAL_POSITION_NED)."""
-        if all(math.isfinite(v) for v in pos_ned_m):
+        isfinite = math.isfinite  # every tick, for each FC: written out, not all() over a generator
+        if isfinite(pos_ned_m[0]) and isfinite(pos_ned_m[1]) and isfinite(pos_ned_m[2]):
             self._relayed = (pos_ned_m, now_s)
 
     def on_local_position(self, pos_ned_m: Vec3, now_s: float) -> None:

@@ -22,6 +22,7 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Final
 
 from spero_onboard.px4.board import BoardKind, airframe_matches
 from spero_onboard.px4.metadata import board_only
@@ -192,6 +193,15 @@ class FetchState(Enum):
     TIMED_OUT = "timed_out"
 
 
+class FetchStates:
+    """``FetchState``'s members as plain class attributes (``state`` and ``due`` run twice a tick: on CPython 3.11
+    ``FetchState.RUNNING`` goes through the enum metaclass's ``__getattr__`` hook, ~0.15 us). The same objects."""
+
+    RUNNING: Final = FetchState.RUNNING
+    DONE: Final = FetchState.DONE
+    TIMED_OUT: Final = FetchState.TIMED_OUT
+
+
 @dataclass(slots=True)
 class _Pending:
     requests: int = 0
@@ -234,10 +244,10 @@ class ParamFetch:
     @property
     def state(self) -> FetchState:
         if self._started_s is None:
-            return FetchState.RUNNING
+            return FetchStates.RUNNING
         if not self._pending:
-            return FetchState.TIMED_OUT if self._given_up else FetchState.DONE
-        return FetchState.TIMED_OUT if self._timed_out else FetchState.RUNNING
+            return FetchStates.TIMED_OUT if self._given_up else FetchStates.DONE
+        return FetchStates.TIMED_OUT if self._timed_out else FetchStates.RUNNING
 
     @property
     def missing(self) -> tuple[str, ...]:
@@ -259,7 +269,7 @@ class ParamFetch:
         if self._started_s is None:
             self.start(now_s)
         assert self._started_s is not None
-        if self.state is not FetchState.RUNNING:
+        if self.state is not FetchStates.RUNNING:
             return []
         if now_s - self._started_s >= self.timeout_s:
             self._timed_out = True

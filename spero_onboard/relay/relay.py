@@ -119,6 +119,7 @@ class MocapRelay:
         self._pending: _Pose | None = None
         self._accepted_times: deque[int] = deque()
         self._room = (cfg.room_min_m, cfg.room_max_m)
+        self._flu = cfg.world == "flu"  # the usual room: flu_to_ned, the transform written out
         self._pose_cov = _pose_covariance(cfg.covariance_pos_m2, cfg.covariance_att_rad2)
         self._vel_cov = _vel_covariance(cfg.covariance_vel_m2_s2)
 
@@ -233,8 +234,11 @@ class MocapRelay:
         if tr.same_count >= self._cfg.frozen_frames:
             self._reject("frozen")
             return
-        pos_ned, q_ned = room_to_ned(pos, quat_normalise(q), self._cfg.world)
-        q_ned = quat_normalise(q_ned)
+        if self._flu:
+            pos_ned, q_ned = flu_to_ned(pos, q, n)
+        else:
+            pos_ned, q_ned = room_to_ned(pos, quat_normalise(q), self._cfg.world)
+            q_ned = quat_normalise(q_ned)
         if tr.is_vehicle:
             pos_ned = apply_lever_arm(pos_ned, q_ned, self._cfg.lever_arm_frd_m)
         pose = _Pose(s.source, s.frame_number, s.capture_ns, pos_ned, q_ned, s.quality)
@@ -290,9 +294,13 @@ class MocapRelay:
         # frame numbers come from the datagram: they may stretch the time base over bunched arrivals, but never
         # past what the capture times allow plus the loss timeout (a spoofed frame number cannot open the gate)
         dt = max(dt_cap, min(dt_frames, dt_cap + self._timeout_ns * 1e-9), 1e-4)
-        if _dist(last.pos_ned_m, pose.pos_ned_m) > self._cfg.max_speed_m_s * dt:
+        # _dist and quat_angle_rad written out (every accepted sample; the same operations in the same order)
+        a, b = last.pos_ned_m, pose.pos_ned_m
+        if math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2) > self._cfg.max_speed_m_s * dt:
             return "speed_gate"
-        if quat_angle_rad(last.q, pose.q) > max_rate * dt:
+        qa, qb = last.q, pose.q
+        d = abs(qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2] + qa[3] * qb[3])
+        if 2.0 * math.acos(min(1.0, d)) > max_rate * dt:
             return "rate_gate"
         return None
 
@@ -367,6 +375,19 @@ class MocapRelay:
                 frame_number=p.frame_number,
             )
         ]
+
+
+def flu_to_ned(pos: Vec3, q: Quat, n: float) -> tuple[Vec3, Quat]:
+    """``room_to_ned(pos, quat_normalise(q), "flu")`` then ``quat_normalise`` of its quaternion, for a ``q`` of
+    norm ``n`` (``quat_norm(q)``, already taken by the checks; between 0.99 and 1.01, so neither raises): the same
+    operations in the same order, without the five calls (three bodies per datagram). Checked against that
+    composition by tests/unit/test_core_fast_paths.py, bit for bit."""
+    w, x, y, z = q
+    s = 1.0 / n if w >= 0.0 else -1.0 / n
+    w, x, y, z = w * s, x * s, -(y * s), -(z * s)  # normalised, then into NED: (w, x, -y, -z)
+    n2 = math.sqrt(w * w + x * x + y * y + z * z)
+    s = 1.0 / n2 if w >= 0.0 else -1.0 / n2
+    return (pos[0], -pos[1], -pos[2]), (w * s, x * s, y * s, z * s)
 
 
 def _dist(a: Vec3, b: Vec3) -> float:

@@ -25,15 +25,19 @@ class AlphaBetaVelocity:
                 self._x, self._t_ns, self._n = pos, t_ns, 1
             return self.velocity
         dt = (t_ns - self._t_ns) * 1e-9
-        xs = []
-        vs = []
-        for i in range(3):
-            xp = self._x[i] + self._v[i] * dt
-            r = pos[i] - xp
-            xs.append(xp + self._alpha * r)
-            vs.append(self._v[i] + self._beta * r / dt)
-        self._x = (xs[0], xs[1], xs[2])
-        self._v = (vs[0], vs[1], vs[2])
+        # per axis: xp = x + v·dt; r = z - xp; x = xp + alpha·r; v = v + beta·r/dt (written out: three bodies
+        # per mocap datagram; tests/unit/test_core_fast_paths.py checks it against the loop, bit for bit)
+        x0, x1, x2 = self._x
+        v0, v1, v2 = self._v
+        alpha, beta = self._alpha, self._beta
+        xp0 = x0 + v0 * dt
+        xp1 = x1 + v1 * dt
+        xp2 = x2 + v2 * dt
+        r0 = pos[0] - xp0
+        r1 = pos[1] - xp1
+        r2 = pos[2] - xp2
+        self._x = (xp0 + alpha * r0, xp1 + alpha * r1, xp2 + alpha * r2)
+        self._v = (v0 + beta * r0 / dt, v1 + beta * r1 / dt, v2 + beta * r2 / dt)
         self._t_ns = t_ns
         self._n += 1
         return self.velocity
