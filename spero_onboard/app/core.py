@@ -57,8 +57,8 @@ from spero_onboard.config.schema import Config
 from spero_onboard.core.messages import Event, ModeInputs, ModeOutput
 from spero_onboard.core.states import Command, FlightState, FlightStates, VtolMode, VtolModes  # *s: the members, fast
 from spero_onboard.errors import ProtocolError
-from spero_onboard.frames.rotations import quat_conj, quat_mul, yaw_rad
-from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind, RcSwitches, arbitrate
+from spero_onboard.frames.rotations import yaw_rad
+from spero_onboard.ground.protocol import Decision, GroundCommand, GroundCommandKind, RcSwitches, arbitrate
 from spero_onboard.links.session import (
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_DO_VTOL_TRANSITION,
@@ -114,27 +114,27 @@ _GROUNDED = frozenset({FlightState.DISARMED, FlightState.ARMED})  # the heartbea
 _IDLE = frozenset({FlightState.DISARMED, FlightState.KILL})  # never MAV_STATE_CRITICAL for a lost input
 
 
-def _rotation_about(q: tuple[float, float, float, float], axis: int) -> float:
-    """Angle (rad, -pi..pi] of the twist of ``q`` about body axis ``axis`` (0 x, 1 y, 2 z)."""
-    angle = 2.0 * math.atan2(q[axis + 1], q[0])
-    return math.atan2(math.sin(angle), math.cos(angle))
-
-
 def rotor_angle_rad(q_vehicle: tuple[float, ...], q_rotor: tuple[float, ...]) -> float:
     """Rotor relative to the vehicle about body FRD z (0 = lock angle), wrapped to (-pi, pi]."""
-    rel = quat_mul(quat_conj(_q4(q_vehicle)), _q4(q_rotor))
-    return _rotation_about(rel, 2)
+    # the z twist of quat_mul(quat_conj(q_vehicle), q_rotor), with only the product's w and z taken, by the same
+    # operations (every tick; tests/unit/test_core_fast_paths.py checks it against that product, bit for bit)
+    aw, ax, ay, az = q_vehicle[0], -q_vehicle[1], -q_vehicle[2], -q_vehicle[3]
+    bw, bx, by, bz = q_rotor[0], q_rotor[1], q_rotor[2], q_rotor[3]
+    w = aw * bw - ax * bx - ay * by - az * bz
+    z = aw * bz + ax * by - ay * bx + az * bw
+    angle = 2.0 * math.atan2(z, w)
+    return math.atan2(math.sin(angle), math.cos(angle))
 
 
 def wing_flip_deg(q_rotor: tuple[float, ...], q_wing: tuple[float, ...]) -> float:
     """The wing's flip relative to the rotor body about its x axis, deg in [-10, 350) (0 opposite, 190 same)."""
-    rel = quat_mul(quat_conj(_q4(q_rotor)), _q4(q_wing))
-    deg = math.degrees(2.0 * math.atan2(rel[1], rel[0])) % 360.0
+    # quat_mul(quat_conj(q_rotor), q_wing)'s w and x only, by the same operations (as rotor_angle_rad)
+    aw, ax, ay, az = q_rotor[0], -q_rotor[1], -q_rotor[2], -q_rotor[3]
+    bw, bx, by, bz = q_wing[0], q_wing[1], q_wing[2], q_wing[3]
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    deg = math.degrees(2.0 * math.atan2(x, w)) % 360.0
     return deg - 360.0 if deg >= 350.0 else deg
-
-
-def _q4(q: tuple[float, ...]) -> tuple[float, float, float, float]:
-    return (q[0], q[1], q[2], q[3])
 
 
 @dataclass(slots=True)
@@ -203,6 +203,7 @@ class DaemonCore:
     _ground_kill_until_ns: int = -(10**18)
     _ground_override_arm: bool | None = None
     _ground_override_cmd: Command | None = None
+    _arbitrated: tuple[RcInput, RcSwitches, Decision] | None = field(init=False, default=None)  # _arbitrate's last
     _last_state: FlightState | None = None
     _last_fence_key: tuple[bool, bool, bool, bool] | None = None
     _pending_events: list[Event] = field(default_factory=list)
@@ -569,12 +570,17 @@ class DaemonCore:
     def _arbitrate(
         self, rc: RcInput, commands: list[GroundCommand], now_ns: int
     ) -> tuple[bool, bool, Command, list[tuple[GroundCommand, bool, str]]]:
-        switches = RcSwitches(kill=rc.kill, arm=rc.arm, command=rc.command, valid=rc.valid)
+        last = self._arbitrated
+        if last is not None and last[0] is rc:  # the same RC mapping (RcMapper.map repeats it): the same answer
+            switches, decision = last[1], last[2]
+        else:
+            switches = RcSwitches(kill=rc.kill, arm=rc.arm, command=rc.command, valid=rc.valid)
+            decision = arbitrate(switches, None)  # pure: a function of the (frozen) switches alone
+            self._arbitrated = (rc, switches, decision)
         replies: list[tuple[GroundCommand, bool, str]] = []
         if rc.valid:
             self._ground_override_arm = None
             self._ground_override_cmd = None
-        decision = arbitrate(switches, None)
         for cmd in commands:
             self.counters.ground_commands += 1
             decision = arbitrate(switches, cmd)

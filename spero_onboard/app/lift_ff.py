@@ -53,6 +53,9 @@ class LiftFfActions:
     mode: int | None = None  # PX4 custom main mode to request (offboard or position), None = no change
 
 
+_NO_ACTIONS = LiftFfActions()  # what update answers outside the transitions, nearly every tick (frozen: shared)
+
+
 @dataclass
 class LiftFeedforward:
     params: VehicleParams
@@ -111,7 +114,7 @@ class LiftFeedforward:
                 self._last_mode_ns = now_ns
                 self.handbacks += 1
                 return LiftFfActions(mode=PX4_CUSTOM_MAIN_MODE_POSCTL)
-            return LiftFfActions()
+            return _NO_ACTIONS
         setpoint = None
         if now_ns >= self._next_send_ns:
             self._next_send_ns = now_ns + round(1e9 / self.rate_hz)

@@ -27,6 +27,8 @@ import struct
 import time
 from dataclasses import dataclass
 
+from spero_onboard.core.frozen import fast_init
+
 TICK_MAGIC = b"SPTK"
 DONE_MAGIC = b"SPDN"
 ARRIVAL_MAGIC = b"SPAT"  # mocap arrival mark
@@ -40,6 +42,7 @@ YIELD_EVERY = 8  # ticks between two explicit yields to the event loop
 SPIN_S = 0.002  # on a core of its own, poll this long for the next tick before waiting on the event loop
 
 
+@fast_init  # two a tick (SPTK, SPAE)
 @dataclass(frozen=True, slots=True)
 class TickRequest:
     """A tick (``SPTK``), or with ``arrival`` a mocap arrival mark (``SPAT``; with ``counted`` too: ``SPAE``)."""

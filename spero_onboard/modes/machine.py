@@ -63,6 +63,8 @@ FLYING: frozenset[FlightState] = frozenset(
 #: each transitional state's name (``ModesConfig.timing``'s key), read once: ``.name`` is a Python-level property
 _TIMING_NAMES: dict[FlightState, str] = {st: st.name for st in TRANSITIONAL}
 
+_NO_NOTICES: frozenset[str] = frozenset()
+
 FLIP_TO_SAME = "flip wing to SAME"
 FLIP_TO_OPPOSITE = "flip wing to OPPOSITE"
 DISARM_IN_AIR = "disarm refused: airborne, disarm in the air only through kill"
@@ -222,8 +224,9 @@ def transition(
         )
         return Transition(state=nxt, reason=reason, memory=new_mem, events=tuple(events))
     # stayed: emit notices that are new, keep timers that were refreshed
-    active = frozenset(t for _, t in ctx.notices)
-    for sev, text in ctx.notices:
+    notices, timers = ctx.notices, ctx.new
+    active = frozenset(t for _, t in notices) if notices else _NO_NOTICES
+    for sev, text in notices:
         if text not in mem.notices:
             events.append(Event(sev, f"{mem.state.name}: {text}"))
     progress_ref = _progress(mem, inputs, now_s, timing, hover_rad_s)
@@ -232,14 +235,14 @@ def transition(
     new_mem = ModeMemory(
         state=mem.state,
         entered_s=mem.entered_s,
-        timers=tuple(sorted(ctx.new.items())),
+        timers=tuple(sorted(timers.items())) if timers else (),
         progress_ref=progress_ref,
         notices=active,
         timed_out=mem.timed_out or (timing is not None and now_s - mem.entered_s > timing.timeout_s),
         geometry=mem.geometry,
         retry_block=ctx.block,
     )
-    return Transition(state=mem.state, reason="", memory=new_mem, events=tuple(events))
+    return Transition(state=mem.state, reason="", memory=new_mem, events=tuple(events) if events else ())
 
 
 def _timing(state: FlightState, cfg: ModesConfig) -> StateTiming | None:

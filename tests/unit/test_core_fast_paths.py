@@ -458,3 +458,98 @@ def test_the_recent_overrun_count_is_the_windows_sum(ticks: list[bool]) -> None:
         Daemon._note_duration(d, overran)  # type: ignore[arg-type]
         assert d._recent_overruns == sum(d._durations)
         assert d._recent_overruns / len(d._durations) == sum(d._durations) / len(d._durations)
+
+
+# --- the daemon core's inputs ----------------------------------------------------------------------------------
+
+
+def _reference_rotor_angle(qv: tuple[float, ...], qr: tuple[float, ...]) -> float:
+    """app/core.py rotor_angle_rad as it was: the whole product, then its z twist."""
+    from spero_onboard.frames.rotations import quat_conj, quat_mul
+
+    rel = quat_mul(quat_conj((qv[0], qv[1], qv[2], qv[3])), (qr[0], qr[1], qr[2], qr[3]))
+    angle = 2.0 * math.atan2(rel[3], rel[0])
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+def _reference_wing_flip(qr: tuple[float, ...], qw: tuple[float, ...]) -> float:
+    from spero_onboard.frames.rotations import quat_conj, quat_mul
+
+    rel = quat_mul(quat_conj((qr[0], qr[1], qr[2], qr[3])), (qw[0], qw[1], qw[2], qw[3]))
+    deg = math.degrees(2.0 * math.atan2(rel[1], rel[0])) % 360.0
+    return deg - 360.0 if deg >= 350.0 else deg
+
+
+_quat = st.tuples(_unit, _unit, _unit, _unit).filter(lambda q: quat_norm(q) > 1e-3).map(quat_normalise)
+
+
+@settings(max_examples=2000, deadline=None)
+@given(a=_quat, b=_quat)
+def test_the_rotor_angle_and_wing_flip_are_the_products_twists_bit_for_bit(
+    a: tuple[float, float, float, float], b: tuple[float, float, float, float]
+) -> None:
+    from spero_onboard.app.core import rotor_angle_rad, wing_flip_deg
+
+    assert _same(rotor_angle_rad(a, b), _reference_rotor_angle(a, b))
+    assert _same(wing_flip_deg(a, b), _reference_wing_flip(a, b))
+    for neg in ((-0.0, 0.0, 0.0, 1.0), (1.0, -0.0, 0.0, -0.0)):
+        assert _same(rotor_angle_rad(neg, b), _reference_rotor_angle(neg, b))
+        assert _same(wing_flip_deg(a, neg), _reference_wing_flip(a, neg))
+
+
+def _arbiter() -> Any:
+    from types import SimpleNamespace
+
+    from spero_onboard.app.core import TickCounters
+
+    ns = SimpleNamespace(
+        _arbitrated=None,
+        _ground_override_arm=None,
+        _ground_override_cmd=None,
+        _ground_kill_until_ns=-(10**18),
+        counters=TickCounters(),
+        dry_run=False,
+        refused=[],
+    )
+    ns._note_refusal = lambda cmd, reason, now_ns: ns.refused.append((cmd.kind, reason, now_ns))
+    return ns
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    calls=st.lists(
+        st.tuples(
+            st.integers(0, 5),
+            st.lists(st.sampled_from(["arm", "disarm", "kill", "vtol", "forward-flight"]), max_size=2),
+        ),
+        min_size=1,
+        max_size=30,
+    )
+)
+def test_the_arbitration_of_a_repeated_rc_mapping_is_what_a_fresh_one_gives(
+    calls: list[tuple[int, list[str]]],
+) -> None:
+    """The same RcInput object again (RcMapper.map repeats its mapping): the cached switches and decision give
+    the answers, overrides, counters and refusals of arbitrating afresh at every call."""
+    from spero_onboard.app.core import DaemonCore
+    from spero_onboard.app.inputs import NO_RC, RcInput
+    from spero_onboard.ground.protocol import GroundCommand, GroundCommandKind
+
+    pool = [
+        NO_RC,
+        RcInput(False, True, Command.VTOL, 0.0, True, ""),
+        RcInput(True, True, Command.NULL, 0.0, True, ""),
+        RcInput(False, False, Command.FORWARD_FLIGHT, 0.1, True, ""),
+        RcInput(False, True, Command.NULL, 0.0, False, "lost"),
+        RcInput(True, False, Command.VTOL, 0.0, False, "lost"),
+    ]
+    cached, fresh = _arbiter(), _arbiter()
+    for k, (which, kinds) in enumerate(calls):
+        now = 1_000_000_000 + k * 10_000_000
+        cmds = [GroundCommand(GroundCommandKind(x), "op", k, f"{k}.{j}") for j, x in enumerate(kinds)]
+        fresh._arbitrated = None
+        got = DaemonCore._arbitrate(cached, pool[which], cmds, now)  # type: ignore[arg-type]
+        want = DaemonCore._arbitrate(fresh, pool[which], cmds, now)  # type: ignore[arg-type]
+        assert got == want
+        for name in ("_ground_override_arm", "_ground_override_cmd", "_ground_kill_until_ns", "counters", "refused"):
+            assert getattr(cached, name) == getattr(fresh, name), name
