@@ -83,13 +83,13 @@ def yaw_to_thrusts(tau_u_n_m: float, config: CbConfig, params: VehicleParams) ->
 
 def allocate(demand: ActuatorDemand, cfg: ActuatorConfig, params: VehicleParams) -> ActuatorSetpoint:
     tilt = tilt_pair(cfg, demand.tilt) if demand.tilt is not None else (None, None)
-    return ActuatorSetpoint(
-        rotor_esc=_motor(demand.rotor_torque_n_m / params.rotor_torque_limit_n_m, cfg.rotor_esc),
-        cb_throttle_left=_motor(thrust_to_throttle(demand.cb_thrust_left_n, cfg, params), cfg.cb_throttle_left),
-        cb_throttle_right=_motor(thrust_to_throttle(demand.cb_thrust_right_n, cfg, params), cfg.cb_throttle_right),
-        cb_tilt_left=_servo(tilt[0], cfg.cb_tilt_left),
-        cb_tilt_right=_servo(tilt[1], cfg.cb_tilt_right),
-        cop_rail=_servo(cop_value(cfg, demand.cop) if demand.cop is not None else None, cfg.cop_rail),
+    return ActuatorSetpoint(  # by position, in field order (keywords: ~0.1 us each)
+        _motor(demand.rotor_torque_n_m / params.rotor_torque_limit_n_m, cfg.rotor_esc),  # rotor_esc
+        _motor(thrust_to_throttle(demand.cb_thrust_left_n, cfg, params), cfg.cb_throttle_left),  # cb_throttle_left
+        _motor(thrust_to_throttle(demand.cb_thrust_right_n, cfg, params), cfg.cb_throttle_right),  # cb_throttle_right
+        _servo(tilt[0], cfg.cb_tilt_left),  # cb_tilt_left
+        _servo(tilt[1], cfg.cb_tilt_right),  # cb_tilt_right
+        _servo(cop_value(cfg, demand.cop) if demand.cop is not None else None, cfg.cop_rail),  # cop_rail
     )
 
 

@@ -339,7 +339,9 @@ class DaemonCore:
         if vehicle is not None:
             for mgr in self.origin.values():
                 mgr.on_relayed_pose(vehicle.pos_ned_m, now_s)
-        for ev in self.relay.drain_events() + self.preflight.drain_events():
+        for ev in self.relay.drain_events():
+            self._event(now_ns, ev)
+        for ev in self.preflight.drain_events():
             self._event(now_ns, ev)
         # 4. inputs
         mocap_health = self.relay.health(now_ns)
@@ -664,32 +666,32 @@ class DaemonCore:
         fence_kill = self.fence.kill and self._any_armed()
         ext = t2.ext_state
         landed = t2.landed(now_ns, cfg.preflight.ext_state_max_age_s)  # None: unknown (never came, or stale)
-        return ModeInputs(
-            kill=kill or fence_kill,
-            arm=arm,
-            command=command,
-            yaw_rate_stick_rad_s=rc.yaw_rate_stick_rad_s,
-            forward_thrust_stick=rc.forward_thrust,
-            rotor_speed_rad_s=t1.rpm_rad_s(0, now_ns, rpm_age),
-            cb_speed_left_rad_s=t1.rpm_rad_s(1, now_ns, rpm_age),
-            cb_speed_right_rad_s=t1.rpm_rad_s(2, now_ns, rpm_age),
-            rotor_angle_rad=rotor_angle,
-            wing_flip_deg=flip,
-            yaw_rad=yaw,
-            yaw_rate_rad_s=yaw_rate,
-            height_m=height,
-            horizontal_speed_m_s=hspeed,
-            landed=bool(landed),  # unknown is airborne for every decision that could stop a rotor
-            vtol_state=ext.vtol_state if ext is not None else VtolMode.UNDEFINED,
-            mocap_healthy=mocap_healthy,
-            fc1_link_up=self.fc1.link_up(now_ns),
-            fc2_link_up=self.fc2.link_up(now_ns),
-            rc_ok=rc.valid,
-            preflight_ok=self.last_preflight.ok,
-            preflight_reason=self.last_preflight.reason,
-            fc1_armed=t1.armed,
-            fc2_armed=t2.armed,
-            inside_geofence=self.fence.inside,
+        return ModeInputs(  # by position, in field order: keywords cost ~0.1 us each (25 a tick)
+            kill or fence_kill,  # kill
+            arm,  # arm
+            command,  # command
+            rc.yaw_rate_stick_rad_s,  # yaw_rate_stick_rad_s
+            rc.forward_thrust,  # forward_thrust_stick
+            t1.rpm_rad_s(0, now_ns, rpm_age),  # rotor_speed_rad_s
+            t1.rpm_rad_s(1, now_ns, rpm_age),  # cb_speed_left_rad_s
+            t1.rpm_rad_s(2, now_ns, rpm_age),  # cb_speed_right_rad_s
+            rotor_angle,  # rotor_angle_rad
+            flip,  # wing_flip_deg
+            yaw,  # yaw_rad
+            yaw_rate,  # yaw_rate_rad_s
+            height,  # height_m
+            hspeed,  # horizontal_speed_m_s
+            bool(landed),  # landed: unknown is airborne for every decision that could stop a rotor
+            ext.vtol_state if ext is not None else VtolMode.UNDEFINED,  # vtol_state
+            mocap_healthy,  # mocap_healthy
+            self.fc1.link_up(now_ns),  # fc1_link_up
+            self.fc2.link_up(now_ns),  # fc2_link_up
+            rc.valid,  # rc_ok
+            self.last_preflight.ok,  # preflight_ok
+            self.last_preflight.reason,  # preflight_reason
+            t1.armed,  # fc1_armed
+            t2.armed,  # fc2_armed
+            self.fence.inside,  # inside_geofence
         )
 
     # --- outputs ------------------------------------------------------------------------------

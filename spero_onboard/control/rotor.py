@@ -305,6 +305,5 @@ class RotorController:
                 tau = self._no_spin_up(tau, omega)
         limit = p.rotor_torque_limit_n_m
         tau = min(limit, max(-limit, tau))
-        return RotorCommand(
-            esc=tau / limit, torque_n_m=tau, speed_ref_rad_s=self.ref_rad_s, alpha_ref_rad_s2=alpha, homing=homing
-        )
+        # by position (esc, torque_n_m, speed_ref_rad_s, alpha_ref_rad_s2, homing): keywords cost ~0.1 us each
+        return RotorCommand(tau / limit, tau, self.ref_rad_s, alpha, homing)

@@ -183,6 +183,8 @@ class FlightModeCore:
         self._kill_setpoint = kill_setpoint(actuators)  # fixed by the actuator config
         # the counterbalances' one-sided yaw torque range per configuration (fixed by the vehicle)
         self._cb_limits = {c: cb_torque_limits(c.value, params) for c in CbConfig}
+        self._limits_cb: CbConfig | None = None  # the configuration _limits are for
+        self._limits = (0.0, 0.0)
         self.params = params
         self.gains = resolve_yaw_gains(control)
         # refuses (StabilityError naming the inequality or root) gains that fail either check
@@ -203,8 +205,10 @@ class FlightModeCore:
         self.yaw = YawController(self.gains, control)
         self._mem = ModeMemory(state=initial, entered_s=now_s)
         self._geo = GeometryEstimate()
-        self._tilt_since: dict[CbConfig, float] = {}
-        self._rail_since: dict[str, float] = {}
+        # per entry of _tilt_targets / _rail_targets: since when the model is there (None: not there). Lists by
+        # position, not dicts by CbConfig: a plain Enum's hash is a Python-level call (five a tick)
+        self._tilt_since: list[float | None] = [None] * len(self._tilt_targets)
+        self._rail_since: list[float | None] = [None] * len(self._rail_targets)
         self._last_now: float | None = None
         self._yaw_active = False
         self._fw = False
@@ -229,8 +233,8 @@ class FlightModeCore:
         block = (cmd, "the daemon restarted") if cmd in (Command.VTOL, Command.FORWARD_FLIGHT) else None
         self._mem = ModeMemory(state=st, entered_s=now_s, retry_block=block)
         self._geo = GeometryEstimate()
-        self._tilt_since.clear()
-        self._rail_since.clear()
+        self._tilt_since = [None] * len(self._tilt_targets)
+        self._rail_since = [None] * len(self._rail_targets)
         self.rotor.reset(observed.rotor_speed_rad_s)
         if st == S.VTOL:
             self.rotor.ref_rad_s = self.control.hover_speed_rad_s
@@ -290,16 +294,16 @@ class FlightModeCore:
         tel["tilt_model_right"] = geo.tilt_right
         tel["rail_model"] = geo.rail
         killing = mem.state == S.KILL
-        return ModeOutput(
-            state=mem.state,
-            reason=tr.reason,
-            actuators=act,
-            fc2_vtol_request=drive.fc2,
-            want_armed_fc1=drive.armed,
-            want_armed_fc2=drive.armed,
-            force_disarm=killing and (inputs.fc1_armed or inputs.fc2_armed),
-            events=tuple(events),
-            telemetry=tel,
+        return ModeOutput(  # by position, in field order (keywords: ~0.1 us each)
+            mem.state,  # state
+            tr.reason,  # reason
+            act,  # actuators
+            drive.fc2,  # fc2_vtol_request
+            drive.armed,  # want_armed_fc1
+            drive.armed,  # want_armed_fc2
+            killing and (inputs.fc1_armed or inputs.fc2_armed),  # force_disarm
+            tuple(events),  # events
+            tel,  # telemetry
         )
 
     # --- internals -----------------------------------------------------------------------------------
@@ -389,7 +393,9 @@ class FlightModeCore:
             thrusts = (0.0, 0.0)
             if d.yaw == "cb" and d.cb is not None:
                 w = i.rotor_speed_rad_s if i.rotor_speed_rad_s is not None else rcmd.speed_ref_rad_s
-                lo, hi = self._cb_limits[d.cb]
+                if d.cb is not self._limits_cb:  # (a plain Enum's hash is a Python-level call: looked up on change)
+                    self._limits_cb, self._limits = d.cb, self._cb_limits[d.cb]
+                lo, hi = self._limits
                 ycmd = self.yaw.step(
                     i.yaw_rad,
                     i.yaw_rate_rad_s,
@@ -411,12 +417,12 @@ class FlightModeCore:
                 thrusts = (0.5 * total, 0.5 * total)
         if d.cbs_stopped:
             thrusts = (0.0, 0.0)
-        demand = ActuatorDemand(
-            rotor_torque_n_m=rcmd.torque_n_m,
-            cb_thrust_left_n=thrusts[0],
-            cb_thrust_right_n=thrusts[1],
-            tilt=d.cb,
-            cop=d.cop,
+        demand = ActuatorDemand(  # by position, in field order (keywords: ~0.1 us each)
+            rcmd.torque_n_m,  # rotor_torque_n_m
+            thrusts[0],  # cb_thrust_left_n
+            thrusts[1],  # cb_thrust_right_n
+            d.cb,  # tilt
+            d.cop,  # cop
         )
         tel["rotor_speed_target_rad_s"] = rcmd.speed_ref_rad_s
         tel["rotor_alpha_target_rad_s2"] = rcmd.alpha_ref_rad_s2
@@ -435,22 +441,29 @@ class FlightModeCore:
     def _geometry_status(self, now_s: float) -> GeometryStatus:
         tol = self.modes.servo_reached_tol
         margin = self.modes.servo_margin_s
+        geo = self._geo
         tilt: CbConfig | None = None
-        for c, pair in self._tilt_targets:
-            if self._geo.tilt_at(pair, tol):
-                since = self._tilt_since.setdefault(c, now_s)
+        tilt_since = self._tilt_since
+        for k, (c, pair) in enumerate(self._tilt_targets):
+            if geo.tilt_at(pair, tol):
+                since = tilt_since[k]
+                if since is None:
+                    since = tilt_since[k] = now_s
                 if now_s - since >= margin - 1e-9:
                     tilt = c
             else:
-                self._tilt_since.pop(c, None)
+                tilt_since[k] = None
         rail: str | None = None
-        for where, value in self._rail_targets:
-            if self._geo.rail_at(value, tol):
-                since = self._rail_since.setdefault(where, now_s)
+        rail_since = self._rail_since
+        for k, (where, value) in enumerate(self._rail_targets):
+            if geo.rail_at(value, tol):
+                since = rail_since[k]
+                if since is None:
+                    since = rail_since[k] = now_s
                 if now_s - since >= margin - 1e-9:
                     rail = where
             else:
-                self._rail_since.pop(where, None)
+                rail_since[k] = None
         last = self._status
         if last.tilt is tilt and last.rail == rail:
             return last

@@ -49,7 +49,7 @@ class GeometryEstimate:
         rail = _step_one(self.rail, cmd_rail, rail_slew_per_s, dt_s)
         if left is self.tilt_left and right is self.tilt_right and rail is self.rail:
             return self  # the very same floats (held, or at the commanded values again): nothing moved
-        return GeometryEstimate(tilt_left=left, tilt_right=right, rail=rail)
+        return GeometryEstimate(left, right, rail)  # tilt_left, tilt_right, rail
 
     def tilt_at(self, pair: tuple[float, float], tol: float) -> bool:
         """Both tilt servos (model) within ``tol`` of the calibrated pair."""

@@ -232,17 +232,17 @@ def transition(
     progress_ref = _progress(mem, inputs, now_s, timing, hover_rad_s)
     # every field written out (``dataclasses.replace`` costs twice as much, every tick): a new ModeMemory field
     # must be added here and in FlightModeCore.step (tests/unit/test_perf_paths.py names them)
-    new_mem = ModeMemory(
-        state=mem.state,
-        entered_s=mem.entered_s,
-        timers=tuple(sorted(timers.items())) if timers else (),
-        progress_ref=progress_ref,
-        notices=active,
-        timed_out=mem.timed_out or (timing is not None and now_s - mem.entered_s > timing.timeout_s),
-        geometry=mem.geometry,
-        retry_block=ctx.block,
+    new_mem = ModeMemory(  # by position, in field order (keywords: ~0.1 us each)
+        mem.state,  # state
+        mem.entered_s,  # entered_s
+        tuple(sorted(timers.items())) if timers else (),  # timers
+        progress_ref,  # progress_ref
+        active,  # notices
+        mem.timed_out or (timing is not None and now_s - mem.entered_s > timing.timeout_s),  # timed_out
+        mem.geometry,  # geometry
+        ctx.block,  # retry_block
     )
-    return Transition(state=mem.state, reason="", memory=new_mem, events=tuple(events) if events else ())
+    return Transition(mem.state, "", new_mem, tuple(events) if events else ())  # state, reason, memory, events
 
 
 def _timing(state: FlightState, cfg: ModesConfig) -> StateTiming | None:

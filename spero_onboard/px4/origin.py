@@ -98,7 +98,9 @@ class OriginManager:
         """The FC's LOCAL_POSITION_NED (x, y, z)."""
         self._last_local_s = now_s
         rel = self._relayed
-        if rel is None or now_s - rel[1] > self.max_sample_age_s or not all(math.isfinite(v) for v in pos_ned_m):
+        isfinite = math.isfinite  # each LOCAL_POSITION_NED: written out, not all() over a generator
+        finite = isfinite(pos_ned_m[0]) and isfinite(pos_ned_m[1]) and isfinite(pos_ned_m[2])
+        if rel is None or now_s - rel[1] > self.max_sample_age_s or not finite:
             self._tracking_since_s = None
             return
         self._last_error_m = _dist(pos_ned_m, rel[0])

@@ -34,7 +34,16 @@ from spero_onboard.frames.rotations import Quat, Vec3, quat_angle_rad, quat_norm
 from spero_onboard.frames.transforms import apply_lever_arm, room_to_ned, vector_ned_to_frd
 from spero_onboard.mocap.config import MocapConfig
 from spero_onboard.mocap.types import MocapSample
-from spero_onboard.relay.messages import NAN, NAN3, BodyPose, MocapHealth, OdometryOut
+from spero_onboard.relay.messages import (
+    MAV_ESTIMATOR_TYPE_VISION,
+    MAV_FRAME_BODY_FRD,
+    MAV_FRAME_LOCAL_NED,
+    NAN,
+    NAN3,
+    BodyPose,
+    MocapHealth,
+    OdometryOut,
+)
 from spero_onboard.relay.velocity import AlphaBetaVelocity
 
 MIN_GAP_NS = 10_000_000  # PX4 drops EV samples closer than 10 ms ("EV data too fast")
@@ -55,6 +64,7 @@ REASONS = (
     "implausible_velocity",
 )
 FLOAT32_MAX = 3.4028234663852886e38
+_NO_VEL_COV = (NAN,) + (0.0,) * 20  # the velocity covariance without a velocity (EKF2's own noise parameter)
 
 
 @fast_init
@@ -354,7 +364,9 @@ class MocapRelay:
             if not math.sqrt(vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2) <= self._cfg.max_speed_m_s:
                 self._counters["implausible_velocity"] += 1
                 vel = NAN3
-        if not all(abs(v) <= FLOAT32_MAX for v in p.pos_ned_m):  # NaN fails too; never reached past the room check
+        x, y, z = p.pos_ned_m
+        if not (abs(x) <= FLOAT32_MAX and abs(y) <= FLOAT32_MAX and abs(z) <= FLOAT32_MAX):  # NaN fails too; never
+            # reached past the room check
             self._counters["out_of_range"] += 1
             return []
         self._last_sent_cap = p.capture_ns
@@ -363,16 +375,19 @@ class MocapRelay:
         self._counters["sent"] += 1
         quality = 0 if p.quality is None else max(1, min(100, round(p.quality * 100.0)))
         return [
-            OdometryOut(
-                time_usec=max(0, p.capture_ns // 1000),
-                pos_ned_m=p.pos_ned_m,
-                q_frd_to_ned_wxyz=p.q,
-                vel_frd_m_s=vel,
-                pose_covariance=self._pose_cov,
-                velocity_covariance=self._vel_cov if vel is not NAN3 else (NAN,) + (0.0,) * 20,
-                reset_counter=self._reset_counter % 256,
-                quality=quality,
-                frame_number=p.frame_number,
+            OdometryOut(  # by position, in field order (keywords: ~0.1 us each)
+                max(0, p.capture_ns // 1000),  # time_usec
+                p.pos_ned_m,  # pos_ned_m
+                p.q,  # q_frd_to_ned_wxyz
+                vel,  # vel_frd_m_s
+                self._pose_cov,  # pose_covariance
+                self._vel_cov if vel is not NAN3 else _NO_VEL_COV,  # velocity_covariance
+                self._reset_counter % 256,  # reset_counter
+                quality,  # quality
+                MAV_ESTIMATOR_TYPE_VISION,  # estimator_type
+                MAV_FRAME_LOCAL_NED,  # frame_id
+                MAV_FRAME_BODY_FRD,  # child_frame_id
+                p.frame_number,  # frame_number
             )
         ]
 

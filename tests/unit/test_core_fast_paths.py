@@ -155,11 +155,46 @@ def test_the_drive_table_gives_what_the_if_chain_gave_with_the_same_side_effects
 
 
 class _RebuildingCore(FlightModeCore):
-    """The step as it was: a new GeometryStatus (so a new ModeMemory) every tick."""
+    """The step as it was: the geometry status from dicts of since-times by target, a new GeometryStatus (so a
+    new ModeMemory) every tick, the counterbalance torque limits looked up every tick."""
+
+    def __init__(self, *args: Any, **kw: Any) -> None:
+        super().__init__(*args, **kw)
+        self._since_tilt: dict[CbConfig, float] = {}
+        self._since_rail: dict[str, float] = {}
+
+    def resume(self, observed: Any, now_s: float) -> FlightState:
+        self._since_tilt.clear()
+        self._since_rail.clear()
+        return super().resume(observed, now_s)
+
+    def _control(self, d: _Drive, i: ModeInputs, dt: float, tel: dict[str, float]) -> Any:
+        from spero_onboard.control.yaw import cb_torque_limits
+
+        if d.cb is not None:  # the limits as they were looked up, every tick
+            self._limits_cb, self._limits = d.cb, cb_torque_limits(d.cb.value, self.params)
+        return super()._control(d, i, dt, tel)
 
     def _geometry_status(self, now_s: float) -> GeometryStatus:
-        s = super()._geometry_status(now_s)
-        return GeometryStatus(tilt=s.tilt, rail=s.rail)
+        tol = self.modes.servo_reached_tol
+        margin = self.modes.servo_margin_s
+        tilt: CbConfig | None = None
+        for c, pair in self._tilt_targets:
+            if self._geo.tilt_at(pair, tol):
+                since = self._since_tilt.setdefault(c, now_s)
+                if now_s - since >= margin - 1e-9:
+                    tilt = c
+            else:
+                self._since_tilt.pop(c, None)
+        rail: str | None = None
+        for where, value in self._rail_targets:
+            if self._geo.rail_at(value, tol):
+                since = self._since_rail.setdefault(where, now_s)
+                if now_s - since >= margin - 1e-9:
+                    rail = where
+            else:
+                self._since_rail.pop(where, None)
+        return GeometryStatus(tilt=tilt, rail=rail)
 
 
 _tick_inputs = st.builds(
@@ -213,6 +248,29 @@ def test_the_step_keeps_its_memory_and_servo_model_while_the_geometry_stays_as_r
             assert repr(fast._geo) == repr(ref._geo)
             kept += fast.memory.geometry is before.geometry
     assert kept >= 0  # (how often the memory was kept depends on the draw; the equality is the check)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    seq=st.lists(
+        st.tuples(st.integers(0, 5), st.integers(0, 5), st.sampled_from([0.0, 0.01, 0.02, 0.3])),
+        min_size=1,
+        max_size=40,
+    )
+)
+def test_the_geometry_status_by_position_lists_is_the_dicts_by_target(seq: list[tuple[int, int, float]]) -> None:
+    """Any walk of the servo model over the targets (and between them): the same status, tick by tick."""
+    kw: dict[str, Any] = {"stability_check": lambda *a, **k: None}
+    fast = FlightModeCore(ModesConfig(), ControlConfig(), ActuatorConfig(), VehicleParams(), **kw)
+    ref = _RebuildingCore(ModesConfig(), ControlConfig(), ActuatorConfig(), VehicleParams(), **kw)
+    tilts = [pair for _, pair in fast._tilt_targets] + [(0.3, 0.3), (math.nan, math.nan), (-0.7, 0.7)]
+    rails = [v for _, v in fast._rail_targets] + [0.1, math.nan, 0.5, -0.33]
+    t = 0.0
+    for ti, ri, dt in seq:
+        t += dt
+        pair, rail = tilts[ti % len(tilts)], rails[ri % len(rails)]
+        fast._geo = ref._geo = GeometryEstimate(pair[0], pair[1], rail)
+        assert fast._geometry_status(t) == ref._geometry_status(t)
 
 
 def test_the_geometry_reached_in_vtol_is_in_the_memory_as_rebuilding_put_it() -> None:
@@ -553,3 +611,54 @@ def test_the_arbitration_of_a_repeated_rc_mapping_is_what_a_fresh_one_gives(
         assert got == want
         for name in ("_ground_override_arm", "_ground_override_cmd", "_ground_kill_until_ns", "counters", "refused"):
             assert getattr(cached, name) == getattr(fresh, name), name
+
+
+# --- the messages built by position every tick -----------------------------------------------------------------
+
+BY_POSITION = {  # class: its fields in order, as the per-tick code passes them (a comment per argument there)
+    "ModeInputs": (
+        "kill arm command yaw_rate_stick_rad_s forward_thrust_stick rotor_speed_rad_s cb_speed_left_rad_s "
+        "cb_speed_right_rad_s rotor_angle_rad wing_flip_deg yaw_rad yaw_rate_rad_s height_m horizontal_speed_m_s "
+        "landed vtol_state mocap_healthy fc1_link_up fc2_link_up rc_ok preflight_ok preflight_reason fc1_armed "
+        "fc2_armed inside_geofence"
+    ),  # app/core.py DaemonCore._build_inputs
+    "ModeOutput": "state reason actuators fc2_vtol_request want_armed_fc1 want_armed_fc2 force_disarm events telemetry",
+    "ModeMemory": "state entered_s timers progress_ref notices timed_out geometry retry_block",  # machine, modes/core
+    "Transition": "state reason memory events",  # machine.transition
+    "ActuatorSetpoint": "rotor_esc cb_throttle_left cb_throttle_right cb_tilt_left cb_tilt_right cop_rail",
+    "ActuatorDemand": "rotor_torque_n_m cb_thrust_left_n cb_thrust_right_n tilt cop",  # FlightModeCore._control
+    "RotorCommand": "esc torque_n_m speed_ref_rad_s alpha_ref_rad_s2 homing",  # RotorController.step
+    "GeometryEstimate": "tilt_left tilt_right rail",  # GeometryEstimate.step
+    "OdometryOut": (
+        "time_usec pos_ned_m q_frd_to_ned_wxyz vel_frd_m_s pose_covariance velocity_covariance reset_counter "
+        "quality estimator_type frame_id child_frame_id frame_number"
+    ),  # MocapRelay._emit
+}
+
+
+def test_the_messages_built_by_position_keep_their_field_order() -> None:
+    """A field added, removed or moved in one of these must be added to its construction by position too (and
+    here): the per-tick code passes them by position (keywords cost ~0.1 us each)."""
+    import dataclasses
+
+    from spero_onboard.allocation.allocate import ActuatorDemand
+    from spero_onboard.control.rotor import RotorCommand
+    from spero_onboard.core.messages import ActuatorSetpoint, ModeOutput
+    from spero_onboard.modes.machine import Transition
+    from spero_onboard.relay.messages import OdometryOut
+
+    classes = (ModeInputs, ModeOutput, ModeMemory, Transition, ActuatorSetpoint, ActuatorDemand, RotorCommand,
+               GeometryEstimate, OdometryOut)  # fmt: skip
+    for cls in classes:
+        assert [f.name for f in dataclasses.fields(cls)] == BY_POSITION[cls.__name__].split(), cls.__name__
+
+
+def test_the_origin_tracks_only_a_finite_local_position() -> None:
+    for bad in ((math.nan, 0.0, 0.0), (0.0, math.inf, 0.0), (0.0, 0.0, -math.inf)):
+        mgr = OriginManager(1, (47.0, 8.0, 400.0))
+        mgr.on_relayed_pose((0.0, 0.0, -1.0), 1.0)
+        mgr.on_local_position((0.0, 0.0, -1.0), 1.01)
+        assert mgr._tracking_since_s == 1.01
+        mgr.on_local_position(bad, 1.02)
+        assert mgr._tracking_since_s is None
+        assert mgr._last_local_s == 1.02
