@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import errno
 import math
+import operator
 import os
 import socket
 import struct
@@ -162,10 +163,91 @@ def _ignored_frame(data: bytes) -> bool:
     return _crc(data[1 : n - 2] + known[0]) == data[n - 2] | data[n - 1] << 8
 
 
+# --- the boards' most frequent messages, read without building pymavlink objects ------------------------
+# A datagram of exactly one whole unsigned MAVLink 2 frame with a good CRC of one of these types (the daemon's
+# per-tick ODOMETRY and DO_SET_ACTUATOR, its TIMESYNC) becomes a _WireView: the unpacked payload as a tuple
+# (wire order) plus the sender's system and component id, its fields read by name through properties, arrays as
+# tuples. It stands in for the message ``fast_parse_datagram`` would build (~3 times its cost): the same field
+# values, ``get_msgId``, ``get_type``, ``get_srcSystem``, ``get_srcComponent``; nothing else of pymavlink's
+# message, so only types whose handlers read nothing else are here (no char fields: pymavlink strips those).
+# Tests: tests/unit/test_px4_fast_codec.py (against pymavlink's decoding and the boards' handling of its messages).
+_VIEW_IDS = (
+    mavlink.MAVLINK_MSG_ID_ODOMETRY,
+    mavlink.MAVLINK_MSG_ID_COMMAND_LONG,
+    mavlink.MAVLINK_MSG_ID_TIMESYNC,
+)
+_USE_VIEWS = True  # tests turn it off to compare with the messages fast_parse_datagram builds
+
+
+class _WireView(tuple):  # type: ignore[type-arg]
+    """Base of the per-type views (``_view_class``): the payload's unpacked values, then sysid and compid."""
+
+    __slots__ = ()
+    _msg_id = 0
+    _type = ""
+    _sys_index = 0  # where the sender's system id sits (the component id follows)
+
+    def get_msgId(self) -> int:  # noqa: N802 (pymavlink's name)
+        return self._msg_id
+
+    def get_type(self) -> str:
+        return self._type
+
+    def get_srcSystem(self) -> int:  # noqa: N802
+        return self[self._sys_index]  # type: ignore[no-any-return]
+
+    def get_srcComponent(self) -> int:  # noqa: N802
+        return self[self._sys_index + 1]  # type: ignore[no-any-return]
+
+
+def _view_class(cls: type[mavlink.MAVLink_message]) -> type[_WireView]:
+    """A _WireView subclass for ``cls``: one property per field, at its place in the unpacked payload."""
+    if "char" in cls.fieldtypes:
+        raise ValueError(f"{cls.msgname}: char fields are decoded by pymavlink (NULs stripped), not viewable")
+    ns: dict[str, Any] = {"__slots__": (), "_msg_id": cls.id, "_type": cls.msgname}
+    tip = 0
+    for name, length in zip(cls.ordered_fieldnames, cls.array_lengths, strict=True):
+        if length == 0:
+            ns[name] = property(operator.itemgetter(tip))
+            tip += 1
+        else:
+            ns[name] = property(operator.itemgetter(slice(tip, tip + length)))
+            tip += length
+    ns["_sys_index"] = tip
+    return type(f"_{cls.msgname.title().replace('_', '')}View", (_WireView,), ns)
+
+
+# per viewed id: (its CRC_EXTRA byte, its payload size, the payload's unpack, its view class)
+_VIEWS: dict[int, tuple[bytes, int, Callable[[bytes], tuple[Any, ...]], type[_WireView]]] = {
+    i: (
+        bytes((mavlink.mavlink_map[i].crc_extra,)),
+        mavlink.mavlink_map[i].unpacker.size,
+        mavlink.mavlink_map[i].unpacker.unpack,
+        _view_class(mavlink.mavlink_map[i]),
+    )
+    for i in _VIEW_IDS
+}
+
+
 def _parse_for_board(data: bytes) -> Sequence[Any] | None:
-    """``fast_parse_datagram``, but a datagram of one ignored frame is ``_IGNORED_ONE``."""
-    if _SKIP_IGNORED and _FAST_CODEC and _ignored_frame(data):
-        return _IGNORED_ONE
+    """``fast_parse_datagram``, but a datagram of one ignored frame is ``_IGNORED_ONE`` and one of one frame of
+    ``_VIEWS`` is that frame's view (what pymavlink would decode: the checks ``decode_prefix`` makes)."""
+    if not _FAST_CODEC:
+        return fast_parse_datagram(data)
+    n = len(data)
+    if n >= 12 and data[0] == _MAVLINK_V2 and data[2] == 0 and data[1] + 12 == n:
+        msg_id = data[7] | data[8] << 8 | data[9] << 16
+        if _SKIP_IGNORED and msg_id in _IGNORED_FRAMES:
+            if _ignored_frame(data):
+                return _IGNORED_ONE
+        elif _USE_VIEWS and msg_id in _VIEWS:
+            crc_extra, size, unpack, view = _VIEWS[msg_id]
+            mlen = data[1]
+            if mlen <= size and _crc(data[1 : n - 2] + crc_extra) == data[n - 2] | data[n - 1] << 8:
+                payload = data[10 : n - 2]
+                if mlen < size:  # MAVLink 2 cuts the payload's trailing zeros
+                    payload += bytes(size - mlen)
+                return (view((*unpack(payload), data[5], data[6])),)
     return fast_parse_datagram(data)
 
 

@@ -254,19 +254,24 @@ def test_a_board_counts_and_handles_the_same_with_and_without_the_fast_parser(
     req = frame(mavlink.MAVLink_param_request_read_message(0, 1, b"MAV_TYPE", -1))
     bad_crc = bytearray(nvf)
     bad_crc[-1] ^= 0xFF
+    sync = frame(mavlink.MAVLink_timesync_message(0, 123_456))
     datagrams = [good, text + nvf, cmd + req, bytes(bad_crc), good[:-3], b"\x01\x02garbage" + nvf, nvf + b"\xfd\x09"]
+    datagrams += [frame(odo), cmd, sync, cmd[:-1], frame(odo)]  # one frame each: read through views
     results = []
     # preparsed: all of them, then only the first few (the rest collected after, as the ODOMETRY after an SPAK)
     for preparse_first in (len(datagrams), 3):
         results.append([_feed(b, datagrams, preparse_first) for b in _boards()])
-    for fast in (True, False):
-        if not fast:
-            monkeypatch.setattr(common, "fast_parse_datagram", lambda data: None)
-        results.append([_feed(b, datagrams) for b in _boards()])
+    monkeypatch.setattr(common, "_USE_VIEWS", False)  # the messages fast_parse_datagram builds
+    results.append([_feed(b, datagrams) for b in _boards()])
+    monkeypatch.setattr(common, "fast_parse_datagram", lambda data: None)  # and pymavlink's (no views either)
+    monkeypatch.setattr(common, "_FAST_CODEC", False)
+    results.append([_feed(b, datagrams) for b in _boards()])
     assert results[0] == results[1] == results[2] == results[3]
     fc1 = results[0][0]
-    assert fc1["rx_bad"] >= 3
-    assert fc1["rx_count"] >= 6
+    assert fc1["rx_bad"] >= 4
+    assert fc1["rx_count"] >= 10
+    assert fc1["drops"]["too_fast"] >= 2  # the viewed ODOMETRY reached the estimator (all at one time)
+    assert len(fc1["out"]) >= 3  # the viewed DO_SET_ACTUATOR and TIMESYNC were answered
     assert fc1["texts"] == ["rotor stopped"]
 
 
@@ -353,6 +358,8 @@ def test_the_boards_send_the_same_bytes_with_and_without_the_fast_codec(monkeypa
     slow = _session(False, monkeypatch)
     assert fast == slow
     assert _session(True, monkeypatch, preparse=True) == fast  # decoded ahead or at handling: the same
+    monkeypatch.setattr(common, "_USE_VIEWS", False)
+    assert _session(True, monkeypatch) == fast  # the single-frame ODOMETRY and TIMESYNC as messages, not views
     ids = {f[7] | f[8] << 8 for f in fast[0] + fast[1]}
     assert {30, 32, 77, 111, 339} <= ids  # ATTITUDE, LOCAL_POSITION_NED, COMMAND_ACK, TIMESYNC, RAW_RPM
 
@@ -509,3 +516,93 @@ def test_streams_skipped_until_due_follow_interval_changes_and_reboots() -> None
     assert timesync[14] == 70  # at its boot rate from the boot on, with every stream
     assert sent[69] == []
     assert mavlink.MAVLINK_MSG_ID_HEARTBEAT in sent[70]
+
+
+VIEWED = sorted(CLASSES[mavlink.mavlink_map[i].msgname].msgname for i in common._VIEW_IDS)
+
+
+def _viewable(data: st.DataObject) -> tuple[bytes, str]:
+    """A datagram of one frame of a viewed type from any sender, or one close to it: a flipped byte, a cut, a
+    second frame, signed, MAVLink 1, a longer payload (a newer dialect's extension), another type."""
+    name = data.draw(st.sampled_from([*VIEWED, "SET_POSITION_TARGET_LOCAL_NED", "NAMED_VALUE_FLOAT"]))
+    cls = CLASSES[name]
+    sender = _mav(data.draw(st.integers(0, 255)), data.draw(st.integers(0, 255)), data.draw(st.integers(0, 255)))
+    how = data.draw(st.sampled_from(["as is", "as is", "as is", "flip", "cut", "two", "signed", "v1", "long"]))
+    if how == "v1" and cls.id > 255:  # no MAVLink 1 frame for it
+        how = "signed"
+    if how == "signed":
+        sender.signing.secret_key = bytes(range(32))
+        sender.signing.sign_outgoing = True
+    raw = bytearray(cls(*_hypothesis_args(data, cls)).pack(sender, force_mavlink1=how == "v1"))
+    if how in ("flip", "cut"):
+        raw = _flip_or_cut(data, raw, how)
+    elif how == "two":
+        raw += bytes(cls(*_hypothesis_args(data, cls)).pack(sender))
+    elif how == "long":
+        extra = data.draw(st.binary(min_size=1, max_size=8))
+        body = bytes(raw[1:-2]) + extra
+        body = bytes((body[0] + len(extra),)) + body[1:]
+        raw = bytearray(b"\xfd" + body + struct.pack("<H", common._crc(body + bytes((cls.crc_extra,)))))
+    return bytes(raw), how
+
+
+def view_size(raw: bytes) -> int:
+    return int(mavlink.mavlink_map[raw[7] | raw[8] << 8 | raw[9] << 16].unpacker.size)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_a_viewed_frame_reads_as_the_message_pymavlink_decodes(data: st.DataObject) -> None:
+    """``_parse_for_board`` gives a view only for a datagram pymavlink decodes as exactly that one message, and
+    the view's fields (arrays as tuples), id, type and sender are the message's; anything else is what
+    ``fast_parse_datagram`` says (so pymavlink's, as the tests above check)."""
+    raw, how = _viewable(data)
+    got = common._parse_for_board(raw)
+    if got is None or not isinstance(got[0], common._WireView):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(common, "_USE_VIEWS", False)
+            again = common._parse_for_board(raw)
+        assert (got is None) == (again is None)
+        if got is not None and again is not None and got is not common._IGNORED_ONE:
+            assert [_state(m) for m in got] == [_state(m) for m in again]
+        return
+    # nothing cut, doubled, signed or v1; "long" only within the type's payload (the daemon's trimmed zeros)
+    assert how in ("as is", "flip") or (how == "long" and raw[1] <= view_size(raw))
+    parser = _mav(9)
+    ref = parser.parse_buffer(raw)
+    assert ref is not None
+    assert len(ref) == 1
+    assert parser.buf_len() == 0
+    (view,) = got
+    (msg,) = ref
+    assert msg.get_msgId() in common._VIEW_IDS
+    for name in msg.get_fieldnames():
+        want = getattr(msg, name)
+        have = getattr(view, name)
+        if isinstance(want, list):
+            assert isinstance(have, tuple)
+            have = list(have)
+        assert repr(have) == repr(want), name  # NaN equals NaN; the same type (int, float)
+    assert (view.get_msgId(), view.get_type(), view.get_srcSystem(), view.get_srcComponent()) == (
+        msg.get_msgId(), msg.get_type(), msg.get_srcSystem(), msg.get_srcComponent(),
+    )  # fmt: skip
+
+
+def test_the_daemons_per_tick_frames_are_viewed() -> None:
+    """ODOMETRY, COMMAND_LONG and TIMESYNC alone in a datagram, as the daemon sends them, become views (so the
+    board tests above compare two paths), trimmed payloads included; the view refuses a type with char fields."""
+    daemon = _mav(1, 191)
+    nan21 = [float("nan")] * 21
+    for msg in (
+        mavlink.MAVLink_odometry_message(1, 1, 12, 1.0, 2.0, -0.8, [1.0, 0, 0, 0], 0, 0, 0, 0, 0, 0, nan21, nan21),
+        mavlink.MAVLink_command_long_message(1, 1, 187, 0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        mavlink.MAVLink_timesync_message(0, 5),
+    ):
+        raw = bytes(msg.pack(daemon))
+        assert raw[1] < msg.unpacker.size  # the trailing zeros cut
+        got = common._parse_for_board(raw)
+        assert got is not None
+        assert isinstance(got[0], common._WireView)
+        assert got[0].get_type() == msg.get_type()
+    with pytest.raises(ValueError, match="char"):
+        common._view_class(mavlink.MAVLink_statustext_message)
