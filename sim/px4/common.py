@@ -291,6 +291,7 @@ TX_ATTITUDE = TxFrame(mavlink.MAVLink_attitude_message)
 TX_LOCAL_POSITION_NED = TxFrame(mavlink.MAVLink_local_position_ned_message)
 TX_TIMESYNC = TxFrame(mavlink.MAVLink_timesync_message)
 TX_COMMAND_ACK = TxFrame(mavlink.MAVLink_command_ack_message)
+TX_SYS_STATUS = TxFrame(mavlink.MAVLink_sys_status_message)
 
 
 class TimesyncFilter:
@@ -1205,8 +1206,13 @@ class Px4Board:
     def battery_voltage_v(self, now_s: float) -> float:
         return self.battery.voltage_v(now_s - self._boot_s, self._load())
 
-    def _msg_sys_status(self, now_s: float) -> mavlink.MAVLink_message:
+    def _msg_sys_status(self, now_s: float) -> mavlink.MAVLink_message | bytes:
         v = self.battery_voltage_v(now_s)
+        if self._fast_tx:  # wire order: present, enabled, health, load, voltage, current, drop rate, the four
+            # error counts, battery remaining, the three extended sensor sets (0, as the message's defaults)
+            return TX_SYS_STATUS.frame(
+                self._mav, 0, 0, 0, 100, round(v * 1000), -1, 0, 0, 0, 0, 0, 0, self.battery.remaining_pct(v), 0, 0, 0
+            )
         return mavlink.MAVLink_sys_status_message(
             0, 0, 0, 100, round(v * 1000), -1, self.battery.remaining_pct(v), 0, 0, 0, 0, 0, 0
         )

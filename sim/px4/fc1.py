@@ -40,6 +40,8 @@ MSG_ID_RAW_RPM = 339
 RAW_RPM_DEFAULT_INTERVAL_S = 0.2  # PX4's onboard-mode default for RAW_RPM is 5 Hz
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 _TX_RAW_RPM = TxFrame(mavlink.MAVLink_raw_rpm_message)  # wire order: frequency, index
+_TX_SERVO_OUTPUT_RAW = TxFrame(mavlink.MAVLink_servo_output_raw_message)
+_ZEROS8 = (0,) * 8
 # (default min, max, disarmed) PWM per output 1..6 (MAIN1..6 carry sets 1..6 on this airframe)
 _PWM_DEFAULTS = (
     (1000, 2000, 1500),  # 1 main rotor ESC, bidirectional: disarmed = neutral
@@ -212,9 +214,12 @@ class Fc1Board(Px4Board):
         rotor = 0.0 if math.isnan(a[0]) else abs(a[0])
         return min(1.0, 0.5 * cb + 0.5 * rotor)
 
-    def _msg_servo_output_raw(self, now_s: float) -> mavlink.MAVLink_message:
+    def _msg_servo_output_raw(self, now_s: float) -> mavlink.MAVLink_message | bytes:
         """SERVO_OUTPUT_RAW port 0: outputs 1..6 (sets 1..6) in us, 0 = no pulse; 7, 8 unused."""
         o = self.pwm_outputs
+        if self._fast_tx:  # wire order: time_usec, servo1..8, port, servo9..16 (0, the message's defaults)
+            t_us = (self.time_boot_ms(now_s) * 1000) & 0xFFFFFFFF
+            return _TX_SERVO_OUTPUT_RAW.frame(self._mav, t_us, o[0], o[1], o[2], o[3], o[4], o[5], 0, 0, 0, *_ZEROS8)
         return mavlink.MAVLink_servo_output_raw_message(
             (self.time_boot_ms(now_s) * 1000) & 0xFFFFFFFF, 0, o[0], o[1], o[2], o[3], o[4], o[5], 0, 0
         )

@@ -50,6 +50,7 @@ from sim.px4.common import (
     PX4_CUSTOM_MAIN_MODE_POSCTL,
     BatteryModel,
     Px4Board,
+    TxFrame,
     mavlink,
 )
 from sim.px4.ekf import euler_to_quat, quat_to_euler
@@ -65,6 +66,11 @@ MAV_LANDED_STATE_ON_GROUND = 1
 MAV_LANDED_STATE_IN_AIR = 2
 MAV_LANDED_STATE_TAKEOFF = 3
 MAV_LANDED_STATE_LANDING = 4
+# FC2's own telemetry framed without message objects (common.py's TxFrame; the builders give the wire order)
+_TX_EXTENDED_SYS_STATE = TxFrame(mavlink.MAVLink_extended_sys_state_message)
+_TX_RC_CHANNELS = TxFrame(mavlink.MAVLink_rc_channels_message)
+_TX_POSITION_TARGET_LOCAL_NED = TxFrame(mavlink.MAVLink_position_target_local_ned_message)
+_TX_ATTITUDE_TARGET = TxFrame(mavlink.MAVLink_attitude_target_message)
 IDLE_THROTTLE = 0.05  # armed on the ground: motors spin at idle
 TAKEOFF_HEIGHT_M = 0.5  # TAKEOFF -> IN_AIR above this height over the take-off point
 LAND_CONFIRM_S = 0.5  # ground contact with low thrust demand for this long -> ON_GROUND
@@ -752,14 +758,16 @@ class Fc2Board(Px4Board):
         return MAV_RESULT_DENIED
 
     # ================================================================ streams
-    def _msg_ext_sys_state(self, now_s: float) -> mavlink.MAVLink_message:
+    def _msg_ext_sys_state(self, now_s: float) -> mavlink.MAVLink_message | bytes:
+        if self._fast_tx:
+            return _TX_EXTENDED_SYS_STATE.frame(self._mav, int(self.vtol_state), self.landed_state)
         return mavlink.MAVLink_extended_sys_state_message(int(self.vtol_state), self.landed_state)
 
     def _controlling(self) -> bool:
         """PX4 publishes its setpoints (and so streams them) only while a controller runs: armed, not idle."""
         return self.armed and not self.rebooting and self._setpoint.mode != "idle"
 
-    def _msg_position_target(self, now_s: float) -> mavlink.MAVLink_message | None:
+    def _msg_position_target(self, now_s: float) -> mavlink.MAVLink_message | bytes | None:
         """POSITION_TARGET_LOCAL_NED as PX4 streams vehicle_local_position_setpoint: NaN parts sent as NaN with
         their IGNORE bits set (x/y in a transition or FW, where PX4 controls no horizontal position)."""
         if not self._controlling():
@@ -772,25 +780,36 @@ class Fc2Board(Px4Board):
                 mask |= bit
         mask |= 0x1C0 | 0x800  # no acceleration, no yaw rate in the setpoint
         vel = sp.vel_ned_m_s
+        if self._fast_tx:  # wire order: time, x y z, vx vy vz, afx afy afz, yaw, yaw rate, type_mask, frame
+            return _TX_POSITION_TARGET_LOCAL_NED.frame(
+                self._mav, self.time_boot_ms(now_s), pos[0], pos[1], pos[2], vel[0], vel[1], vel[2], 0.0, 0.0, 0.0,
+                sp.yaw_rad, 0.0, mask, 1,
+            )  # fmt: skip
         return mavlink.MAVLink_position_target_local_ned_message(
             self.time_boot_ms(now_s), 1, mask, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2], 0.0, 0.0, 0.0,
             sp.yaw_rad, 0.0,
         )  # fmt: skip
 
-    def _msg_attitude_target(self, now_s: float) -> mavlink.MAVLink_message | None:
+    def _msg_attitude_target(self, now_s: float) -> mavlink.MAVLink_message | bytes | None:
         """ATTITUDE_TARGET: the attitude the controller holds (vehicle_attitude_setpoint), body rates ignored."""
         if not self._controlling():
             return None
         sp = self._setpoint
         q = euler_to_quat(sp.roll_rad, sp.pitch_rad, sp.yaw_rad)
         thrust = sum(self._quad) / 4.0
+        if self._fast_tx:  # wire order: time, q[4], body rates, thrust, type_mask
+            return _TX_ATTITUDE_TARGET.frame(
+                self._mav, self.time_boot_ms(now_s), q[0], q[1], q[2], q[3], 0.0, 0.0, 0.0, thrust, 0x07
+            )
         return mavlink.MAVLink_attitude_target_message(self.time_boot_ms(now_s), 0x07, list(q), 0.0, 0.0, 0.0, thrust)
 
-    def _msg_rc_channels(self, now_s: float) -> mavlink.MAVLink_message | None:
+    def _msg_rc_channels(self, now_s: float) -> mavlink.MAVLink_message | bytes | None:
         rc = self.rc_channels_us
         if not rc:
             return None  # PX4 sends RC_CHANNELS only with a receiver signal
         ch = list(rc[:18]) + [65535] * (18 - min(18, len(rc)))
+        if self._fast_tx:  # wire order: time, chan1..18, chancount, rssi
+            return _TX_RC_CHANNELS.frame(self._mav, self.time_boot_ms(now_s), *ch, min(18, len(rc)), 255)
         return mavlink.MAVLink_rc_channels_message(self.time_boot_ms(now_s), min(18, len(rc)), *ch, 255)
 
 

@@ -15,6 +15,7 @@ from typing import Any
 import pytest
 
 from sim.pilot import Action
+from sim.px4.common import mavlink
 from sim.scenarios import SCENARIOS
 from sim.world import World
 from tests.flood import Flood, flood
@@ -48,7 +49,9 @@ class FloodWorld(World):
 
         def rc_channels(now_s: float) -> Any:
             msg = rc_build(now_s)
-            if msg is not None and self.kill_rc_at is None and getattr(msg, f"chan{kill_ch}_raw") > 1750:
+            # the builder frames it (TxFrame) on the usual unsigned link: read the frame back
+            seen = mavlink.MAVLink(None).parse_buffer(msg)[0] if isinstance(msg, bytes) else msg
+            if msg is not None and self.kill_rc_at is None and getattr(seen, f"chan{kill_ch}_raw") > 1750:
                 self.kill_rc_at = now_s
             return msg
 

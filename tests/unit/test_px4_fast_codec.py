@@ -21,6 +21,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sim.px4 import common
 from sim.px4 import fc1 as fc1_module
+from sim.px4 import fc2 as fc2_module
 from sim.px4.common import fast_pack, fast_parse_datagram
 from sim.px4.fc1 import Fc1Board
 from sim.px4.fc2 import Fc2Board
@@ -281,6 +282,12 @@ TX_FRAMES = {
     "TIMESYNC": common.TX_TIMESYNC,
     "COMMAND_ACK": common.TX_COMMAND_ACK,
     "RAW_RPM": fc1_module._TX_RAW_RPM,
+    "SERVO_OUTPUT_RAW": fc1_module._TX_SERVO_OUTPUT_RAW,
+    "SYS_STATUS": common.TX_SYS_STATUS,
+    "EXTENDED_SYS_STATE": fc2_module._TX_EXTENDED_SYS_STATE,
+    "RC_CHANNELS": fc2_module._TX_RC_CHANNELS,
+    "POSITION_TARGET_LOCAL_NED": fc2_module._TX_POSITION_TARGET_LOCAL_NED,
+    "ATTITUDE_TARGET": fc2_module._TX_ATTITUDE_TARGET,
 }
 
 
@@ -291,7 +298,10 @@ def test_tx_frames_equal_pymavlink_pack(data: st.DataObject) -> None:
     cls = CLASSES[name]
     msg = cls(*_hypothesis_args(data, cls))
     seq = data.draw(st.integers(0, 255))
-    wire = [getattr(msg, f) for f in cls.ordered_fieldnames]
+    wire = []
+    for f in cls.ordered_fieldnames:  # arrays flattened, as the struct takes them
+        v = getattr(msg, f)
+        wire.extend(v if isinstance(v, list) else [v])
     assert TX_FRAMES[name].frame(_mav(7, 1, seq), *wire) == bytes(msg.pack(_mav(7, 1, seq)))
 
 
@@ -362,6 +372,41 @@ def test_the_boards_send_the_same_bytes_with_and_without_the_fast_codec(monkeypa
     assert _session(True, monkeypatch) == fast  # the single-frame ODOMETRY and TIMESYNC as messages, not views
     ids = {f[7] | f[8] << 8 for f in fast[0] + fast[1]}
     assert {30, 32, 77, 111, 339} <= ids  # ATTITUDE, LOCAL_POSITION_NED, COMMAND_ACK, TIMESYNC, RAW_RPM
+    assert {1, 36, 245, 65} <= ids  # SYS_STATUS, SERVO_OUTPUT_RAW, EXTENDED_SYS_STATE, RC_CHANNELS
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_every_stream_builder_frames_what_its_message_packs_to(data: st.DataObject) -> None:
+    """Each stream's builder, fast (a TxFrame's frame, its wire order written out by hand) and not (a pymavlink
+    message, packed at the same sequence number): the same bytes, FC2's setpoint streams included (controlling,
+    with NaN parts of the setpoint)."""
+    t = data.draw(st.floats(0.0, 5000.0))
+    for board in _boards():
+        board.set_rc(data.draw(st.lists(st.integers(800, 2200), min_size=1, max_size=20)))
+        if isinstance(board, Fc2Board):
+            f = st.floats(-1e4, 1e4) | st.just(math.nan)
+            board._setpoint = fc2_module.Fc2Setpoint(
+                (data.draw(f), data.draw(f), data.draw(f)), (data.draw(f), data.draw(f), data.draw(f)),
+                data.draw(f), data.draw(st.floats(-1.0, 1.0)), data.draw(st.floats(-1.0, 1.0)), "position",
+            )  # fmt: skip
+            board._quad = tuple(data.draw(st.floats(0.0, 1.0)) for _ in range(4))  # type: ignore[assignment]
+            board._controlling = lambda: True  # type: ignore[method-assign]
+        board._truth = static_truth(0.0, (0.0, 0.0, -0.8), rotor_speed_rad_s=80.0, cb_speeds_rad_s=(300.0, 310.0))
+        seq = data.draw(st.integers(0, 255))
+        for msg_id, stream in board._streams.items():
+            if msg_id in (mavlink.MAVLINK_MSG_ID_TIMESYNC, fc1_module.MSG_ID_RAW_RPM):
+                continue  # these change the board (a pending request, frames queued): test_tx_frames_equal above
+            board._mav.seq = seq
+            fast = stream.build(t)
+            with pytest.MonkeyPatch.context() as mp:
+                mp.setattr(common, "_FAST_CODEC", False)
+                slow = stream.build(t)
+            if slow is None:
+                assert fast is None
+                continue
+            ref = slow if isinstance(slow, bytes) else bytes(slow.pack(board._mav))
+            assert (fast if isinstance(fast, bytes) else fast_pack(fast, board._mav)) == ref, msg_id
 
 
 def test_collect_split_stamps_only_the_trailing_odometry_the_daemon_counted() -> None:
