@@ -29,12 +29,39 @@ _MARKER_V2 = 0xFD
 _HEADER_LEN = 10
 _PAYLOAD_OFFSET_QUIRK = 6  # pymavlink's decode takes _payload from offset 6 (the v1 header length), v2 too
 _HEADER = struct.Struct("<BBBBBBBHB")  # marker, len, incompat, compat, seq, sysid, compid, id low 16, id high 8
+# a decoded message's attributes before its fields, in the order pymavlink's generated constructor makes them
+# (``_Plan.learn``); ``decode_prefix`` sets the first four itself (and ``_signed``, False)
+_MESSAGE_KEYS = (
+    "_header",
+    "_payload",
+    "_msgbuf",
+    "_crc",
+    "_fieldnames",
+    "_type",
+    "_signed",
+    "_link_id",
+    "_instances",
+    "_instance_field",
+    "_instance_offset",
+)
 
 
 class _Plan:
     """How pymavlink's ``decode`` turns one message type's payload into constructor arguments."""
 
-    __slots__ = ("arrays", "bytes_idx", "cls", "csize", "extra", "orders", "pick", "unpack")
+    __slots__ = (
+        "arrays",
+        "bytes_idx",
+        "cls",
+        "csize",
+        "extra",
+        "learnt",
+        "names",
+        "orders",
+        "pick",
+        "template",
+        "unpack",
+    )
 
     def __init__(self, cls: Any) -> None:
         self.cls = cls
@@ -55,6 +82,34 @@ class _Plan:
         # which constructor arguments are bytes (NUL-stripped): fixed by the struct format, so found on
         # the first decode of the type (None until then)
         self.bytes_idx: tuple[int, ...] | None = None
+        # the instance dict pymavlink's constructor plus decode leave, learnt from the first message of the type
+        # (``learn``): each later one is a copy with this frame's values, without the constructor's two calls,
+        # its discarded MAVLink_header and its ~20 attribute stores (None: not learnt, or the constructor does
+        # something else and every message goes through it)
+        self.names: tuple[str, ...] = tuple(cls.fieldnames)
+        self.template: dict[str, Any] | None = None
+        self.learnt = False
+
+    def learn(self, m: Any, fields: list[Any] | tuple[Any, ...]) -> None:
+        """Keep ``vars(m)`` (the first message of the type, made by the constructor from ``fields`` and completed
+        as ``decode_prefix`` does) as the template, if it has exactly pymavlink's layout: the base class's
+        attributes (``_MESSAGE_KEYS``, the constants as the generated constructor sets them), then the
+        arguments stored as they came under the field names. Then a copy updated with a frame's values is the
+        dict the constructor would make, keys in the same order; anything else keeps the constructor."""
+        self.learnt = True
+        cls, d = self.cls, vars(m)
+        if (
+            list(d) == [*_MESSAGE_KEYS, *self.names]
+            and all(d[k] is f for k, f in zip(self.names, fields, strict=True))
+            and d["_fieldnames"] is cls.fieldnames
+            and d["_type"] == cls.msgname
+            and d["_signed"] is False
+            and d["_link_id"] is None
+            and d["_instances"] is None
+            and d["_instance_field"] == cls.instance_field
+            and d["_instance_offset"] == cls.instance_offset
+        ):
+            self.template = dict(d)
 
     def fields(self, payload: bytes) -> list[Any] | tuple[Any, ...]:
         t = self.unpack(payload)
@@ -109,6 +164,7 @@ class FastMav2:
         off = 0
         header_cls = self._header_cls
         plans = self._plans
+        new_object = object.__new__
         while off + 12 <= n and data[off] == _MARKER_V2:
             _, mlen, incompat, compat, seq, sysid, compid, id_low, id_high = _HEADER.unpack_from(data, off)
             end = off + mlen + 12
@@ -129,15 +185,44 @@ class FastMav2:
             elif mlen > csize:
                 payload = payload[:csize]
             try:
-                m = plan.cls(*plan.fields(payload))
+                fields = plan.fields(payload)
             except Exception:  # whatever pymavlink makes of it (BAD_DATA), it makes itself
                 break
             msgbuf = bytearray(data[off:end])
-            m._signed = False
-            m._msgbuf = msgbuf
-            m._payload = msgbuf[_PAYLOAD_OFFSET_QUIRK:-2]
-            m._crc = crc
-            m._header = header_cls(msg_id, 0, compat, mlen, seq, sysid, compid)
+            template = plan.template
+            if template is not None:
+                # what the constructor and the stores below make (``_Plan.learn``; tests/unit/test_links_mav2_fast.py
+                # compares the instance dicts, key order included)
+                header = new_object(header_cls)
+                header.__dict__ = {
+                    "mlen": mlen,
+                    "seq": seq,
+                    "srcSystem": sysid,
+                    "srcComponent": compid,
+                    "msgId": msg_id,
+                    "incompat_flags": 0,
+                    "compat_flags": compat,
+                }
+                d = template.copy()
+                d["_header"] = header
+                d["_payload"] = msgbuf[_PAYLOAD_OFFSET_QUIRK:-2]
+                d["_msgbuf"] = msgbuf
+                d["_crc"] = crc
+                d.update(zip(plan.names, fields, strict=True))
+                m = new_object(plan.cls)
+                m.__dict__ = d
+            else:
+                try:
+                    m = plan.cls(*fields)
+                except Exception:  # whatever pymavlink makes of it (BAD_DATA), it makes itself
+                    break
+                m._signed = False
+                m._msgbuf = msgbuf
+                m._payload = msgbuf[_PAYLOAD_OFFSET_QUIRK:-2]
+                m._crc = crc
+                m._header = header_cls(msg_id, 0, compat, mlen, seq, sysid, compid)
+                if not plan.learnt:
+                    plan.learn(m, fields)
             out.append(m)
             off = end
         if out:

@@ -163,3 +163,98 @@ def test_fast_path_off_with_a_signing_key_or_bytes_in_the_buffer() -> None:
     other = common.MAVLink(None)
     other.signing.secret_key = bytes(32)
     assert not FastMav2(other).usable(other)
+
+
+def _ordered(msg: Any) -> list[tuple[str, object]]:
+    """A message's instance dict in its order (the header's too), NaN by its text: what ``vars`` and ``repr``
+    of pymavlink's own message would show, key order included."""
+    out: list[tuple[str, object]] = []
+    for k, v in vars(msg).items():
+        if k == "_header":
+            v = list(vars(v).items())
+        elif isinstance(v, float) and math.isnan(v):
+            v = repr(v)
+        elif isinstance(v, list):
+            v = [repr(x) if isinstance(x, float) and math.isnan(x) else x for x in v]
+        out.append((k, v))
+    return out
+
+
+# one FastMav2 for every example, so the types' templates (``_Plan.learn``) are learnt by the first frame of
+# each type and every later frame of it is built from the template
+_SHARED = FastMav2(common.MAVLink(None))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.lists(frames(), min_size=1, max_size=6).map(b"".join), min_size=1, max_size=4))
+def test_templated_messages_are_the_constructors_dicts_in_order(datagrams: list[bytes]) -> None:
+    """Messages built from a learnt template against pymavlink's own, each datagram twice (so the first frame
+    of a type learns and the next is templated), compared after all are decoded (a template shared
+    between messages would show in the earlier ones)."""
+    ref = common.MAVLink(None, srcSystem=0, srcComponent=191)
+    new = common.MAVLink(None, srcSystem=0, srcComponent=191)
+    ref.robust_parsing = new.robust_parsing = True
+    got_ref: list[tuple[Any, int]] = []
+    got_new: list[tuple[Any, int]] = []
+    for d in [*datagrams, *datagrams]:
+        got_ref += parse_datagram(ref, d, None)
+        got_new += parse_datagram(new, d, _SHARED)
+        assert _state(new) == _state(ref)
+    assert [(type(m), _ordered(m) if m is not None else None, b) for m, b in got_new] == [
+        (type(m), _ordered(m) if m is not None else None, b) for m, b in got_ref
+    ]
+
+
+def test_every_type_templated_like_its_constructor() -> None:
+    """Each message type of the dialect, two frames of random payload: the second (templated, when the type's
+    layout is pymavlink's usual one) has the instance dict the constructor gives, in order; the boards' usual
+    stream's types are all templated."""
+    rng = random.Random(7)
+    fast = FastMav2(common.MAVLink(None))
+    templated = 0
+    for msg_id in IDS:
+        size = common.mavlink_map[msg_id].unpacker.size
+        wire = [_frame(msg_id, rng.randbytes(size), (i, 1, 1, 0)) for i in range(2)]
+        ref = common.MAVLink(None)
+        ref.robust_parsing = True
+        want = [m for w in wire for m, _ in parse_datagram(ref, w, None)]
+        probe = common.MAVLink(None)
+        got, off = fast.decode_prefix(probe, b"".join(wire))
+        if off != sum(map(len, wire)):
+            continue  # a payload pymavlink's constructor refuses: the fast path stops there, as checked above
+        assert [_ordered(m) for m in got] == [_ordered(m) for m in want], common.mavlink_map[msg_id].msgname
+        assert type(got[1]) is type(want[1])
+        templated += fast._plans[msg_id].template is not None  # type: ignore[union-attr]
+    assert templated > len(IDS) * 0.8  # most of the dialect's types take the template
+    plans = fast._plans
+    assert all(
+        plans[i] is not None and plans[i].template is not None for i in (0, 1, 30, 32, 65, 77, 111, 147, 245, 339)
+    )
+    # a char[] field: the constructor keeps the raw bytes and stores the text itself (``_param_id_raw``), so it
+    # is no template of the usual layout and those types keep the constructor
+    p22 = plans[22]
+    assert p22 is not None
+    assert p22.template is None
+
+
+def test_a_constructor_of_another_layout_is_never_templated() -> None:
+    """A message class whose constructor stores something more (or under another order) keeps the constructor."""
+    from spero_onboard.links.mav2_fast import _Plan
+
+    class Odd(common.MAVLink_attitude_message):
+        def __init__(self, *args: Any) -> None:
+            super().__init__(*args)
+            self.extra = 1
+
+    plan = _Plan(Odd)
+    fields = (1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    m = Odd(*fields)
+    m._signed = False
+    plan.learn(m, fields)
+    assert plan.learnt
+    assert plan.template is None
+    good = _Plan(common.MAVLink_attitude_message)
+    m2 = common.MAVLink_attitude_message(*fields)
+    m2._signed = False
+    good.learn(m2, fields)
+    assert good.template is not None
