@@ -8,6 +8,8 @@ on the daemon's clock. Nothing here reads a clock or touches a socket.
 from __future__ import annotations
 
 import math
+import operator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,6 +20,8 @@ MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_LANDED_STATE_ON_GROUND = 1
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 RAW_RPM_MSG_ID = 339
+_ABSENT: Any = object()  # ``FcTelemetry.accepts``: no such method
+_RC_CHANNELS = operator.attrgetter(*(f"chan{i}_raw" for i in range(1, 19)))  # RC_CHANNELS' 18 channels, in order
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,8 +123,11 @@ class FcTelemetry:
 
     def accepts(self, msg: Any) -> bool:
         """From this FC's system and autopilot component (anything without those methods counts as its own)."""
-        src = msg.get_srcSystem() if hasattr(msg, "get_srcSystem") else self.system_id
-        comp = msg.get_srcComponent() if hasattr(msg, "get_srcComponent") else self.component_id
+        # ``getattr`` with a default is ``hasattr`` and the lookup in one (both catch AttributeError alone)
+        get_src = getattr(msg, "get_srcSystem", _ABSENT)
+        src = get_src() if get_src is not _ABSENT else self.system_id
+        get_comp = getattr(msg, "get_srcComponent", _ABSENT)
+        comp = get_comp() if get_comp is not _ABSENT else self.component_id
         return bool(src == self.system_id and comp == self.component_id)
 
     def update(self, msg: Any, now_ns: int) -> str:
@@ -135,71 +142,87 @@ class FcTelemetry:
                 self.ignored_other_component += 1
             return kind
         self.messages += 1
-        if kind == "HEARTBEAT":
-            if int(getattr(msg, "autopilot", 0)) == 8 and int(getattr(msg, "type", 0)) == 18:
-                return kind  # another onboard controller speaking as this system: not the FC
-            self.heartbeat = FcHeartbeat(
-                armed=bool(int(msg.base_mode) & MAV_MODE_FLAG_SAFETY_ARMED),
-                type=int(msg.type),
-                autopilot=int(msg.autopilot),
-                custom_mode=int(msg.custom_mode),
-                system_status=int(msg.system_status),
-                t_ns=now_ns,
-            )
-        elif kind == "RC_CHANNELS":
-            chans = tuple(int(getattr(msg, f"chan{i}_raw")) for i in range(1, 19))
-            self.rc = RcChannels(chans, int(msg.chancount), int(msg.rssi), now_ns)
-            self._boot(int(msg.time_boot_ms))
-        elif kind == "EXTENDED_SYS_STATE":
-            try:
-                vtol = VtolMode(int(msg.vtol_state))
-            except ValueError:
-                vtol = VtolMode.UNDEFINED
-            self.ext_state = ExtendedSysState(vtol, int(msg.landed_state), now_ns)
-        elif kind == "LOCAL_POSITION_NED":
-            self.local_position = LocalPositionNed(
-                (float(msg.x), float(msg.y), float(msg.z)),
-                (float(msg.vx), float(msg.vy), float(msg.vz)),
-                int(msg.time_boot_ms),
-                now_ns,
-            )
-            self._boot(int(msg.time_boot_ms))
-        elif kind == "ATTITUDE":
-            self.attitude = Attitude(
-                float(msg.roll),
-                float(msg.pitch),
-                float(msg.yaw),
-                (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)),
-                now_ns,
-            )
-            self._boot(int(msg.time_boot_ms))
-        elif kind == "BATTERY_STATUS":
-            cells = [int(v) for v in msg.voltages if int(v) != 65535]
-            volts = sum(cells) / 1000.0 if cells else math.nan
-            self.battery = Battery(volts, int(msg.battery_remaining), now_ns)
-        elif kind == "SYS_STATUS":
-            mv = int(msg.voltage_battery)
-            if self.battery is None or math.isnan(self.battery.voltage_v) or mv != 65535:
-                volts = mv / 1000.0 if mv not in (0, 65535) else math.nan
-                self.battery = Battery(volts, int(msg.battery_remaining), now_ns)
-        elif kind == "RAW_RPM":
-            self.rpm[int(msg.index)] = RpmSample(float(msg.frequency) * RPM_TO_RAD_S, now_ns)
-        elif kind == "PARAM_VALUE":
-            name = msg.param_id
-            if isinstance(name, bytes):
-                name = name.decode("ascii", "replace")
-            self.params[str(name).rstrip("\x00")] = float(msg.param_value)
-        elif kind == "GPS_GLOBAL_ORIGIN":
-            self.origin_echoes += 1
-            self.last_origin_ns = now_ns
-        elif kind == "COMMAND_ACK":
-            self.acks.append(CommandAck(int(msg.command), int(msg.result), now_ns))
-            del self.acks[:-32]
-        elif kind == "STATUSTEXT":
-            text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else str(msg.text)
-            self.statustexts.append(text.rstrip("\x00"))
-            del self.statustexts[:-32]
+        # one dict lookup for the kind (was a chain of up to 13 string compares: RAW_RPM, the most frequent, 8th)
+        fold = _FOLDS.get(kind)
+        if fold is not None:
+            fold(self, msg, now_ns)
         return kind
+
+    def _heartbeat(self, msg: Any, now_ns: int) -> None:
+        if int(getattr(msg, "autopilot", 0)) == 8 and int(getattr(msg, "type", 0)) == 18:
+            return  # another onboard controller speaking as this system: not the FC
+        self.heartbeat = FcHeartbeat(
+            armed=bool(int(msg.base_mode) & MAV_MODE_FLAG_SAFETY_ARMED),
+            type=int(msg.type),
+            autopilot=int(msg.autopilot),
+            custom_mode=int(msg.custom_mode),
+            system_status=int(msg.system_status),
+            t_ns=now_ns,
+        )
+
+    def _rc_channels(self, msg: Any, now_ns: int) -> None:
+        chans = tuple(map(int, _RC_CHANNELS(msg)))
+        self.rc = RcChannels(chans, int(msg.chancount), int(msg.rssi), now_ns)
+        self._boot(int(msg.time_boot_ms))
+
+    def _extended_sys_state(self, msg: Any, now_ns: int) -> None:
+        try:
+            vtol = VtolMode(int(msg.vtol_state))
+        except ValueError:
+            vtol = VtolMode.UNDEFINED
+        self.ext_state = ExtendedSysState(vtol, int(msg.landed_state), now_ns)
+
+    def _local_position_ned(self, msg: Any, now_ns: int) -> None:
+        self.local_position = LocalPositionNed(
+            (float(msg.x), float(msg.y), float(msg.z)),
+            (float(msg.vx), float(msg.vy), float(msg.vz)),
+            int(msg.time_boot_ms),
+            now_ns,
+        )
+        self._boot(int(msg.time_boot_ms))
+
+    def _attitude(self, msg: Any, now_ns: int) -> None:
+        self.attitude = Attitude(
+            float(msg.roll),
+            float(msg.pitch),
+            float(msg.yaw),
+            (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)),
+            now_ns,
+        )
+        self._boot(int(msg.time_boot_ms))
+
+    def _battery_status(self, msg: Any, now_ns: int) -> None:
+        cells = [int(v) for v in msg.voltages if int(v) != 65535]
+        volts = sum(cells) / 1000.0 if cells else math.nan
+        self.battery = Battery(volts, int(msg.battery_remaining), now_ns)
+
+    def _sys_status(self, msg: Any, now_ns: int) -> None:
+        mv = int(msg.voltage_battery)
+        if self.battery is None or math.isnan(self.battery.voltage_v) or mv != 65535:
+            volts = mv / 1000.0 if mv not in (0, 65535) else math.nan
+            self.battery = Battery(volts, int(msg.battery_remaining), now_ns)
+
+    def _raw_rpm(self, msg: Any, now_ns: int) -> None:
+        self.rpm[int(msg.index)] = RpmSample(float(msg.frequency) * RPM_TO_RAD_S, now_ns)
+
+    def _param_value(self, msg: Any, now_ns: int) -> None:
+        name = msg.param_id
+        if isinstance(name, bytes):
+            name = name.decode("ascii", "replace")
+        self.params[str(name).rstrip("\x00")] = float(msg.param_value)
+
+    def _gps_global_origin(self, msg: Any, now_ns: int) -> None:
+        self.origin_echoes += 1
+        self.last_origin_ns = now_ns
+
+    def _command_ack(self, msg: Any, now_ns: int) -> None:
+        self.acks.append(CommandAck(int(msg.command), int(msg.result), now_ns))
+        del self.acks[:-32]
+
+    def _statustext(self, msg: Any, now_ns: int) -> None:
+        text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else str(msg.text)
+        self.statustexts.append(text.rstrip("\x00"))
+        del self.statustexts[:-32]
 
     def _boot(self, time_boot_ms: int) -> None:
         if self.time_boot_ms is not None and time_boot_ms + 1000 < self.time_boot_ms:
@@ -231,6 +254,23 @@ class FcTelemetry:
     def take_acks(self) -> list[CommandAck]:
         acks, self.acks = self.acks, []
         return acks
+
+
+#: ``FcTelemetry.update``'s fold of each message type it reads (the others are counted only)
+_FOLDS: dict[str, Callable[[FcTelemetry, Any, int], None]] = {
+    "HEARTBEAT": FcTelemetry._heartbeat,
+    "RC_CHANNELS": FcTelemetry._rc_channels,
+    "EXTENDED_SYS_STATE": FcTelemetry._extended_sys_state,
+    "LOCAL_POSITION_NED": FcTelemetry._local_position_ned,
+    "ATTITUDE": FcTelemetry._attitude,
+    "BATTERY_STATUS": FcTelemetry._battery_status,
+    "SYS_STATUS": FcTelemetry._sys_status,
+    "RAW_RPM": FcTelemetry._raw_rpm,
+    "PARAM_VALUE": FcTelemetry._param_value,
+    "GPS_GLOBAL_ORIGIN": FcTelemetry._gps_global_origin,
+    "COMMAND_ACK": FcTelemetry._command_ack,
+    "STATUSTEXT": FcTelemetry._statustext,
+}
 
 
 @dataclass(frozen=True, slots=True)
