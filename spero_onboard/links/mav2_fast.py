@@ -208,7 +208,7 @@ class FastMav2:
                 d["_payload"] = msgbuf[_PAYLOAD_OFFSET_QUIRK:-2]
                 d["_msgbuf"] = msgbuf
                 d["_crc"] = crc
-                d.update(zip(plan.names, fields, strict=True))
+                d.update(zip(plan.names, fields, strict=False))  # the same length (``learn``)
                 m = new_object(plan.cls)
                 m.__dict__ = d
             else:
