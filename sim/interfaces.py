@@ -35,6 +35,9 @@ class PlantInputs:
     fw_elevator: float = 0.0
 
 
+# built once per tick by the (compiled) plant and by the quad plant: 21 fields, ~3 us with the dataclass's own
+# per-field object.__setattr__ (tests/unit/test_frozen.py checks it against that __init__)
+@fast_init
 @dataclass(frozen=True, slots=True)
 class PlantTruth:
     t_s: float

@@ -59,7 +59,7 @@ def _fields(obj: Any) -> dict[str, Any]:
 def test_the_per_tick_messages_are_decorated() -> None:
     names = {c.__qualname__ for c in DECORATED}
     assert {"ModeInputs", "ModeOutput", "MocapSample", "BodyPose", "ModeMemory", "Transition"} <= names
-    assert {"PlantInputs", "Fc1Outputs", "Fc2Outputs", "Fc2Setpoint"} <= names
+    assert {"PlantInputs", "PlantTruth", "Fc1Outputs", "Fc2Outputs", "Fc2Setpoint"} <= names
 
 
 @pytest.mark.parametrize("cls", DECORATED, ids=lambda c: c.__qualname__)
