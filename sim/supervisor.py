@@ -27,6 +27,7 @@ import re
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
+from typing import Final
 
 #: The unit the sim supervises by default: the one the project ships.
 UNIT_FILE = Path(__file__).resolve().parent.parent / "systemd" / "spero-onboard.service"
@@ -138,6 +139,18 @@ class UnitState(Enum):
     FAILED = "failed"  # systemd gave up (start limit hit, or an exit status that prevents restart)
 
 
+class UnitStates:
+    """``UnitState``'s members as plain class attributes: the runner asks the supervisor every tick (``due``,
+    ``steady_until``, World._supervise), and on CPython 3.11 a member read off the enum class goes through the
+    enum metaclass (~0.3 us against ~0.06 us). The very same objects (tests/unit/test_sim_supervisor.py)."""
+
+    INACTIVE: Final = UnitState.INACTIVE
+    STARTING: Final = UnitState.STARTING
+    RUNNING: Final = UnitState.RUNNING
+    AUTO_RESTART: Final = UnitState.AUTO_RESTART
+    FAILED: Final = UnitState.FAILED
+
+
 @dataclass(frozen=True, slots=True)
 class RestartBudget:
     """What one restart costs, charged in simulated time when the sim does not pace the outage in real time.
@@ -203,21 +216,21 @@ class Supervisor:
         self._restart_at = None
         self._watchdog_deadline = None
         if u.type == "notify":
-            self.state = UnitState.STARTING
+            self.state = UnitStates.STARTING
             self._start_deadline = None if u.timeout_start_s is None else t + u.timeout_start_s
         else:
-            self.state = UnitState.RUNNING
+            self.state = UnitStates.RUNNING
         return True
 
     def on_notify(self, t: float, fields: dict[str, str]) -> None:
         """A notification from the main process (the runner has checked the sender)."""
-        if self.state is UnitState.STARTING and fields.get("READY") == "1":
-            self.state = UnitState.RUNNING
+        if self.state is UnitStates.STARTING and fields.get("READY") == "1":
+            self.state = UnitStates.RUNNING
             self._start_deadline = None
             self.events.append((t, "READY=1: started; watchdog armed" if self.unit.watchdog_s else "READY=1"))
             if self.unit.watchdog_s:
                 self._watchdog_deadline = t + self.unit.watchdog_s
-        if self.state is UnitState.RUNNING and self.unit.watchdog_s:
+        if self.state is UnitStates.RUNNING and self.unit.watchdog_s:
             w = fields.get("WATCHDOG")
             if w == "1":
                 self._watchdog_deadline = t + self.unit.watchdog_s
@@ -226,7 +239,7 @@ class Supervisor:
 
     def on_exit(self, t: float, status: int) -> None:
         """The main process ended (``status``: its exit code, or -signal)."""
-        if self.state in (UnitState.FAILED, UnitState.INACTIVE):
+        if self.state in (UnitStates.FAILED, UnitStates.INACTIVE):
             return
         self._watchdog_deadline = None
         self._start_deadline = None
@@ -236,30 +249,30 @@ class Supervisor:
         if self.unit.restart != "always":
             self._give_up(t, f"exited with status {status}; Restart={self.unit.restart} does not restart it")
             return
-        self.state = UnitState.AUTO_RESTART
+        self.state = UnitStates.AUTO_RESTART
         self._restart_at = t + self.unit.restart_s
         self.events.append((t, f"exited ({_status(status)}): restart in {self.unit.restart_s:g} s (Restart=always)"))
 
     def steady_until(self, t: float) -> bool:
         """Whether systemd leaves the unit alone through ``t``: running, and no watchdog timeout by then (pure; the
         notifications still to come only postpone it). The runner hands the daemon an arrival early only then."""
-        if self.state is not UnitState.RUNNING:
+        if self.state is not UnitStates.RUNNING:
             return False
         return self._watchdog_deadline is None or t < self._watchdog_deadline
 
     def due(self, t: float) -> str | None:
         """What systemd does now: "kill-watchdog", "kill-start-timeout", "start", or None."""
-        if self.state is UnitState.RUNNING and self._watchdog_deadline is not None and t >= self._watchdog_deadline:
+        if self.state is UnitStates.RUNNING and self._watchdog_deadline is not None and t >= self._watchdog_deadline:
             self._watchdog_deadline = None
             self.watchdog_kills += 1
             self.events.append((t, f"watchdog timeout ({self.unit.watchdog_s:g} s without WATCHDOG=1): killed"))
             return "kill-watchdog"
-        if self.state is UnitState.STARTING and self._start_deadline is not None and t >= self._start_deadline:
+        if self.state is UnitStates.STARTING and self._start_deadline is not None and t >= self._start_deadline:
             self._start_deadline = None
             self.start_timeouts += 1
             self.events.append((t, f"no READY=1 within TimeoutStartSec={self.unit.timeout_start_s:g} s: killed"))
             return "kill-start-timeout"
-        if self.state is UnitState.AUTO_RESTART and self._restart_at is not None and t >= self._restart_at - 1e-9:
+        if self.state is UnitStates.AUTO_RESTART and self._restart_at is not None and t >= self._restart_at - 1e-9:
             return "start"
         return None
 
@@ -268,7 +281,7 @@ class Supervisor:
         return max(0, len(self.starts) - 1)
 
     def _give_up(self, t: float, why: str) -> None:
-        self.state = UnitState.FAILED
+        self.state = UnitStates.FAILED
         self.gave_up = why
         self._restart_at = None
         self.events.append((t, why))

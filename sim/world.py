@@ -64,7 +64,7 @@ from sim.px4.inputs import merge_inputs
 from sim.px4.params import ParamStore, load_params_file
 from sim.record import SimRecord
 from sim.scenarios import FaultSpec, Scenario
-from sim.supervisor import UNIT_FILE, RestartBudget, Supervisor, UnitState, read_unit
+from sim.supervisor import UNIT_FILE, RestartBudget, Supervisor, UnitStates, read_unit
 from sim.vicon import ViconEmulator, ViconEmulatorConfig, measured_pose_ned
 from spero_onboard import __version__
 from spero_onboard.app.lockstep import parse_counted_ack
@@ -783,7 +783,7 @@ class World:
         for fields in self.notify.drain(daemon.pid):
             sup.on_notify(t, fields)
         status = daemon.exit_status()
-        if status is not None and sup.state in (UnitState.STARTING, UnitState.RUNNING):
+        if status is not None and sup.state in (UnitStates.STARTING, UnitStates.RUNNING):
             sup.on_exit(t, status)
             self._mark_down(t, f"daemon exited ({'signal ' + str(-status) if status < 0 else 'status ' + str(status)})")
         action = sup.due(t)
@@ -1003,7 +1003,7 @@ class World:
     def _fc2_yaw_cmd_n_m(self) -> float:
         """The quads' yaw moment FC2 commands: its throttles (PX4 quad-x: motors 1, 2 +yaw, 3, 4 -yaw) on nominal
         motors, as its allocation assumes."""
-        q0, q1, q2, q3 = self.fc2.outputs().quad_throttle
+        q0, q1, q2, q3 = self.fc2.quad_throttle()  # outputs().quad_throttle
         p = self.plant.params
         return p.quad_yaw_moment_m * p.quad_max_thrust_n * (q0 + q1 - q2 - q3)
 

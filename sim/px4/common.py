@@ -465,6 +465,8 @@ class Px4Board:
         self.rc_channels_us: tuple[int, ...] = ()
         self._kill_ch = 0  # RC_MAP_KILL_SW, read again when the parameters change
         self._kill_ch_version = -1
+        self._ev = (True, 0.0)  # (EKF2_EV_CTRL & 3 != 0, EKF2_EV_QMIN), read at _ev_version (_ev_params)
+        self._ev_version = -1
         self._lndmc_version = -1  # the params version _lndmc was read at: LNDMC_Z_VEL_MAX, _XY_VEL_MAX, _TRIG_TIME
         self._lndmc = (0.0, 0.0, 0.0)
         self._boot_s = now_s
@@ -964,9 +966,18 @@ class Px4Board:
         t = self._boot_s + board_ns / 1e9
         return min(t, now_s)
 
+    def _ev_params(self) -> tuple[bool, float]:
+        """(EKF2_EV_CTRL has bit 0 or 1, EKF2_EV_QMIN), read again when the parameters change: the ODOMETRY
+        path reads both per message (100 Hz), two ParamStore lookups each."""
+        version = self.params.version
+        if self._ev_version != version:
+            self._ev = (bool(int(self.params.get("EKF2_EV_CTRL", 11)) & 3), self.params.get("EKF2_EV_QMIN", 0.0))
+            self._ev_version = version
+        return self._ev
+
     def _ev_enabled(self) -> bool:
         """EKF2_EV_CTRL bits 0/1 (horizontal/vertical position): without them EKF2 ignores vision."""
-        if int(self.params.get("EKF2_EV_CTRL", 11)) & 3:
+        if self._ev_params()[0]:
             return True
         self.ekf.counters.drops["ev_ctrl_off"] = self.ekf.counters.drops.get("ev_ctrl_off", 0) + 1
         return False
@@ -974,7 +985,7 @@ class Px4Board:
     def _on_odometry(self, msg: mavlink.MAVLink_odometry_message, now_s: float) -> None:
         if not self._ev_enabled():
             return
-        if msg.quality < self.params.get("EKF2_EV_QMIN", 0.0):  # -1 ("failed") never passes the default 0
+        if msg.quality < self._ev[1]:  # EKF2_EV_QMIN (_ev_params); -1 ("failed") never passes the default 0
             d = self.ekf.counters.drops
             d["low_quality"] = d.get("low_quality", 0) + 1
             return

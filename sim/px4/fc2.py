@@ -58,7 +58,7 @@ from sim.px4.mc_control import FLT_EPSILON, STICK_YAW_EXPO, McController, McGain
 from sim.px4.params import ParamStore
 from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.params import GRAVITY_M_S2, PAPER, VehicleParams
-from spero_onboard.core.states import VtolMode
+from spero_onboard.core.states import VtolMode, VtolModes
 from spero_onboard.px4.board import BoardKind
 
 MAV_CMD_DO_VTOL_TRANSITION = 3000
@@ -106,6 +106,7 @@ _MASK_YAW = 1 << 10
 _MASK_YAW_RATE = 1 << 11
 
 Vec3 = tuple[float, float, float]
+_QUAD_OFF = (0.0, 0.0, 0.0, 0.0)  # the quads' throttles while the outputs are off
 
 
 @fast_init
@@ -192,7 +193,7 @@ class Fc2Board(Px4Board):
         self.control_in_step = control_in_step
         self._last_control_s: float | None = None
         self.airspeed_m_s = 0.0  # the airspeed sensor's last reading
-        self.vtol_state = VtolMode.MC
+        self.vtol_state = VtolModes.MC
         self._vtol_since_s = now_s
         self.landed_state = MAV_LANDED_STATE_ON_GROUND
         self._contact_since_s: float | None = None
@@ -234,6 +235,13 @@ class Fc2Board(Px4Board):
         if not self.armed or self.kill_engaged or self.rebooting or self.terminated:  # at once, not next step
             return Fc2Outputs((0.0, 0.0, 0.0, 0.0), self.vtol_state, 0.0)
         return Fc2Outputs(self._quad, self.vtol_state, self.fw_pitch_setpoint_rad, self.fw_elevator)
+
+    def quad_throttle(self) -> tuple[float, float, float, float]:
+        """``outputs().quad_throttle`` without building the ``Fc2Outputs`` (the record reads it every tick);
+        tests/unit/test_px4_board_cached.py checks it against ``outputs()``."""
+        if not self.armed or self.kill_engaged or self.rebooting or self.terminated:  # as outputs()
+            return _QUAD_OFF
+        return self._quad
 
     def landed(self) -> bool:
         return self.landed_state == MAV_LANDED_STATE_ON_GROUND
@@ -292,7 +300,7 @@ class Fc2Board(Px4Board):
                 return
         ekf = self.ekf
         self._update_acc_estimate(dt_s)
-        if self.vtol_state == VtolMode.FW:
+        if self.vtol_state == VtolModes.FW:
             self._quad = (0.0, 0.0, 0.0, 0.0)
             self.controller.reset_rate_loop()
             self._fw_pitch_control(dt_s)
@@ -316,7 +324,7 @@ class Fc2Board(Px4Board):
             # attitude controllers tracking the same attitude setpoint
             w = self._mc_weight(now_s)
             self._quad = (w * self._quad[0], w * self._quad[1], w * self._quad[2], w * self._quad[3])
-            if self.vtol_state == VtolMode.TRANSITION_TO_FW:
+            if self.vtol_state == VtolModes.TRANSITION_TO_FW:
                 p = math.radians(self._p("FW_PSP_OFF")) * (1.0 - w)
             self.fw_pitch_setpoint_rad = p
             self.fw_elevator = (1.0 - w) * self._fw_elevator_for(p)
@@ -348,12 +356,12 @@ class Fc2Board(Px4Board):
         VT_ARSP_TRANS. TRANSITION_TO_MC: rising linearly from 0 to 1 over VT_B_TRANS_RAMP (PX4 caps the ramp at
         VT_B_TRANS_DUR; 0 = full share at once). 1 in MC, 0 in FW."""
         since = now_s - self._vtol_since_s
-        if self.vtol_state == VtolMode.TRANSITION_TO_MC:
+        if self.vtol_state == VtolModes.TRANSITION_TO_MC:
             ramp = min(self._p("VT_B_TRANS_RAMP"), self._p("VT_B_TRANS_DUR"))
             return 1.0 if ramp <= 0.0 else max(0.0, min(1.0, since / ramp))
-        if self.vtol_state == VtolMode.FW:
+        if self.vtol_state == VtolModes.FW:
             return 0.0
-        if self.vtol_state != VtolMode.TRANSITION_TO_FW:
+        if self.vtol_state != VtolModes.TRANSITION_TO_FW:
             return 1.0
         blend, trans = self._p("VT_ARSP_BLEND"), self._p("VT_ARSP_TRANS")
         airspeed = self.airspeed_m_s
@@ -455,7 +463,7 @@ class Fc2Board(Px4Board):
             self.landed_state = MAV_LANDED_STATE_LANDING
         if self.failsafe:
             return self._descend_setpoint(), "failsafe_descend"
-        transitioning = self.vtol_state in (VtolMode.TRANSITION_TO_FW, VtolMode.TRANSITION_TO_MC)
+        transitioning = self.vtol_state in (VtolModes.TRANSITION_TO_FW, VtolModes.TRANSITION_TO_MC)
         if self.offboard and self._offboard is not None and not transitioning:
             return self._offboard_setpoint(), "offboard"
         # position mode: sticks -> smoothed velocity -> integrated position setpoint (PX4's smooth-vel task)
@@ -543,7 +551,7 @@ class Fc2Board(Px4Board):
         controller backwards) along the heading."""
         a = dt_s / (TRANSITION_VZ_TIME_CONSTANT_S + dt_s)
         self._trans_vz_sp += a * (0.0 - self._trans_vz_sp)
-        if self.vtol_state == VtolMode.TRANSITION_TO_MC:
+        if self.vtol_state == VtolModes.TRANSITION_TO_MC:
             pitch_sp = self._back_transition_pitch(dt_s)
         else:
             pitch_sp = math.radians(self._p("FW_PSP_OFF"))
@@ -635,23 +643,23 @@ class Fc2Board(Px4Board):
 
     def _step_vtol(self, now_s: float) -> None:
         since = now_s - self._vtol_since_s
-        if self.vtol_state == VtolMode.TRANSITION_TO_FW:
+        if self.vtol_state == VtolModes.TRANSITION_TO_FW:
             if self.airspeed_m_s >= self._p("VT_ARSP_TRANS") and since >= self._p("VT_TRANS_MIN_TM"):
-                self._set_vtol(VtolMode.FW, now_s)
+                self._set_vtol(VtolModes.FW, now_s)
                 self._fw_alt_sp = self.ekf.pos_ned_m[2]
                 self._report_setpoint((math.nan, math.nan, self._fw_alt_sp), "fw")
                 self._say(MAV_SEVERITY_INFO, "Transition to fixed-wing complete")
             elif since >= self._p("VT_TRANS_TIMEOUT"):
-                self._set_vtol(VtolMode.MC, now_s)
+                self._set_vtol(VtolModes.MC, now_s)
                 self._enter_mc_from_transition()
                 self._say(MAV_SEVERITY_CRITICAL, "Transition timeout: aborted to MC")
-        elif self.vtol_state == VtolMode.TRANSITION_TO_MC and (
+        elif self.vtol_state == VtolModes.TRANSITION_TO_MC and (
             # PX4: over when the ground speed along the body's x axis falls below MPC_XY_CRUISE, or after
             # VT_B_TRANS_DUR
             _body_x_speed(self.ekf.q_wxyz, self.ekf.vel_ned_m_s) < self._p("MPC_XY_CRUISE")
             or since >= self._p("VT_B_TRANS_DUR")
         ):
-            self._set_vtol(VtolMode.MC, now_s)
+            self._set_vtol(VtolModes.MC, now_s)
             self._enter_mc_from_transition()
             self._say(MAV_SEVERITY_INFO, "Transition to multicopter complete")
         # PX4 keeps the VTOL state through disarm (no reset in vtol_att_control): FW on the ground stays FW
@@ -685,7 +693,7 @@ class Fc2Board(Px4Board):
         return super()._arming_checks()
 
     def _on_reboot(self) -> None:
-        self.vtol_state = VtolMode.MC
+        self.vtol_state = VtolModes.MC
         self.custom_main_mode = PX4_CUSTOM_MAIN_MODE_POSCTL
         self._offboard = None
         self._quad = (0.0, 0.0, 0.0, 0.0)
@@ -732,28 +740,28 @@ class Fc2Board(Px4Board):
         return None
 
     def _on_vtol_request(self, target: int, now_s: float) -> int:
-        if target == int(VtolMode.FW):
-            if self.vtol_state in (VtolMode.FW, VtolMode.TRANSITION_TO_FW):
+        if target == int(VtolModes.FW):
+            if self.vtol_state in (VtolModes.FW, VtolModes.TRANSITION_TO_FW):
                 return MAV_RESULT_ACCEPTED
             if self._on_ground_for_vtol():
                 # PX4 (vtol_att_control): accepted, and VtolType::can_transition_on_ground() (disarmed or landed)
                 # completes the front transition at once: FW on the ground, quads off
-                self._set_vtol(VtolMode.FW, now_s)
+                self._set_vtol(VtolModes.FW, now_s)
                 return MAV_RESULT_ACCEPTED
-            self._start_transition(VtolMode.TRANSITION_TO_FW, now_s, self._vel_ff[2])
+            self._start_transition(VtolModes.TRANSITION_TO_FW, now_s, self._vel_ff[2])
             return MAV_RESULT_ACCEPTED
-        if target == int(VtolMode.MC):
-            if self.vtol_state in (VtolMode.MC, VtolMode.TRANSITION_TO_MC):
+        if target == int(VtolModes.MC):
+            if self.vtol_state in (VtolModes.MC, VtolModes.TRANSITION_TO_MC):
                 return MAV_RESULT_ACCEPTED
             if self._on_ground_for_vtol():  # can_transition_on_ground(): straight back to MC
-                self._set_vtol(VtolMode.MC, now_s)
+                self._set_vtol(VtolModes.MC, now_s)
                 return MAV_RESULT_ACCEPTED
-            if self.vtol_state == VtolMode.TRANSITION_TO_FW:  # abort: straight back to MC, as PX4 does
-                self._set_vtol(VtolMode.MC, now_s)
+            if self.vtol_state == VtolModes.TRANSITION_TO_FW:  # abort: straight back to MC, as PX4 does
+                self._set_vtol(VtolModes.MC, now_s)
                 self._enter_mc_from_transition()
                 return MAV_RESULT_ACCEPTED
             vz = self.ekf.vel_ned_m_s[2]  # no MC setpoint in FW: from the estimate
-            self._start_transition(VtolMode.TRANSITION_TO_MC, now_s, vz)
+            self._start_transition(VtolModes.TRANSITION_TO_MC, now_s, vz)
             return MAV_RESULT_ACCEPTED
         return MAV_RESULT_DENIED
 

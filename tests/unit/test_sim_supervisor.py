@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from sim.supervisor import UNIT_FILE, Supervisor, UnitState, parse_timespan_s, read_unit
+from sim.supervisor import UNIT_FILE, Supervisor, UnitState, UnitStates, parse_timespan_s, read_unit
 
 pytestmark = pytest.mark.unit
 
@@ -100,3 +100,11 @@ def test_a_restart_storm_hits_the_start_limit_and_systemd_gives_up() -> None:
     assert not sup.request_start(t + 0.7)  # the 11th start within 60 s
     assert sup.state is UnitState.FAILED
     assert "repeated too quickly" in (sup.gave_up or "")
+
+
+def test_unit_states_holds_every_member_by_identity() -> None:
+    """``UnitStates`` (the per-tick spelling) is ``UnitState``'s members, the very objects (``is`` compares)."""
+    held = {k: v for k, v in vars(UnitStates).items() if not k.startswith("_")}
+    assert set(held) == set(UnitState.__members__)
+    for name, member in UnitState.__members__.items():
+        assert held[name] is member, name
