@@ -941,6 +941,8 @@ class World:
     def _read_statustexts(self, t: float) -> None:
         for i, board in enumerate((self.fc1, self.fc2)):
             texts = board.statustexts
+            if len(texts) == self._statustexts_seen[i]:  # the common case, nothing new: no empty slice
+                continue
             for text in texts[self._statustexts_seen[i] :]:
                 if i == 1 or "flip" in text.lower():
                     self.record.events.append((t, f"fc{i + 1}", text))

@@ -753,6 +753,19 @@ class Px4Board:
         self.ekf.step(now_s, sample)
         self._update_land_detector(now_s)
 
+    def _lndmc_params(self) -> tuple[float, float, float]:
+        """(LNDMC_Z_VEL_MAX, LNDMC_XY_VEL_MAX, LNDMC_TRIG_TIME), read again only when a parameter changed: the
+        land detectors read them every step (FC2's ground contact too)."""
+        p = self.params
+        if self._lndmc_version != p.version:
+            self._lndmc_version = p.version
+            self._lndmc = (
+                p.get("LNDMC_Z_VEL_MAX", LNDMC_Z_VEL_MAX_M_S),
+                p.get("LNDMC_XY_VEL_MAX", LNDMC_XY_VEL_MAX_M_S),
+                p.get("LNDMC_TRIG_TIME", LNDMC_TRIG_TIME_S),
+            )
+        return self._lndmc
+
     def _update_land_detector(self, now_s: float) -> None:
         """PX4's multicopter land detector as a board that commands no thrust of its own sees it (FC1: its
         outputs are actuator sets, so the detector's throttle is always low): landed while disarmed; armed,
@@ -763,15 +776,7 @@ class Px4Board:
             self._still_since_s = None
             return
         v = self.ekf.vel_ned_m_s
-        p = self.params
-        if self._lndmc_version != p.version:  # the detector's parameters, read again only when one changed
-            self._lndmc_version = p.version
-            self._lndmc = (
-                p.get("LNDMC_Z_VEL_MAX", LNDMC_Z_VEL_MAX_M_S),
-                p.get("LNDMC_XY_VEL_MAX", LNDMC_XY_VEL_MAX_M_S),
-                p.get("LNDMC_TRIG_TIME", LNDMC_TRIG_TIME_S),
-            )
-        z_max, xy_max, trig_s = self._lndmc
+        z_max, xy_max, trig_s = self._lndmc_params()
         still = abs(v[2]) <= z_max and math.hypot(v[0], v[1]) <= xy_max
         if not still:
             self._land_detected = False

@@ -34,8 +34,6 @@ from dataclasses import dataclass
 from sim.interfaces import PlantTruth
 from sim.plant_config import PIXHAWK_6X_IMU, ImuConfig
 from sim.px4.common import (
-    LNDMC_XY_VEL_MAX_M_S,
-    LNDMC_Z_VEL_MAX_M_S,
     MAV_CMD_DO_SET_MODE,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MAV_RESULT_ACCEPTED,
@@ -590,10 +588,10 @@ class Fc2Board(Px4Board):
         (hover - min)) or a commanded descent (>= 1.1 LNDMC_Z_VEL_MAX) that does not move ("hit ground"), and
         neither vertical (LNDMC_Z_VEL_MAX) nor horizontal (LNDMC_XY_VEL_MAX) movement."""
         v = self.ekf.vel_ned_m_s
-        p, g = self.params, self.gains
-        z_max = p.get("LNDMC_Z_VEL_MAX", LNDMC_Z_VEL_MAX_M_S)
+        g = self.gains
+        z_max, xy_max, _trig_s = self._lndmc_params()
         vertical = abs(v[2]) > z_max
-        horizontal = math.hypot(v[0], v[1]) > p.get("LNDMC_XY_VEL_MAX", LNDMC_XY_VEL_MAX_M_S)
+        horizontal = math.hypot(v[0], v[1]) > xy_max
         low_thrust = thrust_norm <= g.thr_min + (g.hover_thrust - g.thr_min) * 0.3
         hit_ground = vz_sp_ned_m_s >= 1.1 * z_max and not vertical
         return (low_thrust or hit_ground) and not horizontal and not vertical
