@@ -121,7 +121,10 @@ class FcSession:
         return msgs
 
     def link_up(self, now_ns: int) -> bool:
-        return self.telemetry.link_up(now_ns, self.heartbeat_timeout_s)
+        # ``self.telemetry.link_up(now_ns, self.heartbeat_timeout_s)`` written out (~8 calls a tick; the same
+        # expression, so the same answers: tests/unit/test_links_session_fast.py checks it against that call)
+        hb = self.telemetry.heartbeat
+        return hb is not None and (now_ns - hb.t_ns) <= self.heartbeat_timeout_s * 1e9
 
     # --- out ------------------------------------------------------------------------------------
     def service(self, now_ns: int, custom_mode: int, system_status: int) -> None:
