@@ -84,6 +84,13 @@ class Preflight:
         board = self.boards[session.name]
         if not board.fetch.names:
             return
+        if board.reported and board.identity is not None and session.telemetry.reboots == board.reboots_seen:
+            # settled (every tick once the parameters are judged): the steps below would do nothing. ``reported``
+            # means a report was made, so the fetch had left RUNNING, which only ``fetch.start`` undoes (below, on
+            # a reboot: ruled out here); ``identity`` never returns to None; so no restart, no identity request,
+            # ``fetch.due`` gives [] and the report stands. A new AUTOPILOT_VERSION clears ``reported`` (on_message).
+            # tests/unit/test_app_preflight_fast.py checks it against the full path.
+            return
         now_s = now_ns / 1e9
         if not session.link_up(now_ns):
             return
