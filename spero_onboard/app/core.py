@@ -344,7 +344,7 @@ class DaemonCore:
         for ev in self.preflight.drain_events():
             self._event(now_ns, ev)
         # 4. inputs
-        mocap_health = self.relay.health(now_ns)
+        mocap_health = self.relay.health(now_ns, with_counters=False)  # its counters are read by nothing here
         if now_ns >= self._next_preflight_ns:  # at its own rate (10 Hz)
             self._next_preflight_ns = now_ns + round(PREFLIGHT_PERIOD_S * 1e9)
             self.last_preflight = self.preflight.evaluate(

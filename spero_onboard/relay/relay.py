@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 from spero_onboard.core.frozen import fast_init
 from spero_onboard.core.messages import Event
@@ -64,6 +65,7 @@ REASONS = (
     "implausible_velocity",
 )
 FLOAT32_MAX = 3.4028234663852886e38
+NO_COUNTERS: Mapping[str, int] = MappingProxyType({})  # health(with_counters=False)'s counters: empty, read-only
 _NO_VEL_COV = (NAN,) + (0.0,) * 20  # the velocity covariance without a velocity (EKF2's own noise parameter)
 
 
@@ -146,7 +148,9 @@ class MocapRelay:
         """Sources count their undecodable bytes; the daemon may fold them into the relay's counters."""
         self._counters["decode_error"] += n
 
-    def health(self, now_ns: int) -> MocapHealth:
+    def health(self, now_ns: int, with_counters: bool = True) -> MocapHealth:
+        """The vehicle's mocap health now; ``with_counters=False`` leaves out the copy of the counters (an empty
+        mapping instead): the tick reads only the rest (app/core.py), and the copy was its cost every tick."""
         self._check_loss(now_ns)
         tr = self._tracks[self._cfg.body]
         while self._accepted_times and self._accepted_times[0] <= now_ns - 1_000_000_000:
@@ -156,7 +160,8 @@ class MocapRelay:
         else:
             age = max(0.0, (now_ns - tr.last.capture_ns) * 1e-9)
         healthy = tr.last is not None and not tr.lost and age <= self._cfg.timeout_s
-        return MocapHealth(healthy, age, float(len(self._accepted_times)), self._reset_counter, dict(self._counters))
+        counters = dict(self._counters) if with_counters else NO_COUNTERS
+        return MocapHealth(healthy, age, float(len(self._accepted_times)), self._reset_counter, counters)
 
     def body(self, name: str) -> BodyPose | None:
         tr = self._tracks.get(name)

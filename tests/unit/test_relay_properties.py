@@ -53,3 +53,34 @@ def test_output_invariants(events: list[tuple[object, ...]], rate_hz: float) -> 
         assert all(math.isfinite(v) for v in (*o.pos_ned_m, *o.q_frd_to_ned_wxyz))
     counters = [o.reset_counter for _, o in sent]
     assert counters == sorted(counters)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(event, min_size=1, max_size=120), st.lists(st.integers(0, 1500), min_size=1, max_size=4))
+def test_health_without_counters_is_health_less_the_copy(events: list[tuple[object, ...]], probes: list[int]) -> None:
+    # the tick's health(now, with_counters=False) (app/core.py) against health(now): two relays fed alike, the
+    # same health but for the counters (left empty, read-only), and the same state after it (the next full health)
+    full = MocapRelay(MocapConfig(body="SPERO", rate_hz=50.0, reacquire_samples=2))
+    lean = MocapRelay(MocapConfig(body="SPERO", rate_hz=50.0, reacquire_samples=2))
+    now = 0
+    frame = 0
+    for dt_ms, step, pos, q, occluded, bunch in events:
+        now += dt_ms * MS  # type: ignore[operator]
+        batch = []
+        for _ in range(bunch):  # type: ignore[attr-defined]
+            frame += step  # type: ignore[operator]
+            batch.append(MocapSample("vicon", "SPERO", frame, now, pos, q, None, occluded))  # type: ignore[arg-type]
+        assert full.ingest(batch, now) == lean.ingest(batch, now)
+        for later_ms in probes:
+            h, h_lean = full.health(now + later_ms * MS), lean.health(now + later_ms * MS, with_counters=False)
+            assert h_lean.counters == {}
+            assert (h.healthy, h.age_s, h.rate_hz, h.reset_counter) == (
+                h_lean.healthy,
+                h_lean.age_s,
+                h_lean.rate_hz,
+                h_lean.reset_counter,
+            )
+        assert full.health(now) == lean.health(now)  # the counters too: the lean read changed nothing
+        assert full.drain_events() == lean.drain_events()
+    with pytest.raises(TypeError):
+        lean.health(now, with_counters=False).counters["accepted"] = 1  # type: ignore[index]
