@@ -356,9 +356,10 @@ class Daemon:
                 logs.deferred = False  # writes anything still queued
 
     def _fc_tx(self) -> tuple[int, int]:
-        """The datagrams FC1's and FC2's links have sent so far (the sim's SPAC counts)."""
+        """The datagrams FC1's and FC2's links have sent so far (the sim's SPAC counts): each port's
+        ``tx_count()``, its ``counters()["tx"]`` without copying the counters (tests/unit/test_links_tx_count.py)."""
         core = self.core
-        return int(core.fc1.port.counters().get("tx", 0)), int(core.fc2.port.counters().get("tx", 0))
+        return core.fc1.port.tx_count(), core.fc2.port.tx_count()
 
     def _note_duration(self, overran: bool) -> None:
         """One tick into the recent-overrun window (the oldest leaves it once full): the count kept, not summed

@@ -301,6 +301,9 @@ class MavlinkPort:
     def counters(self) -> Mapping[str, int]:
         return dict(self._counters)
 
+    def tx_count(self) -> int:
+        return self._counters["tx"]
+
     def fileno(self) -> int | None:
         try:
             return int(self._conn.fd) if getattr(self._conn, "fd", None) is not None else None

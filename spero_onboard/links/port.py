@@ -46,6 +46,11 @@ class FcPort(Protocol):
 
     def counters(self) -> Mapping[str, int]: ...
 
+    def tx_count(self) -> int:
+        """``int(counters().get("tx", 0))`` without the copy of the counters (the lockstep loop's SPAC counts
+        read it twice an arrival)."""
+        ...
+
     def close(self) -> None: ...
 
 
@@ -76,6 +81,9 @@ class ClosedPort:
 
     def counters(self) -> dict[str, int]:
         return {"dropped_closed": self.dropped}
+
+    def tx_count(self) -> int:
+        return 0  # counters() has no "tx": nothing is sent
 
     def close(self) -> None:
         return None

@@ -226,6 +226,9 @@ class ReplayFcPort:
     def counters(self) -> Mapping[str, int]:
         return {"replay_sent": self.sent, "replay_undecodable": self.undecodable}
 
+    def tx_count(self) -> int:
+        return 0  # counters() has no "tx" (replay never counts sends for SPAC)
+
     def close(self) -> None:
         return None
 

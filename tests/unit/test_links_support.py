@@ -61,6 +61,9 @@ class FakePort:
     def counters(self) -> dict[str, int]:
         return {"tx": len(self.sent)}
 
+    def tx_count(self) -> int:
+        return len(self.sent)
+
     def close(self) -> None:
         self.closed = True
 
