@@ -53,16 +53,24 @@ class TickRequest:
     counted: bool = False
 
 
+# the request's (arrival, counted) by its magic: one dict lookup a datagram instead of up to five compares
+# (tests/unit/test_lockstep_fast.py checks parse_tick against the compares, kept verbatim)
+_KINDS: dict[bytes, tuple[bool, bool]] = {
+    TICK_MAGIC: (False, False),
+    ARRIVAL_MAGIC: (True, False),
+    EARLY_ARRIVAL_MAGIC: (True, True),
+}
+
+
 def parse_tick(data: bytes) -> TickRequest | None:
     """A tick request or an arrival mark, or None for anything else (counted by the caller)."""
     if len(data) != DATAGRAM_LEN:
         return None
-    magic = data[: len(TICK_MAGIC)]
-    if magic not in (TICK_MAGIC, ARRIVAL_MAGIC, EARLY_ARRIVAL_MAGIC):
+    kind = _KINDS.get(data[:4])
+    if kind is None:
         return None
-    t_ns, seq = _BODY.unpack_from(data, len(TICK_MAGIC))
-    early = magic == EARLY_ARRIVAL_MAGIC
-    return TickRequest(t_ns, seq, early or magic == ARRIVAL_MAGIC, early)
+    t_ns, seq = _BODY.unpack_from(data, 4)
+    return TickRequest(t_ns, seq, kind[0], kind[1])
 
 
 def encode_tick(t_ns: int, seq: int) -> bytes:
