@@ -326,7 +326,13 @@ class Daemon:
                         return
                     continue
                 req, addr = got
-                if req == last_tick:
+                if (  # ``req == last_tick`` written out: the dataclass __eq__ is a Python call, ~2 a tick
+                    last_tick is not None  # (tests/unit/test_lockstep_fast.py checks the loop against ==)
+                    and req.t_ns == last_tick.t_ns
+                    and req.seq == last_tick.seq
+                    and req.arrival == last_tick.arrival
+                    and req.counted == last_tick.counted
+                ):
                     # the sim resends its first tick until it is answered: a copy that waited in the socket is
                     # answered again, not ticked twice
                     port.repeats += 1
