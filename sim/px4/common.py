@@ -990,7 +990,7 @@ class Px4Board:
     def _on_odometry(self, msg: mavlink.MAVLink_odometry_message, now_s: float) -> None:
         if not self._ev_enabled():
             return
-        if msg.quality < self._ev[1]:  # EKF2_EV_QMIN (_ev_params); -1 ("failed") never passes the default 0
+        if msg.quality < self._ev_params()[1]:  # EKF2_EV_QMIN; -1 ("failed") never passes the default 0
             d = self.ekf.counters.drops
             d["low_quality"] = d.get("low_quality", 0) + 1
             return

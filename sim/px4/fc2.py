@@ -229,17 +229,19 @@ class Fc2Board(Px4Board):
     def setpoint(self) -> Fc2Setpoint:
         return self._setpoint
 
+    def _outputs_off(self) -> bool:
+        """Disarmed, killed, rebooting or terminated: the outputs are off at once, not at the next step."""
+        return not self.armed or self.kill_engaged or self.rebooting or self.terminated
+
     def outputs(self) -> Fc2Outputs:
-        if not self.armed or self.kill_engaged or self.rebooting or self.terminated:  # at once, not next step
-            return Fc2Outputs((0.0, 0.0, 0.0, 0.0), self.vtol_state, 0.0)
+        if self._outputs_off():
+            return Fc2Outputs(_QUAD_OFF, self.vtol_state, 0.0)
         return Fc2Outputs(self._quad, self.vtol_state, self.fw_pitch_setpoint_rad, self.fw_elevator)
 
     def quad_throttle(self) -> tuple[float, float, float, float]:
         """``outputs().quad_throttle`` without building the ``Fc2Outputs`` (the record reads it every tick);
         tests/unit/test_px4_board_cached.py checks it against ``outputs()``."""
-        if not self.armed or self.kill_engaged or self.rebooting or self.terminated:  # as outputs()
-            return _QUAD_OFF
-        return self._quad
+        return _QUAD_OFF if self._outputs_off() else self._quad
 
     def landed(self) -> bool:
         return self.landed_state == MAV_LANDED_STATE_ON_GROUND
