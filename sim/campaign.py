@@ -6,7 +6,9 @@ processes by default (``--workers``, default the CPU count; a worker with two co
 flight's runner and daemon to them: ``core_pairs``), or on an existing Dask cluster
 (``--scheduler tcp://HOST:PORT``: ``dask.distributed``; every worker starts its own daemon on its own
 loopback ports, so the workers must run on machines that have this package installed). Each flight's
-``report.json`` and ``trace.json`` go to ``OUT/seed-N/``; the summary to ``OUT/campaign.json``,
+``report.json`` goes to ``OUT/seed-N/``, and its ``trace.json`` (10 MB and ~0.6 s of a worker's CPU for the
+paper's flight) when the flight failed or ``--traces`` asks for every seed's (a passing seed's trace is one
+``spero-onboard sim --seed N --out DIR`` away); the summary to ``OUT/campaign.json``,
 ``OUT/campaign.md`` (the table) and ``OUT/distributions.png`` (one panel per metric).
 
 Metrics: the transition times and, per phase (a)-(f) of the paper's error figure, the RMSE of each pose
@@ -61,6 +63,7 @@ class FlightSpec:
     faults: tuple[tuple[str, float], ...] = ()
     pin_cpus: bool = True  # local workers: two cores of their own for each flight where there are (core_pairs)
     duration_s: float | None = None  # None: the scenario's own (tests fly the machinery on a short flight)
+    traces: bool = False  # every seed's trace.json; False: only the failed seeds' (the flight is reproducible alone)
 
 
 def fly_seed(spec: FlightSpec, seed: int) -> dict[str, Any]:
@@ -93,8 +96,14 @@ def fly_seed(spec: FlightSpec, seed: int) -> dict[str, Any]:
     )
     report = build_report(rec, scenario, sim_time_s=info.sim_time_s, no_ff=None, versions=info.versions)
     (out / "report.json").write_text(json.dumps(report, indent=2))
-    rec.save_trace(out / "trace.json")
+    if keeps_trace(spec, report):
+        rec.save_trace(out / "trace.json")
     return report
+
+
+def keeps_trace(spec: FlightSpec, report: Mapping[str, Any]) -> bool:
+    """Whether a seed's ``trace.json`` is written: every seed's with ``traces``, else a failed flight's only."""
+    return spec.traces or not report["passed"]
 
 
 def percentile(values: Sequence[float], q: float) -> float:

@@ -33,6 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--workers", type=int, default=None, help="campaign: local worker processes (default: the CPU count)"
     )
     parser.add_argument(
+        "--traces",
+        action="store_true",
+        help="campaign: write every seed's trace.json (default: only the failed seeds'; a seed flies again alone)",
+    )
+    parser.add_argument(
         "--scheduler",
         default=None,
         metavar="ADDRESS",
@@ -153,6 +158,7 @@ def _run_campaign(args: argparse.Namespace, extra: tuple[FaultSpec, ...]) -> int
         outage=args.outage,
         command_delay_ticks=args.command_delay_ticks,
         faults=tuple((f.name, f.t_s) for f in extra),
+        traces=args.traces,
     )
     summary = run_campaign(
         spec, seeds, workers=args.workers, scheduler=args.scheduler, progress=None if args.quiet else sys.stderr

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any, TypeVar
 
 from spero_onboard.core.states import FlightState
+
+_T = TypeVar("_T")
 
 #: Columns of the per-tick trace, in order. Units and frames are in the names.
 COLUMNS: tuple[str, ...] = (
@@ -89,33 +93,58 @@ class SimRecord:
     restart_budget: dict[str, float] = field(default_factory=dict)  # outage="charged": the budget per phase
     config_hash: str = ""  # sha256 of the daemon's config file as the sim wrote it for this flight
     # column()'s: (the rows they are of, their length then, the columns); never set from outside
-    _column_cache: tuple[object, int, dict[str, list[float]]] = field(
+    _column_cache: tuple[object, int, dict[str, Any]] = field(
         default=(None, -1, {}), init=False, repr=False, compare=False
     )
 
-    def column(self, name: str) -> list[float]:
-        """One column of ``rows`` (a new list each call). The report and the verdicts ask for the same columns
-        many times (~1 s of a flight's report): each is taken from the rows once while ``rows`` is the same list
-        of the same length (rows are only appended, or the list replaced: a row replaced in place would not be
-        seen), then copied."""
+    def _cache(self) -> dict[str, Any]:
+        """What ``column`` and ``derived`` keep: the dict of the rows as they are now (the same list, the same
+        length), a new one when they are not (rows are only appended, or the list replaced: a row replaced in
+        place would not be seen)."""
         rows = self.rows
         cache = self._column_cache
         if cache[0] is not rows or cache[1] != len(rows):
             cache = self._column_cache = (rows, len(rows), {})  # a new dict: a copy of the record keeps its own
-        col = cache[2].get(name)
+        return cache[2]
+
+    def column(self, name: str) -> list[float]:
+        """One column of ``rows`` (a new list each call). The report and the verdicts ask for the same columns
+        many times (~1 s of a flight's report): each is taken from the rows once while ``rows`` is the same list
+        of the same length, then copied."""
+        cache = self._cache()
+        col = cache.get(name)
         if col is None:
             i = COLUMNS.index(name)
-            col = cache[2][name] = [r[i] for r in rows]
+            col = cache[name] = [r[i] for r in self.rows]
         return list(col)
 
+    def derived(self, key: str, make: Callable[[], _T]) -> _T:
+        """``make()``, a value computed from the rows, kept as the columns are (``_cache``) under ``key``: the
+        report asks for the flight's phases and its state sequence a dozen times (~0.5 s of a flight's report).
+        The value is shared: callers copy what they would change."""
+        cache = self._cache()
+        slot = "derived:" + key  # column names never start with it
+        if slot in cache:
+            return cache[slot]  # type: ignore[no-any-return]
+        value = cache[slot] = make()
+        return value
+
     def state_sequence(self) -> list[tuple[FlightState, float, float]]:
-        """(state, t_enter_s, t_exit_s) for every state entered, in order."""
+        """(state, t_enter_s, t_exit_s) for every state entered, in order (a new list each call, computed once
+        while the rows are the same: ``derived``)."""
+        return list(self.derived("state_sequence", self._state_sequence))
+
+    def _state_sequence(self) -> list[tuple[FlightState, float, float]]:
         out: list[tuple[FlightState, float, float]] = []
         ts = self.column("t_s")
+        raw: float | None = None
+        state = FlightState.DISARMED
         for t, s in zip(ts, self.column("state"), strict=True):
             if s < 0:
                 continue
-            state = FlightState(int(s))
+            if s != raw:  # FlightState(int(s)) once per run of the same number (~1 us a call on 3.11)
+                raw = s
+                state = FlightState(int(s))
             if not out or out[-1][0] != state:
                 if out:
                     out[-1] = (out[-1][0], out[-1][1], t)

@@ -110,7 +110,12 @@ _PHASE_KEY = {name[0]: name for name in PHASES}
 def phase_of_ticks(rec: SimRecord) -> list[str | None]:
     """Each tick's phase of the paper's error figure, cut by ``spero_onboard.analysis.phases.flight_phases``
     (the function ``spero-onboard plot`` cuts the daemon's logs with) from the daemon's state, the plant's
-    ground contact and the pilot's climb stick; None on the ground or in no phase."""
+    ground contact and the pilot's climb stick; None on the ground or in no phase. A new list each call, the
+    phases cut once while the rows are the same (``SimRecord.derived``: the report asks a dozen times)."""
+    return list(rec.derived("phase_of_ticks", lambda: _phase_of_ticks(rec)))
+
+
+def _phase_of_ticks(rec: SimRecord) -> list[str | None]:
     states = [int(s) for s in rec.column("state")]
     landed = [v >= 0.5 for v in rec.column("landed")]
     climbing = [abs(v) > CLIMB_STICK_DEADBAND for v in rec.column("climb_stick")]
@@ -473,7 +478,7 @@ def estimator_error(rec: SimRecord, phases: Mapping[str, Sequence[int]] | None =
     a valid local position, the phase's duration. ``phases`` maps a name to row indices; by default each flight
     state the daemon entered, plus "airborne" (every tick off the ground). Rows before FC2 first navigated are
     left out (there is no estimate to judge yet)."""
-    errs = estimator_errors(rec)
+    errs = rec.derived("estimator_errors", lambda: estimator_errors(rec))  # read only here
     valid = rec.column("est_xy_valid")
     started = next((i for i, v in enumerate(valid) if v >= 0.5), len(valid))
     if phases is None:

@@ -15,12 +15,14 @@ from sim.campaign import (
     MetricSummary,
     core_pairs,
     fly_seed,
+    keeps_trace,
     parse_seeds,
     percentile,
     run_campaign,
     summarise,
     table_markdown,
 )
+from sim.record import SimRecord
 from sim.report import PAPER_BACKWARD_S, PAPER_FORWARD_S, PAPER_RMSE
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
@@ -75,7 +77,19 @@ def test_a_local_campaign_flies_each_seed_as_it_flies_alone(tmp_path: Path, work
         r.pop("provenance")  # the config hash: ports and paths differ per flight
     assert in_campaign["states"] == alone["states"]
     assert in_campaign["rmse"] == alone["rmse"]
+    # the machinery's short flight never reaches VTOL, so every seed failed: each kept its trace
+    assert not in_campaign["passed"]
+    assert SimRecord.load_trace(tmp_path / "c" / "seed-2" / "trace.json").rows
     assert summarise("hover", "room", {2: in_campaign}).metrics[0].name == "forward transition (s)"
+
+
+def test_only_the_failed_seeds_keep_their_traces_unless_asked() -> None:
+    spec = FlightSpec(scenario="hover", out_dir="unused")
+    assert not keeps_trace(spec, {"passed": True})  # one `spero-onboard sim --seed N` away
+    assert keeps_trace(spec, {"passed": False})
+    every = FlightSpec(scenario="hover", out_dir="unused", traces=True)
+    assert keeps_trace(every, {"passed": True})
+    assert keeps_trace(every, {"passed": False})
 
 
 def test_a_campaign_on_a_dask_cluster(tmp_path: Path) -> None:
