@@ -179,6 +179,12 @@ CRASH_UNCONTROLLED_S = 3.0
 #: daemon-hang: up to WatchdogSec (2 s) from the hang to the kill (the last WATCHDOG=1 is at most half the
 #: interval before it), then what a crash costs.
 HANG_UNCONTROLLED_S = 2.0 + CRASH_UNCONTROLLED_S
+#: gust: the horizontal distance from FC2's position setpoint, airborne, from the gust on (sim/plant_config.py:
+#: a 3 m/s headwind rising to 6 m/s with 1 m/s across, turbulence 0.5 m/s). PX4's position loop at its defaults
+#: (MPC_XY_P 0.95, MPC_XY_VEL_P_ACC 1.8) held it within 0.94-1.14 m over seeds 1-9 under `room` (2026-12-18); 1.5 m
+#: keeps the vehicle inside the rig's 4 m geofence from its hover spot with a third to spare, and a position loop
+#: about a fifth as stiff (MPC_XY_P 0.2, MPC_XY_VEL_P_ACC 0.6: 3.8 m) fails it (tests/sim/test_sim_broken_systems.py).
+GUST_POSITION_ERROR_M = 1.5
 
 
 def _fault(
@@ -327,7 +333,20 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
         ),
         max_restarts=1,
     ),
-    "gust": _fault("gust", 20.0, S.DISARMED, tuple(PAPER_ORDER[1:])),
+    "gust": _fault(
+        "gust",
+        20.0,
+        S.DISARMED,
+        tuple(PAPER_ORDER[1:]),
+        bounds=(
+            *CONTROL,
+            Bound(
+                "max_position_error_m",
+                GUST_POSITION_ERROR_M,
+                "see sim/scenarios.py GUST_POSITION_ERROR_M",
+            ),
+        ),
+    ),
     "yaw-load": _fault("yaw-load", 26.0, S.DISARMED, tuple(PAPER_ORDER[1:]), duration_s=10.0),
     "kill": kill,
 }

@@ -10,6 +10,9 @@
 - the relay forwarding one pose a second (``[mocap] rate_hz = 1``): FC2 controls on its own EKF, which fuses a
   simulated IMU and dead-reckons between vision fixes with drift, so the hover figures fail.
 
+- FC2's horizontal position loop about a fifth as stiff as PX4's defaults (MPC_XY_P 0.2, MPC_XY_VEL_P_ACC 0.6): the
+  `gust` scenario's gust pushes the vehicle metres off its setpoint, and its position bound fails.
+
 The restart taking 3 s and a unit systemd gives up on: tests/sim/test_sim_restart.py."""
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import pytest
 
 from sim.pilot import RcMap
 from sim.report import build_report
-from sim.scenarios import SCENARIOS
+from sim.scenarios import GUST_POSITION_ERROR_M, SCENARIOS
 from sim.world import run_scenario
 from spero_onboard.allocation.config import ActuatorConfig
 from spero_onboard.control.config import ControlConfig
@@ -117,3 +120,12 @@ def test_a_relay_that_passes_a_mocap_jump_as_motion_fails_the_mocap_jump() -> No
 def test_the_relay_forwarding_one_pose_a_second_fails_the_paper_flight(good_paper_flight: dict[str, Any]) -> None:
     broken = _report("bidirectional", daemon_overrides={"mocap": {"rate_hz": 1}})
     assert _failed(broken) - _failed(good_paper_flight), broken["expectations"]
+
+
+def test_a_soft_position_loop_is_blown_off_its_setpoint_by_the_gust() -> None:
+    good = _report("gust")
+    assert good["passed"], good["expectations"]
+    broken = _report("gust", board_params={2: {"MPC_XY_P": 0.2, "MPC_XY_VEL_P_ACC": 0.6}})
+    assert f"bound: max_position_error_m <= {GUST_POSITION_ERROR_M}" in _failed(broken) - _failed(good), broken[
+        "expectations"
+    ]
