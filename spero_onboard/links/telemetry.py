@@ -161,7 +161,12 @@ class FcTelemetry:
         )
 
     def _rc_channels(self, msg: Any, now_ns: int) -> None:
-        chans = tuple(map(int, _RC_CHANNELS(msg)))
+        try:
+            chans = tuple(map(int, _RC_CHANNELS(msg)))  # all 18 read, then converted
+        except Exception:
+            # a malformed message: read channel by channel, so the error is the first bad channel's (a NaN in
+            # channel 1 before a channel 2 that is missing), as the daemon names it (test_links_telemetry_fold.py)
+            chans = tuple(int(getattr(msg, f"chan{i}_raw")) for i in range(1, 19))
         self.rc = RcChannels(chans, int(msg.chancount), int(msg.rssi), now_ns)
         self._boot(int(msg.time_boot_ms))
 

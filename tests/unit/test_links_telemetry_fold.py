@@ -193,6 +193,32 @@ def _run(t: FcTelemetry, step: Any, msgs: list[_Msg]) -> list[object]:
     return got
 
 
+def _rc(**bad: Any) -> _Msg:
+    attrs: dict[str, Any] = dict.fromkeys(_FIELDS["RC_CHANNELS"], 1500)
+    for name, value in bad.items():
+        if value is None:
+            del attrs[name]
+        else:
+            attrs[name] = value
+    return _Msg("RC_CHANNELS", 1, 1, False, attrs)
+
+
+@pytest.mark.parametrize(
+    "msg",
+    [
+        _rc(chan1_raw=math.nan, chan2_raw=None),  # the reference raises ValueError (channel 1) before channel 2
+        _rc(chan1_raw=None, chan2_raw="x"),
+        _rc(chan3_raw="x", chan18_raw=None),
+        _rc(chan17_raw=math.inf),
+    ],
+)
+def test_a_message_with_two_bad_channels_raises_what_the_reference_raises(msg: _Msg) -> None:
+    """Found by the property test below (2026-12-18): the fold read all 18 channels before converting any, so a
+    missing channel was reported before a NaN in an earlier one; both are bad input, but the error named
+    should be the first bad field's, as the chain named it."""
+    assert _run(FcTelemetry(1), FcTelemetry.update, [msg]) == _run(FcTelemetry(1), _update, [msg])
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.lists(_messages(), min_size=1, max_size=40))
 def test_the_fold_table_is_the_chain_of_kind_tests(msgs: list[_Msg]) -> None:
