@@ -262,7 +262,16 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
         "cb-tilt-stuck", 39.0, S.DISARMED, (S.DECELERATION_PREPARATION, S.ROTOR_ACCELERATION, S.VTOL)
     ),
     "cop-rail-stall": _fault("cop-rail-stall", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),
-    "mocap-dropout": _fault("mocap-dropout", 41.5, S.DISARMED, (S.DECELERATION_PREPARATION,), duration_s=1.0),
+    # occluded for 1 s in the middle of the rotor's stop: the rotor's angle is unknown, so the stop must abort
+    # (SPEC section 4: ROTOR_DECELERATION, mocap lost -> ROTOR_ACCELERATION) and the vehicle go back to VTOL; a
+    # daemon that stopped the rotor blind would reach FORWARD_FLIGHT_INITIATION instead
+    "mocap-dropout": _fault(
+        "mocap-dropout",
+        41.5,
+        S.DISARMED,
+        (S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL),
+        duration_s=1.0,
+    ),
     "mocap-jump": _fault(
         "mocap-jump",
         41.5,
