@@ -245,6 +245,10 @@ def kill() -> Scenario:
     )
 
 
+#: a fault in the middle of the rotor's stop (41.5 s: ROTOR_DECELERATION runs from ~40.7 s to ~43.3 s) that must
+#: abort it: the stop, then the re-acceleration and VTOL
+_STOP_ABORTED = (S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL)
+
 SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "bidirectional": bidirectional,
     "hover": hover,
@@ -269,7 +273,7 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
         "mocap-dropout",
         41.5,
         S.DISARMED,
-        (S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL),
+        _STOP_ABORTED,
         duration_s=1.0,
     ),
     "mocap-jump": _fault(
@@ -287,11 +291,12 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
             ),
         ),
     ),
+    # a link lost in the middle of the rotor's stop aborts it (SPEC section 4: link lost -> ROTOR_ACCELERATION)
     "fc1-link-loss": _fault(
         "fc1-link-loss",
         41.5,
         None,
-        (S.DECELERATION_PREPARATION,),
+        _STOP_ABORTED,
         duration_s=3.0,
         bounds=(
             *CONTROL,
@@ -303,7 +308,9 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
             ),
         ),
     ),
-    "fc2-link-loss": _fault("fc2-link-loss", 41.5, None, (S.DECELERATION_PREPARATION,), duration_s=3.0),
+    # (the record's state is the daemon's as FC2 hears it: during FC2's outage it shows the abort when the link
+    # returns, 3.5 s after the fault; the daemon aborted on the RC lost, which comes through FC2: its own events)
+    "fc2-link-loss": _fault("fc2-link-loss", 41.5, None, _STOP_ABORTED, duration_s=3.0),
     "fc1-reboot": _fault(
         "fc1-reboot",
         30.0,
