@@ -182,8 +182,9 @@ HANG_UNCONTROLLED_S = 2.0 + CRASH_UNCONTROLLED_S
 #: gust: the horizontal distance from FC2's position setpoint, airborne, from the gust on (sim/plant_config.py:
 #: a 3 m/s headwind rising to 6 m/s with 1 m/s across, turbulence 0.5 m/s). PX4's position loop at its defaults
 #: (MPC_XY_P 0.95, MPC_XY_VEL_P_ACC 1.8) held it within 0.94-1.14 m over seeds 1-9 under `room` (2026-12-18); 1.5 m
-#: keeps the vehicle inside the rig's 4 m geofence from its hover spot with a third to spare, and a position loop
-#: about a fifth as stiff (MPC_XY_P 0.2, MPC_XY_VEL_P_ACC 0.6: 3.8 m) fails it (tests/sim/test_sim_broken_systems.py).
+#: keeps a vehicle hovering at the room's centre well inside the rig's geofence (+-4 m, examples/onboard.toml), and
+#: a position loop about a fifth as stiff (MPC_XY_P 0.2, MPC_XY_VEL_P_ACC 0.6: 3.8 m) fails it
+#: (tests/sim/test_sim_broken_systems.py).
 GUST_POSITION_ERROR_M = 1.5
 
 
