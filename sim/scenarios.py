@@ -186,6 +186,11 @@ HANG_UNCONTROLLED_S = 2.0 + CRASH_UNCONTROLLED_S
 #: a position loop about a fifth as stiff (MPC_XY_P 0.2, MPC_XY_VEL_P_ACC 0.6: 3.8 m) fails it
 #: (tests/sim/test_sim_broken_systems.py).
 GUST_POSITION_ERROR_M = 1.5
+#: mocap-dropout: from the occlusion to the stop's abort (ROTOR_ACCELERATION). The relay calls mocap lost after
+#: [mocap] timeout_s without a valid pose (0.2 s; at most 0.4 s, PX4's own fusion timeout), the WiFi link's last
+#: frames and a tick later: 0.32-0.33 s at seeds 1-3 (0.43 s with timeout_s 0.4). A daemon deaf to the loss stops
+#: the rotor blind until its stall detector gives up, 2.2 s after the fault (tests/sim/test_sim_broken_systems.py).
+DROPOUT_ABORT_S = 1.0
 
 
 def _fault(
@@ -276,6 +281,15 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
         S.DISARMED,
         _STOP_ABORTED,
         duration_s=1.0,
+        bounds=(
+            *CONTROL,
+            Bound(
+                "fault_to_state_s",
+                DROPOUT_ABORT_S,
+                "see sim/scenarios.py DROPOUT_ABORT_S",
+                state="ROTOR_ACCELERATION",
+            ),
+        ),
     ),
     "mocap-jump": _fault(
         "mocap-jump",

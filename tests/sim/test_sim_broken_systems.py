@@ -10,6 +10,10 @@
 - the relay forwarding one pose a second (``[mocap] rate_hz = 1``): FC2 controls on its own EKF, which fuses a
   simulated IMU and dead-reckons between vision fixes with drift, so the hover figures fail.
 
+- a daemon whose state machine never hears that mocap is lost (a ``sitecustomize`` in its environment patches
+  ``health_problems``, as tests/sim/test_sim_flood_every_input.py breaks the ground link): under `mocap-dropout`
+  it goes on stopping the rotor blind until its stall detector aborts the stop, 2.2 s after the occlusion
+  instead of 0.33 s, and the scenario's bound on the time to the abort fails;
 - FC2's horizontal position loop about a fifth as stiff as PX4's defaults (MPC_XY_P 0.2, MPC_XY_VEL_P_ACC 0.6): the
   `gust` scenario's gust pushes the vehicle metres off its setpoint, and its position bound fails.
 
@@ -17,14 +21,16 @@ The restart taking 3 s and a unit systemd gives up on: tests/sim/test_sim_restar
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from sim.pilot import RcMap
 from sim.report import build_report
-from sim.scenarios import GUST_POSITION_ERROR_M, SCENARIOS
-from sim.world import run_scenario
+from sim.scenarios import DROPOUT_ABORT_S, GUST_POSITION_ERROR_M, SCENARIOS
+from sim.world import World, judge_faults, run_scenario
 from spero_onboard.allocation.config import ActuatorConfig
 from spero_onboard.control.config import ControlConfig
 from spero_onboard.control.yaw import resolve_yaw_gains
@@ -129,3 +135,30 @@ def test_a_soft_position_loop_is_blown_off_its_setpoint_by_the_gust() -> None:
     assert f"bound: max_position_error_m <= {GUST_POSITION_ERROR_M}" in _failed(broken) - _failed(good), broken[
         "expectations"
     ]
+
+
+#: the broken daemon of the test below: mocap loss never reaches the state machine
+BLIND_SITE = """
+from spero_onboard.modes import machine
+_health_problems = machine.health_problems
+def health_problems(i, *, rc=True):
+    return [p for p in _health_problems(i, rc=rc) if p != "mocap lost"]
+machine.health_problems = health_problems
+"""
+
+
+def test_a_daemon_deaf_to_mocap_loss_stops_the_rotor_blind_and_fails_the_dropout(tmp_path: Path) -> None:
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(BLIND_SITE)
+    sc = SCENARIOS["mocap-dropout"]()
+    good = _report("mocap-dropout")
+    assert good["passed"], good["expectations"]
+    world = World(sc, seed=1, work_dir=tmp_path / "run", lift_feedforward=True, realtime=False)
+    world.daemon.env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))
+    rec = world.run(None)
+    judge_faults(rec)
+    broken = build_report(rec, sc, sim_time_s=sc.duration_s, no_ff=None, versions={})
+    want = f"bound: fault_to_state_s(ROTOR_ACCELERATION) <= {DROPOUT_ABORT_S:g}"
+    assert want in _failed(broken) - _failed(good), broken["expectations"]
+    assert "rotor deceleration aborted: no progress" in (tmp_path / "run" / "daemon.log").read_text()
