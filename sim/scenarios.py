@@ -191,6 +191,10 @@ GUST_POSITION_ERROR_M = 1.5
 #: frames and a tick later: 0.32-0.33 s at seeds 1-3 (0.43 s with timeout_s 0.4). A daemon deaf to the loss stops
 #: the rotor blind until its stall detector gives up, 2.2 s after the fault (tests/sim/test_sim_broken_systems.py).
 DROPOUT_ABORT_S = 1.0
+#: fc1-link-loss: from the link's loss to the stop's abort. FC1 is lost after [fc1] heartbeat_timeout_s without
+#: its HEARTBEAT (1.5 s at most): 1.03 s at seeds 1-2. A daemon deaf to the loss aborts on its stall detector,
+#: 3.0 s after the fault (tests/sim/test_sim_broken_systems.py).
+FC1_LOSS_ABORT_S = 2.0
 
 
 def _fault(
@@ -315,6 +319,12 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
         duration_s=3.0,
         bounds=(
             *CONTROL,
+            Bound(
+                "fault_to_state_s",
+                FC1_LOSS_ABORT_S,
+                "see sim/scenarios.py FC1_LOSS_ABORT_S",
+                state="ROTOR_ACCELERATION",
+            ),
             Bound(
                 "uncontrolled_s",
                 4.5,

@@ -10,10 +10,11 @@
 - the relay forwarding one pose a second (``[mocap] rate_hz = 1``): FC2 controls on its own EKF, which fuses a
   simulated IMU and dead-reckons between vision fixes with drift, so the hover figures fail.
 
-- a daemon whose state machine never hears that mocap is lost (a ``sitecustomize`` in its environment patches
-  ``health_problems``, as tests/sim/test_sim_flood_every_input.py breaks the ground link): under `mocap-dropout`
-  it goes on stopping the rotor blind until its stall detector aborts the stop, 2.2 s after the occlusion
-  instead of 0.33 s, and the scenario's bound on the time to the abort fails;
+- a daemon whose state machine never hears that mocap, or FC1's link, is lost (a ``sitecustomize`` in its
+  environment patches ``health_problems``, as tests/sim/test_sim_flood_every_input.py breaks the ground link):
+  under `mocap-dropout` and `fc1-link-loss` it goes on stopping the rotor blind until its stall detector aborts
+  the stop (2.2 s after the occlusion instead of 0.33 s; 3.0 s after the link's loss instead of 1.03 s), and the
+  scenario's bound on the time to the abort fails;
 - FC2's horizontal position loop about a fifth as stiff as PX4's defaults (MPC_XY_P 0.2, MPC_XY_VEL_P_ACC 0.6): the
   `gust` scenario's gust pushes the vehicle metres off its setpoint, and its position bound fails.
 
@@ -29,7 +30,7 @@ import pytest
 
 from sim.pilot import RcMap
 from sim.report import build_report
-from sim.scenarios import DROPOUT_ABORT_S, GUST_POSITION_ERROR_M, SCENARIOS
+from sim.scenarios import DROPOUT_ABORT_S, FC1_LOSS_ABORT_S, GUST_POSITION_ERROR_M, SCENARIOS
 from sim.world import World, judge_faults, run_scenario
 from spero_onboard.allocation.config import ActuatorConfig
 from spero_onboard.control.config import ControlConfig
@@ -137,28 +138,35 @@ def test_a_soft_position_loop_is_blown_off_its_setpoint_by_the_gust() -> None:
     ]
 
 
-#: the broken daemon of the test below: mocap loss never reaches the state machine
-BLIND_SITE = """
+#: the broken daemon of the test below: one lost source never reaches the state machine
+DEAF_SITE = """
 from spero_onboard.modes import machine
 _health_problems = machine.health_problems
 def health_problems(i, *, rc=True):
-    return [p for p in _health_problems(i, rc=rc) if p != "mocap lost"]
+    return [p for p in _health_problems(i, rc=rc) if p != {problem!r}]
 machine.health_problems = health_problems
 """
 
 
-def test_a_daemon_deaf_to_mocap_loss_stops_the_rotor_blind_and_fails_the_dropout(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("scenario", "problem", "limit_s"),
+    [("mocap-dropout", "mocap lost", DROPOUT_ABORT_S), ("fc1-link-loss", "FC1 link lost", FC1_LOSS_ABORT_S)],
+)
+def test_a_daemon_deaf_to_a_loss_stops_the_rotor_blind_and_aborts_too_late(
+    tmp_path: Path, scenario: str, problem: str, limit_s: float
+) -> None:
     site = tmp_path / "site"
     site.mkdir()
-    (site / "sitecustomize.py").write_text(BLIND_SITE)
-    sc = SCENARIOS["mocap-dropout"]()
-    good = _report("mocap-dropout")
+    (site / "sitecustomize.py").write_text(DEAF_SITE.format(problem=problem))
+    sc = SCENARIOS[scenario]()
+    good = _report(scenario)
     assert good["passed"], good["expectations"]
     world = World(sc, seed=1, work_dir=tmp_path / "run", lift_feedforward=True, realtime=False)
     world.daemon.env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))
     rec = world.run(None)
     judge_faults(rec)
     broken = build_report(rec, sc, sim_time_s=sc.duration_s, no_ff=None, versions={})
-    want = f"bound: fault_to_state_s(ROTOR_ACCELERATION) <= {DROPOUT_ABORT_S:g}"
+    want = f"bound: fault_to_state_s(ROTOR_ACCELERATION) <= {limit_s:g}"
     assert want in _failed(broken) - _failed(good), broken["expectations"]
+    # the stop went on until the stall detector gave up: the layer behind the one broken here
     assert "rotor deceleration aborted: no progress" in (tmp_path / "run" / "daemon.log").read_text()
