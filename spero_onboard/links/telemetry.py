@@ -8,7 +8,6 @@ on the daemon's clock. Nothing here reads a clock or touches a socket.
 from __future__ import annotations
 
 import math
-import operator
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,7 +20,6 @@ MAV_LANDED_STATE_ON_GROUND = 1
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 RAW_RPM_MSG_ID = 339
 _ABSENT: Any = object()  # ``FcTelemetry.accepts``: no such method
-_RC_CHANNELS = operator.attrgetter(*(f"chan{i}_raw" for i in range(1, 19)))  # RC_CHANNELS' 18 channels, in order
 
 
 @dataclass(frozen=True, slots=True)
@@ -161,12 +159,8 @@ class FcTelemetry:
         )
 
     def _rc_channels(self, msg: Any, now_ns: int) -> None:
-        try:
-            chans = tuple(map(int, _RC_CHANNELS(msg)))  # all 18 read, then converted
-        except Exception:
-            # a malformed message: read channel by channel, so the error is the first bad channel's (a NaN in
-            # channel 1 before a channel 2 that is missing), as the daemon names it (test_links_telemetry_fold.py)
-            chans = tuple(int(getattr(msg, f"chan{i}_raw")) for i in range(1, 19))
+        # channel by channel: a malformed message's error is its first bad channel's (20 Hz: no fast path needed)
+        chans = tuple(int(getattr(msg, f"chan{i}_raw")) for i in range(1, 19))
         self.rc = RcChannels(chans, int(msg.chancount), int(msg.rssi), now_ns)
         self._boot(int(msg.time_boot_ms))
 
