@@ -7,8 +7,10 @@
   so that it accepts them): it loses the heading under the `yaw-load` scenario's load (the paper's Fig. 4d), and
 - a relay without the jump gate: it passes a re-defined mocap body as motion, and the vehicle is flown the jump
   (the `mocap-jump` scenario's bound on the vehicle's true excursion fails);
-- the relay forwarding one pose a second (``[mocap] rate_hz = 1``): FC2 controls on its own EKF, which fuses a
-  simulated IMU and dead-reckons between vision fixes with drift, so the hover figures fail.
+- the relay forwarding one pose a second (``[mocap] rate_hz = 1``): the daemon's own checks refuse to fly on it
+  (the rotor's spin-up shows no progress within its 1 s and aborts to ARMED; the preflight then finds the mocap's
+  latency above 50 ms), so the vehicle never takes off and the paper flight's state order and hover figures fail
+  (its good flight, which passes every verdict, is tests/sim/test_sim_flight.py's, the suite's one flight of it);
 
 - a daemon whose state machine never hears that mocap, or FC1's link, is lost (a ``sitecustomize`` in its
   environment patches ``health_problems``, as tests/sim/test_sim_flood_every_input.py breaks the ground link):
@@ -22,6 +24,7 @@ The restart taking 3 s and a unit systemd gives up on: tests/sim/test_sim_restar
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 from typing import Any
@@ -29,6 +32,7 @@ from typing import Any
 import pytest
 
 from sim.pilot import RcMap
+from sim.record import SimRecord
 from sim.report import build_report
 from sim.scenarios import DROPOUT_ABORT_S, FC1_LOSS_ABORT_S, GUST_POSITION_ERROR_M, SCENARIOS
 from sim.world import World, judge_faults, run_scenario
@@ -40,24 +44,30 @@ from spero_onboard.errors import StabilityError
 from spero_onboard.modes.config import ModesConfig
 from spero_onboard.modes.core import FlightModeCore
 
-#: each test flies two whole flights (the relay one: its own beside the module fixture's), longer than the suite's
-#: default timeout allows on a loaded machine: the long flights' timeout (tests/sim/test_sim_fc1_link_loss.py)
+#: a test flies up to two whole flights (a good one, flown once for the module by ``_good`` where two tests compare
+#: with it, and a broken one), longer than the suite's default timeout allows on a loaded machine
 pytestmark = [pytest.mark.sim, pytest.mark.slow, pytest.mark.timeout(1200)]
 
 
-def _report(name: str, **world: Any) -> dict[str, Any]:
+def _fly(name: str, **world: Any) -> tuple[SimRecord, dict[str, Any]]:
     sc = SCENARIOS[name]()
     rec, info = run_scenario(sc, seed=1, realtime=False, out_dir=None, lift_feedforward=True, progress=None, **world)
-    return build_report(rec, sc, sim_time_s=info.sim_time_s, no_ff=None, versions={})
+    return rec, build_report(rec, sc, sim_time_s=info.sim_time_s, no_ff=None, versions={})
+
+
+def _report(name: str, **world: Any) -> dict[str, Any]:
+    return _fly(name, **world)[1]
+
+
+@functools.cache
+def _good(name: str) -> tuple[SimRecord, dict[str, Any]]:
+    """The scenario's flight as the daemon flies it (seed 1), flown once for this module's tests (read, never
+    changed: the record only grows while it flies)."""
+    return _fly(name)
 
 
 def _failed(report: dict[str, Any]) -> set[str]:
     return {e["name"] for e in report["expectations"] if not e["passed"]}
-
-
-@pytest.fixture(scope="module")
-def good_paper_flight() -> dict[str, Any]:
-    return _report("bidirectional")
 
 
 def test_the_kill_stops_every_motor_and_a_kill_that_does_not_act_fails() -> None:
@@ -124,9 +134,12 @@ def test_a_relay_that_passes_a_mocap_jump_as_motion_fails_the_mocap_jump() -> No
     assert "bound: fault_excursion_m <= 0.25" in _failed(broken) - _failed(good), broken["expectations"]
 
 
-def test_the_relay_forwarding_one_pose_a_second_fails_the_paper_flight(good_paper_flight: dict[str, Any]) -> None:
+def test_the_relay_forwarding_one_pose_a_second_fails_the_paper_flight() -> None:
     broken = _report("bidirectional", daemon_overrides={"mocap": {"rate_hz": 1}})
-    assert _failed(broken) - _failed(good_paper_flight), broken["expectations"]
+    # the good flight passes all of these (tests/sim/test_sim_flight.py asserts it passes every expectation)
+    want = {"states in the expected order", *(f"VTOL hover RMSE {k} no worse than the paper's" for k in ("x_m", "y_m"))}
+    assert want <= _failed(broken), broken["expectations"]
+    assert "VTOL" not in [s["state"] for s in broken["states"]]  # it never took off
 
 
 def test_a_soft_position_loop_is_blown_off_its_setpoint_by_the_gust() -> None:
@@ -159,7 +172,7 @@ def test_a_daemon_deaf_to_a_loss_stops_the_rotor_blind_and_aborts_too_late(
     site.mkdir()
     (site / "sitecustomize.py").write_text(DEAF_SITE.format(problem=problem))
     sc = SCENARIOS[scenario]()
-    good = _report(scenario)
+    good = _good(scenario)[1]
     assert good["passed"], good["expectations"]
     world = World(sc, seed=1, work_dir=tmp_path / "run", lift_feedforward=True, realtime=False)
     world.daemon.env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))
@@ -170,3 +183,19 @@ def test_a_daemon_deaf_to_a_loss_stops_the_rotor_blind_and_aborts_too_late(
     assert want in _failed(broken) - _failed(good), broken["expectations"]
     # the stop went on until the stall detector gave up: the layer behind the one broken here
     assert "rotor deceleration aborted: no progress" in (tmp_path / "run" / "daemon.log").read_text()
+
+
+def test_fc1_link_loss_mid_deceleration_recovers_with_yaw_held() -> None:
+    """FC1's link lost for 3 s mid-deceleration under `room` (the good flight of the test above): PX4 latches the
+    daemon's last actuator values, so the main rotor's brake keeps driving it (it reverses to about -80 rad/s)
+    until the link returns; the daemon then aborts to ROTOR_ACCELERATION and must bring the rotor back to
+    +80 rad/s with the yaw held (the scenario's bounds, sim/scenarios.py). A daemon whose yaw target jumped there
+    (holding FC2's yaw setpoint did: 2.36 rad) fails the control bound; this flight is the suite's only one of
+    that recovery."""
+    rec, report = _good("fc1-link-loss")
+    assert report["passed"], report["expectations"]
+    m = report["fault_metrics"]
+    assert min(rec.column("rotor_speed_rad_s")) < -50.0  # the latched brake reversed the rotor: the hard case
+    assert m["max_yaw_error_rad"] <= 0.5
+    assert m["uncontrolled_s"] <= 4.5
+    assert m["ends_safe"] == 1.0
