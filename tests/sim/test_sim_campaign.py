@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 
 import pytest
@@ -61,11 +60,12 @@ def test_core_pairs() -> None:
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_a_local_campaign_flies_each_seed_as_it_flies_alone(tmp_path: Path, workers: int) -> None:
+def test_a_local_campaign_flies_each_seed_as_it_flies_alone(tmp_path: Path, workers: int, all_cores: set[int]) -> None:
     """With one worker on this >= 2-core machine its flights get two cores of their own (both processes poll);
-    with two they share the cores: the same flights either way."""
+    with two they share the cores: the same flights either way (``all_cores``: the machine's cores, not an xdist
+    worker's share)."""
     summary = run_campaign(_spec(tmp_path / "c"), [1, 2], workers=workers, progress=None)
-    pairs = core_pairs(sorted(os.sched_getaffinity(0)), workers)
+    pairs = core_pairs(sorted(all_cores), workers)
     assert (", each flight's runner and daemon on cores of their own" in summary.workers) == bool(pairs)
     assert summary.seeds == [1, 2]
     assert (tmp_path / "c" / "campaign.md").read_text().startswith("2 flights of `hover` under `room`")
