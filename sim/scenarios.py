@@ -195,6 +195,12 @@ DROPOUT_ABORT_S = 1.0
 #: its HEARTBEAT (1.5 s at most): 1.03 s at seeds 1-2. A daemon deaf to the loss aborts on its stall detector,
 #: 3.0 s after the fault (tests/sim/test_sim_broken_systems.py).
 FC1_LOSS_ABORT_S = 2.0
+#: fc2-link-loss: from the link's loss to the rotor driven up again (the stop's abort acting on it; the record's
+#: state lags while FC2's link is down, so the rotor's own speed is what is bounded). The daemon hears RC lost
+#: ([rc] timeout) and FC2 lost (heartbeat_timeout_s) through that link: the rotor rises again 1.1 s after the loss at
+#: seed 1. A daemon deaf to both stops the rotor blind, flies forward without FC2 and the pilot, and drives the
+#: rotor up only at the pilot's backward transition, 32 s later (tests/sim/test_sim_broken_systems.py).
+FC2_LOSS_SPINUP_S = 2.0
 
 
 def _fault(
@@ -334,8 +340,19 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
         ),
     ),
     # (the record's state is the daemon's as FC2 hears it: during FC2's outage it shows the abort when the link
-    # returns, 3.5 s after the fault; the daemon aborted on the RC lost, which comes through FC2: its own events)
-    "fc2-link-loss": _fault("fc2-link-loss", 41.5, None, _STOP_ABORTED, duration_s=3.0),
+    # returns, 3.5 s after the fault; the daemon aborted on the RC lost, which comes through FC2: its own events.
+    # The pilot's backward transition visits the same states later, so the rotor's speed bounds the abort's time)
+    "fc2-link-loss": _fault(
+        "fc2-link-loss",
+        41.5,
+        None,
+        _STOP_ABORTED,
+        duration_s=3.0,
+        bounds=(
+            *CONTROL,
+            Bound("fault_to_rotor_spinup_s", FC2_LOSS_SPINUP_S, "see sim/scenarios.py FC2_LOSS_SPINUP_S"),
+        ),
+    ),
     "fc1-reboot": _fault(
         "fc1-reboot",
         30.0,

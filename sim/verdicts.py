@@ -22,6 +22,10 @@ Metrics:
 - ``ends_safe``: 1 when the flight ends disarmed on the ground or with the daemon back in control (a state
   other than DISARMED or KILL, FC1's actuators updated in the last 0.5 s), else 0.
 - ``fault_to_state_s``: from the fault to the first entry of the bound's ``state`` (NaN: never).
+- ``fault_to_rotor_spinup_s``: from the fault to the first tick at which the main rotor's true speed is
+  ``SPINUP_RISE_RAD_S`` above its lowest since the fault (NaN: never): a stop's abort acting on the rotor, seen on
+  the rotor itself (the record's state is the daemon's heartbeat as FC2 hears it, which lags while FC2's link is
+  down).
 - ``hover_quad_yaw_n_m``: the quads' mean |yaw moment| over phase (b) (hover): in VTOL the counterbalances
   carry yaw (the paper: "yaw is controlled by the counterbalances"), the quads' small yaw moment is the assist;
   quads that carry the rotor's drag reaction themselves mean the daemon's yaw loop is not doing its work.
@@ -45,6 +49,9 @@ from spero_onboard.core.states import FlightState
 MOTOR_OFF_FRACTION = 0.02
 FAULT_EXCURSION_WINDOW_S = 5.0
 BACK_IN_CONTROL_WINDOW_S = 0.5
+#: a rise the rotor's speed makes only when it is driven up: its once-per-revolution ripple and the stop's creep
+#: onto the latch angle stay within a few rad/s of the lowest speed (sim/plant_config.py)
+SPINUP_RISE_RAD_S = 10.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,6 +175,7 @@ def metrics(rec: SimRecord) -> dict[str, Any]:
     out["fault_excursion_m"] = fault_excursion(rec, start)
     out["kill_to_motors_off_s"] = kill_to_motors_off(rec, start)
     out["ends_safe"] = ends_safe(rec)
+    out["fault_to_rotor_spinup_s"] = fault_to_rotor_spinup(rec, t0, start)
     out["hover_quad_yaw_n_m"] = hover_quad_yaw(rec)
     out["hover_fc2_yaw_cmd_n_m"] = hover_quad_yaw(rec, "quad_yaw_cmd_n_m")
     out["hover_cb_yaw_n_m"] = hover_quad_yaw(rec, "cb_yaw_torque_n_m")
@@ -181,6 +189,21 @@ def hover_quad_yaw(rec: SimRecord, column: str = "quad_yaw_torque_n_m") -> float
     idx = hover_indices(rec)
     qy = rec.column(column)
     return round(sum(abs(qy[i]) for i in idx) / len(idx), 5) if idx else math.nan
+
+
+def fault_to_rotor_spinup(rec: SimRecord, t0: float, start: int) -> float:
+    """From the fault (``t0``, first at tick ``start``) to the rotor's speed rising ``SPINUP_RISE_RAD_S`` above
+    its lowest since then (NaN: never)."""
+    t = rec.column("t_s")
+    speed = rec.column("rotor_speed_rad_s")
+    lowest = math.inf
+    for i in range(start, len(t)):
+        w = speed[i]
+        if w < lowest:
+            lowest = w
+        elif w >= lowest + SPINUP_RISE_RAD_S:
+            return round(t[i] - t0, 3)
+    return math.nan
 
 
 def fault_to_state(rec: SimRecord, state: str) -> float:

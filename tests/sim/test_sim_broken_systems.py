@@ -16,7 +16,9 @@
   environment patches ``health_problems``, as tests/sim/test_sim_flood_every_input.py breaks the ground link):
   under `mocap-dropout` and `fc1-link-loss` it goes on stopping the rotor blind until its stall detector aborts
   the stop (2.2 s after the occlusion instead of 0.33 s; 3.0 s after the link's loss instead of 1.03 s), and the
-  scenario's bound on the time to the abort fails;
+  scenario's bound on the time to the abort fails; one that never hears FC2's loss (nor the RC lost that comes
+  through FC2) completes the stop and flies forward without FC2 or the pilot, so the rotor rises again 32 s after
+  the loss instead of 1.1 s, and `fc2-link-loss`'s bound on the rotor's spin-up fails;
 - FC2's horizontal position loop about a fifth as stiff as PX4's defaults (MPC_XY_P 0.2, MPC_XY_VEL_P_ACC 0.6): the
   `gust` scenario's gust pushes the vehicle metres off its setpoint, and its position bound fails.
 
@@ -34,7 +36,7 @@ import pytest
 from sim.pilot import RcMap
 from sim.record import SimRecord
 from sim.report import build_report
-from sim.scenarios import DROPOUT_ABORT_S, FC1_LOSS_ABORT_S, GUST_POSITION_ERROR_M, SCENARIOS
+from sim.scenarios import DROPOUT_ABORT_S, FC1_LOSS_ABORT_S, FC2_LOSS_SPINUP_S, GUST_POSITION_ERROR_M, SCENARIOS
 from sim.world import World, judge_faults, run_scenario
 from spero_onboard.allocation.config import ActuatorConfig
 from spero_onboard.control.config import ControlConfig
@@ -151,26 +153,50 @@ def test_a_soft_position_loop_is_blown_off_its_setpoint_by_the_gust() -> None:
     ]
 
 
-#: the broken daemon of the test below: one lost source never reaches the state machine
+#: the broken daemon of the test below: the lost sources never reach the state machine
 DEAF_SITE = """
 from spero_onboard.modes import machine
 _health_problems = machine.health_problems
 def health_problems(i, *, rc=True):
-    return [p for p in _health_problems(i, rc=rc) if p != {problem!r}]
+    return [p for p in _health_problems(i, rc=rc) if p not in {problems!r}]
 machine.health_problems = health_problems
 """
+#: what the deaf daemon's own log shows: the layer behind the broken one (its stall detector) gave up the stop
+STALL_ABORT = "rotor deceleration aborted: no progress"
 
 
 @pytest.mark.parametrize(
-    ("scenario", "problem", "limit_s"),
-    [("mocap-dropout", "mocap lost", DROPOUT_ABORT_S), ("fc1-link-loss", "FC1 link lost", FC1_LOSS_ABORT_S)],
+    ("scenario", "problems", "want", "layer"),
+    [
+        (
+            "mocap-dropout",
+            ("mocap lost",),
+            f"bound: fault_to_state_s(ROTOR_ACCELERATION) <= {DROPOUT_ABORT_S:g}",
+            STALL_ABORT,
+        ),
+        (
+            "fc1-link-loss",
+            ("FC1 link lost",),
+            f"bound: fault_to_state_s(ROTOR_ACCELERATION) <= {FC1_LOSS_ABORT_S:g}",
+            STALL_ABORT,
+        ),
+        # FC2's link carries the pilot's RC too: deaf to both, the daemon completes the stop and flies forward
+        # without FC2 or the pilot (its log: the stop completed), and the rotor rises again only at the pilot's
+        # backward transition (32 s after the loss; the good daemon's 1.1 s)
+        (
+            "fc2-link-loss",
+            ("FC2 link lost", "RC lost"),
+            f"bound: fault_to_rotor_spinup_s <= {FC2_LOSS_SPINUP_S:g}",
+            "ROTOR_DECELERATION -> FORWARD_FLIGHT_INITIATION",
+        ),
+    ],
 )
 def test_a_daemon_deaf_to_a_loss_stops_the_rotor_blind_and_aborts_too_late(
-    tmp_path: Path, scenario: str, problem: str, limit_s: float
+    tmp_path: Path, scenario: str, problems: tuple[str, ...], want: str, layer: str
 ) -> None:
     site = tmp_path / "site"
     site.mkdir()
-    (site / "sitecustomize.py").write_text(DEAF_SITE.format(problem=problem))
+    (site / "sitecustomize.py").write_text(DEAF_SITE.format(problems=set(problems)))
     sc = SCENARIOS[scenario]()
     good = _good(scenario)[1]
     assert good["passed"], good["expectations"]
@@ -179,10 +205,8 @@ def test_a_daemon_deaf_to_a_loss_stops_the_rotor_blind_and_aborts_too_late(
     rec = world.run(None)
     judge_faults(rec)
     broken = build_report(rec, sc, sim_time_s=sc.duration_s, no_ff=None, versions={})
-    want = f"bound: fault_to_state_s(ROTOR_ACCELERATION) <= {limit_s:g}"
     assert want in _failed(broken) - _failed(good), broken["expectations"]
-    # the stop went on until the stall detector gave up: the layer behind the one broken here
-    assert "rotor deceleration aborted: no progress" in (tmp_path / "run" / "daemon.log").read_text()
+    assert layer in (tmp_path / "run" / "daemon.log").read_text()
 
 
 def test_fc1_link_loss_mid_deceleration_recovers_with_yaw_held() -> None:
