@@ -377,6 +377,9 @@ def expectations(
         ok = _is_subsequence(scenario.must_visit, seq)
         want = " … ".join(s.name for s in scenario.must_visit)
         out.append(Expectation("states visited in order", ok, f"want {want}; got {names}"))
+    for state in scenario.never_visit:
+        ok = state not in seq
+        out.append(Expectation(f"never enters {state.name}", ok, f"got {names}"))
     if scenario.final_state is not None:
         last = seq[-1] if seq else None
         out.append(

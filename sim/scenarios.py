@@ -49,6 +49,7 @@ class Scenario:
     actions: tuple[Action, ...]
     expected_states: tuple[FlightState, ...] | None = None  # exact sequence of states entered
     must_visit: tuple[FlightState, ...] = ()  # in this order, not necessarily contiguous
+    never_visit: tuple[FlightState, ...] = ()  # never entered (a fault that must abort the forward transition)
     final_state: FlightState | None = S.DISARMED
     faults: tuple[FaultSpec, ...] = ()
     open_air: bool = False  # beyond the room (trimmed forward flight): no geofence
@@ -214,6 +215,7 @@ def _fault(
     pilot_delay_s: float = 0.0,
     bounds: tuple[Bound, ...] = CONTROL,
     max_restarts: int = 0,
+    never_visit: tuple[FlightState, ...] = (),
 ) -> Callable[[], Scenario]:
     def make() -> Scenario:
         base = bidirectional()
@@ -224,6 +226,7 @@ def _fault(
             duration_s=base.duration_s + pilot_delay_s,
             actions=actions,
             must_visit=must_visit,
+            never_visit=never_visit,
             final_state=final,
             faults=(FaultSpec(name, t_s, duration_s),),
             pilot_obeys_flip=obeys_flip,
@@ -261,6 +264,10 @@ def kill() -> Scenario:
     )
 
 
+#: a fault the forward transition must abort: the vehicle never reaches forward flight (SPEC section 4: each
+#: transitional state aborts back towards VTOL, and an aborted transition is not retried until the pilot moves the
+#: mode switch). The abort's states alone cannot say it: the pilot's backward transition visits them later.
+_NO_FORWARD = (S.FORWARD_FLIGHT,)
 #: a fault in the middle of the rotor's stop (41.5 s: ROTOR_DECELERATION runs from ~40.7 s to ~43.3 s) that must
 #: abort it: the stop, then the re-acceleration and VTOL
 _STOP_ABORTED = (S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL)
@@ -273,13 +280,36 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     # the rotor cannot brake: the deceleration times out and aborts back to VTOL; after landing it only
     # coasts down on drag, so the vehicle stays ARMED (disarm waits for a stopped rotor, SPEC section 4)
     "rotor-fails-to-stop": _fault(
-        "rotor-fails-to-stop", 39.0, S.ARMED, (S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL)
+        "rotor-fails-to-stop",
+        39.0,
+        S.ARMED,
+        (S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL),
+        never_visit=_NO_FORWARD,
     ),
-    "latch-fails": _fault("latch-fails", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),
-    "flip-not-done": _fault("flip-not-done", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),
+    # the wing does not latch (or flip): forward flight initiation must abort to VTOL_INITIATION, never go on to
+    # forward flight on an unlatched wing (a latch check that took 175 deg for 190 did: tests/sim/
+    # test_sim_broken_latch.py)
+    "latch-fails": _fault(
+        "latch-fails",
+        39.0,
+        S.DISARMED,
+        (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION),
+        never_visit=_NO_FORWARD,
+    ),
+    "flip-not-done": _fault(
+        "flip-not-done",
+        39.0,
+        S.DISARMED,
+        (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION),
+        never_visit=_NO_FORWARD,
+    ),
     "cb-esc-dead": _fault("cb-esc-dead", 30.0, None, (S.VTOL,)),
     "cb-tilt-stuck": _fault(
-        "cb-tilt-stuck", 39.0, S.DISARMED, (S.DECELERATION_PREPARATION, S.ROTOR_ACCELERATION, S.VTOL)
+        "cb-tilt-stuck",
+        39.0,
+        S.DISARMED,
+        (S.DECELERATION_PREPARATION, S.ROTOR_ACCELERATION, S.VTOL),
+        never_visit=_NO_FORWARD,
     ),
     "cop-rail-stall": _fault("cop-rail-stall", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),
     # occluded for 1 s in the middle of the rotor's stop: the rotor's angle is unknown, so the stop must abort
@@ -291,6 +321,7 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
         S.DISARMED,
         _STOP_ABORTED,
         duration_s=1.0,
+        never_visit=_NO_FORWARD,
         bounds=(
             *CONTROL,
             Bound(
@@ -323,6 +354,7 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
         None,
         _STOP_ABORTED,
         duration_s=3.0,
+        never_visit=_NO_FORWARD,
         bounds=(
             *CONTROL,
             Bound(
@@ -348,6 +380,7 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
         None,
         _STOP_ABORTED,
         duration_s=3.0,
+        never_visit=_NO_FORWARD,
         bounds=(
             *CONTROL,
             Bound("fault_to_rotor_spinup_s", FC2_LOSS_SPINUP_S, "see sim/scenarios.py FC2_LOSS_SPINUP_S"),
