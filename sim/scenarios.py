@@ -271,6 +271,28 @@ _NO_FORWARD = (S.FORWARD_FLIGHT,)
 #: a fault in the middle of the rotor's stop (41.5 s: ROTOR_DECELERATION runs from ~40.7 s to ~43.3 s) that must
 #: abort it: the stop, then the re-acceleration and VTOL
 _STOP_ABORTED = (S.DECELERATION_PREPARATION, S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL)
+#: a fault in the wing's flip or latch: forward flight initiation, then its abort
+_INITIATION_ABORTED = (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)
+
+
+def _aborting(name: str, final: FlightState, must_visit: tuple[FlightState, ...]) -> Callable[[], Scenario]:
+    """A fault at 39 s, just before the forward transition, that must abort it (``_NO_FORWARD``)."""
+    return _fault(name, 39.0, final, must_visit, never_visit=_NO_FORWARD)
+
+
+def _stop_aborted(name: str, final: FlightState | None, duration_s: float, *bounds: Bound) -> Callable[[], Scenario]:
+    """A fault at 41.5 s, in the middle of the rotor's stop, lasting ``duration_s``, that must abort the stop
+    (``_STOP_ABORTED``, ``_NO_FORWARD``), judged on ``CONTROL`` and ``bounds``."""
+    return _fault(
+        name,
+        41.5,
+        final,
+        _STOP_ABORTED,
+        duration_s=duration_s,
+        never_visit=_NO_FORWARD,
+        bounds=(*CONTROL, *bounds),
+    )
+
 
 SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "bidirectional": bidirectional,
@@ -279,58 +301,25 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     # One scenario per fault, each ending in the safe state SPEC section 4 names.
     # the rotor cannot brake: the deceleration times out and aborts back to VTOL; after landing it only
     # coasts down on drag, so the vehicle stays ARMED (disarm waits for a stopped rotor, SPEC section 4)
-    "rotor-fails-to-stop": _fault(
-        "rotor-fails-to-stop",
-        39.0,
-        S.ARMED,
-        (S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL),
-        never_visit=_NO_FORWARD,
+    "rotor-fails-to-stop": _aborting(
+        "rotor-fails-to-stop", S.ARMED, (S.ROTOR_DECELERATION, S.ROTOR_ACCELERATION, S.VTOL)
     ),
     # the wing does not latch (or flip): forward flight initiation must abort to VTOL_INITIATION, never go on to
     # forward flight on an unlatched wing (a latch check that took 175 deg for 190 did: tests/sim/
     # test_sim_broken_latch.py)
-    "latch-fails": _fault(
-        "latch-fails",
-        39.0,
-        S.DISARMED,
-        (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION),
-        never_visit=_NO_FORWARD,
-    ),
-    "flip-not-done": _fault(
-        "flip-not-done",
-        39.0,
-        S.DISARMED,
-        (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION),
-        never_visit=_NO_FORWARD,
-    ),
+    "latch-fails": _aborting("latch-fails", S.DISARMED, _INITIATION_ABORTED),
+    "flip-not-done": _aborting("flip-not-done", S.DISARMED, _INITIATION_ABORTED),
     "cb-esc-dead": _fault("cb-esc-dead", 30.0, None, (S.VTOL,)),
-    "cb-tilt-stuck": _fault(
-        "cb-tilt-stuck",
-        39.0,
-        S.DISARMED,
-        (S.DECELERATION_PREPARATION, S.ROTOR_ACCELERATION, S.VTOL),
-        never_visit=_NO_FORWARD,
-    ),
-    "cop-rail-stall": _fault("cop-rail-stall", 39.0, S.DISARMED, (S.FORWARD_FLIGHT_INITIATION, S.VTOL_INITIATION)),
+    "cb-tilt-stuck": _aborting("cb-tilt-stuck", S.DISARMED, (S.DECELERATION_PREPARATION, S.ROTOR_ACCELERATION, S.VTOL)),
+    "cop-rail-stall": _fault("cop-rail-stall", 39.0, S.DISARMED, _INITIATION_ABORTED),
     # occluded for 1 s in the middle of the rotor's stop: the rotor's angle is unknown, so the stop must abort
     # (SPEC section 4: ROTOR_DECELERATION, mocap lost -> ROTOR_ACCELERATION) and the vehicle go back to VTOL; a
     # daemon that stopped the rotor blind would reach FORWARD_FLIGHT_INITIATION instead
-    "mocap-dropout": _fault(
+    "mocap-dropout": _stop_aborted(
         "mocap-dropout",
-        41.5,
         S.DISARMED,
-        _STOP_ABORTED,
-        duration_s=1.0,
-        never_visit=_NO_FORWARD,
-        bounds=(
-            *CONTROL,
-            Bound(
-                "fault_to_state_s",
-                DROPOUT_ABORT_S,
-                "see sim/scenarios.py DROPOUT_ABORT_S",
-                state="ROTOR_ACCELERATION",
-            ),
-        ),
+        1.0,
+        Bound("fault_to_state_s", DROPOUT_ABORT_S, "see sim/scenarios.py DROPOUT_ABORT_S", state="ROTOR_ACCELERATION"),
     ),
     "mocap-jump": _fault(
         "mocap-jump",
@@ -348,43 +337,28 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
         ),
     ),
     # a link lost in the middle of the rotor's stop aborts it (SPEC section 4: link lost -> ROTOR_ACCELERATION)
-    "fc1-link-loss": _fault(
+    "fc1-link-loss": _stop_aborted(
         "fc1-link-loss",
-        41.5,
         None,
-        _STOP_ABORTED,
-        duration_s=3.0,
-        never_visit=_NO_FORWARD,
-        bounds=(
-            *CONTROL,
-            Bound(
-                "fault_to_state_s",
-                FC1_LOSS_ABORT_S,
-                "see sim/scenarios.py FC1_LOSS_ABORT_S",
-                state="ROTOR_ACCELERATION",
-            ),
-            Bound(
-                "uncontrolled_s",
-                4.5,
-                "the link is down 3 s; control must reach FC1 within 1.5 s of its return (the daemon reopens a "
-                "failed link after [fc1] reconnect_s, 1 s by default)",
-            ),
+        3.0,
+        Bound(
+            "fault_to_state_s", FC1_LOSS_ABORT_S, "see sim/scenarios.py FC1_LOSS_ABORT_S", state="ROTOR_ACCELERATION"
+        ),
+        Bound(
+            "uncontrolled_s",
+            4.5,
+            "the link is down 3 s; control must reach FC1 within 1.5 s of its return (the daemon reopens a failed "
+            "link after [fc1] reconnect_s, 1 s by default)",
         ),
     ),
     # (the record's state is the daemon's as FC2 hears it: during FC2's outage it shows the abort when the link
     # returns, 3.5 s after the fault; the daemon aborted on the RC lost, which comes through FC2: its own events.
     # The pilot's backward transition visits the same states later, so the rotor's speed bounds the abort's time)
-    "fc2-link-loss": _fault(
+    "fc2-link-loss": _stop_aborted(
         "fc2-link-loss",
-        41.5,
         None,
-        _STOP_ABORTED,
-        duration_s=3.0,
-        never_visit=_NO_FORWARD,
-        bounds=(
-            *CONTROL,
-            Bound("fault_to_rotor_spinup_s", FC2_LOSS_SPINUP_S, "see sim/scenarios.py FC2_LOSS_SPINUP_S"),
-        ),
+        3.0,
+        Bound("fault_to_rotor_spinup_s", FC2_LOSS_SPINUP_S, "see sim/scenarios.py FC2_LOSS_SPINUP_S"),
     ),
     "fc1-reboot": _fault(
         "fc1-reboot",
