@@ -49,8 +49,8 @@ from spero_onboard.core.states import FlightState
 MOTOR_OFF_FRACTION = 0.02
 FAULT_EXCURSION_WINDOW_S = 5.0
 BACK_IN_CONTROL_WINDOW_S = 0.5
-#: a rise the rotor's speed makes only when it is driven up: its once-per-revolution ripple and the stop's creep
-#: onto the latch angle stay within a few rad/s of the lowest speed (sim/plant_config.py)
+#: a rise the rotor's speed makes only when it is driven up: stopped and latched under `room`, its speed stayed
+#: within 0.27 rad/s of its lowest for 30 s (fc2-link-loss's deaf-daemon flight, seed 1, 2026-12-18)
 SPINUP_RISE_RAD_S = 10.0
 
 
