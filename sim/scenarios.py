@@ -190,17 +190,17 @@ GUST_POSITION_ERROR_M = 1.5
 #: mocap-dropout: from the occlusion to the stop's abort (ROTOR_ACCELERATION). The relay calls mocap lost after
 #: [mocap] timeout_s without a valid pose (0.2 s; at most 0.4 s, PX4's own fusion timeout), the WiFi link's last
 #: frames and a tick later: 0.32-0.33 s at seeds 1-3 (0.43 s with timeout_s 0.4). A daemon deaf to the loss stops
-#: the rotor blind until its stall detector gives up, 2.2 s after the fault (tests/sim/test_sim_broken_systems.py).
+#: the rotor blind until its stall detector gives up, 2.2 s after the fault (tests/sim/test_sim_broken_deaf.py).
 DROPOUT_ABORT_S = 1.0
 #: fc1-link-loss: from the link's loss to the stop's abort. FC1 is lost after [fc1] heartbeat_timeout_s without
 #: its HEARTBEAT (1.5 s at most): 1.03 s at seeds 1-2. A daemon deaf to the loss aborts on its stall detector,
-#: 3.0 s after the fault (tests/sim/test_sim_broken_systems.py).
+#: 3.0 s after the fault (tests/sim/test_sim_broken_deaf.py).
 FC1_LOSS_ABORT_S = 2.0
 #: fc2-link-loss: from the link's loss to the rotor driven up again (the stop's abort acting on it; the record's
 #: state lags while FC2's link is down, so the rotor's own speed is what is bounded). The daemon hears RC lost
 #: ([rc] timeout) and FC2 lost (heartbeat_timeout_s) through that link: the rotor rises again 1.1 s after the loss at
 #: seed 1. A daemon deaf to both stops the rotor blind, flies forward without FC2 and the pilot, and drives the
-#: rotor up only at the pilot's backward transition, 32 s later (tests/sim/test_sim_broken_systems.py).
+#: rotor up only at the pilot's backward transition, 32 s later (tests/sim/test_sim_broken_deaf.py).
 FC2_LOSS_SPINUP_S = 2.0
 
 

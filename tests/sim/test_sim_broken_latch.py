@@ -14,32 +14,20 @@ from typing import Any
 
 import pytest
 
-from sim.report import build_report
-from sim.scenarios import SCENARIOS
-from sim.world import run_scenario
+from tests.sim.broken import failed, report
 
 #: two whole flights
 pytestmark = [pytest.mark.sim, pytest.mark.slow, pytest.mark.timeout(1200)]
 
 
-def _report(**world: Any) -> dict[str, Any]:
-    sc = SCENARIOS["latch-fails"]()
-    rec, info = run_scenario(sc, seed=1, realtime=False, out_dir=None, lift_feedforward=True, progress=None, **world)
-    return build_report(rec, sc, sim_time_s=info.sim_time_s, no_ff=None, versions={})
-
-
-def _failed(report: dict[str, Any]) -> set[str]:
-    return {e["name"] for e in report["expectations"] if not e["passed"]}
-
-
-def _states(report: dict[str, Any]) -> list[str]:
-    return [s["state"] for s in report["states"]]
+def _states(flight: dict[str, Any]) -> list[str]:
+    return [s["state"] for s in flight["states"]]
 
 
 def test_a_latch_check_that_takes_175_deg_for_latched_flies_forward_and_fails() -> None:
-    good = _report()
+    good = report("latch-fails")
     assert good["passed"], good["expectations"]
     assert "FORWARD_FLIGHT" not in _states(good)
-    broken = _report(daemon_overrides={"modes": {"flip_tol_deg": 20.0}})
+    broken = report("latch-fails", daemon_overrides={"modes": {"flip_tol_deg": 20.0}})
     assert "FORWARD_FLIGHT" in _states(broken)
-    assert _failed(broken) == {"never enters FORWARD_FLIGHT"}, broken["expectations"]
+    assert failed(broken) == {"never enters FORWARD_FLIGHT"}, broken["expectations"]

@@ -11,33 +11,21 @@
   (the rotor's spin-up shows no progress within its 1 s and aborts to ARMED; the preflight then finds the mocap's
   latency above 50 ms), so the vehicle never takes off and the paper flight's state order and hover figures fail
   (its good flight, which passes every verdict, is tests/sim/test_sim_flight.py's, the suite's one flight of it);
-
-- a daemon whose state machine never hears that mocap, or FC1's link, is lost (a ``sitecustomize`` in its
-  environment patches ``health_problems``, as tests/sim/test_sim_flood_every_input.py breaks the ground link):
-  under `mocap-dropout` and `fc1-link-loss` it goes on stopping the rotor blind until its stall detector aborts
-  the stop (2.2 s after the occlusion instead of 0.33 s; 3.0 s after the link's loss instead of 1.03 s), and the
-  scenario's bound on the time to the abort fails; one that never hears FC2's loss (nor the RC lost that comes
-  through FC2) completes the stop and flies forward without FC2 or the pilot, so the rotor rises again 32 s after
-  the loss instead of 1.1 s, and `fc2-link-loss`'s bound on the rotor's spin-up fails;
 - FC2's horizontal position loop about a fifth as stiff as PX4's defaults (MPC_XY_P 0.2, MPC_XY_VEL_P_ACC 0.6): the
   `gust` scenario's gust pushes the vehicle metres off its setpoint, and its position bound fails.
 
-The restart taking 3 s and a unit systemd gives up on: tests/sim/test_sim_restart.py."""
+A daemon deaf to a lost source: tests/sim/test_sim_broken_deaf.py; a latch check too loose:
+tests/sim/test_sim_broken_latch.py; the restart taking 3 s and a unit systemd gives up on:
+tests/sim/test_sim_restart.py (each file its own, so that parallel workers share the flights out).
+
+Flown by tests/sim/broken.py."""
 
 from __future__ import annotations
-
-import functools
-import os
-from pathlib import Path
-from typing import Any
 
 import pytest
 
 from sim.pilot import RcMap
-from sim.record import SimRecord
-from sim.report import build_report
-from sim.scenarios import DROPOUT_ABORT_S, FC1_LOSS_ABORT_S, FC2_LOSS_SPINUP_S, GUST_POSITION_ERROR_M, SCENARIOS
-from sim.world import World, judge_faults, run_scenario
+from sim.scenarios import GUST_POSITION_ERROR_M
 from spero_onboard.allocation.config import ActuatorConfig
 from spero_onboard.control.config import ControlConfig
 from spero_onboard.control.yaw import resolve_yaw_gains
@@ -45,40 +33,20 @@ from spero_onboard.core.params import PAPER
 from spero_onboard.errors import StabilityError
 from spero_onboard.modes.config import ModesConfig
 from spero_onboard.modes.core import FlightModeCore
+from tests.sim.broken import failed, report
 
-#: a test flies up to two whole flights (a good one, flown once for the module by ``_good`` where two tests compare
-#: with it, and a broken one), longer than the suite's default timeout allows on a loaded machine
+#: a test flies two whole flights (a good one and a broken one), longer than the suite's default timeout allows on a
+#: loaded machine
 pytestmark = [pytest.mark.sim, pytest.mark.slow, pytest.mark.timeout(1200)]
 
 
-def _fly(name: str, **world: Any) -> tuple[SimRecord, dict[str, Any]]:
-    sc = SCENARIOS[name]()
-    rec, info = run_scenario(sc, seed=1, realtime=False, out_dir=None, lift_feedforward=True, progress=None, **world)
-    return rec, build_report(rec, sc, sim_time_s=info.sim_time_s, no_ff=None, versions={})
-
-
-def _report(name: str, **world: Any) -> dict[str, Any]:
-    return _fly(name, **world)[1]
-
-
-@functools.cache
-def _good(name: str) -> tuple[SimRecord, dict[str, Any]]:
-    """The scenario's flight as the daemon flies it (seed 1), flown once for this module's tests (read, never
-    changed: the record only grows while it flies)."""
-    return _fly(name)
-
-
-def _failed(report: dict[str, Any]) -> set[str]:
-    return {e["name"] for e in report["expectations"] if not e["passed"]}
-
-
 def test_the_kill_stops_every_motor_and_a_kill_that_does_not_act_fails() -> None:
-    good = _report("kill")
-    assert good["passed"], _failed(good)
+    good = report("kill")
+    assert good["passed"], failed(good)
     assert good["fault_metrics"]["kill_to_motors_off_s"] <= 0.3
-    broken = _report("kill", transmitter=RcMap(kill=10))
+    broken = report("kill", transmitter=RcMap(kill=10))
     assert not broken["passed"]
-    assert "bound: kill_to_motors_off_s <= 0.3" in _failed(broken)
+    assert "bound: kill_to_motors_off_s <= 0.3" in failed(broken)
 
 
 def _feedforward_only_gains() -> tuple[float, float, float, float, float]:
@@ -117,10 +85,10 @@ def test_the_daemons_yaw_feedback_removed_fails_the_yaw_load() -> None:
     (0.011 N m), well inside the quads' authority, and FC2's yaw-rate integrator (MC_YAWRATE_I) takes it up as
     fast as the daemon's loop would (both pass every verdict; hover yaw RMSE 1.4 / 1.1 mrad, max yaw error 0.007 /
     0.015 rad, measured at 0a76533)."""
-    good = _report("yaw-load")
-    assert good["passed"], _failed(good)
-    broken = _report("yaw-load", daemon_overrides=_feedforward_only())
-    assert "bound: max_yaw_error_rad <= 0.5" in _failed(broken) - _failed(good), broken["expectations"]
+    good = report("yaw-load")
+    assert good["passed"], failed(good)
+    broken = report("yaw-load", daemon_overrides=_feedforward_only())
+    assert "bound: max_yaw_error_rad <= 0.5" in failed(broken) - failed(good), broken["expectations"]
 
 
 def test_a_relay_that_passes_a_mocap_jump_as_motion_fails_the_mocap_jump() -> None:
@@ -130,96 +98,24 @@ def test_a_relay_that_passes_a_mocap_jump_as_motion_fails_the_mocap_jump() -> No
     1; 0.62 m before the hold followed the jump). A relay without the jump gate (a speed gate of 1000 m/s and one
     agreeing sample) passes it as motion, without a reset: FC2's EKF comes to the new frame on its own and the
     daemon's hold, which knows of no jump, is flown to (0.39 m within 5 s)."""
-    good = _report("mocap-jump")
-    assert good["passed"], _failed(good)
-    broken = _report("mocap-jump", daemon_overrides={"mocap": {"reacquire_samples": 1, "max_speed_m_s": 1000.0}})
-    assert "bound: fault_excursion_m <= 0.25" in _failed(broken) - _failed(good), broken["expectations"]
+    good = report("mocap-jump")
+    assert good["passed"], failed(good)
+    broken = report("mocap-jump", daemon_overrides={"mocap": {"reacquire_samples": 1, "max_speed_m_s": 1000.0}})
+    assert "bound: fault_excursion_m <= 0.25" in failed(broken) - failed(good), broken["expectations"]
 
 
 def test_the_relay_forwarding_one_pose_a_second_fails_the_paper_flight() -> None:
-    broken = _report("bidirectional", daemon_overrides={"mocap": {"rate_hz": 1}})
+    broken = report("bidirectional", daemon_overrides={"mocap": {"rate_hz": 1}})
     # the good flight passes all of these (tests/sim/test_sim_flight.py asserts it passes every expectation)
     want = {"states in the expected order", *(f"VTOL hover RMSE {k} no worse than the paper's" for k in ("x_m", "y_m"))}
-    assert want <= _failed(broken), broken["expectations"]
+    assert want <= failed(broken), broken["expectations"]
     assert "VTOL" not in [s["state"] for s in broken["states"]]  # it never took off
 
 
 def test_a_soft_position_loop_is_blown_off_its_setpoint_by_the_gust() -> None:
-    good = _report("gust")
+    good = report("gust")
     assert good["passed"], good["expectations"]
-    broken = _report("gust", board_params={2: {"MPC_XY_P": 0.2, "MPC_XY_VEL_P_ACC": 0.6}})
-    assert f"bound: max_position_error_m <= {GUST_POSITION_ERROR_M}" in _failed(broken) - _failed(good), broken[
+    broken = report("gust", board_params={2: {"MPC_XY_P": 0.2, "MPC_XY_VEL_P_ACC": 0.6}})
+    assert f"bound: max_position_error_m <= {GUST_POSITION_ERROR_M}" in failed(broken) - failed(good), broken[
         "expectations"
     ]
-
-
-#: the broken daemon of the test below: the lost sources never reach the state machine
-DEAF_SITE = """
-from spero_onboard.modes import machine
-_health_problems = machine.health_problems
-def health_problems(i, *, rc=True):
-    return [p for p in _health_problems(i, rc=rc) if p not in {problems!r}]
-machine.health_problems = health_problems
-"""
-#: what the deaf daemon's own log shows: the layer behind the broken one (its stall detector) gave up the stop
-STALL_ABORT = "rotor deceleration aborted: no progress"
-
-
-@pytest.mark.parametrize(
-    ("scenario", "problems", "want", "layer"),
-    [
-        (
-            "mocap-dropout",
-            ("mocap lost",),
-            f"bound: fault_to_state_s(ROTOR_ACCELERATION) <= {DROPOUT_ABORT_S:g}",
-            STALL_ABORT,
-        ),
-        (
-            "fc1-link-loss",
-            ("FC1 link lost",),
-            f"bound: fault_to_state_s(ROTOR_ACCELERATION) <= {FC1_LOSS_ABORT_S:g}",
-            STALL_ABORT,
-        ),
-        # FC2's link carries the pilot's RC too: deaf to both, the daemon completes the stop and flies forward
-        # without FC2 or the pilot (its log: the stop completed), and the rotor rises again only at the pilot's
-        # backward transition (32 s after the loss; the good daemon's 1.1 s)
-        (
-            "fc2-link-loss",
-            ("FC2 link lost", "RC lost"),
-            f"bound: fault_to_rotor_spinup_s <= {FC2_LOSS_SPINUP_S:g}",
-            "ROTOR_DECELERATION -> FORWARD_FLIGHT_INITIATION",
-        ),
-    ],
-)
-def test_a_daemon_deaf_to_a_loss_stops_the_rotor_blind_and_aborts_too_late(
-    tmp_path: Path, scenario: str, problems: tuple[str, ...], want: str, layer: str
-) -> None:
-    site = tmp_path / "site"
-    site.mkdir()
-    (site / "sitecustomize.py").write_text(DEAF_SITE.format(problems=set(problems)))
-    sc = SCENARIOS[scenario]()
-    good = _good(scenario)[1]
-    assert good["passed"], good["expectations"]
-    world = World(sc, seed=1, work_dir=tmp_path / "run", lift_feedforward=True, realtime=False)
-    world.daemon.env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))
-    rec = world.run(None)
-    judge_faults(rec)
-    broken = build_report(rec, sc, sim_time_s=sc.duration_s, no_ff=None, versions={})
-    assert want in _failed(broken) - _failed(good), broken["expectations"]
-    assert layer in (tmp_path / "run" / "daemon.log").read_text()
-
-
-def test_fc1_link_loss_mid_deceleration_recovers_with_yaw_held() -> None:
-    """FC1's link lost for 3 s mid-deceleration under `room` (the good flight of the test above): PX4 latches the
-    daemon's last actuator values, so the main rotor's brake keeps driving it (it reverses to about -80 rad/s)
-    until the link returns; the daemon then aborts to ROTOR_ACCELERATION and must bring the rotor back to
-    +80 rad/s with the yaw held (the scenario's bounds, sim/scenarios.py). A daemon whose yaw target jumped there
-    (holding FC2's yaw setpoint did: 2.36 rad) fails the control bound; this flight is the suite's only one of
-    that recovery."""
-    rec, report = _good("fc1-link-loss")
-    assert report["passed"], report["expectations"]
-    m = report["fault_metrics"]
-    assert min(rec.column("rotor_speed_rad_s")) < -50.0  # the latched brake reversed the rotor: the hard case
-    assert m["max_yaw_error_rad"] <= 0.5
-    assert m["uncontrolled_s"] <= 4.5
-    assert m["ends_safe"] == 1.0
