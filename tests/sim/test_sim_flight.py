@@ -18,8 +18,8 @@ from spero_onboard.core.states import FlightState
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
 
-def test_bidirectional_flight_meets_the_papers_figures(all_cores: set[int]) -> None:
-    # as `spero-onboard sim` flies it: on two cores or more, the daemon pinned to one, both processes polling
+@pytest.mark.usefixtures("all_cores")  # as `spero-onboard sim` flies it: the daemon on a core of its own, polling
+def test_bidirectional_flight_meets_the_papers_figures() -> None:
     scenario = SCENARIOS["bidirectional"]()
     rec, info = run_scenario(scenario, seed=1, realtime=False, out_dir=None, lift_feedforward=True, progress=None)
     report = build_report(rec, scenario, sim_time_s=info.sim_time_s, no_ff=None, versions=info.versions)
